@@ -439,3 +439,13 @@ def test_a_malformed_scenario_is_one_error_line_and_exit_2(tmp_path: Path, capsy
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and str(path) in err[0] and needle in err[0], err
     assert not (tmp_path / 'out' / 'run').exists()
+
+
+def test_a_sensor_filter_above_the_nyquist_frequency_is_one_fatal_line(tmp_path: Path, ros_domain_id: int) -> None:
+    path = tmp_path / 'rig.yaml'
+    text = LASHIP.read_text()
+    assert 'publish_rate_hz: 1000.0' in text
+    path.write_text(text.replace('publish_rate_hz: 1000.0', 'publish_rate_hz: 150.0', 1))  # 100 Hz filters, 75 Hz Nyquist
+    proc = _start([sys.executable, '-m', 'pneumatic_rig.nodes.plant_simulator', '--ros-args', '--params-file', str(path)],
+                  ros_domain_id)
+    _one_fatal_line(proc, 'sensors', 'Nyquist', 'publish_rate_hz = 150.0')

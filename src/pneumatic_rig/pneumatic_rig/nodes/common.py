@@ -70,6 +70,18 @@ def stamp_ns(t: Time) -> int:
     return t.sec * 1_000_000_000 + t.nanosec
 
 
+#: SIGUSR1 requests not yet handled (see :func:`spin_nodes`).
+_RESET_REQUESTS: list[int] = []
+
+
+def install_reset_handler() -> None:
+    """Note SIGUSR1 from now on (its default action would end the process) for :func:`spin_nodes`."""
+    try:
+        signal.signal(signal.SIGUSR1, lambda signum, frame: _RESET_REQUESTS.append(signum))
+    except (ValueError, AttributeError):  # pragma: no cover - not the main thread, or no SIGUSR1
+        pass
+
+
 def spin_node(node: Any) -> None:
     """Spin ``node`` until shutdown (SIGINT/SIGTERM); see :func:`spin_nodes`."""
     spin_nodes([node])
@@ -82,15 +94,19 @@ def spin_nodes(nodes: list[Any]) -> None:
     without one, which busy-waits on the EventsExecutor, and ``EventsExecutor.spin()`` never
     returns to Python, so SIGINT/SIGTERM would not stop it. SIGINT and SIGTERM set a flag that ends the loop between
     callbacks (``main()`` calls ``rclpy.init`` without rclpy's signal handlers, which would
-    shut the context down in the middle of a callback).
+    shut the context down in the middle of a callback). SIGUSR1 (benchmarks) calls every
+    node's ``reset_stats()`` between callbacks: deadline counts and timings start again
+    there (the startup left out of a measurement window).
     """
     reduce_timer_slack()
     stop: list[int] = []
+    reset = _RESET_REQUESTS
 
     def on_signal(signum: int, frame: Any) -> None:
         stop.append(signum)
 
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous[signal.SIGUSR1] = signal.signal(signal.SIGUSR1, lambda signum, frame: reset.append(signum))
     context = nodes[0].context
     executor = make_executor(context=context)
     for node in nodes:
@@ -98,6 +114,11 @@ def spin_nodes(nodes: list[Any]) -> None:
     try:
         while not stop and context.ok():
             executor.spin_once(timeout_sec=0.1)
+            if reset:
+                reset.clear()
+                for node in nodes:
+                    if hasattr(node, 'reset_stats'):
+                        node.reset_stats()
     finally:
         for node in nodes:
             executor.remove_node(node)
@@ -215,6 +236,25 @@ def params_file_error(args: list[str] | None) -> str | None:
     return None
 
 
+def open_window(node: Any) -> None:
+    """Start a statistics window on ``node``: its counts from here (monotonic wall time; see :func:`window_stats`)."""
+    import time
+
+    node._window_t0 = time.monotonic()
+    node._window_published = dict(getattr(node, 'published', {}))
+
+
+def window_stats(node: Any) -> dict[str, Any]:
+    """``window_s`` (wall time since :func:`open_window`) and ``window_published`` (messages per topic in it)."""
+    import time
+
+    t0 = getattr(node, '_window_t0', None)
+    base = getattr(node, '_window_published', {})
+    published = getattr(node, 'published', {})
+    return {'window_s': None if t0 is None else time.monotonic() - t0,
+            'window_published': {k: v - base.get(k, 0) for k, v in published.items()}}
+
+
 def stats_path(node: Any) -> Any:
     """Where ``main()`` writes the node's statistics at exit: ``$PNEUMATIC_RIG_STATS_DIR/<fqn>.json`` (None: unset)."""
     from pathlib import Path
@@ -255,6 +295,7 @@ def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> 
     from pneumatic_rig_model.errors import ConfigError
 
     reduce_timer_slack()  # before rclpy.init: the middleware's threads inherit it
+    install_reset_handler()
     logger = rclpy.logging.get_logger(node_name)
     problem = params_file_error(args)
     if problem is not None:
@@ -276,7 +317,17 @@ def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> 
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        linger_if_counted()
         write_stats(node)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def linger_if_counted(seconds: float = 0.3) -> None:
+    """When statistics are asked for, wait before the publishers go: the middleware's threads deliver
+    (and have acknowledged) what was published last, so a recorder's count can equal ours."""
+    import time
+
+    if os.environ.get('PNEUMATIC_RIG_STATS_DIR'):
+        time.sleep(seconds)

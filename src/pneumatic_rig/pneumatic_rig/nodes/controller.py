@@ -50,7 +50,7 @@ from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_SOURCES
 
 from . import parameters as P
-from .common import counted_publisher, fast_now_ns, on_clock_reset, run_node, stamp_ns
+from .common import counted_publisher, fast_now_ns, on_clock_reset, open_window, run_node, stamp_ns, window_stats
 from .qos import rig_qos
 
 NODE_NAME = 'controller'
@@ -131,6 +131,8 @@ class Controller(Node):
         self.last_error = math.nan
         self.published: dict[str, int] = {}
         self.matched_at: dict[str, list[tuple[int, int]]] = {}
+        self._window_samples = 0
+        open_window(self)
         self._setpoint_range = self._range(self._flat)
         self._reading_timeout_ns = round(self._flat['reading_timeout_s'] * 1e9)
         # latest readings: value and stamp [ns]
@@ -228,13 +230,12 @@ class Controller(Node):
         return True
 
     def _pa_value(self, msg: FluidPressure) -> bool:
-        p = msg.fluid_pressure
+        t, p = stamp_ns(msg.header.stamp), msg.fluid_pressure
         if not math.isfinite(p):
             self.rejected['chamber_a/pressure'] += 1
             self.get_logger().warning(f'chamber_a/pressure: {p!r} rejected (not finite); keeping {self._pa!r}',
                                       throttle_duration_sec=1.0)
             return False
-        t = stamp_ns(msg.header.stamp)
         if t < self._pa_ns:
             self.late_readings += 1
             return False
@@ -243,13 +244,12 @@ class Controller(Node):
         return True
 
     def _pb_value(self, msg: FluidPressure) -> bool:
-        p = msg.fluid_pressure
+        t, p = stamp_ns(msg.header.stamp), msg.fluid_pressure
         if not math.isfinite(p):
             self.rejected['chamber_b/pressure'] += 1
             self.get_logger().warning(f'chamber_b/pressure: {p!r} rejected (not finite); keeping {self._pb!r}',
                                       throttle_duration_sec=1.0)
             return False
-        t = stamp_ns(msg.header.stamp)
         if t < self._pb_ns:
             self.late_readings += 1
             return False
@@ -380,9 +380,19 @@ class Controller(Node):
             self.get_logger().error(f'control sample failed: {error}; no command sent',
                                     throttle_duration_sec=1.0)
 
+    def reset_stats(self) -> None:
+        """Start a measurement window: deadline counts from here (SIGUSR1, benchmarks)."""
+        self.missed_deadlines = 0
+        self.longest_miss = 0
+        self.late_samples = 0
+        self.late_readings = 0
+        self._window_samples = self.sample_count
+        open_window(self)
+
     def stats(self) -> dict[str, Any]:
-        """Counts for benchmarks (written at exit by ``main()``)."""
-        return {'node': self.get_fully_qualified_name(), 'published': dict(self.published),
+        """Counts for benchmarks (written at exit by ``main()``; deadlines since :meth:`reset_stats`)."""
+        return {**window_stats(self), 'window_samples': self.sample_count - self._window_samples,
+                'sample_period_s': self._period_s, 'node': self.get_fully_qualified_name(), 'published': dict(self.published),
                 'matched_at': {k: list(v) for k, v in self.matched_at.items()}, 'callbacks': self.callback_count,
                 'samples': self.sample_count, 'missed_deadlines': self.missed_deadlines,
                 'longest_miss': self.longest_miss, 'late_samples': self.late_samples,

@@ -62,7 +62,7 @@ from pneumatic_rig_model.plant_parameters import PlantParameters
 from pneumatic_rig_model.sensors import SensorParameters, SensorSuite
 
 from . import parameters as P
-from .common import counted_publisher, fast_now_ns, on_clock_reset, run_node, stamp
+from .common import counted_publisher, fast_now_ns, on_clock_reset, open_window, run_node, stamp, window_stats
 from .qos import rig_qos
 
 NODE_NAME = 'plant_simulator'
@@ -248,8 +248,11 @@ class PlantSimulator(Node):
         self.plant = self.array.plants[0]
         self._states = self.array.states
         self._gates = self.array.gates
-        self.cylinders = [_Cylinder(k, ns, SensorSuite(self.sensor_parameters, sample_rate_hz=rate, seed=seed + k),
-                                    seed + k) for k, ns in enumerate(namespaces)]
+        try:
+            self.cylinders = [_Cylinder(k, ns, SensorSuite(self.sensor_parameters, sample_rate_hz=rate, seed=seed + k),
+                                        seed + k) for k, ns in enumerate(namespaces)]
+        except ValueError as error:  # e.g. a filter cut-off at or above the Nyquist frequency of publish_rate_hz
+            raise ConfigError(source, 'sensors', f'{error} (publish_rate_hz = {rate})') from None
         self.sensors = self.cylinders[0].sensors
         self._max_advance_ns = int(self.get_parameter('max_advance_s').value * 1e9)
         self.array.advance(0.0)  # load the compiled kernel now, not in the first step
@@ -292,6 +295,8 @@ class PlantSimulator(Node):
                                          lambda m, k=cyl.index: self._on_gate(k, 1, m), qos),
             ]
         self._pub_encoder = self.cylinders[0].pub_encoder
+        self._window_samples = 0
+        open_window(self)
         self._set_faults(faults, self._origin_ns)
         self.array.reset()  # the initial state under the faults active at t = 0 (as the core's closed loop)
         self._failed = False
@@ -428,8 +433,8 @@ class PlantSimulator(Node):
         published = self.published
         t_s = None
         for cyl in self.cylinders:
-            s = states[cyl.index]
-            x, v, pa, pb = float(s[S_POSITION]), float(s[S_VELOCITY]), float(s[S_PRESSURE_A]), float(s[S_PRESSURE_B])
+            s = states[cyl.index].tolist()  # Python floats in one call
+            x, v, pa, pb = s[S_POSITION], s[S_VELOCITY], s[S_PRESSURE_A], s[S_PRESSURE_B]
             if not (math.isfinite(x) and math.isfinite(pa) and math.isfinite(pb)):
                 if not cyl.failed:
                     self.get_logger().error(f'plant state of cylinder {cyl.index} is not finite; publishing stopped')
@@ -474,10 +479,10 @@ class PlantSimulator(Node):
             stamp(st.header.stamp, now_ns)
             position = st.position
             position[0] = x
-            position[1] = float(s[S_OPENING_A])
-            position[2] = float(s[S_OPENING_B])
+            position[1] = s[S_OPENING_A]
+            position[2] = s[S_OPENING_B]
             st.velocity[0] = v
-            st.effort[0] = float(s[S_FORCE])
+            st.effort[0] = s[S_FORCE]
             cyl.pub_state.publish(st)
             published[keys[4]] += 1
 
@@ -511,9 +516,19 @@ class PlantSimulator(Node):
         """Air mass drawn from the supply since the start by cylinder ``index`` [kg]."""
         return float(self._states[index, S_SUPPLY_MASS])
 
+    def reset_stats(self) -> None:
+        """Start a measurement window: late ticks and tick timings from here (SIGUSR1, benchmarks)."""
+        self.late_ticks = 0
+        self.max_tick_gap_ns = 0
+        self.tick_time_ns = 0
+        self.max_tick_time_ns = 0
+        self._window_samples = self.samples
+        open_window(self)
+
     def stats(self) -> dict[str, Any]:
-        """Counts and timings for benchmarks (written at exit by ``main()``)."""
-        return {
+        """Counts and timings for benchmarks (written at exit by ``main()``; timings since :meth:`reset_stats`)."""
+        return {**window_stats(self), 'window_samples': self.samples - self._window_samples,
+                'rate_hz': 1.0 / self.publish_period_s, 'namespaces': [c.namespace for c in self.cylinders],
             'node': self.get_fully_qualified_name(), 'cylinders': len(self.cylinders), 'samples': self.samples,
             'published': dict(self.published), 'matched_at': {k: list(v) for k, v in self.matched_at.items()},
             'callbacks': self.callback_count, 'late_ticks': self.late_ticks,

@@ -25,7 +25,7 @@ from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.reference import PROFILE_KINDS, Profile, reference_from_parameters
 
 from . import parameters as P
-from .common import counted_publisher, fast_now_ns, on_clock_reset, run_node
+from .common import counted_publisher, fast_now_ns, on_clock_reset, open_window, run_node, window_stats
 from .qos import rig_qos
 
 NODE_NAME = 'reference'
@@ -95,6 +95,7 @@ class Reference(Node):
         self.timer = self.create_timer(1.0 / self.get_parameter('publish_rate_hz').value, self._on_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
+        open_window(self)
         self.get_logger().info(f'reference: {self.profile!r}')
 
     def _on_timer(self) -> None:
@@ -120,9 +121,13 @@ class Reference(Node):
         self._last_publish_ns = 0
         self.get_logger().warning(f'clock jumped back to {now_ns * 1e-9:.6f} s: profile restarted')
 
+    def reset_stats(self) -> None:
+        """Start a measurement window (SIGUSR1, benchmarks)."""
+        open_window(self)
+
     def stats(self) -> dict[str, Any]:
         """Counts for benchmarks (written at exit by ``main()``)."""
-        return {'node': self.get_fully_qualified_name(), 'published': dict(self.published),
+        return {**window_stats(self), 'node': self.get_fully_qualified_name(), 'published': dict(self.published),
                 'matched_at': {k: list(v) for k, v in self.matched_at.items()}, 'callbacks': self.callback_count,
                 'resets': self.resets}
 

@@ -40,7 +40,7 @@ from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.pwm import Pwm
 
 from . import parameters as P
-from .common import counted_publisher, fast_now_ns, on_clock_reset, run_node
+from .common import counted_publisher, fast_now_ns, on_clock_reset, open_window, run_node, window_stats
 from .qos import rig_qos
 
 NODE_NAME = 'valve_driver'
@@ -96,6 +96,8 @@ class ValveDriver(Node):
         self._watchdog = {v: self.create_timer(self._timeout_s, lambda v=v: self._on_timeout(v)) for v in VALVES}
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
+        self._window_failsafes = 0
+        open_window(self)
         self.get_logger().info(f'PWM period {period} s, fail-safe after {self._timeout_s} s without a command')
 
     # -- time ------------------------------------------------------------------------
@@ -230,11 +232,17 @@ class ValveDriver(Node):
         self.failsafe_active = False
         self.get_logger().warning(f'clock jumped back to {now_ns * 1e-9:.6f} s: PWM restarted, valves de-energised')
 
+    def reset_stats(self) -> None:
+        """Start a measurement window: fail-safes counted from here (SIGUSR1, benchmarks)."""
+        self._window_failsafes = self.failsafe_count
+        open_window(self)
+
     def stats(self) -> dict[str, Any]:
-        """Counts for benchmarks (written at exit by ``main()``)."""
-        return {'node': self.get_fully_qualified_name(), 'published': dict(self.published),
+        """Counts for benchmarks (written at exit by ``main()``; ``window_*`` since :meth:`reset_stats`)."""
+        return {**window_stats(self), 'node': self.get_fully_qualified_name(), 'published': dict(self.published),
                 'matched_at': {k: list(v) for k, v in self.matched_at.items()}, 'callbacks': self.callback_count,
-                'failsafe_count': self.failsafe_count, 'rejected': dict(self.rejected), 'resets': self.resets}
+                'failsafe_count': self.failsafe_count, 'rejected': dict(self.rejected), 'resets': self.resets,
+                'window_failsafes': self.failsafe_count - self._window_failsafes}
 
     def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
         period = None

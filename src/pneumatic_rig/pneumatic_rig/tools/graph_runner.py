@@ -42,7 +42,8 @@ import yaml
 from . import topics as tp
 from .scenario import Scenario
 
-__all__ = ['add_run_arguments', 'graph_options', 'node_parameters', 'run_scenario_graph', 'write_params_file']
+__all__ = ['NodeProcesses', 'add_run_arguments', 'compose_main', 'graph_options', 'node_parameters', 'read_stats',
+           'run_scenario_graph', 'write_node_params_file', 'write_params_file']
 
 NODE_NAMES = ('plant_simulator', 'valve_driver', 'controller', 'reference')
 CUSTOM_SCENARIO = 'pneumatic_rig.scenario'
@@ -69,6 +70,17 @@ def node_parameters(scenario: Scenario) -> dict[str, dict[str, Any]]:
     return nodes
 
 
+class _NoAliasDumper(yaml.SafeDumper):
+    """rcl's YAML parser refuses anchors and aliases (a list shared by two nodes would get one)."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
+
+
+def _dump(document: Any) -> str:
+    return yaml.dump(document, Dumper=_NoAliasDumper, sort_keys=False)
+
+
 def _unflatten(flat: Mapping[str, Any]) -> dict[str, Any]:
     tree: dict[str, Any] = {}
     for key, value in flat.items():
@@ -89,12 +101,23 @@ def write_params_file(path: Path, nodes: Mapping[str, Mapping[str, Any]], *, nam
         values = {k: v for k, v in flat.items() if k != 'use_sim_time'}
         values['use_sim_time'] = use_sim_time
         document[f'{ns}/{name}'] = {'ros__parameters': _unflatten(values)}
-    path.write_text(yaml.safe_dump(document, sort_keys=False), encoding='utf-8')
+    path.write_text(_dump(document), encoding='utf-8')
     return path
 
 
 def _finite(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
+
+
+def write_node_params_file(path: Path, nodes: Mapping[str, Mapping[str, Any]], *, use_sim_time: bool = False) -> Path:
+    """A ROS 2 parameter file for nodes in several namespaces: ``{fully qualified name: flat parameters}``."""
+    document = {}
+    for name, flat in nodes.items():
+        values = {k: v for k, v in flat.items() if k != 'use_sim_time'}
+        values['use_sim_time'] = use_sim_time
+        document['/' + name.strip('/')] = {'ros__parameters': _unflatten(values)}
+    path.write_text(_dump(document), encoding='utf-8')
+    return path
 
 
 def _custom_data(scenario: Scenario) -> dict[str, str]:
@@ -437,7 +460,10 @@ def compose_main(argv: list[str] | None = None) -> int:
 
     from pneumatic_rig_model.errors import ConfigError
 
-    from ..nodes.common import params_file_error, reduce_timer_slack, spin_nodes, write_stats
+    from ..nodes.common import (install_reset_handler, linger_if_counted, params_file_error, reduce_timer_slack,
+                                spin_nodes, write_stats)
+
+    install_reset_handler()  # before the slow imports: a benchmark's SIGUSR1 must not end the process
     from ..nodes.controller import Controller
     from ..nodes.plant_simulator import PlantSimulator
     from ..nodes.reference import Reference
@@ -481,6 +507,7 @@ def compose_main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        linger_if_counted()
         for node in made:
             write_stats(node)
             node.destroy_node()

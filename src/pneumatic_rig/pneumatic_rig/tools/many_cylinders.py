@@ -73,7 +73,7 @@ def cylinder_graph(nodes: Mapping[str, Mapping[str, Any]], count: int, *, way: s
         specs.append(NodeSpec('plant_simulator', '/', plant))
     for k, ns in enumerate(namespaces):
         if way == 'namespaces':
-            specs.append(NodeSpec('plant_simulator', f'/{ns}', {**plant, 'seed': seed + k}))
+            specs.append(NodeSpec('plant_simulator', f'/{ns}', {**copy.deepcopy(plant), 'seed': seed + k}))
         reference = section('reference')
         if references is not None:
             reference.update({f'reference.{key}': value for key, value in references[k].items()})
