@@ -81,7 +81,8 @@ def test_controller_killed_valves_off_within_the_timeout_then_restarted_loop_clo
     probe = Probe(ros())
     children = _start(tmp_path, ros_domain_id, step_time_s=5.0)
     try:
-        probe.wait(lambda: len(probe.duty) > 300 and any(g for _, g in probe.gates['b']), 30.0, 'the loop runs', children)
+        probe.wait(lambda: len(probe.duty) > 300 and probe.setpoints and any(g for _, g in probe.gates['b']), 30.0,
+                   'the loop runs', children)
         reference_start = probe.setpoints[0][0]  # the reference republishes every 0.1 s from its start
         probe.spin(1.0)
         assert children.kill('controller') is not None  # SIGKILL: no goodbye

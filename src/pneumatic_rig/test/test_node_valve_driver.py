@@ -96,3 +96,70 @@ def test_fail_safe_de_energises_both_valves_after_the_timeout(ros) -> None:  # n
         h.spin_for(0.01)
     assert not node.failsafe_active
     assert h.spin_until(lambda: gates['a'][-1][1], 1.0)
+
+
+def test_fail_safe_deadline_in_sim_time(ros) -> None:  # noqa: ANN001
+    """Commands every 5 ms keep both valves armed for many timeouts; the fail-safe comes at the
+    older valve's last command + command_timeout_s (a valve never commanded counts from re-arming)."""
+    h, node, gates, duty = _setup(ros, sim=True, command_timeout_s=0.05, pwm__period_s=0.01)
+
+    def clock(t_ns: int) -> None:
+        h.sim_now = t_ns
+        h.publish_clock(t_ns)
+        h.spin_for(0.004)
+
+    def command(valves: str) -> None:
+        for v in valves:
+            duty[v].publish(Float64(data=0.5))
+        h.spin_for(0.004)
+
+    t = 1_000_000
+    clock(t)
+    for _ in range(40):  # 0.2 s = 4 timeouts
+        command('ab')
+        t += 5_000_000
+        clock(t)
+    assert node.failsafe_count == 0
+    last = t - 5_000_000  # the last commands were received at this sim time
+    while t < last + 49_000_000:
+        t += 1_000_000
+        clock(t)
+    assert node.failsafe_count == 0, 'fail-safe before the timeout'
+    t = last + 51_000_000
+    clock(t)
+    assert h.spin_until(lambda: node.failsafe_active, 1.0)
+    assert not gates['a'][-1][1] and not gates['b'][-1][1]
+    # only valve a commanded again: re-armed, then b's missing command fails safe a timeout later
+    command('a')
+    rearmed = t
+    assert not node.failsafe_active
+    while t < rearmed + 49_000_000:
+        t += 1_000_000
+        clock(t)
+        command('a')
+    assert node.failsafe_count == 1, 'fail-safe before the timeout'
+    t = rearmed + 51_000_000
+    clock(t)
+    assert h.spin_until(lambda: node.failsafe_count == 2, 1.0)
+
+
+def test_a_late_subscriber_hears_an_energised_gate(ros) -> None:  # noqa: ANN001
+    """Gates are sent at their edges only; a subscriber that joins while a valve is on (duty 1:
+    no more edges) is sent the state, e.g. a restarted plant or a recorder started late."""
+    h, node, gates, duty = _setup(ros, sim=False, pwm__period_s=0.01)
+    end = time.monotonic() + 0.2
+    while time.monotonic() < end:
+        duty['a'].publish(Float64(data=1.0))
+        duty['b'].publish(Float64(data=0.0))
+        h.spin_for(0.01)
+    assert gates['a'] and gates['a'][-1][1] and node.pwm['a'].gate
+    late: list[bool] = []
+    h.probe.create_subscription(Bool, 'valve_a/gate', lambda m: late.append(m.data), rig_qos(100))
+
+    def keep_commanding() -> bool:
+        duty['a'].publish(Float64(data=1.0))
+        duty['b'].publish(Float64(data=0.0))
+        return bool(late)
+
+    assert h.spin_until(keep_commanding, 3.0), 'the late subscriber heard nothing'
+    assert late == [True]

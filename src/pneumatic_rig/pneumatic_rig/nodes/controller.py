@@ -362,12 +362,13 @@ class Controller(Node):
                 self.last_error = setpoint - (self._x if self.mode == 'position'
                                               else self.core.measured_value(self._x, self._pa, self._pb))
             self.sample_count += 1
-            self._msg_u.data = u
-            self._pub_u.publish(self._msg_u)
+            # the duty cycles first: they are on the loop's critical path, the effort is for the record
             self._msg_a.data = duty_a
             self._pub_a.publish(self._msg_a)
             self._msg_b.data = duty_b
             self._pub_b.publish(self._msg_b)
+            self._msg_u.data = u
+            self._pub_u.publish(self._msg_u)
             published, keys = self.published, self._keys
             published[keys[0]] += 1
             published[keys[1]] += 1

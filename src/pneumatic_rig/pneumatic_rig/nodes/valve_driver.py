@@ -14,7 +14,10 @@ register latched at each period start; LASHIP period 0.033 s):
   error is the timer's wake-up latency.
 * Fail-safe: if a valve's duty command is older than ``command_timeout_s``, both valves
   are de-energised at once (PWMs reset, gates off) with a warning; the next command
-  re-arms them from the next period start.
+  re-arms them from the next period start. A command only notes its time: one watchdog
+  timer is armed at the deadline (the older of the two last commands + the timeout) and,
+  when it fires, fails safe or re-arms at the deadline the commands meanwhile moved it to
+  (one timer wake-up per timeout instead of a timer reset per command).
 * Bad commands: a duty cycle that is NaN, infinite or outside [0, 1] is rejected with a
   throttled warning naming the topic; the last valid duty stays in the register, and a
   rejected command does not count as a command for the fail-safe (a controller sending
@@ -73,6 +76,7 @@ class ValveDriver(Node):
             raise ConfigError(source, 'pwm.min_pulse_width_s', str(error)) from None
         self._longest_period_s = period
         self._timeout_s = self.get_parameter('command_timeout_s').value
+        self._timeout_ns = round(self._timeout_s * 1e9)
         self._clock_ns = fast_now_ns(self.get_clock())
         self._origin_ns = self._clock_ns()
         self.callback_count = 0
@@ -82,18 +86,22 @@ class ValveDriver(Node):
         self.resets = 0
         self.published: dict[str, int] = {}
         self.matched_at: dict[str, list[tuple[int, int]]] = {}
+        # when each valve's duty was last commanded [ns]; before the first command (and after a
+        # fail-safe or a clock reset) the time the wait for it began
+        self._commanded_ns = {v: self._origin_ns for v in VALVES}
         self._commanded = {v: False for v in VALVES}
         self._scheduled_s: dict[str, float | None] = {v: None for v in VALVES}
         self._gate_msg = Bool()
         qos = rig_qos(self.get_parameter('qos_depth').value)
-        self._pub = {v: counted_publisher(self, Bool, f'valve_{v}/gate', qos) for v in VALVES}
+        self._pub = {v: counted_publisher(self, Bool, f'valve_{v}/gate', qos,
+                                          on_subscribed=lambda v=v: self._on_gate_subscribed(v)) for v in VALVES}
         self._pub_key = {v: self._pub[v].topic_name for v in VALVES}
         self.create_subscription(Float64, 'valve_a/duty_cycle', self._on_duty_a, qos)
         self.create_subscription(Float64, 'valve_b/duty_cycle', self._on_duty_b, qos)
         self._edge_timer = {v: self.create_timer(period, lambda v=v: self._on_edge_timer(v)) for v in VALVES}
         for timer in self._edge_timer.values():
             timer.cancel()
-        self._watchdog = {v: self.create_timer(self._timeout_s, lambda v=v: self._on_timeout(v)) for v in VALVES}
+        self._watchdog = self.create_timer(self._timeout_s, self._on_watchdog)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
         self._window_failsafes = 0
@@ -107,13 +115,14 @@ class ValveDriver(Node):
     def _advance(self, valve: str, t_s: float) -> None:
         pwm = self.pwm[valve]
         edges = pwm.advance(t_s if t_s > pwm.t_now_s else pwm.t_now_s)
-        if edges:
-            msg = self._gate_msg
-            pub = self._pub[valve]
-            for _, state in edges:
-                msg.data = state
-                pub.publish(msg)
-            self.published[self._pub_key[valve]] += len(edges)
+        for _, state in edges:
+            self._publish_gate(valve, state)
+
+    def _publish_gate(self, valve: str, state: bool) -> None:
+        msg = self._gate_msg
+        msg.data = state
+        self._pub[valve].publish(msg)
+        self.published[self._pub_key[valve]] += 1
 
     def _schedule(self, valve: str, now_s: float) -> None:
         """Arm the valve's edge timer at its next edge (or cancel it if there is none)."""
@@ -163,10 +172,15 @@ class ValveDriver(Node):
             now_s = self._now_s()
             self._advance(valve, now_s)
             self.pwm[valve].set_duty_cycle(duty)
-            self._watchdog[valve].reset()
+            now_ns = self._clock_ns()
+            self._commanded_ns[valve] = now_ns
             self._commanded[valve] = True
             if self.failsafe_active:
                 self.failsafe_active = False
+                for other in VALVES:  # the other valve's command is due within a timeout from here
+                    if not self._commanded[other]:
+                        self._commanded_ns[other] = now_ns
+                self._arm_watchdog(now_ns)
                 self.get_logger().info('duty commands again: valves re-armed')
             self._schedule(valve, now_s)
         except Exception as error:  # noqa: BLE001 - callbacks never raise
@@ -187,12 +201,34 @@ class ValveDriver(Node):
             self.get_logger().error(f'valve_{valve} edge: {error}', throttle_duration_sec=1.0)
             self._failsafe(f'PWM error on valve {valve}')
 
-    def _on_timeout(self, valve: str) -> None:
+    def _on_gate_subscribed(self, valve: str) -> None:
+        """A subscriber joined: an energised gate is sent again (edges only, volatile QoS: it would
+        not hear of it until the next edge; off is the state before any message)."""
+        if self.pwm[valve].gate:
+            self._publish_gate(valve, True)
+
+    def _arm_watchdog(self, now_ns: int) -> None:
+        """Arm the watchdog at the fail-safe deadline: the older valve's last command + the timeout."""
+        deadline_ns = min(self._commanded_ns.values()) + self._timeout_ns
+        self._watchdog.timer_period_ns = max(1, deadline_ns - now_ns)
+        self._watchdog.reset()
+
+    def _on_watchdog(self) -> None:
         self.callback_count += 1
-        if self.failsafe_active:
-            return
-        what = 'no' if not self._commanded[valve] else 'no new'
-        self._failsafe(f'{what} duty command on valve_{valve}/duty_cycle within {self._timeout_s} s')
+        try:
+            if self.failsafe_active:
+                self._watchdog.cancel()  # the next command re-arms it
+                return
+            now_ns = self._clock_ns()
+            valve = min(VALVES, key=self._commanded_ns.__getitem__)
+            if now_ns - self._commanded_ns[valve] >= self._timeout_ns:
+                self._watchdog.cancel()
+                what = 'no new' if self._commanded[valve] else 'no'
+                self._failsafe(f'{what} duty command on valve_{valve}/duty_cycle within {self._timeout_s} s')
+            else:
+                self._arm_watchdog(now_ns)  # commands came meanwhile: the deadline moved
+        except Exception as error:  # noqa: BLE001 - callbacks never raise
+            self.get_logger().error(f'watchdog: {error}', throttle_duration_sec=1.0)
 
     def _failsafe(self, reason: str) -> None:
         try:
@@ -204,11 +240,10 @@ class ValveDriver(Node):
                 self._edge_timer[valve].cancel()
                 self._scheduled_s[valve] = None
                 if was_on:
-                    self._gate_msg.data = False
-                    self._pub[valve].publish(self._gate_msg)
-                    self.published[self._pub_key[valve]] += 1
+                    self._publish_gate(valve, False)
             self.failsafe_active = True
             self.failsafe_count += 1
+            self._commanded = {v: False for v in VALVES}  # commands from before no longer count
             self.get_logger().warning(f'fail-safe: {reason}; both valves de-energised')
         except Exception as error:  # noqa: BLE001
             self.get_logger().error(f'fail-safe failed: {error}', throttle_duration_sec=1.0)
@@ -224,12 +259,11 @@ class ValveDriver(Node):
             self._edge_timer[valve].cancel()
             self._scheduled_s[valve] = None
             self._commanded[valve] = False
-            self._watchdog[valve].reset()
+            self._commanded_ns[valve] = now_ns
             if was_on:
-                self._gate_msg.data = False
-                self._pub[valve].publish(self._gate_msg)
-                self.published[self._pub_key[valve]] += 1
+                self._publish_gate(valve, False)
         self.failsafe_active = False
+        self._arm_watchdog(now_ns)
         self.get_logger().warning(f'clock jumped back to {now_ns * 1e-9:.6f} s: PWM restarted, valves de-energised')
 
     def reset_stats(self) -> None:
@@ -265,9 +299,9 @@ class ValveDriver(Node):
                 pwm.period_s = period
         if timeout is not None:
             self._timeout_s = timeout
-            for timer in self._watchdog.values():
-                timer.timer_period_ns = int(timeout * 1e9)
-                timer.reset()
+            self._timeout_ns = round(timeout * 1e9)
+            if not self.failsafe_active:
+                self._arm_watchdog(self._clock_ns())
         return SetParametersResult(successful=True)
 
 
