@@ -7,6 +7,8 @@ A probe node in this process (EventsExecutor) listens to ``encoder/position``,
   encoder sample the controller computed it from (the controller samples on the reading,
   so it is the latest encoder the probe saw before the duty). An upper bound: it includes
   the probe's own receive path.
+* encoder delivery: arrival of each encoder sample at the probe minus its stamp (the plant's
+  publish, one DDS hop and a Python receive: the part of encoder -> duty before the controller).
 * duty -> gate: a command takes effect at the next PWM period start (the duty register is
   latched there), so the gate's part of the chain is its timing error: arrival of each
   period-start edge of valve b minus the ideal edge time (the PWM grid, fitted as the
@@ -71,10 +73,12 @@ def main(argv: list[str] | None = None) -> int:
     probe = Node('latency_probe', context=context)
     now = fast_now_ns(probe.get_clock())
     enc_stamps: list[int] = []
+    enc_arrivals: list[int] = []
     duty_events: list[tuple[int, int]] = []  # (arrival, latest encoder stamp)
     gate_on: list[int] = []
 
     def on_encoder(msg: JointState) -> None:
+        enc_arrivals.append(now())
         enc_stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
 
     def on_duty(msg: Float64) -> None:
@@ -103,6 +107,7 @@ def main(argv: list[str] | None = None) -> int:
             for p in procs.values():
                 p.cpu_percent(None)
             enc_stamps.clear()
+            enc_arrivals.clear()
             duty_events.clear()
             gate_on.clear()
             end = time.monotonic() + args.duration
@@ -135,12 +140,14 @@ def main(argv: list[str] | None = None) -> int:
         gate_err = ((phase - base) % period_ns) * 1e-6
         gate_err = gate_err[gate_err < period_s * 1e3 / 2]
     enc = np.array(enc_stamps, dtype=np.int64)
+    hop = (np.array(enc_arrivals, dtype=np.int64) - enc) * 1e-6  # ms: plant publish + one DDS hop + a Python receive
     enc_rate = (enc.size - 1) / ((enc[-1] - enc[0]) * 1e-9) if enc.size > 1 else 0.0
     result = {
         'duration_s': args.duration,
         'encoder_rate_hz': round(enc_rate, 1),
         'encoder_to_duty_ms': {'median': round(_pct(lat, 50), 3), 'p99': round(_pct(lat, 99), 3),
                                'max': round(float(lat.max()) if lat.size else float('nan'), 3)},
+        'encoder_delivery_ms': {'median': round(_pct(hop, 50), 3), 'p99': round(_pct(hop, 99), 3)},
         'gate_timing_error_ms': {'median': round(_pct(gate_err, 50), 3), 'p99': round(_pct(gate_err, 99), 3),
                                  'edges': int(gate_err.size)},
         'chain_p99_bound_ms': round(_pct(lat, 99) + _pct(gate_err, 99), 3),
