@@ -101,15 +101,17 @@ def process_groups(specs: list, count: int, rig_processes: int, *, with_plants: 
 
 
 def trial(way: str, count: int, rate_hz: float, *, window_s: float, domain_id: int, keep: Path | None = None,
-          rig_processes: int = 1, with_plants: tuple[str, ...] = (), layout: str = 'rigs') -> dict:
+          rig_processes: int = 1, with_plants: tuple[str, ...] = (), layout: str = 'rigs',
+          all_topics: bool = False) -> dict:
     nodes = node_parameters(load_scenario('ipa_step'))
     goal = targets(count)
     specs = cylinder_graph(
         nodes, count, way=way,
         references=[{'initial_value': 0.05, 'final_value': g, 'step_time_s': 2.0} for g in goal],
         overrides={'plant_simulator': {'publish_rate_hz': float(rate_hz),  # the pressure filter below Nyquist
-                                       'sensors.pressure.filter_cutoff_hz': min(50.0, rate_hz / 4.0)},
-                   'controller': {'sample_period_s': 1.0 / rate_hz},
+                                       'sensors.pressure.filter_cutoff_hz': min(50.0, rate_hz / 4.0),
+                                       'publish_only_subscribed': not all_topics},
+                   'controller': {'sample_period_s': 1.0 / rate_hz, 'publish_only_subscribed': not all_topics},
                    'reference': {'publish_rate_hz': 50.0}})
     groups = process_groups(specs, count, rig_processes, with_plants=with_plants, layout=layout)
     with tempfile.TemporaryDirectory(prefix='bench_cyl_') as tmp_name:
@@ -142,7 +144,9 @@ def trial(way: str, count: int, rate_hz: float, *, window_s: float, domain_id: i
         finally:
             children.stop()
         stats = read_stats(tmp / 'stats')
-    return evaluate(way, count, rate_hz, window_s, stats, cpu, died, goal)
+    result = evaluate(way, count, rate_hz, window_s, stats, cpu, died, goal)
+    result['all_topics'] = all_topics
+    return result
 
 
 def evaluate(way: str, count: int, rate_hz: float, window_s: float, stats: list[dict[str, Any]], cpu: dict[str, float],
@@ -198,6 +202,9 @@ def main(argv: list[str] | None = None) -> int:
                         help='rigs: plants | the other nodes (in --rig-processes processes); '
                              'roles: plants | controllers | valve drivers + references')
     parser.add_argument('--rig-processes', type=int, default=1)
+    parser.add_argument('--all-topics', action='store_true',
+                        help='the plants publish every topic (default: publish_only_subscribed, the topics a '
+                             'subscriber listens to: the encoder for position control)')
     parser.add_argument('--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '152')))
     parser.add_argument('--json', type=Path)
     args = parser.parse_args(argv)
@@ -208,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
             best[way][count] = None
             for rate in sorted(args.rates):
                 result = trial(way, count, rate, window_s=args.window, domain_id=args.domain_id, layout=args.layout,
-                               rig_processes=args.rig_processes)
+                               rig_processes=args.rig_processes, all_topics=args.all_topics)
                 results.append(result)
                 print(json.dumps(result), flush=True)
                 if not result['holds']:
@@ -217,6 +224,7 @@ def main(argv: list[str] | None = None) -> int:
                                     'msgs_delivered_per_s': result['msgs_delivered_per_s'],
                                     'cpu_percent': result['cpu_percent']}
     summary = {'highest_rate_holding_real_time': best, 'layout': args.layout, 'rig_processes': args.rig_processes,
+               'all_topics': args.all_topics,
                'loadavg': os.getloadavg()[0], 'cpus': os.cpu_count()}
     print(json.dumps(summary, indent=2))
     if args.json:

@@ -214,24 +214,7 @@ class Pwm:
             next_start = anchor + (k + 1) * period
             duty = self._duty
             self._latched_duty = duty
-            on_time = duty * period
-            min_pulse = self._min_pulse
-            if duty <= 0.0 or on_time < min_pulse:
-                on = False
-                t_off = _INF
-            elif duty >= 1.0 or period - on_time < min_pulse:
-                on = True
-                t_off = _INF
-            else:
-                t_off = anchor + (k + duty) * period
-                if t_off <= start:  # pulse shorter than float resolution
-                    on = False
-                    t_off = _INF
-                elif t_off >= next_start:  # gap shorter than float resolution
-                    on = True
-                    t_off = _INF
-                else:
-                    on = True
+            on, t_off = _latch(duty, period, self._min_pulse, anchor, k, start, next_start)
             if on != gate:
                 gate = on
                 edges.append((start, on))
@@ -240,6 +223,43 @@ class Pwm:
         self._next_start = next_start
         self._t_now = t_end_s
         return edges
+
+    def next_edge_s(self) -> float:
+        """Time [s] of the next gate change after :attr:`t_now_s` if no duty is written meanwhile.
+
+        ``math.inf`` if the gate stays as it is (duty 0 with the gate off, duty 1 or a
+        dropped gap with the gate on). The same instant as the first edge :meth:`advance`
+        would report; the generator is not changed.
+        """
+        if self._t_off < _INF:
+            return self._t_off  # on, and switching off within the period in progress
+        start = self._next_start
+        period = self._pending_period
+        if period != self._period:
+            anchor, k = start, 0
+        else:
+            anchor, k = self._anchor, self._k + 1
+        on, t_off = _latch(self._duty, period, self._min_pulse, anchor, k, start, anchor + (k + 1) * period)
+        if on != self._gate:
+            return start
+        return t_off  # on all along to t_off (inf: no change; later periods latch the same duty)
+
+
+def _latch(duty: float, period: float, min_pulse: float, anchor: float, k: int, start: float,
+           next_start: float) -> tuple[bool, float]:
+    """The gate at the start of period ``k`` (``start``, up to ``next_start``) with ``duty`` latched,
+    and the time it switches off within that period (inf: it does not)."""
+    on_time = duty * period
+    if duty <= 0.0 or on_time < min_pulse:
+        return False, _INF
+    if duty >= 1.0 or period - on_time < min_pulse:
+        return True, _INF
+    t_off = anchor + (k + duty) * period
+    if t_off <= start:  # pulse shorter than float resolution
+        return False, _INF
+    if t_off >= next_start:  # gap shorter than float resolution
+        return True, _INF
+    return True, t_off
 
 
 def _check_period(period_s: float) -> float:

@@ -271,3 +271,35 @@ def test_edge_types() -> None:
     for t, state in pwm.advance(0.1):
         assert type(t) is float
         assert type(state) is bool
+
+
+@pytest.mark.parametrize('min_pulse_s', [0.0, 0.002])
+def test_next_edge_is_the_first_edge_advance_reports(min_pulse_s: float) -> None:
+    """Random duties (0 and 1 included), times and period changes: ``next_edge_s`` is the first edge of
+    advancing a copy far enough (or inf if there is none), and it leaves the generator unchanged."""
+    import copy
+    import random
+
+    rng = random.Random(7)
+    pwm = Pwm(0.02, min_pulse_width_s=min_pulse_s)
+    t = 0.0
+    checked = {'edge': 0, 'none': 0}
+    for _ in range(3000):
+        action = rng.random()
+        if action < 0.5:
+            pwm.set_duty_cycle(rng.choice([0.0, 1.0, rng.random(), 0.05, 0.95]))
+        elif action < 0.53:
+            pwm.period_s = rng.choice([0.01, 0.02, 0.033])
+        elif action < 0.55:
+            pwm.reset(t)
+        else:
+            t += rng.choice([rng.random() * 0.03, 0.0])
+            pwm.advance(t)
+        probe = copy.copy(pwm)
+        edges = probe.advance(pwm.t_now_s + 3.0 * max(0.033, pwm.period_s))
+        expected = edges[0][0] if edges else math.inf
+        before = (pwm.t_now_s, pwm.gate, pwm.next_period_start_s, pwm.duty_cycle)
+        assert pwm.next_edge_s() == expected
+        assert (pwm.t_now_s, pwm.gate, pwm.next_period_start_s, pwm.duty_cycle) == before
+        checked['edge' if edges else 'none'] += 1
+    assert checked['edge'] > 500 and checked['none'] > 100  # both cases exercised

@@ -5,7 +5,6 @@ import ctypes
 import os
 import signal
 import sys
-from collections.abc import Callable
 from typing import Any
 
 import rclpy
@@ -130,8 +129,7 @@ def spin_nodes(nodes: list[Any]) -> None:
 # --------------------------------------------------------------------------- counted publishers
 
 
-def counted_publisher(node: Any, msg_type: Any, topic: str, qos: Any,
-                      on_subscribed: Callable[[], None] | None = None) -> Any:
+def counted_publisher(node: Any, msg_type: Any, topic: str, qos: Any) -> Any:
     """``node.create_publisher`` that keeps a message count and the count at each subscription match.
 
     ``node.published[full topic name]`` is incremented by the node at each publish (the node
@@ -140,31 +138,21 @@ def counted_publisher(node: Any, msg_type: Any, topic: str, qos: Any,
     so far)`` at every match or unmatch, so that a recorder that joins later can tell which
     messages were published while it listened (soak benchmark: no message lost). The match
     events are watched only when statistics are asked for (``$PNEUMATIC_RIG_STATS_DIR``, see
-    :func:`write_stats`) or ``on_subscribed`` is given: in an in-process lockstep run on the
-    rclpy EventsExecutor their events delay the first timers (the harness' settle sees them
-    as uncounted work).
-
-    ``on_subscribed``: called (after the count is noted) when a subscription matches, e.g. to
-    send a late joiner the current state of a topic that is published only when it changes
-    (volatile QoS keeps nothing for it).
+    :func:`write_stats`): in an in-process lockstep run on the rclpy EventsExecutor their
+    events delay the first timers (the harness' settle sees them as uncounted work).
     """
     from rclpy.event_handler import PublisherEventCallbacks
 
     holder: dict[str, str] = {}
-    counting = bool(os.environ.get('PNEUMATIC_RIG_STATS_DIR'))
 
     def on_matched(info: Any) -> None:
         try:
             name = holder['name']
-            if counting:
-                node.matched_at.setdefault(name, []).append((int(info.current_count), node.published.get(name, 0)))
-            if on_subscribed is not None and info.current_count_change > 0:
-                on_subscribed()
-        except Exception as error:  # noqa: BLE001 - an event callback never raises
-            node.get_logger().error(f'{holder.get("name", topic)}: subscription matched: {error}',
-                                    throttle_duration_sec=1.0)
+            node.matched_at.setdefault(name, []).append((int(info.current_count), node.published.get(name, 0)))
+        except Exception:  # noqa: BLE001 - an event callback never raises
+            pass
 
-    if counting or on_subscribed is not None:
+    if os.environ.get('PNEUMATIC_RIG_STATS_DIR'):
         publisher = node.create_publisher(msg_type, topic, qos, event_callbacks=PublisherEventCallbacks(matched=on_matched))
     else:
         publisher = node.create_publisher(msg_type, topic, qos)

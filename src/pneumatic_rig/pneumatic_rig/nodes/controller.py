@@ -1,8 +1,8 @@
 """controller: the rig's PID in position or force mode, and its duty-cycle law, as a ROS 2 node.
 
 A thin adapter over :class:`pneumatic_rig_model.controller.RigController`. Each sample
-publishes ``control_effort`` (u in [-1, 1]) and ``valve_a/duty_cycle``,
-``valve_b/duty_cycle``.
+publishes ``valve_a/duty_cycle``, ``valve_b/duty_cycle`` and ``control_effort`` (u in
+[-1, 1]; with ``publish_only_subscribed`` only while something subscribes to it).
 
 Sampling (``trigger``):
 
@@ -89,6 +89,8 @@ SPECS: tuple[P.Spec, ...] = (
         'rejected (unset: no bound)', minimum=0.0),
     P.d('reading_timeout_s', 'A reading after a longer gap restarts the PID instead of integrating the gap [s]',
         0.5, minimum=1.0e-4, maximum=3600.0),
+    P.b('publish_only_subscribed', 'Skip control_effort while nobody subscribes to it (looked up every 0.1 s; '
+        'the duty cycles are always sent): for many cylinders', False),
     P.QOS_DEPTH,
 ) + PID_SPECS
 
@@ -156,6 +158,9 @@ class Controller(Node):
         self._pub_b = counted_publisher(self, Float64, 'valve_b/duty_cycle', qos)
         self._keys = (self._pub_u.topic_name, self._pub_a.topic_name, self._pub_b.topic_name)
         self._msg_u = Float64()
+        self._only_subscribed = self.get_parameter('publish_only_subscribed').value
+        self._effort_wanted = True
+        self._lookup_every = max(1, round(0.1 / self._period_s))  # samples between subscription look-ups
         self._msg_a = Float64()
         self._msg_b = Float64()
         self.create_subscription(Float64, 'setpoint', self._on_setpoint, qos)
@@ -367,12 +372,15 @@ class Controller(Node):
             self._pub_a.publish(self._msg_a)
             self._msg_b.data = duty_b
             self._pub_b.publish(self._msg_b)
-            self._msg_u.data = u
-            self._pub_u.publish(self._msg_u)
             published, keys = self.published, self._keys
-            published[keys[0]] += 1
             published[keys[1]] += 1
             published[keys[2]] += 1
+            if self._only_subscribed and self.sample_count % self._lookup_every == 1:
+                self._effort_wanted = self._pub_u.get_subscription_count() > 0
+            if self._effort_wanted:
+                self._msg_u.data = u
+                self._pub_u.publish(self._msg_u)
+                published[keys[0]] += 1
             if self._sensor_trigger:
                 lateness = self._now_ns() - t_ns
                 if lateness > period:

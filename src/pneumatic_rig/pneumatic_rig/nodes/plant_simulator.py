@@ -20,6 +20,11 @@ namespace, under the cylinder's namespace when there are several):
 Many cylinders: ``cylinders`` (N, read-only) cylinders with identical parameters, cylinder
 k under ``cylinder_namespaces[k]`` (default ``rig1`` .. ``rigN``; one cylinder: the node's
 own namespace) with the sensor seed ``seed + k``. They share the node's clock and timer.
+Messages per second are what limits many cylinders in Python (a publish costs 20-40 us):
+``publish_only_subscribed: true`` skips the topics nobody subscribes to (a position
+controller listens to the encoder only); the subscription counts are looked up every
+0.1 s, so a late subscriber (``ros2 topic echo``, a recorder) is served from then on. Off
+by default: a lockstep run must publish the same messages whoever joins when.
 
 Faults (``faults.kind``, ``.target``, ``.start_s``, ``.end_s``, ``.value``: parallel arrays,
 the table of :mod:`pneumatic_rig_model.faults`; empty by default, changeable at run time,
@@ -156,6 +161,8 @@ NODE_SPECS: tuple[P.Spec, ...] = (
     P.d('max_advance_s', 'Longest plant advance in one step in real time [s]; more is skipped with a warning',
         0.1, minimum=1.0e-4, maximum=10.0),
     P.i('cylinders', 'Number of cylinders simulated by this node (one namespace each)', 1, minimum=1, maximum=1000),
+    P.b('publish_only_subscribed', 'Skip a sensor or state topic nobody subscribes to (subscriptions looked up '
+        'every 0.1 s): for many cylinders; false (default): every topic at publish_rate_hz, as the rig', False),
     P.QOS_DEPTH,
 )
 
@@ -204,7 +211,7 @@ class _Cylinder:
 
     __slots__ = ('index', 'namespace', 'sensors', 'sensor_faults', 'faulted_channels', 'pub_encoder', 'pub_pa',
                  'pub_pb', 'pub_supply', 'pub_state', 'msg_encoder', 'msg_pa', 'msg_pb', 'msg_supply', 'msg_state',
-                 'keys', 'failed', 'seed', 'subscriptions')
+                 'keys', 'failed', 'seed', 'subscriptions', 'wanted')
 
     def __init__(self, index: int, namespace: str, sensors: SensorSuite, seed: int) -> None:
         self.index = index
@@ -220,6 +227,7 @@ class _Cylinder:
         self.msg_pa = FluidPressure(variance=0.0)
         self.msg_pb = FluidPressure(variance=0.0)
         self.msg_supply = FluidPressure(variance=0.0)
+        self.wanted = [True] * 5  # encoder, pressure a, pressure b, supply, state: publish (see publish_only_subscribed)
 
 
 class PlantSimulator(Node):
@@ -295,6 +303,8 @@ class PlantSimulator(Node):
                                          lambda m, k=cyl.index: self._on_gate(k, 1, m), qos),
             ]
         self._pub_encoder = self.cylinders[0].pub_encoder
+        self._only_subscribed = self.get_parameter('publish_only_subscribed').value
+        self._wanted_every = max(1, round(0.1 * rate))  # samples between subscription look-ups
         self._window_samples = 0
         open_window(self)
         self._set_faults(faults, self._origin_ns)
@@ -427,7 +437,15 @@ class PlantSimulator(Node):
         self.get_logger().warning(f'clock jumped back to {now_ns * 1e-9:.6f} s: plant restarted from its initial state')
 
     # -- publishing ------------------------------------------------------------------
+    def _look_up_subscriptions(self) -> None:
+        """``publish_only_subscribed``: which topics of each cylinder have a subscriber now."""
+        for cyl in self.cylinders:
+            cyl.wanted = [p.get_subscription_count() > 0 for p in
+                          (cyl.pub_encoder, cyl.pub_pa, cyl.pub_pb, cyl.pub_supply, cyl.pub_state)]
+
     def _publish(self, now_ns: int) -> None:
+        if self._only_subscribed and self.samples % self._wanted_every == 0:
+            self._look_up_subscriptions()
         self.samples += 1
         states = self._states
         published = self.published
@@ -452,39 +470,42 @@ class PlantSimulator(Node):
                     readings[column] = float(value[0])
                     valid[column] = bool(ok[0])
             keys = cyl.keys
-            if valid[0]:
+            wanted = cyl.wanted  # the sensors are read every sample all the same (filter states)
+            if valid[0] and wanted[0]:
                 enc = cyl.msg_encoder
                 stamp(enc.header.stamp, now_ns)
                 enc.position[0] = readings[0]
                 cyl.pub_encoder.publish(enc)
                 published[keys[0]] += 1
-            if valid[1]:
+            if valid[1] and wanted[1]:
                 msg = cyl.msg_pa
                 stamp(msg.header.stamp, now_ns)
                 msg.fluid_pressure = readings[1]
                 cyl.pub_pa.publish(msg)
                 published[keys[1]] += 1
-            if valid[2]:
+            if valid[2] and wanted[2]:
                 msg = cyl.msg_pb
                 stamp(msg.header.stamp, now_ns)
                 msg.fluid_pressure = readings[2]
                 cyl.pub_pb.publish(msg)
                 published[keys[2]] += 1
-            msg = cyl.msg_supply
-            stamp(msg.header.stamp, now_ns)
-            msg.fluid_pressure = float(self.array.plants[cyl.index].parameters.supply_pressure_pa)
-            cyl.pub_supply.publish(msg)
-            published[keys[3]] += 1
-            st = cyl.msg_state
-            stamp(st.header.stamp, now_ns)
-            position = st.position
-            position[0] = x
-            position[1] = s[S_OPENING_A]
-            position[2] = s[S_OPENING_B]
-            st.velocity[0] = v
-            st.effort[0] = s[S_FORCE]
-            cyl.pub_state.publish(st)
-            published[keys[4]] += 1
+            if wanted[3]:
+                msg = cyl.msg_supply
+                stamp(msg.header.stamp, now_ns)
+                msg.fluid_pressure = float(self.array.plants[cyl.index].parameters.supply_pressure_pa)
+                cyl.pub_supply.publish(msg)
+                published[keys[3]] += 1
+            if wanted[4]:
+                st = cyl.msg_state
+                stamp(st.header.stamp, now_ns)
+                position = st.position
+                position[0] = x
+                position[1] = s[S_OPENING_A]
+                position[2] = s[S_OPENING_B]
+                st.velocity[0] = v
+                st.effort[0] = s[S_FORCE]
+                cyl.pub_state.publish(st)
+                published[keys[4]] += 1
 
     # -- parameters ------------------------------------------------------------------
     def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:

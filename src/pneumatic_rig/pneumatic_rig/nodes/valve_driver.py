@@ -8,10 +8,10 @@ register latched at each period start; LASHIP period 0.033 s):
   latched before), then writes the duty register. So a command received at a period
   start never changes that period, whichever callback runs first: deterministic.
 * ``valve_a/gate``, ``valve_b/gate`` (std_msgs/Bool) are published at the PWM edges: one
-  re-armed timer per valve fires at the next edge (found by advancing a copy of the
-  PWM). Under sim time the clock owner steps ``/clock`` to those instants, so in
+  re-armed timer per valve fires at the next edge (:meth:`Pwm.next_edge_s`). Under sim time the clock owner steps ``/clock`` to those instants, so in
   lockstep an edge is published at its exact time (ns-rounded up); in real time the
-  error is the timer's wake-up latency.
+  error is the timer's wake-up latency. A subscriber that joins while a gate is on is sent
+  the state again (looked up every ``READER_LOOKUP_EVERY`` commands).
 * Fail-safe: if a valve's duty command is older than ``command_timeout_s``, both valves
   are de-energised at once (PWMs reset, gates off) with a warning; the next command
   re-arms them from the next period start. A command only notes its time: one watchdog
@@ -31,7 +31,6 @@ takes effect at the next period start).
 """
 from __future__ import annotations
 
-import copy
 import math
 from typing import Any
 
@@ -59,6 +58,8 @@ SPECS: tuple[P.Spec, ...] = (
 )
 
 VALVES = ('a', 'b')
+#: Duty commands between two look-ups of a gate topic's subscriptions (see ``_look_up_gate_readers``).
+READER_LOOKUP_EVERY = 100
 
 
 class ValveDriver(Node):
@@ -74,7 +75,6 @@ class ValveDriver(Node):
             self.pwm = {v: Pwm(period, min_pulse_width_s=min_pulse) for v in VALVES}
         except ValueError as error:
             raise ConfigError(source, 'pwm.min_pulse_width_s', str(error)) from None
-        self._longest_period_s = period
         self._timeout_s = self.get_parameter('command_timeout_s').value
         self._timeout_ns = round(self._timeout_s * 1e9)
         self._clock_ns = fast_now_ns(self.get_clock())
@@ -93,8 +93,9 @@ class ValveDriver(Node):
         self._scheduled_s: dict[str, float | None] = {v: None for v in VALVES}
         self._gate_msg = Bool()
         qos = rig_qos(self.get_parameter('qos_depth').value)
-        self._pub = {v: counted_publisher(self, Bool, f'valve_{v}/gate', qos,
-                                          on_subscribed=lambda v=v: self._on_gate_subscribed(v)) for v in VALVES}
+        self._pub = {v: counted_publisher(self, Bool, f'valve_{v}/gate', qos) for v in VALVES}
+        self._gate_readers: dict[str, int | None] = {v: None for v in VALVES}  # subscriptions last looked up
+        self._commands = {v: 0 for v in VALVES}
         self._pub_key = {v: self._pub[v].topic_name for v in VALVES}
         self.create_subscription(Float64, 'valve_a/duty_cycle', self._on_duty_a, qos)
         self.create_subscription(Float64, 'valve_b/duty_cycle', self._on_duty_b, qos)
@@ -126,16 +127,12 @@ class ValveDriver(Node):
 
     def _schedule(self, valve: str, now_s: float) -> None:
         """Arm the valve's edge timer at its next edge (or cancel it if there is none)."""
-        pwm = self.pwm[valve]
-        probe = copy.copy(pwm)
-        horizon = 3.0 * max(self._longest_period_s, pwm.period_s)
-        edges = probe.advance(pwm.t_now_s + horizon)
+        edge_s = self.pwm[valve].next_edge_s()
         timer = self._edge_timer[valve]
-        if not edges:
+        if edge_s == math.inf:
             self._scheduled_s[valve] = None
             timer.cancel()
             return
-        edge_s = edges[0][0]
         if self._scheduled_s[valve] == edge_s and not timer.is_canceled():
             return
         self._scheduled_s[valve] = edge_s
@@ -171,6 +168,9 @@ class ValveDriver(Node):
         try:
             now_s = self._now_s()
             self._advance(valve, now_s)
+            commands = self._commands[valve] = self._commands[valve] + 1
+            if commands % READER_LOOKUP_EVERY == 1:
+                self._look_up_gate_readers(valve)
             self.pwm[valve].set_duty_cycle(duty)
             now_ns = self._clock_ns()
             self._commanded_ns[valve] = now_ns
@@ -201,11 +201,21 @@ class ValveDriver(Node):
             self.get_logger().error(f'valve_{valve} edge: {error}', throttle_duration_sec=1.0)
             self._failsafe(f'PWM error on valve {valve}')
 
-    def _on_gate_subscribed(self, valve: str) -> None:
-        """A subscriber joined: an energised gate is sent again (edges only, volatile QoS: it would
-        not hear of it until the next edge; off is the state before any message)."""
-        if self.pwm[valve].gate:
+    def _look_up_gate_readers(self, valve: str) -> None:
+        """Send an energised gate again if a subscriber joined since the last look-up.
+
+        Gates are sent at their edges only and volatile QoS keeps nothing for a late joiner
+        (a restarted plant, a recorder started late): at duty 1 it would never hear that the
+        valve is open. Off is the state before any message, so only on is re-sent. Looked up
+        at the first command (the gate is still off: a baseline) and every
+        ``READER_LOOKUP_EVERY`` commands after it (a publisher event callback would do it at
+        once, but its events delay the first timers of an EventsExecutor lockstep run).
+        """
+        count = self._pub[valve].get_subscription_count()
+        known = self._gate_readers[valve]
+        if known is not None and count > known and self.pwm[valve].gate:
             self._publish_gate(valve, True)
+        self._gate_readers[valve] = count
 
     def _arm_watchdog(self, now_ns: int) -> None:
         """Arm the watchdog at the fail-safe deadline: the older valve's last command + the timeout."""
@@ -295,7 +305,6 @@ class ValveDriver(Node):
             return SetParametersResult(successful=False, reason='command_timeout_s: expected a float > 0')
         if period is not None:
             for pwm in self.pwm.values():
-                self._longest_period_s = max(self._longest_period_s, pwm.period_s, period)
                 pwm.period_s = period
         if timeout is not None:
             self._timeout_s = timeout

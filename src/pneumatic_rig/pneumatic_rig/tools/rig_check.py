@@ -23,9 +23,9 @@ from .rig_file import STANDARD_PARAMETERS
 SHARED_PREFIXES = ('cylinder.', 'supply_pressure_pa', 'ambient_pressure_pa')
 #: Node-level keys that no core reader consumes (rates, seeds, QoS).
 NODE_KEYS = {
-    'plant_simulator': ('publish_rate_hz', 'seed', 'qos_depth'),
+    'plant_simulator': ('publish_rate_hz', 'publish_only_subscribed', 'seed', 'qos_depth'),
     'valve_driver': ('command_timeout_s', 'qos_depth'),
-    'controller': ('qos_depth',),
+    'controller': ('publish_only_subscribed', 'qos_depth'),
     'reference': ('publish_rate_hz', 'qos_depth'),
 }
 #: Key prefixes each node's core objects read (and refuse unknown keys under).
@@ -57,6 +57,7 @@ def check_rig(nodes: Mapping[str, Mapping[str, Any]], *, source: str, with_refer
     SensorParameters.from_parameters(plant, source=source)
     reader = ParameterReader(plant, source=source)
     reader.number('publish_rate_hz', positive=True, unit='Hz')
+    reader.boolean('publish_only_subscribed', False)
     reader.integer('seed', 0, minimum=0)
     reader.integer('qos_depth', 10, minimum=1)
     driver = ParameterReader(nodes['valve_driver'], source=source)
