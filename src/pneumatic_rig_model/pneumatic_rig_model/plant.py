@@ -376,10 +376,13 @@ def advance(s: np.ndarray, pr: np.ndarray, gate_a: bool, gate_b: bool, duration_
 
 
 @njit(cache=True, error_model="numpy")
-def advance_many(states: np.ndarray, parameters: np.ndarray, gates: np.ndarray, duration_s: float, step_s: float) -> None:
-    """Integrate N cylinders (rows of ``states`` / ``parameters``, ``gates`` (N, 2) bool) for ``duration_s``."""
+def advance_many(states: np.ndarray, parameters: np.ndarray, gates: np.ndarray, durations_s: np.ndarray,
+                 step_s: float) -> None:
+    """Integrate N cylinders (rows of ``states`` / ``parameters``, ``gates`` (N, 2) bool), cylinder i
+    for ``durations_s[i]`` [s] (shape (N,))."""
     for i in range(states.shape[0]):
-        advance(states[i], parameters[i], gates[i, 0], gates[i, 1], duration_s, step_s)
+        if durations_s[i] > 0.0:
+            advance(states[i], parameters[i], gates[i, 0], gates[i, 1], durations_s[i], step_s)
 
 
 #: Columns of :func:`advance_sampled`'s output.
@@ -530,6 +533,13 @@ class PlantArray:
         for plant in self.plants:
             plant.reset()
 
-    def advance(self, duration_s: float) -> None:
-        """Integrate every cylinder for ``duration_s`` [s] with the current ``gates``."""
-        advance_many(self.states, self.packed, self.gates, float(duration_s), self.step_s)
+    def advance(self, duration_s: float | np.ndarray) -> None:
+        """Integrate every cylinder for ``duration_s`` [s] (a float, or one per cylinder, shape (N,))
+        with the current ``gates``."""
+        durations = np.broadcast_to(np.asarray(duration_s, dtype=np.float64), (len(self.plants),))
+        advance_many(self.states, self.packed, self.gates, np.ascontiguousarray(durations), self.step_s)
+
+    def advance_cylinder(self, index: int, duration_s: float) -> None:
+        """Integrate cylinder ``index`` alone for ``duration_s`` [s] with its current ``gates`` row
+        (the others wait: bring them to the same time with a per-cylinder :meth:`advance`)."""
+        self.plants[index].advance(duration_s, self.gates[index, 0], self.gates[index, 1])

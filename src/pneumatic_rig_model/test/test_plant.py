@@ -171,3 +171,30 @@ def test_an_array_of_cylinders_integrates_each_as_a_single_plant_would(laship_li
     for i, plant in enumerate(singles):
         assert array.plants[i].state() == plant.state()
     assert len({round(p.state().position_m, 6) for p in array.plants}) == 5
+
+
+def test_cylinders_of_an_array_advanced_alone_then_together_match_single_plants(
+        laship_like: Callable[..., PlantParameters]) -> None:
+    """A gate change on one cylinder integrates that cylinder alone to the change; the array then
+    brings every cylinder to a common time with per-cylinder durations: the same states as single plants."""
+    from pneumatic_rig_model.plant import PlantArray
+
+    parameters = [laship_like(initial_position_m=0.03 + 0.01 * i) for i in range(3)]
+    array = PlantArray(parameters)
+    singles = [Plant(p) for p in parameters]
+    gates = [[True, False], [False, True], [True, True]]
+    for tick in range(40):
+        done = [0.0, 0.0, 0.0]
+        switch = tick % 3  # this cylinder's valve b toggles 4.1 ms into the 10 ms tick
+        array.gates[:] = gates
+        array.advance_cylinder(switch, 0.0041)
+        singles[switch].advance(0.0041, *gates[switch])
+        done[switch] = 0.0041
+        gates[switch][1] = not gates[switch][1]
+        array.gates[:] = gates
+        array.advance([0.01 - d for d in done])
+        for i, plant in enumerate(singles):
+            plant.advance(0.01 - done[i], *gates[i])
+    for i, plant in enumerate(singles):
+        assert array.plants[i].state() == plant.state()
+        assert array.plants[i].time_s == pytest.approx(0.4, abs=1e-12)

@@ -266,7 +266,8 @@ class PlantSimulator(Node):
         self.array.advance(0.0)  # load the compiled kernel now, not in the first step
         self._now_ns = fast_now_ns(self.get_clock())
         self._origin_ns = self._now_ns()
-        self._last_ns = self._origin_ns
+        self._last_ns = self._origin_ns  # every cylinder has been integrated to here
+        self._cylinder_ns = np.full(count, self._origin_ns, dtype=np.int64)  # each cylinder's own time (>= _last_ns)
         self._started = False
         self.callback_count = 0
         self.published: dict[str, int] = {}
@@ -362,18 +363,40 @@ class PlantSimulator(Node):
             plant.set_parameters(parameters)
 
     # -- integration -----------------------------------------------------------------
+    def _set_time(self, t_ns: int) -> None:
+        """Go on from ``t_ns`` (start-up, clock going back): every cylinder's time is set there."""
+        self._last_ns = t_ns
+        self._cylinder_ns[:] = t_ns
+
+    def _capped(self, elapsed_ns: int) -> int:
+        """``elapsed_ns`` capped at ``max_advance_s`` (the rest skipped, with a warning)."""
+        if elapsed_ns <= self._max_advance_ns:
+            return elapsed_ns
+        self.get_logger().warning(
+            f'{elapsed_ns * 1e-9:.3f} s since the last plant step (stalled or clock jump); '
+            f'integrating {self._max_advance_ns * 1e-9} s of it', throttle_duration_sec=5.0)
+        self.skipped_s += (elapsed_ns - self._max_advance_ns) * 1e-9
+        return self._max_advance_ns
+
     def _integrate(self, t_ns: int) -> None:
-        elapsed = t_ns - self._last_ns
+        """Every cylinder from its own time to ``t_ns`` (one kernel call)."""
+        if t_ns <= self._last_ns:
+            return
+        elapsed = t_ns - self._cylinder_ns
+        longest = int(elapsed.max())
+        if longest > self._max_advance_ns:
+            cap = self._capped(longest)
+            elapsed = np.minimum(elapsed, cap)
+        self.array.advance(elapsed * 1e-9)
+        self._set_time(t_ns)
+
+    def _integrate_cylinder(self, index: int, t_ns: int) -> None:
+        """Cylinder ``index`` alone from its own time to ``t_ns`` (a gate change of that cylinder)."""
+        elapsed = t_ns - int(self._cylinder_ns[index])
         if elapsed <= 0:
             return
-        if elapsed > self._max_advance_ns:
-            self.get_logger().warning(
-                f'{elapsed * 1e-9:.3f} s since the last plant step (stalled or clock jump); '
-                f'integrating {self._max_advance_ns * 1e-9} s of it', throttle_duration_sec=5.0)
-            self.skipped_s += (elapsed - self._max_advance_ns) * 1e-9
-            elapsed = self._max_advance_ns
-        self.array.advance(elapsed * 1e-9)
-        self._last_ns = t_ns
+        self.array.advance_cylinder(index, self._capped(elapsed) * 1e-9)
+        self._cylinder_ns[index] = t_ns
 
     def _advance_to(self, now_ns: int) -> None:
         """Integrate to ``now_ns``, switching the fault parameters exactly at their instants on the way."""
@@ -387,7 +410,13 @@ class PlantSimulator(Node):
     def _on_gate(self, index: int, valve: int, msg: Bool) -> None:
         self.callback_count += 1
         try:
-            self._advance_to(self._now_ns())
+            now_ns = self._now_ns()
+            if self._changes_ns and self._changes_ns[0] <= now_ns:
+                self._advance_to(now_ns)  # a fault instant on the way: every cylinder through it
+            elif len(self.cylinders) > 1:
+                self._integrate_cylinder(index, now_ns)  # the other cylinders catch up at the next tick
+            else:
+                self._integrate(now_ns)
             self._gates[index, valve] = bool(msg.data)
         except Exception as error:  # noqa: BLE001 - callbacks never raise
             self.get_logger().error(f'valve gate of cylinder {index}: {error}', throttle_duration_sec=1.0)
@@ -398,13 +427,13 @@ class PlantSimulator(Node):
             t0 = time.perf_counter_ns()
             now_ns = self._now_ns()
             if now_ns < self._last_ns:  # the clock went back without a jump callback (system time): go on from here
-                self._last_ns = now_ns
+                self._set_time(now_ns)
             if not self._started:
                 # the plant runs from its creation; but a first step after a slow start-up
                 # (executor creation, discovery) starts the clock of the plant here instead
                 self._started = True
                 if now_ns - self._last_ns > 2 * self._period_ns:
-                    self._last_ns = now_ns
+                    self._set_time(now_ns)
             last_tick = self._last_tick_ns
             if last_tick is not None:
                 gap = now_ns - last_tick
@@ -426,7 +455,7 @@ class PlantSimulator(Node):
         """Sim time went back: every cylinder restarts from its initial state at ``now_ns``."""
         self.resets += 1
         self._origin_ns = now_ns
-        self._last_ns = now_ns
+        self._set_time(now_ns)
         self._last_tick_ns = None
         self._gates[:] = False
         self._set_faults(self.faults, now_ns)
