@@ -196,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--counts', type=int, nargs='+', default=[1, 5, 10, 20])
     parser.add_argument('--ways', nargs='+', choices=WAYS, default=list(WAYS))
-    parser.add_argument('--rates', type=float, nargs='+', default=[100, 200, 300, 500, 700, 1000, 1500, 2000])
+    parser.add_argument('--rates', type=float, nargs='+', default=[50, 100, 200, 300, 500, 700, 1000, 1500])
     parser.add_argument('--window', type=float, default=6.0, help='measurement window per trial [s]')
     parser.add_argument('--layout', choices=('rigs', 'roles'), default='rigs',
                         help='rigs: plants | the other nodes (in --rig-processes processes); '
@@ -208,6 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '152')))
     parser.add_argument('--json', type=Path)
     args = parser.parse_args(argv)
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))  # children stopped on the way out
     results = []
     best: dict[str, dict[int, Any]] = {way: {} for way in args.ways}
     for way in args.ways:

@@ -39,7 +39,6 @@ plant_simulator:
   ros__parameters:
     integration_step_s: 5.0e-5     # assumed: as LASHIP's (P1 names no step); the kernel sub-steps the pressures as the 1e-5 m^3 volumes need
     publish_rate_hz: 1000.0        # assumed: 1 kHz sensor sampling, the node suite's default
-    publish_only_subscribed: false # every topic at publish_rate_hz, as the rig (true: skip topics nobody subscribes to)
     seed: 1                        # pressure-noise seed: the same seed gives the same run
     gas:
       gas_constant_j_per_kg_k: 287.0      # assumed: dry air (Table I's R row lost its value; "ISO 6358" there)

@@ -23,7 +23,6 @@ plant_simulator:
   ros__parameters:
     integration_step_s: 5.0e-5     # P2: "integration step of 5x10^-5 s" (simulation and dSPACE)
     publish_rate_hz: 1000.0        # assumed: 1 kHz sensor sampling, as the node suite's default
-    publish_only_subscribed: false # every topic at publish_rate_hz, as the rig (true: skip topics nobody subscribes to)
     seed: 1                        # sensor noise seed: the same seed gives the same run
     gas:
       gas_constant_j_per_kg_k: 288.0      # P2 Table 2 R

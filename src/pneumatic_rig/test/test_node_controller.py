@@ -88,3 +88,16 @@ def test_a_bad_parameter_file_value_exits_with_code_2_and_one_clear_line(tmp_pat
     assert 'Traceback' not in proc.stderr + proc.stdout
     fatal = [line for line in (proc.stderr + proc.stdout).splitlines() if 'FATAL' in line]
     assert len(fatal) == 1 and 'pid.p' in fatal[0] and '1000.0' in fatal[0]
+
+
+def test_a_late_first_reading_does_not_leave_the_sample_grid_on_the_slot_boundaries(loop) -> None:  # noqa: ANN001
+    """1 kHz readings jittering by +-0.1 ms after a first one 0.45 ms late: every reading is a sample,
+    none is dropped as 'same slot' and no deadline is counted as missed."""
+    h, node, out, setpoint, reading = loop
+    h.publish_clock(500_000)
+    setpoint.publish(Float64(data=0.0705))
+    h.spin_for(0.01)
+    for t_us in (1450, 2000, 3080, 3980, 4930, 6020, 6950, 8050):
+        reading(t_us * 1000, 0.070)
+    assert len(out['control_effort']) == 8
+    assert node.missed_deadlines == 0

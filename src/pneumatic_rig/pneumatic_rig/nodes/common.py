@@ -317,8 +317,8 @@ def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> 
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        write_stats(node)  # before the linger: the window ends with the spinning
         linger_if_counted()
-        write_stats(node)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -8,7 +8,9 @@ Sampling (``trigger``):
 
 * ``sensor`` (default): sampled as the dSPACE/PSoC loop is, on the sensor reading: the
   samples lie on a grid of period ``sample_period_s`` (placed half a period before the
-  first reading), and sample k is computed as soon as the readings it needs carry a
+  first reading, and during the first ``GRID_SETTLE_SAMPLES`` samples moved earlier to a
+  reading that comes earlier in its slot: a late first reading would otherwise leave the
+  readings near the slot boundaries, where latency jitter drops them), and sample k is computed as soon as the readings it needs carry a
   stamp at or after grid point k (position and open-loop mode: ``encoder/position``;
   force mode: both chamber pressures). The loop latency is then the transport and
   compute time only, and under sim time the result does not depend on the order in
@@ -54,6 +56,8 @@ from .common import counted_publisher, fast_now_ns, on_clock_reset, open_window,
 from .qos import rig_qos
 
 NODE_NAME = 'controller'
+#: Samples after a (re)start during which the sample grid may still move earlier (see ``trigger``).
+GRID_SETTLE_SAMPLES = 20
 MODES = ('position', 'force', 'open_loop')
 
 PID_SPECS: tuple[P.Spec, ...] = (
@@ -150,6 +154,7 @@ class Controller(Node):
         self._sp_prev = None
         self._now_ns = fast_now_ns(self.get_clock())
         self._grid_origin_ns: int | None = None
+        self._grid_samples = 0
         self._next_due_ns = 0
         self._last_sample_ns: int | None = None
         qos = rig_qos(self.get_parameter('qos_depth').value)
@@ -318,6 +323,7 @@ class Controller(Node):
     def _restart(self) -> None:
         self.core.reset()
         self._grid_origin_ns = None
+        self._grid_samples = 0
         self._last_sample_ns = None
         self._next_due_ns = 0
 
@@ -344,6 +350,11 @@ class Controller(Node):
             if self._grid_origin_ns is None:
                 self._grid_origin_ns = t_ns - period // 2
             origin = self._grid_origin_ns
+            if self._grid_samples < GRID_SETTLE_SAMPLES:
+                self._grid_samples += 1
+                phase = (t_ns - origin) % period
+                if phase < period // 2:  # earlier in its slot than the first reading: that one came late
+                    origin = self._grid_origin_ns = origin - (period // 2 - phase)
             slot = (t_ns - origin) // period
             self._next_due_ns = origin + (slot + 1) * period
             dt = self._period_s

@@ -507,9 +507,10 @@ def compose_main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        for node in made:  # before the linger: the statistics windows end with the spinning
+            write_stats(node)
         linger_if_counted()
         for node in made:
-            write_stats(node)
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
