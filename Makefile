@@ -14,7 +14,7 @@ ifeq ($(ROS_DISTRO),humble)
 export ROS_LOCALHOST_ONLY ?= 1
 endif
 
-.PHONY: setup demo test bench clean clean-cache
+.PHONY: setup demo test bench soak clean clean-cache
 
 setup: $(STAMP)
 
@@ -36,6 +36,10 @@ test: setup
 
 bench: setup
 	$(VPY) bench/run_all.py
+
+# 10 minutes of the full loop in real time at 1 kHz with the recorder (bench/bench_soak.py --help)
+soak: setup
+	$(VPY) bench/bench_soak.py
 
 clean-cache:
 	find src -name '*.nbi' -delete -o -name '*.nbc' -delete

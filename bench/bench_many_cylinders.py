@@ -24,7 +24,8 @@ writes its counts at exit. R holds real time when, over the window:
 * every loop closed: each cylinder within 1 mm of its own target at the end, its controller on that target;
 * no process died.
 
-Rates are tried upwards (``--rates``) until one fails. Messages per second: published by all nodes
+Rates are tried upwards (``--rates``) until two in a row fail; the highest that held is reported.
+Below 100 Hz the PI gains of P1 (tuned at 1 kHz) no longer settle the step: not a real-time limit. Messages per second: published by all nodes
 in the window (``msgs_published_per_s``) and delivered to a subscriber (``msgs_delivered_per_s``:
 encoder, duty cycles, gates and setpoints have one; pressures, supply and piston/state have none
 here). CPU: % of one core per process over the window.
@@ -196,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--counts', type=int, nargs='+', default=[1, 5, 10, 20])
     parser.add_argument('--ways', nargs='+', choices=WAYS, default=list(WAYS))
-    parser.add_argument('--rates', type=float, nargs='+', default=[50, 100, 200, 300, 500, 700, 1000, 1500])
+    parser.add_argument('--rates', type=float, nargs='+', default=[100, 200, 300, 500, 700, 1000, 1500])
     parser.add_argument('--window', type=float, default=6.0, help='measurement window per trial [s]')
     parser.add_argument('--layout', choices=('rigs', 'roles'), default='rigs',
                         help='rigs: plants | the other nodes (in --rig-processes processes); '
@@ -214,13 +215,18 @@ def main(argv: list[str] | None = None) -> int:
     for way in args.ways:
         for count in args.counts:
             best[way][count] = None
+            failures = 0
             for rate in sorted(args.rates):
                 result = trial(way, count, rate, window_s=args.window, domain_id=args.domain_id, layout=args.layout,
                                rig_processes=args.rig_processes, all_topics=args.all_topics)
                 results.append(result)
                 print(json.dumps(result), flush=True)
                 if not result['holds']:
-                    break
+                    failures += 1
+                    if failures == 2:  # two rates in a row: the limit (one may be a scheduling accident)
+                        break
+                    continue
+                failures = 0
                 best[way][count] = {'rate_hz': rate, 'msgs_published_per_s': result['msgs_published_per_s'],
                                     'msgs_delivered_per_s': result['msgs_delivered_per_s'],
                                     'cpu_percent': result['cpu_percent']}
