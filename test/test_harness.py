@@ -49,10 +49,10 @@ def test_a_wrong_sign_controller_fails_the_assertions_readably(rig_run) -> None:
 def test_an_executable_controller_runs_with_the_nodes_as_processes(rig_run) -> None:  # noqa: ANN001
     """Our controller's console script standing for a user's executable; wall clock."""
     run = rig_run('laship_step_10mm', controller=[sys.executable, '-m', 'pneumatic_rig.nodes.controller'],
-                  controller_parameters={'pid.p': 1000.0}, duration_s=3.0, namespace='/exe',
+                  controller_parameters={'pid.p': 1000.0}, duration_s=4.0, namespace='/exe',
                   reference={'step_time_s': 0.5, 'final_value': 0.075})
     assert run.execution == 'processes'
-    assert len(run.time) > 1000  # ~1 kHz for 3 s, less on a loaded machine
+    assert len(run.time) > 1000  # ~1 kHz for 4 s, less on a loaded machine
     # wall clock: process start-up and scheduling shift the transient, so check that the loop closed
     run.assert_steady_state_error_below(3e-4)
     assert abs(run.position[-1] - 0.075) < 1e-3

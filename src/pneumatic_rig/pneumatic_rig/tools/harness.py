@@ -536,6 +536,17 @@ def _run_processes(sc: Any, nodes: dict[str, dict[str, Any]], bag: Path, out_dir
                 executor.spin_once(timeout_sec=0.05)
             reference = NodeProcesses(params, namespace=ns, env=env, log_dir=log_dir, names=('reference',))
             wait_for(('setpoint',))
+            # graph discovery is not data: the run starts when setpoints arrive (here, and at our
+            # controller: ours sends no command before it has one); a participant that misses
+            # the others' first announcements is only found at the next one, 3 s later
+            first = [tp.resolve(t, ns) for t in ('setpoint', 'valve_a/duty_cycle')]
+            while not all(recorder.counts.get(topic, 0) for topic in first):
+                children.check_alive()
+                reference.check_alive()
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f'no message on {", ".join(first)} within {startup_timeout_s} s of the start '
+                                       f'(logs in {log_dir})')
+                executor.spin_once(timeout_sec=0.05)
             setup = time.perf_counter() - start
             t_run = time.monotonic()
             while time.monotonic() - t_run < sc.duration_s:
