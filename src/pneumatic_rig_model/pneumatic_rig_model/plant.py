@@ -525,6 +525,7 @@ class PlantArray:
             plant.state_vector = self.states[i]
             plant._packed = self.packed[i]
         self.gates = np.zeros((len(parameters), 2), dtype=bool)
+        self._durations = np.zeros(len(parameters))  # reused by advance()
 
     def __len__(self) -> int:
         return len(self.plants)
@@ -536,8 +537,14 @@ class PlantArray:
     def advance(self, duration_s: float | np.ndarray) -> None:
         """Integrate every cylinder for ``duration_s`` [s] (a float, or one per cylinder, shape (N,))
         with the current ``gates``."""
-        durations = np.broadcast_to(np.asarray(duration_s, dtype=np.float64), (len(self.plants),))
-        advance_many(self.states, self.packed, self.gates, np.ascontiguousarray(durations), self.step_s)
+        if isinstance(duration_s, float | int):
+            durations = self._durations
+            durations.fill(duration_s)
+        else:
+            durations = np.ascontiguousarray(duration_s, dtype=np.float64)
+            if durations.shape != (len(self.plants),):
+                raise ValueError(f'one duration per cylinder ({len(self.plants)}) expected, got shape {durations.shape}')
+        advance_many(self.states, self.packed, self.gates, durations, self.step_s)
 
     def advance_cylinder(self, index: int, duration_s: float) -> None:
         """Integrate cylinder ``index`` alone for ``duration_s`` [s] with its current ``gates`` row

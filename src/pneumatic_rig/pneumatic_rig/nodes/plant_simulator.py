@@ -268,6 +268,7 @@ class PlantSimulator(Node):
         self._origin_ns = self._now_ns()
         self._last_ns = self._origin_ns  # every cylinder has been integrated to here
         self._cylinder_ns = np.full(count, self._origin_ns, dtype=np.int64)  # each cylinder's own time (>= _last_ns)
+        self._cylinders_apart = False  # True: some cylinder is ahead of _last_ns
         self._started = False
         self.callback_count = 0
         self.published: dict[str, int] = {}
@@ -364,9 +365,10 @@ class PlantSimulator(Node):
 
     # -- integration -----------------------------------------------------------------
     def _set_time(self, t_ns: int) -> None:
-        """Go on from ``t_ns`` (start-up, clock going back): every cylinder's time is set there."""
+        """Every cylinder is at ``t_ns`` (integrated there; or start-up, clock going back: go on from there)."""
         self._last_ns = t_ns
         self._cylinder_ns[:] = t_ns
+        self._cylinders_apart = False
 
     def _capped(self, elapsed_ns: int) -> int:
         """``elapsed_ns`` capped at ``max_advance_s`` (the rest skipped, with a warning)."""
@@ -382,12 +384,14 @@ class PlantSimulator(Node):
         """Every cylinder from its own time to ``t_ns`` (one kernel call)."""
         if t_ns <= self._last_ns:
             return
-        elapsed = t_ns - self._cylinder_ns
-        longest = int(elapsed.max())
-        if longest > self._max_advance_ns:
-            cap = self._capped(longest)
-            elapsed = np.minimum(elapsed, cap)
-        self.array.advance(elapsed * 1e-9)
+        if self._cylinders_apart:  # a gate change integrated some cylinder alone since
+            elapsed = t_ns - self._cylinder_ns
+            longest = int(elapsed.max())
+            if longest > self._max_advance_ns:
+                elapsed = np.minimum(elapsed, self._capped(longest))
+            self.array.advance(elapsed * 1e-9)
+        else:
+            self.array.advance(self._capped(t_ns - self._last_ns) * 1e-9)
         self._set_time(t_ns)
 
     def _integrate_cylinder(self, index: int, t_ns: int) -> None:
@@ -397,6 +401,7 @@ class PlantSimulator(Node):
             return
         self.array.advance_cylinder(index, self._capped(elapsed) * 1e-9)
         self._cylinder_ns[index] = t_ns
+        self._cylinders_apart = True
 
     def _advance_to(self, now_ns: int) -> None:
         """Integrate to ``now_ns``, switching the fault parameters exactly at their instants on the way."""
