@@ -537,7 +537,7 @@ class PlantArray:
     def advance(self, duration_s: float | np.ndarray) -> None:
         """Integrate every cylinder for ``duration_s`` [s] (a float, or one per cylinder, shape (N,))
         with the current ``gates``."""
-        if isinstance(duration_s, float | int):
+        if np.ndim(duration_s) == 0:
             durations = self._durations
             durations.fill(duration_s)
         else:

@@ -166,13 +166,13 @@ class ValveDriver(Node):
     def _on_duty(self, valve: str, duty: float) -> None:
         self.callback_count += 1
         try:
-            now_s = self._now_s()
+            now_ns = self._clock_ns()
+            now_s = (now_ns - self._origin_ns) * 1e-9
             self._advance(valve, now_s)
             commands = self._commands[valve] = self._commands[valve] + 1
             if commands % READER_LOOKUP_EVERY == 1:
                 self._look_up_gate_readers(valve)
             self.pwm[valve].set_duty_cycle(duty)
-            now_ns = self._clock_ns()
             self._commanded_ns[valve] = now_ns
             self._commanded[valve] = True
             if self.failsafe_active:

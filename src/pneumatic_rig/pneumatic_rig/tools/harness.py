@@ -514,9 +514,8 @@ def _run_processes(sc: Any, nodes: dict[str, dict[str, Any]], bag: Path, out_dir
                                                 stdin=subprocess.DEVNULL)
             deadline = time.monotonic() + startup_timeout_s
 
-            def wait_for(topics: tuple[str, ...]) -> None:
-                wanted = [tp.resolve(t, ns) for t in topics]
-                while not all(listener.count_publishers(topic) >= 1 for topic in wanted):
+            def wait_until(ready: Callable[[], bool], missing: Callable[[], str]) -> None:
+                while not ready():
                     children.check_alive()
                     if reference is not None:
                         reference.check_alive()
@@ -524,10 +523,14 @@ def _run_processes(sc: Any, nodes: dict[str, dict[str, Any]], bag: Path, out_dir
                         raise RuntimeError(f'the controller exited with code {external.returncode} '
                                            f'(log: {log_dir / "controller.log"})')
                     if time.monotonic() > deadline:
-                        missing = [t for t in wanted if not listener.count_publishers(t)]
-                        raise RuntimeError(f'the rig did not come up within {startup_timeout_s} s: nobody publishes '
-                                           f'{", ".join(missing)} (logs in {log_dir})')
+                        raise RuntimeError(f'the rig did not come up within {startup_timeout_s} s: {missing()} '
+                                           f'(logs in {log_dir})')
                     executor.spin_once(timeout_sec=0.05)
+
+            def wait_for(topics: tuple[str, ...]) -> None:
+                wanted = [tp.resolve(t, ns) for t in topics]
+                wait_until(lambda: all(listener.count_publishers(topic) >= 1 for topic in wanted),
+                           lambda: 'nobody publishes ' + ', '.join(t for t in wanted if not listener.count_publishers(t)))
 
             # the reference starts last, when the loop can close: its profile's times count from then
             wait_for(('encoder/position', 'valve_a/gate', 'valve_a/duty_cycle'))
@@ -540,13 +543,8 @@ def _run_processes(sc: Any, nodes: dict[str, dict[str, Any]], bag: Path, out_dir
             # controller: ours sends no command before it has one); a participant that misses
             # the others' first announcements is only found at the next one, 3 s later
             first = [tp.resolve(t, ns) for t in ('setpoint', 'valve_a/duty_cycle')]
-            while not all(recorder.counts.get(topic, 0) for topic in first):
-                children.check_alive()
-                reference.check_alive()
-                if time.monotonic() > deadline:
-                    raise RuntimeError(f'no message on {", ".join(first)} within {startup_timeout_s} s of the start '
-                                       f'(logs in {log_dir})')
-                executor.spin_once(timeout_sec=0.05)
+            wait_until(lambda: all(recorder.counts.get(topic, 0) for topic in first),
+                       lambda: 'no message on ' + ', '.join(t for t in first if not recorder.counts.get(t, 0)))
             setup = time.perf_counter() - start
             t_run = time.monotonic()
             while time.monotonic() - t_run < sc.duration_s:
