@@ -6,7 +6,9 @@ executor (our deterministic polling ``lockstep`` executor, rclpy's ``EventsExecu
 rclpy's ``SingleThreadedExecutor``), run the in-process lockstep graph with the recorder
 and report sim time / wall time. Every message crosses Fast DDS (publish -> rcl_take).
 
-    .venv/bin/python bench/bench_lockstep.py [--duration 4] [--executors lockstep,events,single] [--json out.json]
+    .venv/bin/python bench/bench_lockstep.py [--duration 4] [--executors lockstep,events,single] [--no-record] [--json out.json]
+
+``--no-record``: without the recorder (the graph's own cost; bench_message_floor.py prices both).
 
 The profile of where the time goes (``--profile``) uses cProfile on the lockstep executor.
 """
@@ -40,8 +42,8 @@ def measure(rate_hz: float, executor: str, duration_s: float, domain_id: int, *,
     return {
         'rate_hz': rate_hz, 'executor': executor, 'sim_time_s': stats.sim_time_s,
         'wall_time_s': round(stats.wall_time_s, 3), 'real_time_factor': round(stats.real_time_factor, 3),
-        'clock_steps': stats.steps, 'messages_recorded': stats.messages_recorded,
-        'us_per_message': round(stats.wall_time_s / max(stats.messages_recorded, 1) * 1e6, 1),
+        'clock_steps': stats.steps, 'messages_recorded': stats.messages_recorded, 'recorded': record,
+        'us_per_step': round(stats.wall_time_s / max(stats.steps, 1) * 1e6, 1),
     }
 
 
@@ -52,6 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--executors', default='lockstep,events,single')
     parser.add_argument('--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '150')))
     parser.add_argument('--json', type=Path, help='write the results there')
+    parser.add_argument('--no-record', action='store_true', help='run without the recorder')
     parser.add_argument('--profile', action='store_true', help='cProfile one 1 kHz lockstep run')
     args = parser.parse_args(argv)
     if args.profile:
@@ -64,14 +67,14 @@ def main(argv: list[str] | None = None) -> int:
         pstats.Stats(profiler).sort_stats('tottime').print_stats(25)
         return 0
     results = []
-    print(f'{"rate":>6} {"executor":>9} {"sim s":>6} {"wall s":>7} {"RTF":>6} {"us/msg":>7}')
+    print(f'{"rate":>6} {"executor":>9} {"sim s":>6} {"wall s":>7} {"RTF":>6} {"us/step":>8}')
     for executor in args.executors.split(','):
         for rate in (float(r) for r in args.rates.split(',')):
             duration = args.duration / 2 if executor == 'single' else args.duration
-            row = measure(rate, executor, duration, args.domain_id)
+            row = measure(rate, executor, duration, args.domain_id, record=not args.no_record)
             results.append(row)
             print(f'{rate:6.0f} {executor:>9} {row["sim_time_s"]:6.1f} {row["wall_time_s"]:7.2f} '
-                  f'{row["real_time_factor"]:6.2f} {row["us_per_message"]:7.1f}', flush=True)
+                  f'{row["real_time_factor"]:6.2f} {row["us_per_step"]:8.1f}', flush=True)
     load = os.getloadavg()
     print(f'load average during the benchmark: {load[0]:.2f} (2 cores: other processes share the CPU)')
     if args.json:
