@@ -113,5 +113,19 @@ class ParameterReader:
                 raise ConfigError(self.source, key, 'unknown key (misspelt, or not a parameter of this rig)')
 
 
+def require_float(source: str, key: str, value: Any) -> float:
+    """``value`` if it is a ``float``, else a :class:`ConfigError` for ``key`` of ``source``.
+
+    As rclpy types a declared double: an integer (``1000`` in YAML) is refused with the
+    spelling to use (``1000.0``), a bool or a string by its type. NaN and inf pass (the
+    callers' own validation says what range is valid).
+    """
+    if isinstance(value, bool) or not isinstance(value, float):
+        hint = (f' (write {float(value)!r}, not {value!r})'
+                if isinstance(value, int) and not isinstance(value, bool) else '')
+        raise ConfigError(source, key, f'expected a float{hint}, got {type(value).__name__} {value!r}')
+    return value
+
+
 def _in(unit: str) -> str:
     return f' in {unit}' if unit else ''

@@ -66,6 +66,7 @@ import math
 from typing import Any
 
 from pneumatic_rig_model.errors import ConfigError
+from pneumatic_rig_model.parameter_reader import require_float
 
 __all__ = ['ANTIWINDUP_STRATEGIES', 'DERIVATIVE_SOURCES', 'Pid', 'PidGains']
 
@@ -212,12 +213,8 @@ class PidGains:
                     raise ConfigError(
                         source, key, f'expected a string, got {type(value).__name__} {value!r}'
                     ) from None
-            elif isinstance(value, bool) or not isinstance(value, float):
-                hint = (f' (write {float(value)!r}, not {value!r})'
-                        if isinstance(value, int) and not isinstance(value, bool) else '')
-                raise ConfigError(
-                    source, key,
-                    f'expected a float{hint}, got {type(value).__name__} {value!r}') from None
+            else:
+                require_float(source, key, value)
             values[name] = value
         for name in _REQUIRED_FIELDS:
             if name not in values:

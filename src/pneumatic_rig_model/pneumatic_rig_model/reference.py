@@ -27,6 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pneumatic_rig_model.errors import ConfigError
+from pneumatic_rig_model.parameter_reader import require_float
 
 __all__ = [
     'PROFILE_KINDS',
@@ -383,12 +384,8 @@ def reference_from_parameters(
                     raise ConfigError(
                         source, key, f'element {index}: expected a float, got '
                         f'{type(item).__name__} {item!r}') from None
-        elif isinstance(value, bool) or not isinstance(value, float):
-            hint = (f' (write {float(value)!r}, not {value!r})'
-                    if isinstance(value, int) and not isinstance(value, bool) else '')
-            raise ConfigError(
-                source, key,
-                f'expected a float{hint}, got {type(value).__name__} {value!r}') from None
+        else:
+            require_float(source, key, value)
     try:
         return PROFILE_KINDS[kind](**ours)
     except _FieldError as error:
