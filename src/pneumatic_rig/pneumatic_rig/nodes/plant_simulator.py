@@ -202,6 +202,13 @@ def _check_namespaces(namespaces: list[str], count: int, source: str) -> list[st
     return cleaned
 
 
+def _publish_pressure(publisher: Any, msg: FluidPressure, t_ns: int, pressure_pa: float) -> None:
+    """Stamp ``msg`` with ``t_ns`` [ns], set its pressure [Pa] and publish it (the message object is reused)."""
+    stamp(msg.header.stamp, t_ns)
+    msg.fluid_pressure = pressure_pa
+    publisher.publish(msg)
+
+
 def _topic(namespace: str, name: str) -> str:
     return f'{namespace}/{name}' if namespace else name
 
@@ -512,22 +519,14 @@ class PlantSimulator(Node):
                 cyl.pub_encoder.publish(enc)
                 published[keys[0]] += 1
             if valid[1] and wanted[1]:
-                msg = cyl.msg_pa
-                stamp(msg.header.stamp, now_ns)
-                msg.fluid_pressure = readings[1]
-                cyl.pub_pa.publish(msg)
+                _publish_pressure(cyl.pub_pa, cyl.msg_pa, now_ns, readings[1])
                 published[keys[1]] += 1
             if valid[2] and wanted[2]:
-                msg = cyl.msg_pb
-                stamp(msg.header.stamp, now_ns)
-                msg.fluid_pressure = readings[2]
-                cyl.pub_pb.publish(msg)
+                _publish_pressure(cyl.pub_pb, cyl.msg_pb, now_ns, readings[2])
                 published[keys[2]] += 1
             if wanted[3]:
-                msg = cyl.msg_supply
-                stamp(msg.header.stamp, now_ns)
-                msg.fluid_pressure = float(self.array.plants[cyl.index].parameters.supply_pressure_pa)
-                cyl.pub_supply.publish(msg)
+                _publish_pressure(cyl.pub_supply, cyl.msg_supply, now_ns,
+                                  float(self.array.plants[cyl.index].parameters.supply_pressure_pa))
                 published[keys[3]] += 1
             if wanted[4]:
                 st = cyl.msg_state

@@ -231,6 +231,16 @@ class LockstepExecutor:
         """Nothing to stop (the interface of the rclpy executors)."""
 
 
+def destroy_nodes(nodes: list[Node], context: Any) -> None:
+    """Destroy ``nodes`` (best effort: teardown goes on past a failing one), then shut ``context`` down."""
+    for node in nodes:
+        try:
+            node.destroy_node()
+        except Exception:  # noqa: BLE001 - best effort at teardown
+            pass
+    rclpy.try_shutdown(context=context)
+
+
 #: Builds a node: called with the keyword arguments ``context``, ``namespace`` and
 #: ``parameter_overrides`` (any ``rclpy.node.Node`` subclass whose ``__init__`` passes
 #: ``**kwargs`` on to ``Node.__init__`` is one).
@@ -576,12 +586,7 @@ class Lockstep:
                 executor.shutdown()
             except Exception:  # noqa: BLE001
                 pass
-        for node in getattr(self, '_all_nodes', []):
-            try:
-                node.destroy_node()
-            except Exception:  # noqa: BLE001
-                pass
-        rclpy.try_shutdown(context=self.context)
+        destroy_nodes(getattr(self, '_all_nodes', []), self.context)
 
     def __enter__(self) -> Lockstep:
         return self

@@ -207,14 +207,9 @@ class GraphLockstep:
         if self._closed:
             return
         self._closed = True
-        import rclpy
+        from .lockstep import destroy_nodes
 
-        for node in self._all:
-            try:
-                node.destroy_node()
-            except Exception:  # noqa: BLE001 - best effort at teardown
-                pass
-        rclpy.try_shutdown(context=self.context)
+        destroy_nodes(self._all, self.context)
 
     def __enter__(self) -> GraphLockstep:
         return self
