@@ -8,6 +8,7 @@
 * ``ros``: a factory of :class:`RosHarness` (private ``Context`` in that domain, an
   EventsExecutor, a probe node, ``/clock`` publishing for sim-time tests).
 """
+
 from __future__ import annotations
 
 import itertools
@@ -45,8 +46,12 @@ def next_domain_id() -> int:
 
 def pytest_configure(config: pytest.Config) -> None:
     # rclpy's type-description support imports lark, which imports the deprecated sre_parse
-    config.addinivalue_line('filterwarnings', "ignore:module 'sre_parse' is deprecated:DeprecationWarning")
-    config.addinivalue_line('filterwarnings', "ignore:module 'sre_constants' is deprecated:DeprecationWarning")
+    config.addinivalue_line(
+        'filterwarnings', "ignore:module 'sre_parse' is deprecated:DeprecationWarning"
+    )
+    config.addinivalue_line(
+        'filterwarnings', "ignore:module 'sre_constants' is deprecated:DeprecationWarning"
+    )
 
 
 @pytest.fixture(scope='session')
@@ -73,8 +78,12 @@ class RosHarness:
 
         self.domain_id = domain_id
         self.context = Context()
-        rclpy.init(args=args, context=self.context, domain_id=domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(
+            args=args,
+            context=self.context,
+            domain_id=domain_id,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
         self.executor = EventsExecutor(context=self.context)
         self.nodes: list[Any] = []
         self.probe = self.add(Node('probe', context=self.context))
@@ -100,9 +109,8 @@ class RosHarness:
 
     def publish_clock(self, t_ns: int, settle: int = 30) -> None:
         """Publish ``/clock`` = ``t_ns`` and handle what it triggers (sim-time tests)."""
-        from rosgraph_msgs.msg import Clock
-
         from pneumatic_rig.nodes.qos import clock_qos
+        from rosgraph_msgs.msg import Clock
 
         if self._clock_pub is None:
             self._clock_pub = self.probe.create_publisher(Clock, '/clock', clock_qos())

@@ -12,6 +12,7 @@ and report sim time / wall time. Every message crosses Fast DDS (publish -> rcl_
 
 The profile of where the time goes (``--profile``) uses cProfile on the lockstep executor.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -24,35 +25,52 @@ from pathlib import Path
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-from pneumatic_rig.tools.graph_runner import node_parameters  # noqa: E402
-from pneumatic_rig.tools.lockstep import Lockstep  # noqa: E402
-from pneumatic_rig.tools.scenario import load_scenario  # noqa: E402
+from pneumatic_rig.tools.graph_runner import node_parameters
+from pneumatic_rig.tools.lockstep import Lockstep
+from pneumatic_rig.tools.scenario import load_scenario
 
 
-def measure(rate_hz: float, executor: str, duration_s: float, domain_id: int, *, record: bool = True) -> dict:
+def measure(
+    rate_hz: float, executor: str, duration_s: float, domain_id: int, *, record: bool = True
+) -> dict:
     scenario = load_scenario('laship_step_10mm')
     nodes = node_parameters(scenario)
     nodes['controller']['sample_period_s'] = 1.0 / rate_hz
     nodes['plant_simulator']['publish_rate_hz'] = float(rate_hz)
     nodes['reference']['reference.step_time_s'] = min(1.0, duration_s / 3)
     with tempfile.TemporaryDirectory() as tmp:
-        with Lockstep([('', nodes)], bag_path=Path(tmp) / 'run' if record else None, domain_id=domain_id,
-                      executor=executor) as lockstep:
+        with Lockstep(
+            [('', nodes)],
+            bag_path=Path(tmp) / 'run' if record else None,
+            domain_id=domain_id,
+            executor=executor,
+        ) as lockstep:
             stats = lockstep.run(duration_s)
     return {
-        'rate_hz': rate_hz, 'executor': executor, 'sim_time_s': stats.sim_time_s,
-        'wall_time_s': round(stats.wall_time_s, 3), 'real_time_factor': round(stats.real_time_factor, 3),
-        'clock_steps': stats.steps, 'messages_recorded': stats.messages_recorded, 'recorded': record,
+        'rate_hz': rate_hz,
+        'executor': executor,
+        'sim_time_s': stats.sim_time_s,
+        'wall_time_s': round(stats.wall_time_s, 3),
+        'real_time_factor': round(stats.real_time_factor, 3),
+        'clock_steps': stats.steps,
+        'messages_recorded': stats.messages_recorded,
+        'recorded': record,
         'us_per_step': round(stats.wall_time_s / max(stats.steps, 1) * 1e6, 1),
     }
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--duration', type=float, default=4.0, help='sim seconds per run (single: half)')
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        '--duration', type=float, default=4.0, help='sim seconds per run (single: half)'
+    )
     parser.add_argument('--rates', default='1000,500,250')
     parser.add_argument('--executors', default='lockstep,events,single')
-    parser.add_argument('--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '150')))
+    parser.add_argument(
+        '--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '150'))
+    )
     parser.add_argument('--json', type=Path, help='write the results there')
     parser.add_argument('--no-record', action='store_true', help='run without the recorder')
     parser.add_argument('--profile', action='store_true', help='cProfile one 1 kHz lockstep run')
@@ -60,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.profile:
         import cProfile
         import pstats
+
         profiler = cProfile.Profile()
         profiler.enable()
         measure(1000.0, 'lockstep', args.duration, args.domain_id)
@@ -73,12 +92,19 @@ def main(argv: list[str] | None = None) -> int:
             duration = args.duration / 2 if executor == 'single' else args.duration
             row = measure(rate, executor, duration, args.domain_id, record=not args.no_record)
             results.append(row)
-            print(f'{rate:6.0f} {executor:>9} {row["sim_time_s"]:6.1f} {row["wall_time_s"]:7.2f} '
-                  f'{row["real_time_factor"]:6.2f} {row["us_per_step"]:8.1f}', flush=True)
+            print(
+                f'{rate:6.0f} {executor:>9} {row["sim_time_s"]:6.1f} {row["wall_time_s"]:7.2f} '
+                f'{row["real_time_factor"]:6.2f} {row["us_per_step"]:8.1f}',
+                flush=True,
+            )
     load = os.getloadavg()
-    print(f'load average during the benchmark: {load[0]:.2f} (2 cores: other processes share the CPU)')
+    print(
+        f'load average during the benchmark: {load[0]:.2f} (2 cores: other processes share the CPU)'
+    )
     if args.json:
-        args.json.write_text(json.dumps({'results': results, 'loadavg': load, 'time': time.time()}, indent=2))
+        args.json.write_text(
+            json.dumps({'results': results, 'loadavg': load, 'time': time.time()}, indent=2)
+        )
     return 0
 
 

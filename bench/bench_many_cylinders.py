@@ -33,6 +33,7 @@ here). CPU: % of one core per process over the window.
     .venv/bin/python bench/bench_many_cylinders.py [--counts 1 5 10 20] [--ways namespaces vectorised]
         [--rates 100 200 ...] [--window 6] [--json out.json]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -49,20 +50,36 @@ import psutil
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-from pneumatic_rig.tools.graph_runner import (NodeProcesses, loopback_environment, node_parameters,  # noqa: E402
-                                              read_stats, write_node_params_file)
-from pneumatic_rig.tools.many_cylinders import WAYS, cylinder_graph  # noqa: E402
-from pneumatic_rig.tools.scenario import load_scenario  # noqa: E402
+from pneumatic_rig.tools.graph_runner import (
+    NodeProcesses,
+    loopback_environment,
+    node_parameters,
+    read_stats,
+    write_node_params_file,
+)
+from pneumatic_rig.tools.many_cylinders import WAYS, cylinder_graph
+from pneumatic_rig.tools.scenario import load_scenario
 
-DELIVERED = ('encoder/position', 'valve_a/duty_cycle', 'valve_b/duty_cycle', 'valve_a/gate', 'valve_b/gate',
-             'setpoint')
+DELIVERED = (
+    'encoder/position',
+    'valve_a/duty_cycle',
+    'valve_b/duty_cycle',
+    'valve_a/gate',
+    'valve_b/gate',
+    'setpoint',
+)
 
 
 def targets(count: int) -> list[float]:
     return [0.06 + 0.002 * (k % 20) for k in range(count)]
 
 
-READY = ('plant ready', 'PWM period', ' control, ', 'reference: ')  # the line each node logs when it is built
+READY = (
+    'plant ready',
+    'PWM period',
+    ' control, ',
+    'reference: ',
+)  # the line each node logs when it is built
 
 
 def wait_ready(children: NodeProcesses, nodes: int, *, timeout_s: float) -> None:
@@ -70,7 +87,9 @@ def wait_ready(children: NodeProcesses, nodes: int, *, timeout_s: float) -> None
     end = time.monotonic() + timeout_s
     while True:
         children.check_alive()
-        text = ''.join(log.read_text(errors='replace') for log in children.logs.values() if log.exists())
+        text = ''.join(
+            log.read_text(errors='replace') for log in children.logs.values() if log.exists()
+        )
         if sum(text.count(marker) for marker in READY) >= nodes:
             return
         if time.monotonic() > end:
@@ -78,8 +97,14 @@ def wait_ready(children: NodeProcesses, nodes: int, *, timeout_s: float) -> None
         time.sleep(0.2)
 
 
-def process_groups(specs: list, count: int, rig_processes: int, *, with_plants: tuple[str, ...] = (),
-                   layout: str = 'rigs') -> dict[str, list[str]]:
+def process_groups(
+    specs: list,
+    count: int,
+    rig_processes: int,
+    *,
+    with_plants: tuple[str, ...] = (),
+    layout: str = 'rigs',
+) -> dict[str, list[str]]:
     """Processes and the nodes in each.
 
     ``layout='roles'``: the plant node(s), the controllers, the valve drivers with the references.
@@ -87,11 +112,20 @@ def process_groups(specs: list, count: int, rig_processes: int, *, with_plants: 
     K's other nodes in rig process K mod ``rig_processes``.
     """
     if layout == 'roles':
-        return {'plants': [f'{s.name}@{s.namespace}' for s in specs if s.name == 'plant_simulator'],
-                'controllers': [f'{s.name}@{s.namespace}' for s in specs if s.name == 'controller'],
-                'drivers': [f'{s.name}@{s.namespace}' for s in specs if s.name in ('valve_driver', 'reference')]}
-    groups: dict[str, list[str]] = {'plants': [f'{s.name}@{s.namespace}' for s in specs
-                                               if s.name == 'plant_simulator' or s.name in with_plants]}
+        return {
+            'plants': [f'{s.name}@{s.namespace}' for s in specs if s.name == 'plant_simulator'],
+            'controllers': [f'{s.name}@{s.namespace}' for s in specs if s.name == 'controller'],
+            'drivers': [
+                f'{s.name}@{s.namespace}' for s in specs if s.name in ('valve_driver', 'reference')
+            ],
+        }
+    groups: dict[str, list[str]] = {
+        'plants': [
+            f'{s.name}@{s.namespace}'
+            for s in specs
+            if s.name == 'plant_simulator' or s.name in with_plants
+        ]
+    }
     processes = max(1, min(rig_processes, count))
     for spec in specs:
         if spec.name == 'plant_simulator' or spec.name in with_plants:
@@ -101,27 +135,51 @@ def process_groups(specs: list, count: int, rig_processes: int, *, with_plants: 
     return groups
 
 
-def trial(way: str, count: int, rate_hz: float, *, window_s: float, domain_id: int, keep: Path | None = None,
-          rig_processes: int = 1, with_plants: tuple[str, ...] = (), layout: str = 'rigs',
-          all_topics: bool = False) -> dict:
+def trial(
+    way: str,
+    count: int,
+    rate_hz: float,
+    *,
+    window_s: float,
+    domain_id: int,
+    keep: Path | None = None,
+    rig_processes: int = 1,
+    with_plants: tuple[str, ...] = (),
+    layout: str = 'rigs',
+    all_topics: bool = False,
+) -> dict:
     nodes = node_parameters(load_scenario('ipa_step'))
     goal = targets(count)
     specs = cylinder_graph(
-        nodes, count, way=way,
+        nodes,
+        count,
+        way=way,
         references=[{'initial_value': 0.05, 'final_value': g, 'step_time_s': 2.0} for g in goal],
-        overrides={'plant_simulator': {'publish_rate_hz': float(rate_hz),  # the pressure filter below Nyquist
-                                       'sensors.pressure.filter_cutoff_hz': min(50.0, rate_hz / 4.0),
-                                       'publish_only_subscribed': not all_topics},
-                   'controller': {'sample_period_s': 1.0 / rate_hz, 'publish_only_subscribed': not all_topics},
-                   'reference': {'publish_rate_hz': 50.0}})
+        overrides={
+            'plant_simulator': {
+                'publish_rate_hz': float(rate_hz),  # the pressure filter below Nyquist
+                'sensors.pressure.filter_cutoff_hz': min(50.0, rate_hz / 4.0),
+                'publish_only_subscribed': not all_topics,
+            },
+            'controller': {
+                'sample_period_s': 1.0 / rate_hz,
+                'publish_only_subscribed': not all_topics,
+            },
+            'reference': {'publish_rate_hz': 50.0},
+        },
+    )
     groups = process_groups(specs, count, rig_processes, with_plants=with_plants, layout=layout)
     with tempfile.TemporaryDirectory(prefix='bench_cyl_') as tmp_name:
         tmp = keep or Path(tmp_name)
-        params = write_node_params_file(tmp / 'params.yaml', {s.fully_qualified_name: s.parameters for s in specs})
+        params = write_node_params_file(
+            tmp / 'params.yaml', {s.fully_qualified_name: s.parameters for s in specs}
+        )
         env = loopback_environment()
         env['ROS_DOMAIN_ID'] = str(domain_id)
         env['PNEUMATIC_RIG_STATS_DIR'] = str(tmp / 'stats')
-        children = NodeProcesses(params, namespace='', env=env, log_dir=tmp / 'logs', groups=groups)
+        children = NodeProcesses(
+            params, namespace='', env=env, log_dir=tmp / 'logs', groups=groups
+        )
         died = None
         cpu: dict[str, float] = {}
         try:
@@ -150,13 +208,26 @@ def trial(way: str, count: int, rate_hz: float, *, window_s: float, domain_id: i
     return result
 
 
-def evaluate(way: str, count: int, rate_hz: float, window_s: float, stats: list[dict[str, Any]], cpu: dict[str, float],
-             died: str | None, goal: list[float]) -> dict:
+def evaluate(
+    way: str,
+    count: int,
+    rate_hz: float,
+    window_s: float,
+    stats: list[dict[str, Any]],
+    cpu: dict[str, float],
+    died: str | None,
+    goal: list[float],
+) -> dict:
     plants = [s for s in stats if 'cylinders' in s]
     controllers = {s['node']: s for s in stats if 'missed_deadlines' in s}
     window = min((s['window_s'] for s in stats if s.get('window_s')), default=window_s)
     published = sum(sum(s['window_published'].values()) for s in stats)
-    delivered = sum(n for s in stats for topic, n in s['window_published'].items() if topic.split('/', 2)[-1] in DELIVERED)
+    delivered = sum(
+        n
+        for s in stats
+        for topic, n in s['window_published'].items()
+        if topic.split('/', 2)[-1] in DELIVERED
+    )
     finals: dict[str, float] = {}
     for plant in plants:
         for ns, x in zip(plant['namespaces'], plant['final_position_m']):
@@ -165,51 +236,86 @@ def evaluate(way: str, count: int, rate_hz: float, window_s: float, stats: list[
     samples = [p['window_samples'] for p in plants]
     expected = rate_hz * window
     errors = [abs(finals.get(f'/rig{k + 1}', float('nan')) - g) for k, g in enumerate(goal)]
-    on_target = all(controllers.get(f'/rig{k + 1}/controller', {}).get('setpoint') == g for k, g in enumerate(goal))
+    on_target = all(
+        controllers.get(f'/rig{k + 1}/controller', {}).get('setpoint') == g
+        for k, g in enumerate(goal)
+    )
     missed = sum(c['missed_deadlines'] for c in controllers.values())
     ctrl_samples = sum(c['window_samples'] for c in controllers.values())
     checks = {
-        'all_nodes_reported': died is None and len(plants) == (1 if way == 'vectorised' else count)
+        'all_nodes_reported': died is None
+        and len(plants) == (1 if way == 'vectorised' else count)
         and len(controllers) == count,
         'plant_rate': bool(samples) and min(samples) >= 0.98 * expected,
-        'plant_late_ticks': bool(plants) and all(p['late_ticks'] <= 0.01 * max(1, p['window_samples']) for p in plants),
+        'plant_late_ticks': bool(plants)
+        and all(p['late_ticks'] <= 0.01 * max(1, p['window_samples']) for p in plants),
         'controller_deadlines': ctrl_samples > 0 and missed <= 0.01 * (ctrl_samples + missed),
         'loops_closed': on_target and bool(errors) and max(errors) < 1e-3,
     }
     return {
-        'way': way, 'cylinders': count, 'rate_hz': rate_hz, 'holds': all(checks.values()), 'checks': checks,
-        'died': died, 'window_s': round(window, 2),
+        'way': way,
+        'cylinders': count,
+        'rate_hz': rate_hz,
+        'holds': all(checks.values()),
+        'checks': checks,
+        'died': died,
+        'window_s': round(window, 2),
         'plant_samples_per_s': round(min(samples) / window, 1) if samples else None,
         'plant_late_ticks': sum(p['late_ticks'] for p in plants),
-        'plant_max_tick_gap_ms': round(max((p['max_tick_gap_s'] for p in plants), default=0.0) * 1e3, 2),
-        'plant_tick_ms_mean': round(sum(p['tick_time_s'] for p in plants) / max(1, sum(samples)) * 1e3, 3),
-        'controller_missed_deadlines': missed, 'controller_samples': ctrl_samples,
-        'controller_longest_miss': max((c['longest_miss'] for c in controllers.values()), default=None),
+        'plant_max_tick_gap_ms': round(
+            max((p['max_tick_gap_s'] for p in plants), default=0.0) * 1e3, 2
+        ),
+        'plant_tick_ms_mean': round(
+            sum(p['tick_time_s'] for p in plants) / max(1, sum(samples)) * 1e3, 3
+        ),
+        'controller_missed_deadlines': missed,
+        'controller_samples': ctrl_samples,
+        'controller_longest_miss': max(
+            (c['longest_miss'] for c in controllers.values()), default=None
+        ),
         'controller_late_samples': sum(c['late_samples'] for c in controllers.values()),
         'max_final_error_mm': round(max(errors) * 1e3, 3) if errors else None,
         'msgs_published_per_s': round(published / window),
         'msgs_delivered_per_s': round(delivered / window),
-        'cpu_percent': cpu, 'loadavg_1min': round(os.getloadavg()[0], 2),
+        'cpu_percent': cpu,
+        'loadavg_1min': round(os.getloadavg()[0], 2),
     }
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument('--counts', type=int, nargs='+', default=[1, 5, 10, 20])
     parser.add_argument('--ways', nargs='+', choices=WAYS, default=list(WAYS))
-    parser.add_argument('--rates', type=float, nargs='+', default=[100, 200, 300, 500, 700, 1000, 1500])
-    parser.add_argument('--window', type=float, default=6.0, help='measurement window per trial [s]')
-    parser.add_argument('--layout', choices=('rigs', 'roles'), default='rigs',
-                        help='rigs: plants | the other nodes (in --rig-processes processes); '
-                             'roles: plants | controllers | valve drivers + references')
+    parser.add_argument(
+        '--rates', type=float, nargs='+', default=[100, 200, 300, 500, 700, 1000, 1500]
+    )
+    parser.add_argument(
+        '--window', type=float, default=6.0, help='measurement window per trial [s]'
+    )
+    parser.add_argument(
+        '--layout',
+        choices=('rigs', 'roles'),
+        default='rigs',
+        help='rigs: plants | the other nodes (in --rig-processes processes); '
+        'roles: plants | controllers | valve drivers + references',
+    )
     parser.add_argument('--rig-processes', type=int, default=1)
-    parser.add_argument('--all-topics', action='store_true',
-                        help='the plants publish every topic (default: publish_only_subscribed, the topics a '
-                             'subscriber listens to: the encoder for position control)')
-    parser.add_argument('--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '152')))
+    parser.add_argument(
+        '--all-topics',
+        action='store_true',
+        help='the plants publish every topic (default: publish_only_subscribed, the topics a '
+        'subscriber listens to: the encoder for position control)',
+    )
+    parser.add_argument(
+        '--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '152'))
+    )
     parser.add_argument('--json', type=Path)
     args = parser.parse_args(argv)
-    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))  # children stopped on the way out
+    signal.signal(
+        signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum)
+    )  # children stopped on the way out
     results = []
     best: dict[str, dict[int, Any]] = {way: {} for way in args.ways}
     for way in args.ways:
@@ -217,22 +323,40 @@ def main(argv: list[str] | None = None) -> int:
             best[way][count] = None
             failures = 0
             for rate in sorted(args.rates):
-                result = trial(way, count, rate, window_s=args.window, domain_id=args.domain_id, layout=args.layout,
-                               rig_processes=args.rig_processes, all_topics=args.all_topics)
+                result = trial(
+                    way,
+                    count,
+                    rate,
+                    window_s=args.window,
+                    domain_id=args.domain_id,
+                    layout=args.layout,
+                    rig_processes=args.rig_processes,
+                    all_topics=args.all_topics,
+                )
                 results.append(result)
                 print(json.dumps(result), flush=True)
                 if not result['holds']:
                     failures += 1
-                    if failures == 2:  # two rates in a row: the limit (one may be a scheduling accident)
+                    if (
+                        failures == 2
+                    ):  # two rates in a row: the limit (one may be a scheduling accident)
                         break
                     continue
                 failures = 0
-                best[way][count] = {'rate_hz': rate, 'msgs_published_per_s': result['msgs_published_per_s'],
-                                    'msgs_delivered_per_s': result['msgs_delivered_per_s'],
-                                    'cpu_percent': result['cpu_percent']}
-    summary = {'highest_rate_holding_real_time': best, 'layout': args.layout, 'rig_processes': args.rig_processes,
-               'all_topics': args.all_topics,
-               'loadavg': os.getloadavg()[0], 'cpus': os.cpu_count()}
+                best[way][count] = {
+                    'rate_hz': rate,
+                    'msgs_published_per_s': result['msgs_published_per_s'],
+                    'msgs_delivered_per_s': result['msgs_delivered_per_s'],
+                    'cpu_percent': result['cpu_percent'],
+                }
+    summary = {
+        'highest_rate_holding_real_time': best,
+        'layout': args.layout,
+        'rig_processes': args.rig_processes,
+        'all_topics': args.all_topics,
+        'loadavg': os.getloadavg()[0],
+        'cpus': os.cpu_count(),
+    }
     print(json.dumps(summary, indent=2))
     if args.json:
         args.json.write_text(json.dumps({'summary': summary, 'trials': results}, indent=2))

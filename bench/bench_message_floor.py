@@ -31,6 +31,7 @@ come on top):
 
 Prints figures; asserts nothing.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -50,11 +51,14 @@ TYPES = ('Bool', 'Float64', 'JointState')
 def _message(kind: str):
     if kind == 'Bool':
         from std_msgs.msg import Bool
+
         return Bool, Bool(data=True)
     if kind == 'Float64':
         from std_msgs.msg import Float64
+
         return Float64, Float64(data=0.5)
     from sensor_msgs.msg import JointState
+
     msg = JointState()
     msg.name = ['piston']
     msg.position = [0.05]
@@ -65,10 +69,9 @@ def _message(kind: str):
 def child(role: str, kind: str, topics: int, rate_hz: float, seconds: float) -> dict:
     """One measuring process: ``pub``, ``sub`` or ``timers``."""
     import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
     from pneumatic_rig.nodes.common import make_executor, reduce_timer_slack
     from pneumatic_rig.nodes.qos import rig_qos
+    from rclpy.signals import SignalHandlerOptions
 
     reduce_timer_slack()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
@@ -79,7 +82,9 @@ def child(role: str, kind: str, topics: int, rate_hz: float, seconds: float) -> 
     if role == 'pub':
         pub_node = rclpy.create_node('floor_pub')
         nodes.append(pub_node)
-        publishers = [pub_node.create_publisher(msg_type, f'/floor/t{k}', qos) for k in range(topics)]
+        publishers = [
+            pub_node.create_publisher(msg_type, f'/floor/t{k}', qos) for k in range(topics)
+        ]
 
         def tick() -> None:
             for publisher in publishers:
@@ -127,7 +132,9 @@ def child(role: str, kind: str, topics: int, rate_hz: float, seconds: float) -> 
 
 
 def _run(args: list[str], env: dict[str, str]) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, __file__, '--child', *args], env=env, stdout=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, __file__, '--child', *args], env=env, stdout=subprocess.PIPE, text=True
+    )
 
 
 def _result(proc: subprocess.Popen) -> dict:
@@ -158,18 +165,39 @@ def measure(args: argparse.Namespace) -> dict:
     return costs
 
 
-def many_cylinders_floor(costs: dict, cylinders: int, rate_hz: float, *, pwm_hz: float = 50.0,
-                         reference_hz: float = 50.0) -> dict[str, float]:
+def many_cylinders_floor(
+    costs: dict,
+    cylinders: int,
+    rate_hz: float,
+    *,
+    pwm_hz: float = 50.0,
+    reference_hz: float = 50.0,
+) -> dict[str, float]:
     """CPU [% of one core] per process of the roles layout at the floor: messages and timers only."""
     enc, f64, gate = costs['JointState'], costs['Float64'], costs['Bool']
     timer = costs['timer']['callback_us']
     n = cylinders
-    encoders, duties, gates, setpoints = n * rate_hz, 2 * n * rate_hz, 4 * n * pwm_hz, n * reference_hz
+    encoders, duties, gates, setpoints = (
+        n * rate_hz,
+        2 * n * rate_hz,
+        4 * n * pwm_hz,
+        n * reference_hz,
+    )
     plant = encoders * enc['publish_us'] + gates * gate['take_us'] + rate_hz * timer
-    controllers = encoders * enc['take_us'] + duties * f64['publish_us'] + setpoints * f64['take_us']
-    drivers = (duties * f64['take_us'] + gates * gate['publish_us'] + setpoints * f64['publish_us']
-               + (gates + setpoints) * timer)  # one edge timer per gate edge, one reference timer per setpoint
-    per_process = {'plant': plant / 1e4, 'controllers': controllers / 1e4, 'drivers_and_references': drivers / 1e4}
+    controllers = (
+        encoders * enc['take_us'] + duties * f64['publish_us'] + setpoints * f64['take_us']
+    )
+    drivers = (
+        duties * f64['take_us']
+        + gates * gate['publish_us']
+        + setpoints * f64['publish_us']
+        + (gates + setpoints) * timer
+    )  # one edge timer per gate edge, one reference timer per setpoint
+    per_process = {
+        'plant': plant / 1e4,
+        'controllers': controllers / 1e4,
+        'drivers_and_references': drivers / 1e4,
+    }
     per_process['total'] = sum(per_process.values())
     per_process['messages_per_s'] = encoders + duties + gates + setpoints
     return per_process
@@ -189,15 +217,19 @@ TICK = (('JointState', 2, 1), ('FluidPressure', 3, 0), ('Float64', 4, 3), ('Cloc
 def api_costs(domain_id: int, messages: int = 20000) -> dict[str, dict[str, float]]:
     """CPU [us] of the bare rclpy calls in one process: publish, take (deserialized), take (raw)."""
     import rclpy
+    from pneumatic_rig.nodes.qos import rig_qos
     from rclpy.signals import SignalHandlerOptions
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import FluidPressure
 
-    from pneumatic_rig.nodes.qos import rig_qos
-
-    samples = {'Clock': (Clock, Clock()), 'FluidPressure': (FluidPressure, FluidPressure(fluid_pressure=1.0e5))}
+    samples = {
+        'Clock': (Clock, Clock()),
+        'FluidPressure': (FluidPressure, FluidPressure(fluid_pressure=1.0e5)),
+    }
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(
+        context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO
+    )
     node = rclpy.create_node('floor_api', context=context)
     costs: dict[str, dict[str, float]] = {}
     try:
@@ -206,7 +238,9 @@ def api_costs(domain_id: int, messages: int = 20000) -> dict[str, dict[str, floa
             topic = f'/floor/api_{kind}'
             pub = node.create_publisher(msg_type, topic, rig_qos())
             take = node.create_subscription(msg_type, topic, lambda _m: None, rig_qos()).handle
-            raw = node.create_subscription(msg_type, topic, lambda _m: None, rig_qos(), raw=True).handle
+            raw = node.create_subscription(
+                msg_type, topic, lambda _m: None, rig_qos(), raw=True
+            ).handle
 
             def timed(*handles: tuple) -> float:
                 start = time.process_time()
@@ -218,8 +252,11 @@ def api_costs(domain_id: int, messages: int = 20000) -> dict[str, dict[str, floa
 
             timed((take, False), (raw, True))  # warm up
             both = timed((take, False), (raw, True))
-            costs[kind] = {'publish_us': timed(), 'take_us': both - timed((raw, True)),
-                           'raw_take_us': both - timed((take, False))}
+            costs[kind] = {
+                'publish_us': timed(),
+                'take_us': both - timed((raw, True)),
+                'raw_take_us': both - timed((take, False)),
+            }
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=context)
@@ -239,8 +276,11 @@ def bag_write_us(messages: int = 20000) -> float:
     with tempfile.TemporaryDirectory(prefix='floor_bag_') as tmp:
         writer = Writer(Path(tmp) / 'bag', version=8, storage_plugin=StoragePlugin.MCAP)
         writer.open()
-        connection = writer.add_connection('/encoder/position', 'sensor_msgs/msg/JointState',
-                                           typestore=get_typestore(Stores.ROS2_JAZZY))
+        connection = writer.add_connection(
+            '/encoder/position',
+            'sensor_msgs/msg/JointState',
+            typestore=get_typestore(Stores.ROS2_JAZZY),
+        )
         start = time.process_time()
         for k in range(messages):
             writer.write(connection, k * 1000, data)
@@ -249,24 +289,50 @@ def bag_write_us(messages: int = 20000) -> float:
     return 1e6 * spent / messages
 
 
-def lockstep_floor(api: dict[str, dict[str, float]], write_us: float, tick_hz: float = 1000.0) -> dict[str, float]:
+def lockstep_floor(
+    api: dict[str, dict[str, float]], write_us: float, tick_hz: float = 1000.0
+) -> dict[str, float]:
     """One lockstep tick's messaging (:data:`TICK`) at the bare calls' cost, without and with the recorder."""
-    graph_us = sum(count * api[kind]['publish_us'] + taken * api[kind]['take_us'] for kind, count, taken in TICK)
-    recorded_us = graph_us + sum(count * (api[kind]['raw_take_us'] + write_us) for kind, count, _ in TICK)
-    return {'graph_us_per_tick': graph_us, 'real_time_factor_bound': 1e6 / tick_hz / graph_us,
-            'bag_write_us': write_us, 'recorded_us_per_tick': recorded_us,
-            'recorded_real_time_factor_bound': 1e6 / tick_hz / recorded_us}
+    graph_us = sum(
+        count * api[kind]['publish_us'] + taken * api[kind]['take_us']
+        for kind, count, taken in TICK
+    )
+    recorded_us = graph_us + sum(
+        count * (api[kind]['raw_take_us'] + write_us) for kind, count, _ in TICK
+    )
+    return {
+        'graph_us_per_tick': graph_us,
+        'real_time_factor_bound': 1e6 / tick_hz / graph_us,
+        'bag_write_us': write_us,
+        'recorded_us_per_tick': recorded_us,
+        'recorded_real_time_factor_bound': 1e6 / tick_hz / recorded_us,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--child', nargs=5, metavar=('ROLE', 'TYPE', 'TOPICS', 'RATE', 'SECONDS'), help=argparse.SUPPRESS)
-    parser.add_argument('--seconds', type=float, default=6.0, help='measurement window per case [s]')
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        '--child',
+        nargs=5,
+        metavar=('ROLE', 'TYPE', 'TOPICS', 'RATE', 'SECONDS'),
+        help=argparse.SUPPRESS,
+    )
+    parser.add_argument(
+        '--seconds', type=float, default=6.0, help='measurement window per case [s]'
+    )
     parser.add_argument('--topics', type=int, default=20, help='topics (or timers) per case')
-    parser.add_argument('--rate', type=float, default=250.0, help='publish (timer) rate per topic [Hz]')
+    parser.add_argument(
+        '--rate', type=float, default=250.0, help='publish (timer) rate per topic [Hz]'
+    )
     parser.add_argument('--cylinders', type=int, default=20)
-    parser.add_argument('--cylinder-rate', type=float, default=200.0, help='sensor/control rate priced [Hz]')
-    parser.add_argument('--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '154')))
+    parser.add_argument(
+        '--cylinder-rate', type=float, default=200.0, help='sensor/control rate priced [Hz]'
+    )
+    parser.add_argument(
+        '--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '154'))
+    )
     parser.add_argument('--json', type=Path)
     args = parser.parse_args(argv)
     if args.child:
@@ -274,8 +340,10 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(child(role, kind, int(topics), float(rate), float(seconds))), flush=True)
         return 0
     costs = measure(args)
-    print(f'per message, rig QoS, EventsExecutor, {args.topics} topics x {args.rate:g} Hz '
-          f'({args.topics * args.rate:.0f} msg/s):')
+    print(
+        f'per message, rig QoS, EventsExecutor, {args.topics} topics x {args.rate:g} Hz '
+        f'({args.topics * args.rate:.0f} msg/s):'
+    )
     print(f'{"type":>13} {"publish us":>11} {"take us":>8}')
     for kind in TYPES:
         c = costs[kind]
@@ -283,28 +351,48 @@ def main(argv: list[str] | None = None) -> int:
     print(f'timer callback: {costs["timer"]["callback_us"]:.1f} us')
     cores = os.cpu_count() or 1
     floor = many_cylinders_floor(costs, args.cylinders, args.cylinder_rate)
-    print(f'\nmany cylinders, N = {args.cylinders} at {args.cylinder_rate:g} Hz, roles layout, floor '
-          f'({floor["messages_per_s"]:.0f} msg/s): ' + ', '.join(
-              f'{k} {v:.0f} %' for k, v in floor.items() if k != 'messages_per_s') + f' of {100 * cores} %')
+    print(
+        f'\nmany cylinders, N = {args.cylinders} at {args.cylinder_rate:g} Hz, roles layout, floor '
+        f'({floor["messages_per_s"]:.0f} msg/s): '
+        + ', '.join(f'{k} {v:.0f} %' for k, v in floor.items() if k != 'messages_per_s')
+        + f' of {100 * cores} %'
+    )
     rates = {n: highest_rate(costs, n, cores) for n in (1, 5, 10, 20)}
-    print('highest rate the floor alone allows on all cores (upper bound): '
-          + ', '.join(f'N = {n}: {r:.0f} Hz' for n, r in rates.items()))
+    print(
+        'highest rate the floor alone allows on all cores (upper bound): '
+        + ', '.join(f'N = {n}: {r:.0f} Hz' for n, r in rates.items())
+    )
     api = api_costs(args.domain_id)
     print('\nbare rclpy calls in one process, no executor [us]:')
     print(f'{"type":>13} {"publish":>8} {"take":>6} {"raw take":>9}')
     for kind, c in api.items():
         print(f'{kind:>13} {c["publish_us"]:8.1f} {c["take_us"]:6.1f} {c["raw_take_us"]:9.1f}')
     lockstep = lockstep_floor(api, bag_write_us())
-    print(f'lockstep 1 kHz tick of laship_step_10mm ({sum(n for _, n, _ in TICK)} publishes, '
-          f'{sum(t for _, _, t in TICK)} taken by a node): {lockstep["graph_us_per_tick"]:.0f} us of bare messaging '
-          f'per 1000 us tick -> real-time factor <= {lockstep["real_time_factor_bound"]:.2f}x')
-    print(f'  recorded (each message also taken raw and written, {lockstep["bag_write_us"]:.1f} us per write): '
-          f'{lockstep["recorded_us_per_tick"]:.0f} us -> real-time factor <= '
-          f'{lockstep["recorded_real_time_factor_bound"]:.2f}x')
+    print(
+        f'lockstep 1 kHz tick of laship_step_10mm ({sum(n for _, n, _ in TICK)} publishes, '
+        f'{sum(t for _, _, t in TICK)} taken by a node): {lockstep["graph_us_per_tick"]:.0f} us of bare messaging '
+        f'per 1000 us tick -> real-time factor <= {lockstep["real_time_factor_bound"]:.2f}x'
+    )
+    print(
+        f'  recorded (each message also taken raw and written, {lockstep["bag_write_us"]:.1f} us per write): '
+        f'{lockstep["recorded_us_per_tick"]:.0f} us -> real-time factor <= '
+        f'{lockstep["recorded_real_time_factor_bound"]:.2f}x'
+    )
     if args.json:
-        args.json.write_text(json.dumps({'costs': costs, 'many_cylinders_floor': floor, 'highest_rate_hz': rates,
-                                         'api_costs': api, 'lockstep_floor': lockstep, 'cpus': cores,
-                                         'loadavg': os.getloadavg()}, indent=2))
+        args.json.write_text(
+            json.dumps(
+                {
+                    'costs': costs,
+                    'many_cylinders_floor': floor,
+                    'highest_rate_hz': rates,
+                    'api_costs': api,
+                    'lockstep_floor': lockstep,
+                    'cpus': cores,
+                    'loadavg': os.getloadavg(),
+                },
+                indent=2,
+            )
+        )
     return 0
 
 

@@ -3,6 +3,7 @@
 Prints figures; asserts nothing (speed targets are checked by reading these numbers).
 Target (issue #2): >= 200x real time on one core.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -16,7 +17,16 @@ from pneumatic_rig_model.plant_parameters import PlantParameters
 
 RIG = Path(__file__).resolve().parents[1] / 'config' / 'laship.yaml'
 PERIOD = 0.033  # LASHIP PWM period [s]
-PHASES = [(1.0, 0.4), (1.0, 1.0), (0.4, 1.0), (1.0, 1.0), (1.0, 0.3), (1.0, 1.0), (0.5, 1.0), (1.0, 1.0)]
+PHASES = [
+    (1.0, 0.4),
+    (1.0, 1.0),
+    (0.4, 1.0),
+    (1.0, 1.0),
+    (1.0, 0.3),
+    (1.0, 1.0),
+    (0.5, 1.0),
+    (1.0, 1.0),
+]
 
 
 def gating_run(parameters: PlantParameters) -> tuple[float, float, float, float]:
@@ -37,24 +47,32 @@ def gating_run(parameters: PlantParameters) -> tuple[float, float, float, float]
 
 
 def main() -> None:
-    parameters = PlantParameters.from_parameters(load_rig_file(RIG)['plant_simulator'], source=str(RIG))
+    parameters = PlantParameters.from_parameters(
+        load_rig_file(RIG)['plant_simulator'], source=str(RIG)
+    )
     gating_run(parameters)  # compile / load the numba cache
     sim = round(15.0 / PERIOD) * PERIOD
     walls = [gating_run(parameters)[0] for _ in range(5)]
     best = min(walls)
     print(f'plant alone, LASHIP, step {parameters.integration_step_s:g} s, {sim:.3f} s simulated:')
     print(f'  CPU time best of 5 {best * 1e3:.1f} ms, median {sorted(walls)[2] * 1e3:.1f} ms')
-    print(f'  real-time factor {sim / best:.0f}x (best), {sim / sorted(walls)[2]:.0f}x (median); target >= 200x')
-    print(f'  {best / (sim / parameters.integration_step_s) * 1e9:.0f} ns per integration step, '
-          f'{Plant(parameters).pressure_substeps} pressure sub-step(s) per step')
+    print(
+        f'  real-time factor {sim / best:.0f}x (best), {sim / sorted(walls)[2]:.0f}x (median); target >= 200x'
+    )
+    print(
+        f'  {best / (sim / parameters.integration_step_s) * 1e9:.0f} ns per integration step, '
+        f'{Plant(parameters).pressure_substeps} pressure sub-step(s) per step'
+    )
     print('convergence (final position, lowest chamber pressures) when halving the step:')
     previous = None
     for step in (1e-4, 5e-5, 2.5e-5, 1.25e-5):
         _, x, pa, pb = gating_run(dataclasses.replace(parameters, integration_step_s=step))
         line = f'  step {step:.3g} s: x_final {x * 1e3:.5f} mm, min p_a {pa:.1f} Pa, min p_b {pb:.1f} Pa'
         if previous is not None:
-            line += (f'  | vs step {2 * step:.3g}: dx {abs(x - previous[0]) * 1e6:.3f} um, '
-                     f'dp_a {abs(pa - previous[1]) / previous[1] * 100:.4f} %, dp_b {abs(pb - previous[2]) / previous[2] * 100:.4f} %')
+            line += (
+                f'  | vs step {2 * step:.3g}: dx {abs(x - previous[0]) * 1e6:.3f} um, '
+                f'dp_a {abs(pa - previous[1]) / previous[1] * 100:.4f} %, dp_b {abs(pb - previous[2]) / previous[2] * 100:.4f} %'
+            )
         print(line)
         previous = (x, pa, pb)
 

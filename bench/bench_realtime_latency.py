@@ -21,10 +21,10 @@ A probe node in this process (EventsExecutor) listens to ``encoder/position``,
 
     .venv/bin/python bench/bench_realtime_latency.py [--duration 10] [--json out.json]
 """
+
 from __future__ import annotations
 
 import argparse
-import bisect
 import json
 import os
 import sys
@@ -37,17 +37,21 @@ import psutil
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-import rclpy  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from rclpy.signals import SignalHandlerOptions  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Bool, Float64  # noqa: E402
-
-from pneumatic_rig.nodes.common import fast_now_ns, make_executor, reduce_timer_slack  # noqa: E402
-from pneumatic_rig.nodes.qos import rig_qos  # noqa: E402
-from pneumatic_rig.tools.graph_runner import NodeProcesses, loopback_environment, node_parameters, write_params_file  # noqa: E402
-from pneumatic_rig.tools.scenario import load_scenario  # noqa: E402
+import rclpy
+from pneumatic_rig.nodes.common import fast_now_ns, make_executor, reduce_timer_slack
+from pneumatic_rig.nodes.qos import rig_qos
+from pneumatic_rig.tools.graph_runner import (
+    NodeProcesses,
+    loopback_environment,
+    node_parameters,
+    write_params_file,
+)
+from pneumatic_rig.tools.scenario import load_scenario
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64
 
 
 def _pct(values: np.ndarray, q: float) -> float:
@@ -55,9 +59,13 @@ def _pct(values: np.ndarray, q: float) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument('--duration', type=float, default=10.0, help='measurement window [s]')
-    parser.add_argument('--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '151')))
+    parser.add_argument(
+        '--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '151'))
+    )
     parser.add_argument('--json', type=Path)
     args = parser.parse_args(argv)
     reduce_timer_slack()
@@ -69,7 +77,9 @@ def main(argv: list[str] | None = None) -> int:
     env = loopback_environment()
     env['ROS_DOMAIN_ID'] = str(args.domain_id)
     context = Context()
-    rclpy.init(context=context, domain_id=args.domain_id, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(
+        context=context, domain_id=args.domain_id, signal_handler_options=SignalHandlerOptions.NO
+    )
     probe = Node('latency_probe', context=context)
     now = fast_now_ns(probe.get_clock())
     enc_stamps: list[int] = []
@@ -116,8 +126,11 @@ def main(argv: list[str] | None = None) -> int:
             usage = {}
             for name, p in procs.items():
                 info = p.memory_full_info()
-                usage[name] = {'cpu_percent': round(p.cpu_percent(None), 1), 'rss_mb': round(info.rss / 2**20, 1),
-                               'uss_mb': round(info.uss / 2**20, 1)}
+                usage[name] = {
+                    'cpu_percent': round(p.cpu_percent(None), 1),
+                    'rss_mb': round(info.rss / 2**20, 1),
+                    'uss_mb': round(info.uss / 2**20, 1),
+                }
             me = psutil.Process()
             usage['probe (this process)'] = {'rss_mb': round(me.memory_info().rss / 2**20, 1)}
         finally:
@@ -140,20 +153,31 @@ def main(argv: list[str] | None = None) -> int:
         gate_err = ((phase - base) % period_ns) * 1e-6
         gate_err = gate_err[gate_err < period_s * 1e3 / 2]
     enc = np.array(enc_stamps, dtype=np.int64)
-    hop = (np.array(enc_arrivals, dtype=np.int64) - enc) * 1e-6  # ms: plant publish + one DDS hop + a Python receive
+    hop = (
+        np.array(enc_arrivals, dtype=np.int64) - enc
+    ) * 1e-6  # ms: plant publish + one DDS hop + a Python receive
     enc_rate = (enc.size - 1) / ((enc[-1] - enc[0]) * 1e-9) if enc.size > 1 else 0.0
     result = {
         'duration_s': args.duration,
         'encoder_rate_hz': round(enc_rate, 1),
-        'encoder_to_duty_ms': {'median': round(_pct(lat, 50), 3), 'p99': round(_pct(lat, 99), 3),
-                               'max': round(float(lat.max()) if lat.size else float('nan'), 3)},
+        'encoder_to_duty_ms': {
+            'median': round(_pct(lat, 50), 3),
+            'p99': round(_pct(lat, 99), 3),
+            'max': round(float(lat.max()) if lat.size else float('nan'), 3),
+        },
         'encoder_delivery_ms': {'median': round(_pct(hop, 50), 3), 'p99': round(_pct(hop, 99), 3)},
-        'gate_timing_error_ms': {'median': round(_pct(gate_err, 50), 3), 'p99': round(_pct(gate_err, 99), 3),
-                                 'edges': int(gate_err.size)},
+        'gate_timing_error_ms': {
+            'median': round(_pct(gate_err, 50), 3),
+            'p99': round(_pct(gate_err, 99), 3),
+            'edges': int(gate_err.size),
+        },
         'chain_p99_bound_ms': round(_pct(lat, 99) + _pct(gate_err, 99), 3),
-        'controller_samples': int(arrivals.size), 'expected_samples': int(expected),
+        'controller_samples': int(arrivals.size),
+        'expected_samples': int(expected),
         'missed_deadlines_percent': round(100.0 * missed / expected, 3) if expected else None,
-        'late_samples_percent': round(100.0 * float(np.mean(lat > sample_s * 1e3)), 3) if lat.size else None,
+        'late_samples_percent': round(100.0 * float(np.mean(lat > sample_s * 1e3)), 3)
+        if lat.size
+        else None,
         'per_node': usage,
         'loadavg': os.getloadavg()[0],
     }

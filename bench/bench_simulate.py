@@ -2,6 +2,7 @@
 
 Target (issue #3): >= 100x. Prints figures; asserts nothing.
 """
+
 from __future__ import annotations
 
 import os
@@ -31,8 +32,10 @@ def main() -> None:
         loops.append(time.process_time() - start)
     best = min(loops)
     print(f'simulate {SCENARIO} ({scenario.duration_s:g} s simulated):')
-    print(f'  loop alone: CPU best {best * 1e3:.0f} ms, median {sorted(loops)[2] * 1e3:.0f} ms -> '
-          f'{scenario.duration_s / best:.0f}x (best), {scenario.duration_s / sorted(loops)[2]:.0f}x (median) real time; target >= 100x')
+    print(
+        f'  loop alone: CPU best {best * 1e3:.0f} ms, median {sorted(loops)[2] * 1e3:.0f} ms -> '
+        f'{scenario.duration_s / best:.0f}x (best), {scenario.duration_s / sorted(loops)[2]:.0f}x (median) real time; target >= 100x'
+    )
     run = loop_record_to_run(record, scenario)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
@@ -43,16 +46,33 @@ def main() -> None:
         plot_run(run, Path(tmp))
         t3 = time.perf_counter()
         messages = sum(len(ts) for ts in run.series().values()) - 2 * len(run.piston_position)
-        print(f'  bag {t1 - t0:.2f} s ({messages} messages + /clock), metrics {(t2 - t1) * 1e3:.1f} ms, plots {t3 - t2:.2f} s')
+        print(
+            f'  bag {t1 - t0:.2f} s ({messages} messages + /clock), metrics {(t2 - t1) * 1e3:.1f} ms, plots {t3 - t2:.2f} s'
+        )
         commands = []
         for i in range(3):
             start = time.perf_counter()
-            subprocess.run([sys.executable, '-m', 'pneumatic_rig.tools.cli', 'simulate', SCENARIO, '--out', f'{tmp}/cmd{i}', '--quiet'],
-                           check=True, capture_output=True, env=os.environ)
+            subprocess.run(
+                [
+                    sys.executable,
+                    '-m',
+                    'pneumatic_rig.tools.cli',
+                    'simulate',
+                    SCENARIO,
+                    '--out',
+                    f'{tmp}/cmd{i}',
+                    '--quiet',
+                ],
+                check=True,
+                capture_output=True,
+                env=os.environ,
+            )
             commands.append(time.perf_counter() - start)
         whole = min(commands)
-        print(f'  whole command (interpreter start, imports, loop, bag, metrics, plots): best {whole:.2f} s -> '
-              f'{scenario.duration_s / whole:.1f}x real time')
+        print(
+            f'  whole command (interpreter start, imports, loop, bag, metrics, plots): best {whole:.2f} s -> '
+            f'{scenario.duration_s / whole:.1f}x real time'
+        )
 
 
 if __name__ == '__main__':

@@ -17,6 +17,7 @@ for the same reason.
 
     .venv/bin/python bench/bench_soak.py [--duration 600] [--qos-depth 1000] [--out DIR] [--json out.json]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -28,35 +29,55 @@ from pathlib import Path
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-from pneumatic_rig.tools.soak import soak  # noqa: E402
+from pneumatic_rig.tools.soak import soak
 
 MEMORY_TARGET_MB = 10.0
 BURST_TARGET = 10  # samples (1 ms each)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--duration', type=float, default=600.0, help='recording time [s] (default 600)')
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        '--duration', type=float, default=600.0, help='recording time [s] (default 600)'
+    )
     parser.add_argument('--qos-depth', type=int, default=1000)
-    parser.add_argument('--sample-every', type=float, default=10.0, help='memory sampling period [s]')
-    parser.add_argument('--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '153')))
+    parser.add_argument(
+        '--sample-every', type=float, default=10.0, help='memory sampling period [s]'
+    )
+    parser.add_argument(
+        '--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '153'))
+    )
     parser.add_argument('--out', type=Path, help='keep the bag, logs and node statistics here')
     parser.add_argument('--json', type=Path)
     args = parser.parse_args(argv)
-    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))  # children stopped on the way out
+    signal.signal(
+        signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum)
+    )  # children stopped on the way out
     load_before = os.getloadavg()
 
     def progress(t_s: float) -> None:
         print(f'  {t_s:6.0f} / {args.duration:.0f} s', file=sys.stderr, flush=True)
 
-    result = soak(args.duration, out_dir=args.out, domain_id=args.domain_id, qos_depth=args.qos_depth,
-                  sample_every_s=args.sample_every, warmup_s=min(30.0, args.duration / 10), progress=progress)
+    result = soak(
+        args.duration,
+        out_dir=args.out,
+        domain_id=args.domain_id,
+        qos_depth=args.qos_depth,
+        sample_every_s=args.sample_every,
+        warmup_s=min(30.0, args.duration / 10),
+        progress=progress,
+    )
     nodes = {k: v for k, v in result['memory'].items() if not k.startswith('recorder')}
     deadlines = result['deadlines']
     result['targets'] = {
         'no_message_lost': result['messages_lost'] == 0,
-        'memory_growth_below_10_mb_per_node': all(v['rss_growth_mb'] < MEMORY_TARGET_MB for v in nodes.values()),
-        'no_burst_of_missed_deadlines': (deadlines['controller_longest_miss'] or 0) <= BURST_TARGET,
+        'memory_growth_below_10_mb_per_node': all(
+            v['rss_growth_mb'] < MEMORY_TARGET_MB for v in nodes.values()
+        ),
+        'no_burst_of_missed_deadlines': (deadlines['controller_longest_miss'] or 0)
+        <= BURST_TARGET,
         'no_failsafe': not deadlines['failsafes'],
     }
     result['loadavg_before'] = [round(x, 2) for x in load_before]

@@ -2,6 +2,7 @@
 
 The 10-minute soak (bench_soak.py) runs only with ``--soak``.
 """
+
 from __future__ import annotations
 
 import subprocess

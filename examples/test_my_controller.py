@@ -18,6 +18,7 @@ subscribes to ``encoder/position`` (sensor_msgs/JointState, joint ``piston``, [m
 ``setpoint`` (std_msgs/Float64, [m]) and publishes ``valve_a/duty_cycle`` and
 ``valve_b/duty_cycle`` (std_msgs/Float64 in [0, 1]); ``control_effort`` is optional.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -41,9 +42,9 @@ class MyPositionController(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('my_position_controller', **kwargs)
-        self.kp = self.declare_parameter('kp', 1000.0).value   # [1/m]
-        self.ki = self.declare_parameter('ki', 70.0).value     # [1/(m s)]
-        self.kd = self.declare_parameter('kd', 1.0).value      # [s/m]
+        self.kp = self.declare_parameter('kp', 1000.0).value  # [1/m]
+        self.ki = self.declare_parameter('ki', 70.0).value  # [1/(m s)]
+        self.kd = self.declare_parameter('kd', 1.0).value  # [s/m]
         self.tf = self.declare_parameter('derivative_filter_s', 0.01).value
         self.setpoint: float | None = None
         self.integral = 0.0
@@ -66,13 +67,13 @@ class MyPositionController(Node):
         error = self.setpoint - x
         if self.last is not None and t > self.last[0]:
             dt = t - self.last[0]
-            rate = -(x - self.last[1]) / dt               # derivative of the measurement
+            rate = -(x - self.last[1]) / dt  # derivative of the measurement
             self.derivative += dt / (self.tf + dt) * (rate - self.derivative)
         else:
             dt = 0.0
         self.last = (t, x)
         u = self.kp * error + self.ki * self.integral + self.kd * self.derivative
-        if -1.0 < u < 1.0:                                  # conditional integration
+        if -1.0 < u < 1.0:  # conditional integration
             self.integral += error * dt
         u = min(1.0, max(-1.0, u))
         duty_a, duty_b = (1.0, 1.0 - u) if u >= 0.0 else (1.0 + u, 1.0)  # LASHIP eq. 6
@@ -82,17 +83,26 @@ class MyPositionController(Node):
 
 
 def test_my_controller_settles_on_a_laship_step(rig_run) -> None:  # noqa: ANN001
-    run = rig_run('laship_step_10mm', controller=MyPositionController, duration_s=3.0,
-                  reference={'step_time_s': 0.5, 'final_value': 0.075})   # a 5 mm step at 0.5 s
-    run.assert_settles(within_s=1.5, tolerance=5e-4)          # within 1.5 s to within 0.5 mm
-    run.assert_overshoot_below(15.0)                          # percent of the step
-    run.assert_no_chatter(70.0)                               # PWM 33 ms: at most ~60 switches/s
-    run.assert_pressures_within(min_pa=1.0e5, max_pa=7.1e5)   # absolute, the supply is 7 bar
-    assert abs(run.position[-1] - 0.075) < 5e-4               # the arrays are there too
+    run = rig_run(
+        'laship_step_10mm',
+        controller=MyPositionController,
+        duration_s=3.0,
+        reference={'step_time_s': 0.5, 'final_value': 0.075},
+    )  # a 5 mm step at 0.5 s
+    run.assert_settles(within_s=1.5, tolerance=5e-4)  # within 1.5 s to within 0.5 mm
+    run.assert_overshoot_below(15.0)  # percent of the step
+    run.assert_no_chatter(70.0)  # PWM 33 ms: at most ~60 switches/s
+    run.assert_pressures_within(min_pa=1.0e5, max_pa=7.1e5)  # absolute, the supply is 7 bar
+    assert abs(run.position[-1] - 0.075) < 5e-4  # the arrays are there too
     assert run.metrics['max_abs_error_m'] < 6e-3
 
 
-@pytest.mark.rig('laship_step_10mm', controller=MyPositionController, duration_s=2.0,
-                 controller_parameters={'kp': 600.0}, reference={'step_time_s': 0.5, 'final_value': 0.075})
+@pytest.mark.rig(
+    'laship_step_10mm',
+    controller=MyPositionController,
+    duration_s=2.0,
+    controller_parameters={'kp': 600.0},
+    reference={'step_time_s': 0.5, 'final_value': 0.075},
+)
 def test_lower_gain_still_tracks(rig) -> None:  # noqa: ANN001
     rig.assert_tracking_error_below(6e-3, after_s=0.5)

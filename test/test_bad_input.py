@@ -5,6 +5,7 @@ domain per test); warnings are read from ``/rosout``, parameters are set through
 nodes' parameter services, as ``ros2 param set`` does. Malformed parameter files and
 scenarios run the real commands.
 """
+
 from __future__ import annotations
 
 import math
@@ -15,18 +16,17 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from pneumatic_rig.nodes.controller import Controller
+from pneumatic_rig.nodes.plant_simulator import PlantSimulator
+from pneumatic_rig.nodes.qos import rig_qos
+from pneumatic_rig.nodes.reference import Reference
+from pneumatic_rig.nodes.valve_driver import ValveDriver
 from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool, Float64
-
-from pneumatic_rig.nodes.controller import Controller
-from pneumatic_rig.nodes.plant_simulator import PlantSimulator
-from pneumatic_rig.nodes.qos import rig_qos
-from pneumatic_rig.nodes.reference import Reference
-from pneumatic_rig.nodes.valve_driver import ValveDriver
 
 ROOT = Path(__file__).resolve().parents[1]
 LASHIP = ROOT / 'config' / 'laship.yaml'
@@ -35,12 +35,18 @@ BAD_NUMBERS = [math.nan, math.inf, -math.inf]
 
 
 def _sim(**overrides: Any) -> list[Parameter]:
-    return [Parameter('use_sim_time', value=True)] + [Parameter(k, value=v) for k, v in overrides.items()]
+    return [Parameter('use_sim_time', value=True)] + [
+        Parameter(k, value=v) for k, v in overrides.items()
+    ]
 
 
 def _logs(h) -> list[Log]:  # noqa: ANN001
     logs: list[Log] = []
-    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    qos = QoSProfile(
+        depth=1000,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
     h.probe.create_subscription(Log, '/rosout', logs.append, qos)
     return logs
 
@@ -65,13 +71,23 @@ def _stamped(msg: Any, t_ns: int) -> Any:
 def driver(ros):  # noqa: ANN001, ANN201
     h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
     logs = _logs(h)
-    node = h.add(ValveDriver(context=h.context, parameter_overrides=_sim(**{'pwm.period_s': 0.01})))
+    node = h.add(
+        ValveDriver(context=h.context, parameter_overrides=_sim(**{'pwm.period_s': 0.01}))
+    )
     gates: dict[str, list[bool]] = {'a': [], 'b': []}
     for v in 'ab':
-        h.probe.create_subscription(Bool, f'valve_{v}/gate', lambda m, v=v: gates[v].append(m.data), rig_qos(100))
-    duty = {v: h.probe.create_publisher(Float64, f'valve_{v}/duty_cycle', rig_qos(100)) for v in 'ab'}
-    assert h.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in duty.values())
-                        and node._pub['a'].get_subscription_count() >= 1)
+        h.probe.create_subscription(
+            Bool, f'valve_{v}/gate', lambda m, v=v: gates[v].append(m.data), rig_qos(100)
+        )
+    duty = {
+        v: h.probe.create_publisher(Float64, f'valve_{v}/duty_cycle', rig_qos(100)) for v in 'ab'
+    }
+    assert h.spin_until(
+        lambda: (
+            all(p.get_subscription_count() >= 1 for p in duty.values())
+            and node._pub['a'].get_subscription_count() >= 1
+        )
+    )
     h.publish_clock(1 * MS)
     return h, node, logs, duty, gates
 
@@ -79,7 +95,8 @@ def driver(ros):  # noqa: ANN001, ANN201
 @pytest.mark.parametrize('value', BAD_NUMBERS + [-0.1, 1.5])
 @pytest.mark.parametrize('valve', ['a', 'b'])
 def test_bad_duty_cycles_are_rejected_with_one_throttled_warning_and_the_last_valid_one_kept(
-        driver, valve: str, value: float) -> None:  # noqa: ANN001
+    driver, valve: str, value: float
+) -> None:
     h, node, logs, duty, _ = driver
     duty[valve].publish(Float64(data=0.3))
     assert h.spin_until(lambda: node.pwm[valve].duty_cycle == 0.3)
@@ -89,7 +106,9 @@ def test_bad_duty_cycles_are_rejected_with_one_throttled_warning_and_the_last_va
     assert h.spin_until(lambda: len(_warnings(logs, f'valve_{valve}/duty_cycle')) >= 1, 2.0)
     h.spin_for(0.1)
     warnings = _warnings(logs, f'valve_{valve}/duty_cycle')
-    assert len(warnings) == 1 and 'rejected' in warnings[0] and 'keeping 0.3' in warnings[0], warnings
+    assert len(warnings) == 1 and 'rejected' in warnings[0] and 'keeping 0.3' in warnings[0], (
+        warnings
+    )
     assert node.pwm[valve].duty_cycle == 0.3
     duty[valve].publish(Float64(data=0.6))  # still listening
     assert h.spin_until(lambda: node.pwm[valve].duty_cycle == 0.6)
@@ -99,7 +118,11 @@ def test_bad_duty_cycles_are_rejected_with_one_throttled_warning_and_the_last_va
 def test_rejected_commands_do_not_hold_off_the_fail_safe(ros) -> None:  # noqa: ANN001
     """A controller that sends only garbage is a dead one: the valves are de-energised after the timeout."""
     h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
-    node = h.add(ValveDriver(context=h.context, parameter_overrides=[Parameter('command_timeout_s', value=0.2)]))
+    node = h.add(
+        ValveDriver(
+            context=h.context, parameter_overrides=[Parameter('command_timeout_s', value=0.2)]
+        )
+    )
     duty = h.probe.create_publisher(Float64, 'valve_a/duty_cycle', rig_qos())
     assert h.spin_until(lambda: duty.get_subscription_count() >= 1)
     duty.publish(Float64(data=1.0))
@@ -120,13 +143,20 @@ def controller(ros):  # noqa: ANN001, ANN201
         logs = _logs(h)
         node = h.add(Controller(context=h.context, parameter_overrides=_sim(**overrides)))
         out: list[float] = []
-        h.probe.create_subscription(Float64, 'control_effort', lambda m: out.append(m.data), rig_qos(100))
+        h.probe.create_subscription(
+            Float64, 'control_effort', lambda m: out.append(m.data), rig_qos(100)
+        )
         setpoint = h.probe.create_publisher(Float64, 'setpoint', rig_qos(100))
         encoder = h.probe.create_publisher(JointState, 'encoder/position', rig_qos(100))
         pa = h.probe.create_publisher(FluidPressure, 'chamber_a/pressure', rig_qos(100))
         pb = h.probe.create_publisher(FluidPressure, 'chamber_b/pressure', rig_qos(100))
-        assert h.spin_until(lambda: setpoint.get_subscription_count() >= 1 and node._pub_u.get_subscription_count() >= 1
-                            and (encoder.get_subscription_count() >= 1 or pa.get_subscription_count() >= 1))
+        assert h.spin_until(
+            lambda: (
+                setpoint.get_subscription_count() >= 1
+                and node._pub_u.get_subscription_count() >= 1
+                and (encoder.get_subscription_count() >= 1 or pa.get_subscription_count() >= 1)
+            )
+        )
         h.publish_clock(500_000)
 
         def reading(t_ns: int, x: float, *, clock: bool = True) -> None:
@@ -141,7 +171,9 @@ def controller(ros):  # noqa: ANN001, ANN201
 
 
 @pytest.mark.parametrize('value', BAD_NUMBERS + [-0.01, 0.2])  # LASHIP stroke: [0, 0.16] m
-def test_bad_position_setpoints_are_rejected_and_the_last_valid_one_kept(controller, value: float) -> None:  # noqa: ANN001
+def test_bad_position_setpoints_are_rejected_and_the_last_valid_one_kept(
+    controller, value: float
+) -> None:
     h, node, logs, out, setpoint, reading, _ = controller()
     setpoint.publish(Float64(data=0.0705))
     h.spin_for(0.02)
@@ -152,7 +184,9 @@ def test_bad_position_setpoints_are_rejected_and_the_last_valid_one_kept(control
     assert out == [pytest.approx(0.5)]  # P = 1000 u/m on the kept 0.0705 m
     assert h.spin_until(lambda: len(_warnings(logs, 'setpoint:')) >= 1, 2.0)
     warnings = _warnings(logs, 'setpoint:')
-    assert len(warnings) == 1 and '[0, 0.16] m' in warnings[0] and 'keeping 0.0705' in warnings[0], warnings
+    assert (
+        len(warnings) == 1 and '[0, 0.16] m' in warnings[0] and 'keeping 0.0705' in warnings[0]
+    ), warnings
     assert _errors(logs) == []
 
 
@@ -162,7 +196,9 @@ def test_force_setpoints_beyond_what_the_supply_can_push_are_rejected(controller
     for value in (reach * 1.01, -reach * 1.01, math.nan):
         setpoint.publish(Float64(data=value))
     setpoint.publish(Float64(data=reach * 0.5))
-    assert h.spin_until(lambda: node.rejected['setpoint'] == 3 and node._sp == pytest.approx(reach * 0.5))
+    assert h.spin_until(
+        lambda: node.rejected['setpoint'] == 3 and node._sp == pytest.approx(reach * 0.5)
+    )
 
 
 @pytest.mark.parametrize('value', BAD_NUMBERS)
@@ -205,13 +241,20 @@ def test_bursts_of_gates_and_duty_cycles_are_absorbed(ros) -> None:  # noqa: ANN
     h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
     logs = _logs(h)
     plant = h.add(PlantSimulator(context=h.context, parameter_overrides=_sim()))
-    driver = h.add(ValveDriver(context=h.context, parameter_overrides=_sim(**{'pwm.period_s': 0.01})))
+    driver = h.add(
+        ValveDriver(context=h.context, parameter_overrides=_sim(**{'pwm.period_s': 0.01}))
+    )
     states: list[JointState] = []
     h.probe.create_subscription(JointState, 'piston/state', states.append, rig_qos(100))
     gate = h.probe.create_publisher(Bool, 'valve_a/gate', rig_qos(100))
     duty = h.probe.create_publisher(Float64, 'valve_b/duty_cycle', rig_qos(100))
-    assert h.spin_until(lambda: gate.get_subscription_count() >= 1 and duty.get_subscription_count() >= 1
-                        and plant.cylinders[0].pub_state.get_subscription_count() >= 1)
+    assert h.spin_until(
+        lambda: (
+            gate.get_subscription_count() >= 1
+            and duty.get_subscription_count() >= 1
+            and plant.cylinders[0].pub_state.get_subscription_count() >= 1
+        )
+    )
     h.publish_clock(1 * MS)
     for k in range(100):
         gate.publish(Bool(data=k % 2 == 0))
@@ -235,7 +278,12 @@ def test_clock_jumping_back_restarts_the_plant_from_its_initial_state(ros) -> No
     states: list[JointState] = []
     h.probe.create_subscription(JointState, 'piston/state', states.append, rig_qos(500))
     gate = h.probe.create_publisher(Bool, 'valve_a/gate', rig_qos())
-    assert h.spin_until(lambda: gate.get_subscription_count() >= 1 and plant.cylinders[0].pub_state.get_subscription_count() >= 1)
+    assert h.spin_until(
+        lambda: (
+            gate.get_subscription_count() >= 1
+            and plant.cylinders[0].pub_state.get_subscription_count() >= 1
+        )
+    )
     h.publish_clock(1 * MS)
     gate.publish(Bool(data=True))
     h.spin_for(0.05)
@@ -249,27 +297,50 @@ def test_clock_jumping_back_restarts_the_plant_from_its_initial_state(ros) -> No
     assert h.spin_until(lambda: len(states) >= count + 2)
     after = states[count:]
     assert plant.resets == 1
-    assert [s.header.stamp.nanosec for s in after] == [101 * MS, 102 * MS][:len(after)]
-    assert after[0].position[0] == pytest.approx(0.070, abs=1e-6) and after[0].velocity[0] == pytest.approx(0.0, abs=1e-3)
+    assert [s.header.stamp.nanosec for s in after] == [101 * MS, 102 * MS][: len(after)]
+    assert after[0].position[0] == pytest.approx(0.070, abs=1e-6) and after[0].velocity[
+        0
+    ] == pytest.approx(0.0, abs=1e-3)
     assert _warnings(logs, 'plant restarted') and _errors(logs) == []
 
 
 def test_clock_jumping_back_restarts_the_driver_controller_and_reference(ros) -> None:  # noqa: ANN001
     h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
     logs = _logs(h)
-    driver = h.add(ValveDriver(context=h.context, parameter_overrides=_sim(**{'pwm.period_s': 0.01})))
+    driver = h.add(
+        ValveDriver(context=h.context, parameter_overrides=_sim(**{'pwm.period_s': 0.01}))
+    )
     ctrl = h.add(Controller(context=h.context, parameter_overrides=_sim()))
-    ref = h.add(Reference(context=h.context, parameter_overrides=_sim(**{
-        'reference.kind': 'step', 'reference.initial_value': 0.07, 'reference.final_value': 0.08,
-        'reference.step_time_s': 0.05, 'publish_rate_hz': 1000.0})))
+    ref = h.add(
+        Reference(
+            context=h.context,
+            parameter_overrides=_sim(
+                **{
+                    'reference.kind': 'step',
+                    'reference.initial_value': 0.07,
+                    'reference.final_value': 0.08,
+                    'reference.step_time_s': 0.05,
+                    'publish_rate_hz': 1000.0,
+                }
+            ),
+        )
+    )
     gates: list[bool] = []
     setpoints: list[float] = []
     h.probe.create_subscription(Bool, 'valve_a/gate', lambda m: gates.append(m.data), rig_qos(100))
-    h.probe.create_subscription(Float64, 'setpoint', lambda m: setpoints.append(m.data), rig_qos(100))
+    h.probe.create_subscription(
+        Float64, 'setpoint', lambda m: setpoints.append(m.data), rig_qos(100)
+    )
     duty = h.probe.create_publisher(Float64, 'valve_a/duty_cycle', rig_qos())
     encoder = h.probe.create_publisher(JointState, 'encoder/position', rig_qos())
-    assert h.spin_until(lambda: duty.get_subscription_count() >= 1 and encoder.get_subscription_count() >= 1
-                        and ref._pub.get_subscription_count() >= 2 and driver._pub['a'].get_subscription_count() >= 1)
+    assert h.spin_until(
+        lambda: (
+            duty.get_subscription_count() >= 1
+            and encoder.get_subscription_count() >= 1
+            and ref._pub.get_subscription_count() >= 2
+            and driver._pub['a'].get_subscription_count() >= 1
+        )
+    )
     for k in range(1, 81):  # to 80 ms: the reference steps at 50 ms, valve a runs at duty 1
         h.publish_clock(k * MS, settle=10)
         duty.publish(Float64(data=1.0))
@@ -280,28 +351,45 @@ def test_clock_jumping_back_restarts_the_driver_controller_and_reference(ros) ->
     h.publish_clock(10 * MS, settle=10)  # back to 10 ms
     assert h.spin_until(lambda: not gates[-1])  # valves off at once
     assert driver.resets == ctrl.resets == ref.resets == 1 and not driver.pwm['a'].gate
-    for k in range(11, 14):  # everything goes on from the new time (rcl re-arms the timers one period on)
+    for k in range(
+        11, 14
+    ):  # everything goes on from the new time (rcl re-arms the timers one period on)
         h.publish_clock(k * MS, settle=10)
         encoder.publish(_stamped(JointState(name=['piston'], position=[0.07]), k * MS))
         h.spin_for(0.002)
-    assert h.spin_until(lambda: ctrl.sample_count >= samples + 3 and setpoints[-1] == 0.07)  # the profile from its start
+    assert h.spin_until(
+        lambda: ctrl.sample_count >= samples + 3 and setpoints[-1] == 0.07
+    )  # the profile from its start
     assert _errors(logs) == []
 
 
 # --------------------------------------------------------------------------- parameters at run time
 
 
-def _remote_set(h, node_name: str, parameters: list[Parameter], *, atomically: bool = False) -> list[Any]:  # noqa: ANN001
+def _remote_set(
+    h, node_name: str, parameters: list[Parameter], *, atomically: bool = False
+) -> list[Any]:
     client = AsyncParameterClient(h.probe, node_name)
     assert h.spin_until(client.services_are_ready, 5.0)
-    future = (client.set_parameters_atomically if atomically else client.set_parameters)(parameters)
+    future = (client.set_parameters_atomically if atomically else client.set_parameters)(
+        parameters
+    )
     assert h.spin_until(future.done, 5.0)
     return list(future.result().results) if not atomically else [future.result().result]
 
 
-NODES = {'plant_simulator': PlantSimulator, 'valve_driver': ValveDriver, 'controller': Controller, 'reference': Reference}
-REFERENCE = {'reference.kind': 'step', 'reference.initial_value': 0.07, 'reference.final_value': 0.08,
-             'reference.step_time_s': 1.0}
+NODES = {
+    'plant_simulator': PlantSimulator,
+    'valve_driver': ValveDriver,
+    'controller': Controller,
+    'reference': Reference,
+}
+REFERENCE = {
+    'reference.kind': 'step',
+    'reference.initial_value': 0.07,
+    'reference.final_value': 0.08,
+    'reference.step_time_s': 1.0,
+}
 
 REFUSED = [
     ('valve_driver', 'pwm.period_s', -1.0, 'out of range'),
@@ -321,15 +409,24 @@ REFUSED = [
 ]
 
 
-@pytest.mark.parametrize(('node_name', 'name', 'value', 'reason'), REFUSED,
-                         ids=[f'{n}-{p}-{v!r}' for n, p, v, _ in REFUSED])
+@pytest.mark.parametrize(
+    ('node_name', 'name', 'value', 'reason'),
+    REFUSED,
+    ids=[f'{n}-{p}-{v!r}' for n, p, v, _ in REFUSED],
+)
 def test_bad_parameters_are_refused_with_a_reason_and_the_node_keeps_running(
-        ros, node_name: str, name: str, value: Any, reason: str) -> None:  # noqa: ANN001
+    ros, node_name: str, name: str, value: Any, reason: str
+) -> None:
     h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
     extra = REFERENCE if node_name == 'reference' else {}
-    node = h.add(NODES[node_name](context=h.context, parameter_overrides=[Parameter(k, value=v) for k, v in extra.items()]))
+    node = h.add(
+        NODES[node_name](
+            context=h.context,
+            parameter_overrides=[Parameter(k, value=v) for k, v in extra.items()],
+        )
+    )
     before = node.get_parameter(name).value
-    result, = _remote_set(h, f'/{node_name}', [Parameter(name, value=value)])
+    (result,) = _remote_set(h, f'/{node_name}', [Parameter(name, value=value)])
     assert not result.successful and reason in result.reason, result.reason
     assert node.get_parameter(name).value == before
     client = AsyncParameterClient(h.probe, f'/{node_name}')  # still serving
@@ -341,28 +438,45 @@ def test_faults_change_at_run_time_atomically(ros) -> None:  # noqa: ANN001
     h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
     node = h.add(PlantSimulator(context=h.context, parameter_overrides=_sim()))
     supply: list[tuple[int, float]] = []
-    h.probe.create_subscription(FluidPressure, 'supply/pressure',
-                                lambda m: supply.append((m.header.stamp.nanosec, m.fluid_pressure)), rig_qos(100))
+    h.probe.create_subscription(
+        FluidPressure,
+        'supply/pressure',
+        lambda m: supply.append((m.header.stamp.nanosec, m.fluid_pressure)),
+        rig_qos(100),
+    )
     assert h.spin_until(lambda: node.cylinders[0].pub_supply.get_subscription_count() >= 1)
     for k in range(1, 4):
         h.publish_clock(k * MS)
-    faults = [Parameter('faults.kind', value=['supply_pressure']), Parameter('faults.target', value=['']),
-              Parameter('faults.start_s', value=[0.005]), Parameter('faults.end_s', value=[0.007]),
-              Parameter('faults.value', value=[4.0e5])]
-    result, = _remote_set(h, '/plant_simulator', faults[:1])  # one array alone: the lengths disagree
+    faults = [
+        Parameter('faults.kind', value=['supply_pressure']),
+        Parameter('faults.target', value=['']),
+        Parameter('faults.start_s', value=[0.005]),
+        Parameter('faults.end_s', value=[0.007]),
+        Parameter('faults.value', value=[4.0e5]),
+    ]
+    (result,) = _remote_set(
+        h, '/plant_simulator', faults[:1]
+    )  # one array alone: the lengths disagree
     assert not result.successful
-    result, = _remote_set(h, '/plant_simulator', faults, atomically=True)
+    (result,) = _remote_set(h, '/plant_simulator', faults, atomically=True)
     assert result.successful, result.reason
-    bad = [Parameter('faults.kind', value=['valve_stuck_sideways']), Parameter('faults.target', value=['a']),
-           Parameter('faults.start_s', value=[0.0]), Parameter('faults.end_s', value=[1.0]),
-           Parameter('faults.value', value=[0.0])]
-    result, = _remote_set(h, '/plant_simulator', bad, atomically=True)
+    bad = [
+        Parameter('faults.kind', value=['valve_stuck_sideways']),
+        Parameter('faults.target', value=['a']),
+        Parameter('faults.start_s', value=[0.0]),
+        Parameter('faults.end_s', value=[1.0]),
+        Parameter('faults.value', value=[0.0]),
+    ]
+    (result,) = _remote_set(h, '/plant_simulator', bad, atomically=True)
     assert not result.successful and 'valve_stuck_sideways' in result.reason
     for k in range(4, 10):
         h.publish_clock(k * MS)
     assert h.spin_until(lambda: supply and supply[-1][0] == 9 * MS)
     assert [p for t, p in supply if 3 * MS < t] == [7.0e5, 4.0e5, 4.0e5, 7.0e5, 7.0e5, 7.0e5]
-    assert [(e['t_s'], e['event']) for e in node.fault_events] == [(0.005, 'start'), (0.007, 'end')]
+    assert [(e['t_s'], e['event']) for e in node.fault_events] == [
+        (0.005, 'start'),
+        (0.007, 'end'),
+    ]
 
 
 # --------------------------------------------------------------------------- malformed files: one clear error at start
@@ -370,7 +484,9 @@ def test_faults_change_at_run_time_atomically(ros) -> None:  # noqa: ANN001
 
 def _start(command: list[str], ros_domain_id: int) -> subprocess.CompletedProcess[str]:
     env = {**os.environ, 'ROS_DOMAIN_ID': str(ros_domain_id)}
-    return subprocess.run(command, capture_output=True, text=True, timeout=60, env=env, stdin=subprocess.DEVNULL)
+    return subprocess.run(
+        command, capture_output=True, text=True, timeout=60, env=env, stdin=subprocess.DEVNULL
+    )
 
 
 def _one_fatal_line(proc: subprocess.CompletedProcess[str], *needles: str) -> None:
@@ -384,7 +500,11 @@ def _one_fatal_line(proc: subprocess.CompletedProcess[str], *needles: str) -> No
 
 
 BROKEN_FILES = [
-    ('plant_simulator', 'plant_simulator:\n  ros__parameters:\n    seed: [1, 2\n', 'not valid YAML'),
+    (
+        'plant_simulator',
+        'plant_simulator:\n  ros__parameters:\n    seed: [1, 2\n',
+        'not valid YAML',
+    ),
     ('valve_driver', 'valve_driver:\n  ros__parameters:\n\tpwm: 1\n', 'not valid YAML'),
     ('controller', '- just\n- a list\n', 'expected a mapping'),
     ('reference', 'reference:\n  parameters: {}\n', 'ros__parameters'),
@@ -393,44 +513,87 @@ BROKEN_FILES = [
 
 
 @pytest.mark.parametrize(('node_name', 'text', 'needle'), BROKEN_FILES)
-def test_a_malformed_parameter_file_is_one_fatal_line_and_exit_2(tmp_path: Path, ros_domain_id: int,
-                                                                 node_name: str, text: str | None, needle: str) -> None:
+def test_a_malformed_parameter_file_is_one_fatal_line_and_exit_2(
+    tmp_path: Path, ros_domain_id: int, node_name: str, text: str | None, needle: str
+) -> None:
     path = tmp_path / 'broken.yaml'
     if text is not None:
         path.write_text(text)
-    proc = _start([sys.executable, '-m', f'pneumatic_rig.nodes.{node_name}', '--ros-args', '--params-file', str(path)],
-                  ros_domain_id)
+    proc = _start(
+        [
+            sys.executable,
+            '-m',
+            f'pneumatic_rig.nodes.{node_name}',
+            '--ros-args',
+            '--params-file',
+            str(path),
+        ],
+        ros_domain_id,
+    )
     _one_fatal_line(proc, str(path), needle)
 
 
-@pytest.mark.parametrize(('change', 'needle'), [
-    ("faults:\n      kind: [valve_stuck_sideways]\n      target: [a]\n      start_s: [1.0]\n      end_s: [2.0]\n"
-     "      value: [0.0]\n", 'valve_stuck_sideways'),
-    ("faults:\n      kind: [supply_pressure]\n      target: ['']\n      start_s: [3.0]\n      end_s: [2.0]\n"
-     "      value: [5.0e+5]\n", 'end_s'),
-    ("cylinders: 2\n    cylinder_namespaces: [left, left]\n", 'cylinder_namespaces'),
-])
-def test_bad_fault_or_cylinder_parameters_in_the_file_are_one_fatal_line(tmp_path: Path, ros_domain_id: int,
-                                                                         change: str, needle: str) -> None:
+@pytest.mark.parametrize(
+    ('change', 'needle'),
+    [
+        (
+            'faults:\n      kind: [valve_stuck_sideways]\n      target: [a]\n      start_s: [1.0]\n      end_s: [2.0]\n'
+            '      value: [0.0]\n',
+            'valve_stuck_sideways',
+        ),
+        (
+            "faults:\n      kind: [supply_pressure]\n      target: ['']\n      start_s: [3.0]\n      end_s: [2.0]\n"
+            '      value: [5.0e+5]\n',
+            'end_s',
+        ),
+        ('cylinders: 2\n    cylinder_namespaces: [left, left]\n', 'cylinder_namespaces'),
+    ],
+)
+def test_bad_fault_or_cylinder_parameters_in_the_file_are_one_fatal_line(
+    tmp_path: Path, ros_domain_id: int, change: str, needle: str
+) -> None:
     path = tmp_path / 'rig.yaml'
-    path.write_text(LASHIP.read_text().replace('plant_simulator:\n  ros__parameters:\n',
-                                               'plant_simulator:\n  ros__parameters:\n    ' + change, 1))
-    proc = _start([sys.executable, '-m', 'pneumatic_rig.nodes.plant_simulator', '--ros-args', '--params-file', str(path)],
-                  ros_domain_id)
+    path.write_text(
+        LASHIP.read_text().replace(
+            'plant_simulator:\n  ros__parameters:\n',
+            'plant_simulator:\n  ros__parameters:\n    ' + change,
+            1,
+        )
+    )
+    proc = _start(
+        [
+            sys.executable,
+            '-m',
+            'pneumatic_rig.nodes.plant_simulator',
+            '--ros-args',
+            '--params-file',
+            str(path),
+        ],
+        ros_domain_id,
+    )
     _one_fatal_line(proc, needle)
 
 
-@pytest.mark.parametrize(('text', 'needle'), [
-    ('scenario:\n  rig: laship\n  duration_s: [1.0\n', 'cannot read as YAML'),
-    ('scenario:\n  rig: laship\n  duration_s: 1.0\n  mode: position\n  reference: {kind: step, initial_value: 0.07, '
-     'final_value: 0.08, step_time_s: 0.5}\n  faults:\n    - {kind: valve_stuck_sideways, target: a, start_s: 0.1}\n',
-     'valve_stuck_sideways'),
-    ('scenario:\n  rig: laship\n  duration_s: 1.0\n  mode: position\n  reference: {kind: step, initial_value: 0.07, '
-     'final_value: 0.08, step_time_s: 0.5}\n  faults:\n    - {kind: sensor_dropout, target: position, start_s: 0.5, '
-     'end_s: 0.2}\n', 'end_s'),
-])
-def test_a_malformed_scenario_is_one_error_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                                           text: str, needle: str) -> None:
+@pytest.mark.parametrize(
+    ('text', 'needle'),
+    [
+        ('scenario:\n  rig: laship\n  duration_s: [1.0\n', 'cannot read as YAML'),
+        (
+            'scenario:\n  rig: laship\n  duration_s: 1.0\n  mode: position\n  reference: {kind: step, initial_value: 0.07, '
+            'final_value: 0.08, step_time_s: 0.5}\n  faults:\n    - {kind: valve_stuck_sideways, target: a, start_s: 0.1}\n',
+            'valve_stuck_sideways',
+        ),
+        (
+            'scenario:\n  rig: laship\n  duration_s: 1.0\n  mode: position\n  reference: {kind: step, initial_value: 0.07, '
+            'final_value: 0.08, step_time_s: 0.5}\n  faults:\n    - {kind: sensor_dropout, target: position, start_s: 0.5, '
+            'end_s: 0.2}\n',
+            'end_s',
+        ),
+    ],
+)
+def test_a_malformed_scenario_is_one_error_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, needle: str
+) -> None:
     from pneumatic_rig.tools.cli import main
 
     path = tmp_path / 'bad_scenario.yaml'
@@ -441,11 +604,24 @@ def test_a_malformed_scenario_is_one_error_line_and_exit_2(tmp_path: Path, capsy
     assert not (tmp_path / 'out' / 'run').exists()
 
 
-def test_a_sensor_filter_above_the_nyquist_frequency_is_one_fatal_line(tmp_path: Path, ros_domain_id: int) -> None:
+def test_a_sensor_filter_above_the_nyquist_frequency_is_one_fatal_line(
+    tmp_path: Path, ros_domain_id: int
+) -> None:
     path = tmp_path / 'rig.yaml'
     text = LASHIP.read_text()
     assert 'publish_rate_hz: 1000.0' in text
-    path.write_text(text.replace('publish_rate_hz: 1000.0', 'publish_rate_hz: 150.0', 1))  # 100 Hz filters, 75 Hz Nyquist
-    proc = _start([sys.executable, '-m', 'pneumatic_rig.nodes.plant_simulator', '--ros-args', '--params-file', str(path)],
-                  ros_domain_id)
+    path.write_text(
+        text.replace('publish_rate_hz: 1000.0', 'publish_rate_hz: 150.0', 1)
+    )  # 100 Hz filters, 75 Hz Nyquist
+    proc = _start(
+        [
+            sys.executable,
+            '-m',
+            'pneumatic_rig.nodes.plant_simulator',
+            '--ros-args',
+            '--params-file',
+            str(path),
+        ],
+        ros_domain_id,
+    )
     _one_fatal_line(proc, 'sensors', 'Nyquist', 'publish_rate_hz = 150.0')

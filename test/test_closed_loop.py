@@ -1,4 +1,5 @@
 """The closed loop without middleware (`pneumatic-rig simulate`) against the papers' figures."""
+
 from __future__ import annotations
 
 import json
@@ -8,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from pneumatic_rig.tools.bag import read_bag
 from pneumatic_rig.tools.metrics import METRIC_KEYS, compute_metrics
 from pneumatic_rig.tools.scenario import load_scenario
@@ -46,7 +46,9 @@ def test_laship_sine_tracks_within_the_papers_simulated_0_4_mm(runs: dict) -> No
 
 # Table II's settling time (5.8 s, 53 rise times) is not met (0.93 s): with the 35 % overshoot it would
 # take a response no plausible parameter set gives (see config/scenarios/ipa_step.yaml); not asserted.
-@pytest.mark.parametrize('key, paper', [('overshoot_percent', 35.3), ('peak_time_s', 0.2083), ('rise_time_s', 0.109)])
+@pytest.mark.parametrize(
+    'key, paper', [('overshoot_percent', 35.3), ('peak_time_s', 0.2083), ('rise_time_s', 0.109)]
+)
 def test_ipa_step_matches_table_ii_within_20_percent(key: str, paper: float, runs: dict) -> None:
     m = metrics_of('ipa_step', runs)
     assert m[key] == pytest.approx(paper, rel=0.20)
@@ -77,25 +79,51 @@ def test_pwm_gate_timeline_is_exact_to_half_a_percent_of_the_period() -> None:
         assert checked >= 10
 
 
-def test_simulate_writes_bag_metrics_and_plots_and_the_same_seed_gives_the_same_bag(tmp_path: Path) -> None:
+def test_simulate_writes_bag_metrics_and_plots_and_the_same_seed_gives_the_same_bag(
+    tmp_path: Path,
+) -> None:
     outputs = []
     for name in ('a', 'b'):
         out = tmp_path / name
-        result = subprocess.run([sys.executable, '-m', 'pneumatic_rig.tools.cli', 'simulate', 'laship_step_2mm', '--out', str(out), '--quiet'],
-                                capture_output=True, text=True, timeout=300)
+        result = subprocess.run(
+            [
+                sys.executable,
+                '-m',
+                'pneumatic_rig.tools.cli',
+                'simulate',
+                'laship_step_2mm',
+                '--out',
+                str(out),
+                '--quiet',
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert result.returncode == 0, result.stderr
         outputs.append(out)
     metrics = json.loads((outputs[0] / 'metrics.json').read_text())
     assert set(metrics) == set(METRIC_KEYS)
     assert metrics['steady_state_error_n'] is None and metrics['steady_state_error_m'] is not None
-    for png in ('overview.png', 'position.png', 'pressures.png', 'control.png', 'valves.png', 'error.png'):
+    for png in (
+        'overview.png',
+        'position.png',
+        'pressures.png',
+        'control.png',
+        'valves.png',
+        'error.png',
+    ):
         assert (outputs[0] / png).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     first, second = (read_bag(out / 'run') for out in outputs)
     assert first.equals(second)
     assert len(first.encoder_position) == 15001  # 1 kHz sensors over 15 s
     # `pneumatic-rig metrics BAG` reproduces metrics.json (all but the wall time)
-    result = subprocess.run([sys.executable, '-m', 'pneumatic_rig.tools.cli', 'metrics', str(outputs[0] / 'run')],
-                            capture_output=True, text=True, timeout=300)
+    result = subprocess.run(
+        [sys.executable, '-m', 'pneumatic_rig.tools.cli', 'metrics', str(outputs[0] / 'run')],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     from_bag = json.loads(result.stdout)
     for key in METRIC_KEYS:
         if key in ('wall_time_s', 'real_time_factor'):
@@ -124,8 +152,13 @@ def test_compare_overlays_two_bags_and_differences_their_metrics(tmp_path: Path)
     faulty.nodes['plant_simulator']['friction.static_positive_n'] = 400.0
     for name, scenario in (('nominal', nominal), ('faulty', faulty)):
         write_bag(tmp_path / name, simulate_scenario(scenario))
-    table = compare_bags(tmp_path / 'nominal', tmp_path / 'faulty', tmp_path / 'cmp', labels=('sim', 'rig'))
+    table = compare_bags(
+        tmp_path / 'nominal', tmp_path / 'faulty', tmp_path / 'cmp', labels=('sim', 'rig')
+    )
     row = table['steady_state_error_m']
     assert row['difference'] == pytest.approx(row['rig'] - row['sim'])
-    assert json.loads((tmp_path / 'cmp' / 'compare.json').read_text())['valve_a_switches']['sim'] == table['valve_a_switches']['sim']
+    assert (
+        json.loads((tmp_path / 'cmp' / 'compare.json').read_text())['valve_a_switches']['sim']
+        == table['valve_a_switches']['sim']
+    )
     assert (tmp_path / 'cmp' / 'compare_overview.png').stat().st_size > 10_000

@@ -1,4 +1,5 @@
 """The ROS path: the workspace builds with colcon, and a node starts from install/<pkg>/lib/<pkg> (what ros2 run runs)."""
+
 from __future__ import annotations
 
 import os
@@ -9,9 +10,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from sensor_msgs.msg import JointState
-
 from pneumatic_rig.nodes.qos import rig_qos
+from sensor_msgs.msg import JointState
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -22,31 +22,61 @@ def test_colcon_build_and_start_a_node_from_the_install_space(tmp_path: Path, ro
     if not colcon.is_file():
         pytest.skip('colcon-common-extensions is not installed in this environment')
     work = tmp_path / 'ws'
-    shutil.copytree(ROOT / 'src', work / 'src',
-                    ignore=shutil.ignore_patterns('*.egg-info', '__pycache__', '*.nbi', '*.nbc'))
+    shutil.copytree(
+        ROOT / 'src',
+        work / 'src',
+        ignore=shutil.ignore_patterns('*.egg-info', '__pycache__', '*.nbi', '*.nbc'),
+    )
     shutil.copy(ROOT / 'colcon.meta', work / 'colcon.meta')
     env = {**os.environ, 'PATH': f'{colcon.parent}{os.pathsep}{os.environ.get("PATH", "")}'}
     build = subprocess.run(
-        [str(colcon), '--log-base', 'log', 'build', '--symlink-install', '--base-paths', 'src',
-         '--build-base', 'build', '--install-base', 'install'],
-        cwd=work, env=env, capture_output=True, text=True, timeout=300)
+        [
+            str(colcon),
+            '--log-base',
+            'log',
+            'build',
+            '--symlink-install',
+            '--base-paths',
+            'src',
+            '--build-base',
+            'build',
+            '--install-base',
+            'install',
+        ],
+        cwd=work,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
     executable = work / 'install' / 'pneumatic_rig' / 'lib' / 'pneumatic_rig' / 'plant_simulator'
     assert executable.is_file()
     for name in ('valve_driver', 'controller', 'reference'):
         assert (executable.parent / name).is_file()
-    assert (work / 'install' / 'pneumatic_rig' / 'share' / 'pneumatic_rig' / 'config' / 'laship.yaml').is_file()
+    assert (
+        work / 'install' / 'pneumatic_rig' / 'share' / 'pneumatic_rig' / 'config' / 'laship.yaml'
+    ).is_file()
 
     harness = ros()
     got: list[JointState] = []
     harness.probe.create_subscription(JointState, 'encoder/position', got.append, rig_qos(100))
-    script = (f'source install/setup.bash && exec {executable} --ros-args '
-              f'--params-file {ROOT / "config" / "laship.yaml"}')
+    script = (
+        f'source install/setup.bash && exec {executable} --ros-args '
+        f'--params-file {ROOT / "config" / "laship.yaml"}'
+    )
     node_env = {**env, 'ROS_DOMAIN_ID': str(harness.domain_id)}
-    proc = subprocess.Popen(['bash', '-c', script], cwd=work, env=node_env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(
+        ['bash', '-c', script],
+        cwd=work,
+        env=node_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
     try:
-        assert harness.spin_until(lambda: len(got) >= 50, timeout_s=30.0), 'no encoder/position from the installed node'
+        assert harness.spin_until(lambda: len(got) >= 50, timeout_s=30.0), (
+            'no encoder/position from the installed node'
+        )
     finally:
         os.kill(proc.pid, signal.SIGINT)
         try:

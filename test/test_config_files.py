@@ -1,4 +1,5 @@
 """Every shipped rig and scenario file loads; every broken variant of one is refused, naming the key."""
+
 from __future__ import annotations
 
 import copy
@@ -11,7 +12,6 @@ from typing import Any
 
 import pytest
 import yaml
-
 from pneumatic_rig.tools.rig_check import check_rig
 from pneumatic_rig.tools.rig_file import config_directory, load_rig_file
 from pneumatic_rig.tools.scenario import available_scenarios, load_scenario
@@ -20,9 +20,23 @@ from pneumatic_rig_model.errors import ConfigError
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 RIG_FILES = sorted(CONFIG.glob('*.yaml'))
 #: Keys whose value may be zero or negative (a force, polynomial coefficients, a seed).
-SIGNED = ('external_force_n', 'curve_positive_coefficients', 'curve_negative_coefficients', 'seed', 'pid.d',
-          'pid.u_min', 'pid.u_max', 'opening_delay_s', 'closing_delay_s', 'switching_time_s', 'min_pulse_width_s',
-          'initial.position_m', 'derivative_filter_time_constant_s', 'noise_std', 'filter_order')
+SIGNED = (
+    'external_force_n',
+    'curve_positive_coefficients',
+    'curve_negative_coefficients',
+    'seed',
+    'pid.d',
+    'pid.u_min',
+    'pid.u_max',
+    'opening_delay_s',
+    'closing_delay_s',
+    'switching_time_s',
+    'min_pulse_width_s',
+    'initial.position_m',
+    'derivative_filter_time_constant_s',
+    'noise_std',
+    'filter_order',
+)
 
 
 def leaves(tree: dict[str, Any], prefix: tuple[str, ...] = ()) -> list[tuple[str, ...]]:
@@ -90,8 +104,12 @@ def test_every_scenario_loads(name: str) -> None:
 CASES = [(path, leaf) for path in RIG_FILES for leaf in numeric_leaves(path)]
 
 
-@pytest.mark.parametrize('path, leaf', CASES, ids=[f'{p.stem}:{".".join(leaf)}' for p, leaf in CASES])
-def test_nan_wrong_type_and_nonsense_values_are_refused_naming_the_key(path: Path, leaf: tuple[str, ...], tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    'path, leaf', CASES, ids=[f'{p.stem}:{".".join(leaf)}' for p, leaf in CASES]
+)
+def test_nan_wrong_type_and_nonsense_values_are_refused_naming_the_key(
+    path: Path, leaf: tuple[str, ...], tmp_path: Path
+) -> None:
     dotted = '.'.join(leaf[1:])
     for value in (math.nan, 'seven', 7):
         with pytest.raises(ConfigError, match=f': {dotted.replace(".", "[.]")}: '):
@@ -108,8 +126,17 @@ def _value(path: Path, leaf: tuple[str, ...]) -> float:
     return float(tree)
 
 
-@pytest.mark.parametrize('key', ['cylinder.stroke_m', 'valve_a.supply_conductance_m3_per_s_pa', 'friction.static_positive_n',
-                                 'gas.temperature_k', 'initial.position_m', 'sensors.position.kind'])
+@pytest.mark.parametrize(
+    'key',
+    [
+        'cylinder.stroke_m',
+        'valve_a.supply_conductance_m3_per_s_pa',
+        'friction.static_positive_n',
+        'gas.temperature_k',
+        'initial.position_m',
+        'sensors.position.kind',
+    ],
+)
 def test_a_missing_required_plant_key_is_named(key: str, tmp_path: Path) -> None:
     path = CONFIG / 'laship.yaml'
     node = '/**' if key.startswith('cylinder.') else 'plant_simulator'
@@ -120,7 +147,9 @@ def test_a_missing_required_plant_key_is_named(key: str, tmp_path: Path) -> None
 def test_a_misspelt_key_is_named(tmp_path: Path) -> None:
     path = CONFIG / 'laship.yaml'
     with pytest.raises(ConfigError, match='friction[.]static_positve_n: unknown key'):
-        check_file(mutated(path, tmp_path, ('plant_simulator', 'friction', 'static_positve_n'), 100.0))
+        check_file(
+            mutated(path, tmp_path, ('plant_simulator', 'friction', 'static_positve_n'), 100.0)
+        )
     with pytest.raises(ConfigError, match='plant_simulator[.]publish_rate: unknown key'):
         check_file(mutated(path, tmp_path, ('plant_simulator', 'publish_rate'), 100.0))
 
@@ -128,17 +157,38 @@ def test_a_misspelt_key_is_named(tmp_path: Path) -> None:
 def test_yaml_1_1_exponents_without_sign_are_reported(tmp_path: Path) -> None:
     # `7.0e5` is a string in YAML 1.1 (PyYAML) and to rclpy: the error says what was expected
     path = tmp_path / 'laship.yaml'
-    path.write_text((CONFIG / 'laship.yaml').read_text().replace('supply_pressure_pa: 7.0e+5', 'supply_pressure_pa: 7.0e5'))
-    with pytest.raises(ConfigError, match="supply_pressure_pa: expected a number in Pa [(]absolute[)], got '7.0e5'"):
+    path.write_text(
+        (CONFIG / 'laship.yaml')
+        .read_text()
+        .replace('supply_pressure_pa: 7.0e+5', 'supply_pressure_pa: 7.0e5')
+    )
+    with pytest.raises(
+        ConfigError,
+        match="supply_pressure_pa: expected a number in Pa [(]absolute[)], got '7.0e5'",
+    ):
         check_file(path)
 
 
 def test_a_broken_scenario_is_one_line_and_exit_status_2(tmp_path: Path) -> None:
     scenario = tmp_path / 'broken.yaml'
-    scenario.write_text('scenario:\n  rig: laship\n  duration_s: .nan\n  mode: position\n'
-                        '  reference: {kind: step, initial_value: 0.07, final_value: 0.08, step_time_s: 1.0}\n')
-    result = subprocess.run([sys.executable, '-m', 'pneumatic_rig.tools.cli', 'simulate', str(scenario), '--out', str(tmp_path / 'o')],
-                            capture_output=True, text=True, timeout=120)
+    scenario.write_text(
+        'scenario:\n  rig: laship\n  duration_s: .nan\n  mode: position\n'
+        '  reference: {kind: step, initial_value: 0.07, final_value: 0.08, step_time_s: 1.0}\n'
+    )
+    result = subprocess.run(
+        [
+            sys.executable,
+            '-m',
+            'pneumatic_rig.tools.cli',
+            'simulate',
+            str(scenario),
+            '--out',
+            str(tmp_path / 'o'),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 2
     assert result.stderr.strip().count('\n') == 0, result.stderr
     assert 'scenario.duration_s' in result.stderr and 'Traceback' not in result.stderr

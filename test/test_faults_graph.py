@@ -1,28 +1,30 @@
 """Faults through the node graph (lockstep): the plant_simulator applies them, the bag shows them, simulate agrees."""
+
 from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 import yaml
-from rosbags.rosbag2 import Reader
-from rosbags.typesys import Stores, get_typestore
-
-from pneumatic_rig_model.faults import Fault, faults_to_parameters
-from pneumatic_rig_model.reference import reference_from_parameters
 from pneumatic_rig.tools.bag import read_bag
 from pneumatic_rig.tools.graph_runner import run_scenario_graph
 from pneumatic_rig.tools.scenario import Scenario, load_scenario
+from pneumatic_rig_model.faults import Fault, faults_to_parameters
+from pneumatic_rig_model.reference import reference_from_parameters
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
 
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
-def _scenario(name: str, *, duration_s: float, reference: dict[str, Any], faults: list[Fault]) -> Scenario:
+def _scenario(
+    name: str, *, duration_s: float, reference: dict[str, Any], faults: list[Fault]
+) -> Scenario:
     scenario = load_scenario(name)
     scenario.duration_s = duration_s
     scenario.nodes['reference'].update({f'reference.{k}': v for k, v in reference.items()})
@@ -37,7 +39,9 @@ def _scenario(name: str, *, duration_s: float, reference: dict[str, Any], faults
 
 
 def _run(scenario: Scenario, out: Path, domain_id: int) -> Path:
-    return run_scenario_graph(scenario, out, realtime=False, in_process=True, progress=False, domain_id=domain_id)
+    return run_scenario_graph(
+        scenario, out, realtime=False, in_process=True, progress=False, domain_id=domain_id
+    )
 
 
 def _custom(bag: Path) -> dict[str, str]:
@@ -80,8 +84,12 @@ def test_run_agrees_with_simulate_under_a_valve_fault(tmp_path: Path, ros_domain
     from pneumatic_rig.tools.simulation import simulate_scenario
 
     fault = Fault('valve_stuck_closed', 2.0, 3.0, 'b')
-    scenario = _scenario('laship_step_10mm_valve_b_stuck_closed', duration_s=3.6, reference={'step_time_s': 0.5},
-                         faults=[fault])
+    scenario = _scenario(
+        'laship_step_10mm_valve_b_stuck_closed',
+        duration_s=3.6,
+        reference={'step_time_s': 0.5},
+        faults=[fault],
+    )
     bag = _run(scenario, tmp_path, ros_domain_id)
     graph, model = read_bag(bag), simulate_scenario(scenario)
     t = np.arange(0.01, 3.6, 0.005)
@@ -89,15 +97,20 @@ def test_run_agrees_with_simulate_under_a_valve_fault(tmp_path: Path, ros_domain
     assert np.max(np.abs(xg - xm)) < 1e-4
     during = (t > 2.3) & (t < 3.0)
     before = (t > 1.6) & (t < 2.0)
-    assert np.mean(xg[during]) - np.mean(xg[before]) > 5e-4  # chamber b exhausts: the piston is pushed off by > 0.5 mm
+    assert (
+        np.mean(xg[during]) - np.mean(xg[before]) > 5e-4
+    )  # chamber b exhausts: the piston is pushed off by > 0.5 mm
     events = json.loads(_custom(bag)['pneumatic_rig.fault_events'])
     assert [(e['event'], e['t_s']) for e in events] == [('start', 2.0), ('end', 3.0)]
     assert json.loads(_custom(bag)['pneumatic_rig.faults']) == [
-        {'kind': 'valve_stuck_closed', 'target': 'b', 'start_s': 2.0, 'end_s': 3.0, 'value': 0.0}]
+        {'kind': 'valve_stuck_closed', 'target': 'b', 'start_s': 2.0, 'end_s': 3.0, 'value': 0.0}
+    ]
     # the stuck valve itself, in piston/state: spool b closed throughout, though its gate still switches
     state = _joint_states(bag)
     assert state['names'] == ['piston', 'valve_a', 'valve_b']
-    stuck = _within(state['t'], 2.0005, 3.0)  # the sample at 2.0 s holds the state before the fault acts
+    stuck = _within(
+        state['t'], 2.0005, 3.0
+    )  # the sample at 2.0 s holds the state before the fault acts
     assert np.all(state['position'][stuck, 2] == 0.0)
     assert np.any(state['position'][_within(state['t'], 1.0, 2.0), 2] > 0.5)
     assert np.max(graph.gate_b.hold(state['t'][stuck])) == 1.0
@@ -118,13 +131,24 @@ DIRECT_FAULTS = [
 ]
 
 
-def test_every_fault_with_a_direct_observable_shows_in_the_bag(tmp_path: Path, ros_domain_id: int) -> None:
-    scenario = _scenario('ipa_step', duration_s=1.4, reference={'step_time_s': 0.1, 'final_value': 0.07},
-                         faults=DIRECT_FAULTS)
+def test_every_fault_with_a_direct_observable_shows_in_the_bag(
+    tmp_path: Path, ros_domain_id: int
+) -> None:
+    scenario = _scenario(
+        'ipa_step',
+        duration_s=1.4,
+        reference={'step_time_s': 0.1, 'final_value': 0.07},
+        faults=DIRECT_FAULTS,
+    )
     bag = _run(scenario, tmp_path, ros_domain_id)
     run = read_bag(bag)
     state = _joint_states(bag)
-    ts, xs, opening_a, opening_b = state['t'], state['position'][:, 0], state['position'][:, 1], state['position'][:, 2]
+    ts, xs, opening_a, opening_b = (
+        state['t'],
+        state['position'][:, 0],
+        state['position'][:, 1],
+        state['position'][:, 2],
+    )
     truth = run.piston_position
     # valves: held open / closed whatever the gate says; slow: a spool between its ends for ~10 ms per edge
     # (the sample at a fault's start holds the state before the fault acts: windows from the next one)
@@ -134,7 +158,9 @@ def test_every_fault_with_a_direct_observable_shows_in_the_bag(tmp_path: Path, r
     assert np.max(run.gate_b.hold(ts[_within(ts, 0.45, 0.55)])) == 1.0  # energised at times
     partial = (opening_a > 0.0) & (opening_a < 1.0)
     assert np.sum(partial & _within(ts, 0.60, 0.71)) >= 10
-    assert not np.any(partial & ~_within(ts, 0.60, 0.71))  # ideal IPA valves otherwise: fully open or closed
+    assert not np.any(
+        partial & ~_within(ts, 0.60, 0.71)
+    )  # ideal IPA valves otherwise: fully open or closed
     # supply: supply/pressure reports the supply delivered
     supply = run.supply_pressure
     assert np.all(supply.y[_within(supply.t, 0.75, 0.85)] == 5.0e5)
@@ -144,7 +170,11 @@ def test_every_fault_with_a_direct_observable_shows_in_the_bag(tmp_path: Path, r
     assert not np.any(_within(enc.t, 0.90, 0.95)) and np.sum(_within(truth.t, 0.90, 0.95)) == 50
     pa = run.pressure_a
     frozen = pa.y[_within(pa.t, 1.00, 1.05)]
-    assert frozen.size == 50 and np.all(frozen == frozen[0]) and np.std(pa.y[_within(pa.t, 0.95, 1.00)]) > 0
+    assert (
+        frozen.size == 50
+        and np.all(frozen == frozen[0])
+        and np.std(pa.y[_within(pa.t, 0.95, 1.00)]) > 0
+    )
     pitch = 1.69e-4
     quantised = pitch * np.floor(truth.hold(enc.t) / pitch + 1e-9)
     offset = enc.y - quantised
@@ -157,31 +187,46 @@ def test_every_fault_with_a_direct_observable_shows_in_the_bag(tmp_path: Path, r
     assert np.std(burst) > 10 * np.std(calm)
     # every start and end at its instant, in the bag's metadata
     events = json.loads(_custom(bag)['pneumatic_rig.fault_events'])
-    expected = sorted([(f.start_s, 'start', f.kind) for f in DIRECT_FAULTS]
-                      + [(f.end_s, 'end', f.kind) for f in DIRECT_FAULTS if f.end_s < 1.4])
+    expected = sorted(
+        [(f.start_s, 'start', f.kind) for f in DIRECT_FAULTS]
+        + [(f.end_s, 'end', f.kind) for f in DIRECT_FAULTS if f.end_s < 1.4]
+    )
     assert sorted((e['t_s'], e['event'], e['kind']) for e in events) == expected
 
 
 @pytest.fixture(scope='module')
-def step_baseline(tmp_path_factory: pytest.TempPathFactory, domain_ids: Callable[[], int]) -> tuple[dict[str, Any], Any]:
-    scenario = _scenario('ipa_step', duration_s=0.5, reference={'step_time_s': 0.1, 'final_value': 0.07}, faults=[])
+def step_baseline(
+    tmp_path_factory: pytest.TempPathFactory, domain_ids: Callable[[], int]
+) -> tuple[dict[str, Any], Any]:
+    scenario = _scenario(
+        'ipa_step', duration_s=0.5, reference={'step_time_s': 0.1, 'final_value': 0.07}, faults=[]
+    )
     bag = _run(scenario, tmp_path_factory.mktemp('baseline'), domain_ids())
     return _joint_states(bag), read_bag(bag)
 
 
-@pytest.mark.parametrize('fault', [
-    Fault('leak_between_chambers', 0.15, 0.4, '', 2.0e-9),
-    Fault('leak_to_atmosphere', 0.15, 0.4, 'a', 2.0e-9),
-    Fault('leak_to_atmosphere', 0.15, 0.4, 'b', 2.0e-9),
-    Fault('load_force', 0.15, 0.4, '', 150.0),
-    Fault('friction_increase', 0.15, 0.4, '', 3.0),
-], ids=lambda f: f'{f.kind}_{f.target}'.rstrip('_'))
-def test_plant_faults_change_the_ground_truth_from_their_start(tmp_path: Path, ros_domain_id: int, step_baseline,
-                                                               fault: Fault) -> None:  # noqa: ANN001
+@pytest.mark.parametrize(
+    'fault',
+    [
+        Fault('leak_between_chambers', 0.15, 0.4, '', 2.0e-9),
+        Fault('leak_to_atmosphere', 0.15, 0.4, 'a', 2.0e-9),
+        Fault('leak_to_atmosphere', 0.15, 0.4, 'b', 2.0e-9),
+        Fault('load_force', 0.15, 0.4, '', 150.0),
+        Fault('friction_increase', 0.15, 0.4, '', 3.0),
+    ],
+    ids=lambda f: f'{f.kind}_{f.target}'.rstrip('_'),
+)
+def test_plant_faults_change_the_ground_truth_from_their_start(
+    tmp_path: Path, ros_domain_id: int, step_baseline, fault: Fault
+) -> None:
     """Against the fault-free run (lockstep is deterministic): piston/state identical before the start, not after."""
     base, base_run = step_baseline
-    scenario = _scenario('ipa_step', duration_s=0.5, reference={'step_time_s': 0.1, 'final_value': 0.07},
-                         faults=[fault])
+    scenario = _scenario(
+        'ipa_step',
+        duration_s=0.5,
+        reference={'step_time_s': 0.1, 'final_value': 0.07},
+        faults=[fault],
+    )
     bag = _run(scenario, tmp_path, ros_domain_id)
     state = _joint_states(bag)
     assert np.array_equal(state['t'], base['t'])
@@ -192,16 +237,21 @@ def test_plant_faults_change_the_ground_truth_from_their_start(tmp_path: Path, r
     deviation = np.max(np.abs(state['position'][after, 0] - base['position'][after, 0]))
     force_change = np.max(np.abs(state['effort'][after, 0] - base['effort'][after, 0]))
     assert deviation > 2e-5 or force_change > 5.0, (deviation, force_change)
-    if fault.kind == 'leak_to_atmosphere':  # the air lost through the leak is drawn from the supply
+    if (
+        fault.kind == 'leak_to_atmosphere'
+    ):  # the air lost through the leak is drawn from the supply
         assert read_bag(bag).air_consumption_kg > base_run.air_consumption_kg
     events = json.loads(_custom(bag)['pneumatic_rig.fault_events'])
     assert [(e['t_s'], e['event']) for e in events] == [(0.15, 'start'), (0.4, 'end')]
 
 
-def test_encoder_dropout_scenario_silences_the_encoder_for_0_2_s(tmp_path: Path, ros_domain_id: int) -> None:
+def test_encoder_dropout_scenario_silences_the_encoder_for_0_2_s(
+    tmp_path: Path, ros_domain_id: int
+) -> None:
     scenario = load_scenario('ipa_step_encoder_dropout')
     assert [(f.kind, f.target, f.start_s, f.end_s) for f in scenario.faults] == [
-        ('sensor_dropout', 'position', 1.05, 1.25)]
+        ('sensor_dropout', 'position', 1.05, 1.25)
+    ]
     scenario.duration_s = 1.5
     bag = _run(scenario, tmp_path, ros_domain_id)
     enc = _stamps(bag, '/encoder/position')
@@ -210,5 +260,7 @@ def test_encoder_dropout_scenario_silences_the_encoder_for_0_2_s(tmp_path: Path,
     assert np.sum(_within(state, 1.05, 1.25)) == 200
     run = read_bag(bag)
     duty = run.duty_a
-    assert not np.any(_within(duty.t, 1.051, 1.25))  # the sensor-triggered controller waits for readings
+    assert not np.any(
+        _within(duty.t, 1.051, 1.25)
+    )  # the sensor-triggered controller waits for readings
     assert np.sum(_within(duty.t, 1.25, 1.5)) >= 240  # and samples again once they are back

@@ -1,5 +1,6 @@
 """The pytest harness: a user's node class and an executable against the rig, readable failures,
 parallel tests without crosstalk (an inner pytest -n 2 session that loads the plugin by its entry point)."""
+
 from __future__ import annotations
 
 import importlib.util
@@ -11,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from pneumatic_rig.tools.harness import RigAssertionError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,9 +27,13 @@ def _example_module():  # noqa: ANN202
 
 def test_a_wrong_sign_controller_fails_the_assertions_readably(rig_run) -> None:  # noqa: ANN001
     example = _example_module()
-    run = rig_run('laship_step_10mm', controller=example.MyPositionController, duration_s=1.5,
-                  controller_parameters={'kp': -1000.0, 'ki': -70.0, 'kd': -1.0},  # the sign flipped
-                  reference={'step_time_s': 0.3, 'final_value': 0.075})
+    run = rig_run(
+        'laship_step_10mm',
+        controller=example.MyPositionController,
+        duration_s=1.5,
+        controller_parameters={'kp': -1000.0, 'ki': -70.0, 'kd': -1.0},  # the sign flipped
+        reference={'step_time_s': 0.3, 'final_value': 0.075},
+    )
     assert run.controller.endswith('MyPositionController') and run.execution == 'lockstep'
     assert run.time.shape == run.position.shape == run.pressure_a.shape == run.gate_b.shape
     assert run.gate_b.dtype == bool and np.isfinite(run.control_effort[-1])
@@ -37,10 +41,15 @@ def test_a_wrong_sign_controller_fails_the_assertions_readably(rig_run) -> None:
         run.assert_settles(within_s=1.0, tolerance=5e-4)
     text = str(failure.value)
     assert text.startswith('settles within 1 s to within 0.5 mm: FAILED')
-    assert re.search(r'setpoint 75 mm from 0\.300 s: \|error\| \d+\.\d+ mm at \d\.\d+ s; never entered the band', text), text
+    assert re.search(
+        r'setpoint 75 mm from 0\.300 s: \|error\| \d+\.\d+ mm at \d\.\d+ s; never entered the band',
+        text,
+    ), text
     assert f'bag:   {run.bag}' in text and 'plots:' in text
     assert (run.bag / 'metadata.yaml').is_file() and (run.out_dir / 'position.png').is_file()
-    with pytest.raises(RigAssertionError, match=r'tracking error below 2 mm after 0\.5 s: FAILED: \|error\| '):
+    with pytest.raises(
+        RigAssertionError, match=r'tracking error below 2 mm after 0\.5 s: FAILED: \|error\| '
+    ):
         run.assert_tracking_error_below(2e-3, after_s=0.5)
 
 
@@ -48,9 +57,14 @@ def test_a_wrong_sign_controller_fails_the_assertions_readably(rig_run) -> None:
 @pytest.mark.realtime
 def test_an_executable_controller_runs_with_the_nodes_as_processes(rig_run) -> None:  # noqa: ANN001
     """Our controller's console script standing for a user's executable; wall clock."""
-    run = rig_run('laship_step_10mm', controller=[sys.executable, '-m', 'pneumatic_rig.nodes.controller'],
-                  controller_parameters={'pid.p': 1000.0}, duration_s=4.0, namespace='/exe',
-                  reference={'step_time_s': 0.5, 'final_value': 0.075})
+    run = rig_run(
+        'laship_step_10mm',
+        controller=[sys.executable, '-m', 'pneumatic_rig.nodes.controller'],
+        controller_parameters={'pid.p': 1000.0},
+        duration_s=4.0,
+        namespace='/exe',
+        reference={'step_time_s': 0.5, 'final_value': 0.075},
+    )
     assert run.execution == 'processes'
     assert len(run.time) > 1000  # ~1 kHz for 4 s, less on a loaded machine
     # wall clock: process start-up and scheduling shift the transient, so check that the loop closed
@@ -60,7 +74,7 @@ def test_an_executable_controller_runs_with_the_nodes_as_processes(rig_run) -> N
     assert (run.out_dir / 'logs' / 'controller.log').is_file()
 
 
-PARALLEL_TEST = '''
+PARALLEL_TEST = """
 import json, os, time
 from pathlib import Path
 import numpy as np
@@ -88,32 +102,61 @@ def test_parallel(rig_run, rig_domain_id):
     assert abs(run.position[-1] - FINAL) < 1e-3
     (BARRIER.parent / f'{{FINAL}}.json').write_text(json.dumps(
         {{'domain': rig_domain_id, 'start': start, 'end': end, 'pid': os.getpid()}}))
-'''
+"""
 
-FAILING_TEST = '''
+FAILING_TEST = """
 def test_a_plain_assert_failure_keeps_bag_and_plots(rig_run):
     run = rig_run('laship_step_10mm', duration_s=0.5, name='failing')
     assert run.metrics['valve_a_switches'] == -1, 'deliberately failing'
-'''
+"""
 
 
 @pytest.mark.realtime
-def test_parallel_harness_tests_do_not_hear_each_other_and_failures_keep_artifacts(tmp_path: Path) -> None:
+def test_parallel_harness_tests_do_not_hear_each_other_and_failures_keep_artifacts(
+    tmp_path: Path,
+) -> None:
     (tmp_path / 'barrier').mkdir()
-    (tmp_path / 'test_parallel_a.py').write_text(PARALLEL_TEST.format(final=0.075), encoding='utf-8')
-    (tmp_path / 'test_parallel_b.py').write_text(PARALLEL_TEST.format(final=0.065), encoding='utf-8')
+    (tmp_path / 'test_parallel_a.py').write_text(
+        PARALLEL_TEST.format(final=0.075), encoding='utf-8'
+    )
+    (tmp_path / 'test_parallel_b.py').write_text(
+        PARALLEL_TEST.format(final=0.065), encoding='utf-8'
+    )
     (tmp_path / 'test_failing.py').write_text(FAILING_TEST, encoding='utf-8')
-    (tmp_path / 'test_my_controller.py').write_text(EXAMPLE.read_text(encoding='utf-8'), encoding='utf-8')
+    (tmp_path / 'test_my_controller.py').write_text(
+        EXAMPLE.read_text(encoding='utf-8'), encoding='utf-8'
+    )
     env = dict(os.environ, RIG_BARRIER=str(tmp_path / 'barrier'))
     env.pop('PYTEST_XDIST_WORKER', None)
     env.pop('PYTEST_XDIST_TESTRUNUID', None)
     env.pop('PYTEST_ADDOPTS', None)
     artifacts = tmp_path / 'artifacts'
     inner = subprocess.run(
-        [sys.executable, '-m', 'pytest', '-n', '2', '--dist', 'loadfile', '-p', 'no:cacheprovider', '-q',
-         '-W', 'ignore::DeprecationWarning', f'--rig-artifacts={artifacts}',
-         'test_parallel_a.py', 'test_parallel_b.py', 'test_failing.py', 'test_my_controller.py'],
-        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+        [
+            sys.executable,
+            '-m',
+            'pytest',
+            '-n',
+            '2',
+            '--dist',
+            'loadfile',
+            '-p',
+            'no:cacheprovider',
+            '-q',
+            '-W',
+            'ignore::DeprecationWarning',
+            f'--rig-artifacts={artifacts}',
+            'test_parallel_a.py',
+            'test_parallel_b.py',
+            'test_failing.py',
+            'test_my_controller.py',
+        ],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     out = inner.stdout + inner.stderr
     assert re.search(r'1 failed, 4 passed', out), out
     import json
@@ -123,5 +166,7 @@ def test_parallel_harness_tests_do_not_hear_each_other_and_failures_keep_artifac
     assert a['start'] < b['end'] and b['start'] < a['end']  # the runs overlapped in time
     # the plain assert's failure report names where the bag and plots are; they were copied there
     assert 'rig runs of this test (bag and plots kept)' in out and 'deliberately failing' in out
-    kept = artifacts / 'test_failing.py_test_a_plain_assert_failure_keeps_bag_and_plots' / 'failing'
+    kept = (
+        artifacts / 'test_failing.py_test_a_plain_assert_failure_keeps_bag_and_plots' / 'failing'
+    )
     assert (kept / 'run' / 'metadata.yaml').is_file() and (kept / 'overview.png').is_file(), out

@@ -1,21 +1,23 @@
 """The whole loop in lockstep: deterministic, identical across executors, rigs in namespaces independent, close to simulate."""
+
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
 import pytest
-from rosbags.rosbag2 import Reader
-
 from pneumatic_rig.tools.graph_runner import node_parameters, run_scenario_graph
 from pneumatic_rig.tools.lockstep import Lockstep
 from pneumatic_rig.tools.scenario import load_scenario
+from rosbags.rosbag2 import Reader
 
 
 def _short_step(duration_s: float = 0.6, step_time_s: float = 0.1, final: float = 0.075):  # noqa: ANN202
     scenario = load_scenario('laship_step_10mm')
     nodes = node_parameters(scenario)
-    nodes['reference'].update({'reference.step_time_s': step_time_s, 'reference.final_value': final})
+    nodes['reference'].update(
+        {'reference.step_time_s': step_time_s, 'reference.final_value': final}
+    )
     return scenario, nodes, duration_s
 
 
@@ -27,7 +29,9 @@ def _messages(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
     return out
 
 
-def _run(tmp: Path, name: str, rigs, duration: float, domain: int, executor: str = 'lockstep') -> Path:  # noqa: ANN001
+def _run(
+    tmp: Path, name: str, rigs, duration: float, domain: int, executor: str = 'lockstep'
+) -> Path:
     bag = tmp / name
     with Lockstep(rigs, bag_path=bag, domain_id=domain, executor=executor) as lockstep:
         stats = lockstep.run(duration)
@@ -39,15 +43,28 @@ def test_two_runs_record_identical_messages(tmp_path: Path, ros_domain_id: int) 
     _, nodes, duration = _short_step()
     first = _messages(_run(tmp_path, 'a', [('', nodes)], duration, ros_domain_id))
     second = _messages(_run(tmp_path, 'b', [('', nodes)], duration, ros_domain_id))
-    assert set(first) == {'/setpoint', '/encoder/position', '/chamber_a/pressure', '/chamber_b/pressure',
-                          '/supply/pressure', '/piston/state', '/control_effort', '/valve_a/duty_cycle',
-                          '/valve_b/duty_cycle', '/valve_a/gate', '/valve_b/gate', '/clock'}
+    assert set(first) == {
+        '/setpoint',
+        '/encoder/position',
+        '/chamber_a/pressure',
+        '/chamber_b/pressure',
+        '/supply/pressure',
+        '/piston/state',
+        '/control_effort',
+        '/valve_a/duty_cycle',
+        '/valve_b/duty_cycle',
+        '/valve_a/gate',
+        '/valve_b/gate',
+        '/clock',
+    }
     assert len(first['/encoder/position']) == round(duration * 1000)
     assert len(first['/valve_b/gate']) > 4
     assert first == second  # value for value, time for time
 
 
-def test_the_rclpy_events_executor_gives_the_same_messages(tmp_path: Path, ros_domain_id: int) -> None:
+def test_the_rclpy_events_executor_gives_the_same_messages(
+    tmp_path: Path, ros_domain_id: int
+) -> None:
     _, nodes, _ = _short_step()
     duration = 0.25
     ours = _messages(_run(tmp_path, 'a', [('', nodes)], duration, ros_domain_id, 'lockstep'))
@@ -65,7 +82,9 @@ def test_rigs_in_namespaces_do_not_interfere(tmp_path: Path, ros_domain_id: int)
     rig1 = _messages(both / 'rig1')
     rig2 = _messages(both / 'rig2')
     # /clock is shared (absolute) and also ticks at rig2's PWM edges; everything else is equal
-    assert {k: v for k, v in rig1.items() if k != '/clock'} == {k: v for k, v in alone.items() if k != '/clock'}
+    assert {k: v for k, v in rig1.items() if k != '/clock'} == {
+        k: v for k, v in alone.items() if k != '/clock'
+    }
     assert all(topic.startswith(('/rig2/', '/clock')) for topic in rig2)
     assert rig2['/rig2/setpoint'][-1] != rig1['/rig1/setpoint'][-1]
 
@@ -79,11 +98,15 @@ def test_harness_with_our_controller_reproduces_simulate(rig_run) -> None:  # no
 
     run = rig_run('laship_step_10mm')
     model = compute_metrics(simulate_scenario(load_scenario('laship_step_10mm')))
-    assert run.metrics['steady_state_error_m'] == pytest.approx(model['steady_state_error_m'], abs=5e-5)
+    assert run.metrics['steady_state_error_m'] == pytest.approx(
+        model['steady_state_error_m'], abs=5e-5
+    )
     assert run.metrics['max_abs_error_m'] == pytest.approx(model['max_abs_error_m'], rel=0.10)
     assert run.run.air_consumption_kg is not None and run.run.air_consumption_kg > 0.0
     assert np.all(np.diff(run.time) > 0) and run.time[-1] == pytest.approx(15.0, abs=2e-3)
-    run.assert_settles(within_s=2.0, tolerance=5e-4).assert_pressures_within(min_pa=6.0e5, max_pa=7.2e5)
+    run.assert_settles(within_s=2.0, tolerance=5e-4).assert_pressures_within(
+        min_pa=6.0e5, max_pa=7.2e5
+    )
 
 
 @pytest.mark.slow
@@ -94,8 +117,14 @@ def test_run_agrees_with_simulate(tmp_path: Path, ros_domain_id: int) -> None:
     from pneumatic_rig.tools.simulation import simulate_scenario
 
     scenario = load_scenario('laship_sine_8mm')
-    bag = run_scenario_graph(scenario, tmp_path, realtime=False, in_process=True, progress=False,
-                             domain_id=ros_domain_id)
+    bag = run_scenario_graph(
+        scenario,
+        tmp_path,
+        realtime=False,
+        in_process=True,
+        progress=False,
+        domain_id=ros_domain_id,
+    )
     graph = compute_metrics(read_bag(bag))
     model = compute_metrics(simulate_scenario(scenario))
     assert graph['steady_state_error_m'] == pytest.approx(model['steady_state_error_m'], abs=5e-5)

@@ -2,16 +2,16 @@
 
 (Two whole rigs under two namespaces not interfering: test_lockstep.py::test_rigs_in_namespaces_do_not_interfere.)
 """
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from pneumatic_rig.tools.graph_runner import node_parameters
 from pneumatic_rig.tools.many_cylinders import GraphLockstep, cylinder_graph
 from pneumatic_rig.tools.scenario import load_scenario
 
-pytestmark = pytest.mark.xdist_group("many_cylinders")  # one module fixture, built once
+pytestmark = pytest.mark.xdist_group('many_cylinders')  # one module fixture, built once
 
 TARGETS = (0.075, 0.072, 0.066)  # from 0.070 m: each cylinder its own way
 DURATION_S = 1.5
@@ -42,7 +42,9 @@ def test_one_plant_node_three_cylinders_every_loop_closes(three_in_one_plant) ->
     plant, controllers, names, trace = three_in_one_plant
     for k, target in enumerate(TARGETS):
         assert abs(trace[k][-1] - target) < 5e-4, (k, trace[k][-5:])
-        assert controllers[k].sample_count > 0.95 * DURATION_S * 1000  # sampled on every reading of its cylinder
+        assert (
+            controllers[k].sample_count > 0.95 * DURATION_S * 1000
+        )  # sampled on every reading of its cylinder
         assert controllers[k].missed_deadlines == 0
     assert plant.samples == round(DURATION_S * 1000)
 
@@ -50,15 +52,26 @@ def test_one_plant_node_three_cylinders_every_loop_closes(three_in_one_plant) ->
 def test_each_cylinder_has_the_design_topics_under_its_namespace(three_in_one_plant) -> None:  # noqa: ANN001
     _, _, names, _ = three_in_one_plant
     for k in range(1, 4):
-        for topic in ('encoder/position', 'chamber_a/pressure', 'chamber_b/pressure', 'supply/pressure',
-                      'piston/state', 'valve_a/gate', 'valve_b/gate', 'valve_a/duty_cycle', 'valve_b/duty_cycle',
-                      'setpoint', 'control_effort'):
+        for topic in (
+            'encoder/position',
+            'chamber_a/pressure',
+            'chamber_b/pressure',
+            'supply/pressure',
+            'piston/state',
+            'valve_a/gate',
+            'valve_b/gate',
+            'valve_a/duty_cycle',
+            'valve_b/duty_cycle',
+            'setpoint',
+            'control_effort',
+        ):
             assert f'/rig{k}/{topic}' in names
     assert '/encoder/position' not in names
 
 
-def test_a_cylinder_of_the_vectorised_plant_moves_as_a_plant_of_its_own(three_in_one_plant,
-                                                                         ros_domain_id: int) -> None:  # noqa: ANN001
+def test_a_cylinder_of_the_vectorised_plant_moves_as_a_plant_of_its_own(
+    three_in_one_plant, ros_domain_id: int
+) -> None:
     """Cylinder 2 of three (seed + 1) against a lone rig with that seed and target (the 'namespaces' way)."""
     _, _, _, trace = three_in_one_plant
     specs = [s for s in _graph('namespaces', 2) if s.namespace == '/rig2']
@@ -70,4 +83,6 @@ def test_a_cylinder_of_the_vectorised_plant_moves_as_a_plant_of_its_own(three_in
             alone.append(float(plant._states[0, 0]))
     # the same physics; only where the integration is split differs (the vectorised plant also stops at
     # the other cylinders' gate edges): measured 2 nm
-    assert np.max(np.abs(np.array(alone) - trace[1])) < 1e-7, np.max(np.abs(np.array(alone) - trace[1]))
+    assert np.max(np.abs(np.array(alone) - trace[1])) < 1e-7, np.max(
+        np.abs(np.array(alone) - trace[1])
+    )

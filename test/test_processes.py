@@ -1,4 +1,5 @@
 """The four nodes as separate processes in real time (as ros2 run starts them); the loop closes."""
+
 from __future__ import annotations
 
 import os
@@ -6,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from pneumatic_rig.tools import graph_runner
 from pneumatic_rig.tools.bag import read_bag
 from pneumatic_rig.tools.scenario import load_scenario
@@ -16,11 +16,14 @@ pytestmark = pytest.mark.realtime
 
 
 @pytest.mark.slow
-def test_separate_processes_close_the_loop_in_real_time(tmp_path: Path, ros_domain_id: int,
-                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+def test_separate_processes_close_the_loop_in_real_time(
+    tmp_path: Path, ros_domain_id: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
     scenario = load_scenario('laship_step_10mm')
     scenario.duration_s = 4.0
-    scenario.nodes['reference'].update({'reference.step_time_s': 0.5, 'reference.final_value': 0.075})
+    scenario.nodes['reference'].update(
+        {'reference.step_time_s': 0.5, 'reference.final_value': 0.075}
+    )
     started: list[graph_runner.NodeProcesses] = []
     original = graph_runner.NodeProcesses.__init__
 
@@ -29,11 +32,23 @@ def test_separate_processes_close_the_loop_in_real_time(tmp_path: Path, ros_doma
         original(self, *args, **kwargs)
 
     monkeypatch.setattr(graph_runner.NodeProcesses, '__init__', spy)
-    bag = graph_runner.run_scenario_graph(scenario, tmp_path, realtime=True, in_process=False, progress=False,
-                                          namespace='/rt', domain_id=ros_domain_id)
+    bag = graph_runner.run_scenario_graph(
+        scenario,
+        tmp_path,
+        realtime=True,
+        in_process=False,
+        progress=False,
+        namespace='/rt',
+        domain_id=ros_domain_id,
+    )
     run = read_bag(bag, namespace='/rt')
     # every node ran as its own process and none is left behind
-    assert len(started) == 1 and set(started[0].procs) == {'plant_simulator', 'valve_driver', 'controller', 'reference'}
+    assert len(started) == 1 and set(started[0].procs) == {
+        'plant_simulator',
+        'valve_driver',
+        'controller',
+        'reference',
+    }
     for proc in started[0].procs.values():
         assert proc.poll() is not None
         with pytest.raises(ProcessLookupError):

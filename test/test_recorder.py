@@ -1,5 +1,6 @@
 """`pneumatic-rig record`: nothing lost at 1 kHz on every rig topic, clean close on SIGINT/SIGTERM,
 a SIGKILLed recording readable up to its last flush and recoverable; definitions other tools decode."""
+
 from __future__ import annotations
 
 import os
@@ -11,10 +12,9 @@ import time
 from pathlib import Path
 
 import pytest
-from rosbags.rosbag2 import Reader
-
 from pneumatic_rig.tools import topics as tp
 from pneumatic_rig.tools.bag_recovery import is_unfinished, recover_bag, scan_mcap
+from rosbags.rosbag2 import Reader
 
 RIG_TOPICS = [t for t in tp.TOPICS if t.name != tp.CLOCK_TOPIC]
 
@@ -24,8 +24,19 @@ pytestmark = pytest.mark.realtime
 
 def _record(bag: Path, domain: int, *args: str) -> subprocess.Popen[bytes]:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
-    cmd = [sys.executable, '-m', 'pneumatic_rig.tools.cli', 'record', str(bag), '--domain-id', str(domain), *args]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, stdin=subprocess.DEVNULL)
+    cmd = [
+        sys.executable,
+        '-m',
+        'pneumatic_rig.tools.cli',
+        'record',
+        str(bag),
+        '--domain-id',
+        str(domain),
+        *args,
+    ]
+    return subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, stdin=subprocess.DEVNULL
+    )
 
 
 class _Publisher:
@@ -33,21 +44,24 @@ class _Publisher:
 
     def __init__(self, domain: int, namespace: str, *, best_effort: tuple[str, ...] = ()) -> None:
         import rclpy
+        from pneumatic_rig.nodes.qos import rig_qos
+        from pneumatic_rig.tools.recorder import message_class
         from rclpy.context import Context
         from rclpy.node import Node
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rclpy.signals import SignalHandlerOptions
 
-        from pneumatic_rig.nodes.qos import rig_qos
-        from pneumatic_rig.tools.recorder import message_class
-
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(
+            context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO
+        )
         self.node = Node('load', context=self.context, namespace=namespace)
         self.pubs = []
         for topic in RIG_TOPICS:
             cls = message_class(topic.msgtype)
-            self.pubs.append((self.node.create_publisher(cls, topic.name, rig_qos(10)), cls(), topic.msgtype))
+            self.pubs.append(
+                (self.node.create_publisher(cls, topic.name, rig_qos(10)), cls(), topic.msgtype)
+            )
         for name in best_effort:
             cls = message_class(tp.FLOAT64)
             qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -93,13 +107,25 @@ def _value(msg: object) -> float:
     return float(msg.data)
 
 
-@pytest.mark.parametrize(('sig', 'storage'), [(signal.SIGINT, 'mcap'), (signal.SIGTERM, 'sqlite3')])
-def test_every_message_at_1khz_on_every_rig_topic_is_in_the_bag(tmp_path: Path, ros_domain_id: int,
-                                                                sig: signal.Signals, storage: str) -> None:
+@pytest.mark.parametrize(
+    ('sig', 'storage'), [(signal.SIGINT, 'mcap'), (signal.SIGTERM, 'sqlite3')]
+)
+def test_every_message_at_1khz_on_every_rig_topic_is_in_the_bag(
+    tmp_path: Path, ros_domain_id: int, sig: signal.Signals, storage: str
+) -> None:
     n = 1500
     bag = tmp_path / 'bag'
-    recorder = _record(bag, ros_domain_id, '--namespace', '/rig', '--storage', storage,
-                       '--topics', *[t.name for t in RIG_TOPICS], '/extra/best_effort')
+    recorder = _record(
+        bag,
+        ros_domain_id,
+        '--namespace',
+        '/rig',
+        '--storage',
+        storage,
+        '--topics',
+        *[t.name for t in RIG_TOPICS],
+        '/extra/best_effort',
+    )
     publisher = _Publisher(ros_domain_id, '/rig', best_effort=('/extra/best_effort',))
     try:
         publisher.wait_matched()  # topics created after the recorder started: found by discovery
@@ -123,7 +149,9 @@ def test_every_message_at_1khz_on_every_rig_topic_is_in_the_bag(tmp_path: Path, 
 
         store = get_typestore(Stores.ROS2_JAZZY)
         for connection, _, data in reader.messages():
-            values.setdefault(connection.topic, []).append(_value(store.deserialize_cdr(data, connection.msgtype)))
+            values.setdefault(connection.topic, []).append(
+                _value(store.deserialize_cdr(data, connection.msgtype))
+            )
     assert {f'/rig/{t.name}': n for t in RIG_TOPICS}.items() <= counts.items()
     for topic, seq in values.items():
         if topic.endswith('/gate'):
@@ -133,13 +161,18 @@ def test_every_message_at_1khz_on_every_rig_topic_is_in_the_bag(tmp_path: Path, 
     # the best-effort publisher is recorded best effort (a reliable subscription would not match it)
     assert qos['/extra/best_effort'] == 'BEST_EFFORT' and qos['/rig/setpoint'] == 'RELIABLE'
     assert counts['/extra/best_effort'] >= 0.95 * n
-    if storage == 'mcap':  # the mcap library with mcap-ros2-support decodes it from the stored definitions
+    if (
+        storage == 'mcap'
+    ):  # the mcap library with mcap-ros2-support decodes it from the stored definitions
         from mcap.reader import make_reader
         from mcap_ros2.decoder import DecoderFactory
 
         with (bag / 'bag.mcap').open('rb') as stream:
             reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-            decoded = [(channel.topic, _value(msg)) for _, channel, _, msg in reader.iter_decoded_messages()]
+            decoded = [
+                (channel.topic, _value(msg))
+                for _, channel, _, msg in reader.iter_decoded_messages()
+            ]
         assert sum(1 for topic, _ in decoded if topic == '/rig/encoder/position') == n
     from pneumatic_rig.tools.bag import read_bag
 
@@ -147,7 +180,9 @@ def test_every_message_at_1khz_on_every_rig_topic_is_in_the_bag(tmp_path: Path, 
     assert len(run.setpoint) == n and len(run.pressure_a) == n
 
 
-def test_a_killed_recording_is_readable_up_to_its_last_flush_and_recovers(tmp_path: Path, ros_domain_id: int) -> None:
+def test_a_killed_recording_is_readable_up_to_its_last_flush_and_recovers(
+    tmp_path: Path, ros_domain_id: int
+) -> None:
     bag = tmp_path / 'killed'
     recorder = _record(bag, ros_domain_id, '--flush-interval', '0.25', '--quiet')
     publisher = _Publisher(ros_domain_id, '')
@@ -180,11 +215,19 @@ def test_a_killed_recording_is_readable_up_to_its_last_flush_and_recovers(tmp_pa
     assert scan_mcap(bag / 'killed.mcap').counts() == streamed
 
     # the command says what is readable and how to recover; --recover makes a complete bag
-    refused = subprocess.run([sys.executable, '-m', 'pneumatic_rig.tools.cli', 'record', str(bag)],
-                             capture_output=True, text=True, timeout=60)
+    refused = subprocess.run(
+        [sys.executable, '-m', 'pneumatic_rig.tools.cli', 'record', str(bag)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert refused.returncode == 2 and f'pneumatic-rig record --recover {bag}' in refused.stderr
-    recovered = subprocess.run([sys.executable, '-m', 'pneumatic_rig.tools.cli', 'record', '--recover', str(bag)],
-                               capture_output=True, text=True, timeout=60)
+    recovered = subprocess.run(
+        [sys.executable, '-m', 'pneumatic_rig.tools.cli', 'record', '--recover', str(bag)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert recovered.returncode == 0, recovered.stderr
     assert f'recovered {sum(streamed.values())} messages' in recovered.stdout
     with Reader(bag) as reader:
@@ -195,12 +238,14 @@ def _cut(source: Path, target_dir: Path, fraction: float) -> Path:
     target_dir.mkdir()
     data = source.read_bytes()
     target = target_dir / f'{target_dir.name}.mcap'
-    target.write_bytes(data[:int(len(data) * fraction)])
+    target.write_bytes(data[: int(len(data) * fraction)])
     return target
 
 
 @pytest.mark.parametrize('fraction', [0.3, 0.77])
-def test_a_cut_mcap_keeps_every_complete_message_and_recovers(tmp_path: Path, fraction: float) -> None:
+def test_a_cut_mcap_keeps_every_complete_message_and_recovers(
+    tmp_path: Path, fraction: float
+) -> None:
     """Without DDS: a written bag cut mid-chunk (as a kill leaves it) -> scan, recover, read."""
     from pneumatic_rig.tools.bag import write_bag
     from pneumatic_rig.tools.scenario import load_scenario
@@ -213,8 +258,10 @@ def test_a_cut_mcap_keeps_every_complete_message_and_recovers(tmp_path: Path, fr
     assert full.complete and full.lost_bytes == 0
     cut = scan_mcap(_cut(tmp_path / 'full' / 'full.mcap', tmp_path / 'cut', fraction))
     assert not cut.complete and 0 < len(cut.messages) < len(full.messages)
-    assert cut.messages == full.messages[:len(cut.messages)]  # a prefix, byte for byte
-    assert cut.partial_chunk_messages > 0  # rosbags' chunks are uncompressed: the cut one is read too
+    assert cut.messages == full.messages[: len(cut.messages)]  # a prefix, byte for byte
+    assert (
+        cut.partial_chunk_messages > 0
+    )  # rosbags' chunks are uncompressed: the cut one is read too
     report = recover_bag(tmp_path / 'cut')
     assert report.message_count == len(cut.messages)
     with Reader(tmp_path / 'cut') as reader, Reader(tmp_path / 'full') as original:
@@ -240,13 +287,19 @@ def test_a_sqlite3_bag_without_metadata_gets_it_back(tmp_path: Path) -> None:
     assert len(back.encoder_position) == len(run.encoder_position)
 
 
-@pytest.mark.parametrize('msgtype', ['sensor_msgs/msg/JointState', 'rcl_interfaces/msg/ParameterDescriptor',
-                                     'rosgraph_msgs/msg/Clock', 'std_msgs/msg/Float64MultiArray'])
+@pytest.mark.parametrize(
+    'msgtype',
+    [
+        'sensor_msgs/msg/JointState',
+        'rcl_interfaces/msg/ParameterDescriptor',
+        'rosgraph_msgs/msg/Clock',
+        'std_msgs/msg/Float64MultiArray',
+    ],
+)
 def test_definitions_built_from_rclpy_classes_hash_like_the_jazzy_ones(msgtype: str) -> None:
     """For types rosbags does not know, the recorder builds the definition from the rclpy class."""
-    from rosbags.typesys import Stores, get_typestore
-
     from pneumatic_rig.tools.recorder import _register
+    from rosbags.typesys import Stores, get_typestore
 
     empty = get_typestore(Stores.EMPTY)
     _register(empty, msgtype)

@@ -1,4 +1,5 @@
 """Bags: write → read round trips, independent readers (mcap, sqlite3), foreign bags, errors."""
+
 from __future__ import annotations
 
 import sqlite3
@@ -12,18 +13,19 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
-
 from pneumatic_rig.tools import topics as tp
 from pneumatic_rig.tools.bag import BagError, detect_namespace, read_bag, write_bag
 from pneumatic_rig.tools.run_data import RunData, TimeSeries
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 STORAGES = ('mcap', 'sqlite3')
 
 
-def make_run(n: int = 300, *, dt_s: float = 1e-3, t0_s: float = 0.0, mode: str = 'position') -> RunData:
+def make_run(
+    n: int = 300, *, dt_s: float = 1e-3, t0_s: float = 0.0, mode: str = 'position'
+) -> RunData:
     """All signals at ``dt_s``; controller topics at half the sensor rate, offset by dt/2."""
     rng = np.random.default_rng(42)
     t = t0_s + np.arange(n) * dt_s
@@ -70,8 +72,15 @@ def expected_counts(run: RunData, namespace: str = '') -> dict[str, int]:
         tp.resolve('supply/pressure', namespace): len(run.supply_pressure),
         tp.resolve('piston/state', namespace): len(run.piston_position),
     }
-    sensor_t = np.concatenate([run.encoder_position.t, run.pressure_a.t, run.pressure_b.t,
-                               run.supply_pressure.t, run.piston_position.t])
+    sensor_t = np.concatenate(
+        [
+            run.encoder_position.t,
+            run.pressure_a.t,
+            run.pressure_b.t,
+            run.supply_pressure.t,
+            run.piston_position.t,
+        ]
+    )
     counts['/clock'] = np.unique(np.rint(sensor_t * 1e9).astype(np.int64)).size
     return counts
 
@@ -79,23 +88,35 @@ def expected_counts(run: RunData, namespace: str = '') -> dict[str, int]:
 # ---------------------------------------------------------------- topics helper
 
 
-@pytest.mark.parametrize(('name', 'namespace', 'expected'), [
-    ('setpoint', '/rig1', '/rig1/setpoint'),
-    ('setpoint', '', '/setpoint'),
-    ('setpoint', None, '/setpoint'),
-    ('encoder/position', 'rig1/', '/rig1/encoder/position'),
-    ('valve_a/gate', '/lab/rig2', '/lab/rig2/valve_a/gate'),
-    ('/clock', '/rig1', '/clock'),
-])
+@pytest.mark.parametrize(
+    ('name', 'namespace', 'expected'),
+    [
+        ('setpoint', '/rig1', '/rig1/setpoint'),
+        ('setpoint', '', '/setpoint'),
+        ('setpoint', None, '/setpoint'),
+        ('encoder/position', 'rig1/', '/rig1/encoder/position'),
+        ('valve_a/gate', '/lab/rig2', '/lab/rig2/valve_a/gate'),
+        ('/clock', '/rig1', '/clock'),
+    ],
+)
 def test_resolve(name: str, namespace: str | None, expected: str) -> None:
     assert tp.resolve(name, namespace) == expected
 
 
 def test_topic_table_matches_design() -> None:
     assert set(tp.RIG_TOPICS) == {
-        'setpoint', 'valve_a/duty_cycle', 'valve_b/duty_cycle', 'valve_a/gate', 'valve_b/gate',
-        'encoder/position', 'chamber_a/pressure', 'chamber_b/pressure', 'supply/pressure',
-        'piston/state', 'control_effort'}
+        'setpoint',
+        'valve_a/duty_cycle',
+        'valve_b/duty_cycle',
+        'valve_a/gate',
+        'valve_b/gate',
+        'encoder/position',
+        'chamber_a/pressure',
+        'chamber_b/pressure',
+        'supply/pressure',
+        'piston/state',
+        'control_effort',
+    }
     assert tp.TOPIC_TYPES['/clock'] == 'rosgraph_msgs/msg/Clock'
     assert tp.TOPIC_TYPES['encoder/position'] == 'sensor_msgs/msg/JointState'
     assert tp.TOPIC_TYPES['chamber_b/pressure'] == 'sensor_msgs/msg/FluidPressure'
@@ -138,9 +159,13 @@ def test_topics_types_and_counts_are_exact(tmp_path: Path, storage: str) -> None
     meta = metadata(tmp_path / 'bag')
     assert meta['version'] == 8
     assert meta['storage_identifier'] == storage
-    topics = {t['topic_metadata']['name']: (t['topic_metadata']['type'], t['message_count'])
-              for t in meta['topics_with_message_count']}
-    expected_types = {tp.resolve(name, '/rig1'): msgtype for name, msgtype in tp.TOPIC_TYPES.items()}
+    topics = {
+        t['topic_metadata']['name']: (t['topic_metadata']['type'], t['message_count'])
+        for t in meta['topics_with_message_count']
+    }
+    expected_types = {
+        tp.resolve(name, '/rig1'): msgtype for name, msgtype in tp.TOPIC_TYPES.items()
+    }
     assert {k: v[0] for k, v in topics.items()} == expected_types
     counts = expected_counts(run, '/rig1')
     assert {k: v[1] for k, v in topics.items()} == counts
@@ -152,15 +177,18 @@ def test_empty_signals_give_topics_without_messages(tmp_path: Path) -> None:
     full = make_run()
     run = RunData(setpoint=full.setpoint, encoder_position=full.encoder_position)
     write_bag(tmp_path / 'bag', run)
-    topics = {t['topic_metadata']['name']: t['message_count']
-              for t in metadata(tmp_path / 'bag')['topics_with_message_count']}
+    topics = {
+        t['topic_metadata']['name']: t['message_count']
+        for t in metadata(tmp_path / 'bag')['topics_with_message_count']
+    }
     assert len(topics) == len(tp.TOPICS)
     assert topics['/setpoint'] == len(full.setpoint)
     assert topics['/piston/state'] == 0
     assert topics['/clock'] == len(full.encoder_position)
     back = read_bag(tmp_path / 'bag')
-    assert back.equals(RunData(setpoint=full.setpoint, encoder_position=full.encoder_position),
-                       atol_t_s=1e-12)
+    assert back.equals(
+        RunData(setpoint=full.setpoint, encoder_position=full.encoder_position), atol_t_s=1e-12
+    )
     assert len(back.pressure_a) == 0 and len(back.piston_effort) == 0
     assert back.air_consumption_kg is None
 
@@ -180,7 +208,9 @@ def test_mcap_library_decodes_every_message(tmp_path: Path) -> None:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
         assert summary is not None
-        for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+        for schema, channel, message, decoded in reader.iter_decoded_messages(
+            log_time_order=False
+        ):
             assert message.log_time >= last_log_time, 'messages are written in log-time order'
             last_log_time = message.log_time
             assert channel.message_encoding == 'cdr'
@@ -215,7 +245,9 @@ def test_mcap_library_decodes_every_message(tmp_path: Path) -> None:
         assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == log_time
     assert [m.data for _, m in got['/rig1/valve_b/gate']] == run.gate_b.y.tolist()
     assert [m.data for _, m in got['/rig1/setpoint']] == run.setpoint.y.tolist()
-    assert [lt for lt, _ in got['/rig1/setpoint']] == np.rint(run.setpoint.t * 1e9).astype(int).tolist()
+    assert [lt for lt, _ in got['/rig1/setpoint']] == np.rint(run.setpoint.t * 1e9).astype(
+        int
+    ).tolist()
     for log_time, msg in got['/clock']:
         assert msg.clock.sec * 10**9 + msg.clock.nanosec == log_time
 
@@ -229,17 +261,22 @@ def test_sqlite3_bag_opens_with_sqlite(tmp_path: Path) -> None:
     try:
         topics = dict(con.execute('SELECT name, type FROM topics').fetchall())
         assert topics == {tp.resolve(k): v for k, v in tp.TOPIC_TYPES.items()}
-        defs = dict(con.execute(
-            'SELECT topic_type, encoded_message_definition FROM message_definitions').fetchall())
+        defs = dict(
+            con.execute(
+                'SELECT topic_type, encoded_message_definition FROM message_definitions'
+            ).fetchall()
+        )
         assert set(defs) == set(tp.TOPIC_TYPES.values())
         assert all(defs.values())
         rows = con.execute(
             'SELECT t.name, COUNT(*) FROM messages m JOIN topics t ON m.topic_id = t.id '
-            'GROUP BY t.name').fetchall()
+            'GROUP BY t.name'
+        ).fetchall()
         assert dict(rows) == {k: v for k, v in expected_counts(run).items() if v}
         raw = con.execute(
-            "SELECT m.timestamp, m.data FROM messages m JOIN topics t ON m.topic_id = t.id "
-            "WHERE t.name = '/chamber_a/pressure' ORDER BY m.id").fetchall()
+            'SELECT m.timestamp, m.data FROM messages m JOIN topics t ON m.topic_id = t.id '
+            "WHERE t.name = '/chamber_a/pressure' ORDER BY m.id"
+        ).fetchall()
     finally:
         con.close()
     for (stamp, data), t, y in zip(raw, run.pressure_a.t, run.pressure_a.y):
@@ -268,12 +305,21 @@ def test_bytes_equal_typestore_serialize_cdr_of_fresh_messages(tmp_path: Path) -
             if topic == '/clock':
                 msg = types[tp.CLOCK](Time(ns // 10**9, ns % 10**9))
             elif topic == '/encoder/position':
-                msg = types[tp.JOINT_STATE](header(ns), ['piston'], np.array([run.encoder_position.y[i]]),
-                                            np.empty(0), np.empty(0))
+                msg = types[tp.JOINT_STATE](
+                    header(ns),
+                    ['piston'],
+                    np.array([run.encoder_position.y[i]]),
+                    np.empty(0),
+                    np.empty(0),
+                )
             elif topic == '/piston/state':
-                msg = types[tp.JOINT_STATE](header(ns), ['piston'], np.array([run.piston_position.y[i]]),
-                                            np.array([run.piston_velocity.y[i]]),
-                                            np.array([run.piston_effort.y[i]]))
+                msg = types[tp.JOINT_STATE](
+                    header(ns),
+                    ['piston'],
+                    np.array([run.piston_position.y[i]]),
+                    np.array([run.piston_velocity.y[i]]),
+                    np.array([run.piston_effort.y[i]]),
+                )
             elif schema.name == tp.FLUID_PRESSURE:
                 msg = types[tp.FLUID_PRESSURE](header(ns), float(_series(run, topic).y[i]), 0.0)
             elif schema.name == tp.BOOL:
@@ -286,12 +332,18 @@ def test_bytes_equal_typestore_serialize_cdr_of_fresh_messages(tmp_path: Path) -
 
 
 _TOPIC_SIGNAL = {
-    '/setpoint': 'setpoint', '/control_effort': 'control_effort',
-    '/valve_a/duty_cycle': 'duty_a', '/valve_b/duty_cycle': 'duty_b',
-    '/valve_a/gate': 'gate_a', '/valve_b/gate': 'gate_b',
-    '/encoder/position': 'encoder_position', '/chamber_a/pressure': 'pressure_a',
-    '/chamber_b/pressure': 'pressure_b', '/supply/pressure': 'supply_pressure',
-    '/piston/state': 'piston_position', '/clock': 'encoder_position',
+    '/setpoint': 'setpoint',
+    '/control_effort': 'control_effort',
+    '/valve_a/duty_cycle': 'duty_a',
+    '/valve_b/duty_cycle': 'duty_b',
+    '/valve_a/gate': 'gate_a',
+    '/valve_b/gate': 'gate_b',
+    '/encoder/position': 'encoder_position',
+    '/chamber_a/pressure': 'pressure_a',
+    '/chamber_b/pressure': 'pressure_b',
+    '/supply/pressure': 'supply_pressure',
+    '/piston/state': 'piston_position',
+    '/clock': 'encoder_position',
 }
 
 
@@ -317,41 +369,61 @@ def _foreign_bag(path: Path, *, storage: StoragePlugin = StoragePlugin.MCAP) -> 
     writer = Writer(path, version=8, storage_plugin=storage)
     writer.open()
     conn = {
-        'enc': writer.add_connection('/rig2/encoder/position', tp.JOINT_STATE, typestore=TYPESTORE),
-        'pa': writer.add_connection('/rig2/chamber_a/pressure', tp.FLUID_PRESSURE, typestore=TYPESTORE),
+        'enc': writer.add_connection(
+            '/rig2/encoder/position', tp.JOINT_STATE, typestore=TYPESTORE
+        ),
+        'pa': writer.add_connection(
+            '/rig2/chamber_a/pressure', tp.FLUID_PRESSURE, typestore=TYPESTORE
+        ),
         'sp': writer.add_connection('/rig2/setpoint', tp.FLOAT64, typestore=TYPESTORE),
         'gate': writer.add_connection('/rig2/valve_a/gate', tp.BOOL, typestore=TYPESTORE),
         'other_sp': writer.add_connection('/rig3/setpoint', tp.FLOAT64, typestore=TYPESTORE),
-        'unrelated': writer.add_connection('/diagnostics_value', 'std_msgs/msg/Float32',
-                                           typestore=TYPESTORE),
+        'unrelated': writer.add_connection(
+            '/diagnostics_value', 'std_msgs/msg/Float32', typestore=TYPESTORE
+        ),
     }
     for i in range(50):
         stamp = base + i * 2_000_000
         received = stamp + 350_000  # the recorder logs on receipt
         hdr = Header(Time(stamp // 10**9, stamp % 10**9), 'rig2')
         pos = 0.01 * i
-        js = types[tp.JOINT_STATE](hdr, ['rod_lock', 'piston'], np.array([9.0, pos]),
-                                   np.array([0.0, 0.1]), np.empty(0))
+        js = types[tp.JOINT_STATE](
+            hdr, ['rod_lock', 'piston'], np.array([9.0, pos]), np.array([0.0, 0.1]), np.empty(0)
+        )
         writer.write(conn['enc'], received, TYPESTORE.serialize_cdr(js, tp.JOINT_STATE))
         truth['enc'].append((stamp, pos))
         fp = types[tp.FLUID_PRESSURE](hdr, 2e5 + i, 0.5)
         writer.write(conn['pa'], received + 1000, TYPESTORE.serialize_cdr(fp, tp.FLUID_PRESSURE))
         truth['pa'].append((stamp, 2e5 + i))
         if i % 10 == 0:
-            writer.write(conn['sp'], received, TYPESTORE.serialize_cdr(types[tp.FLOAT64](0.02 * i), tp.FLOAT64))
+            writer.write(
+                conn['sp'],
+                received,
+                TYPESTORE.serialize_cdr(types[tp.FLOAT64](0.02 * i), tp.FLOAT64),
+            )
             truth['sp'].append((received, 0.02 * i))
-            writer.write(conn['other_sp'], received,
-                         TYPESTORE.serialize_cdr(types[tp.FLOAT64](-1.0), tp.FLOAT64))
-        writer.write(conn['gate'], received, TYPESTORE.serialize_cdr(types[tp.BOOL](i % 3 == 0), tp.BOOL))
+            writer.write(
+                conn['other_sp'],
+                received,
+                TYPESTORE.serialize_cdr(types[tp.FLOAT64](-1.0), tp.FLOAT64),
+            )
+        writer.write(
+            conn['gate'], received, TYPESTORE.serialize_cdr(types[tp.BOOL](i % 3 == 0), tp.BOOL)
+        )
         truth['gate'].append((received, i % 3 == 0))
-        writer.write(conn['unrelated'], received,
-                     TYPESTORE.serialize_cdr(types['std_msgs/msg/Float32'](1.0), 'std_msgs/msg/Float32'))
+        writer.write(
+            conn['unrelated'],
+            received,
+            TYPESTORE.serialize_cdr(types['std_msgs/msg/Float32'](1.0), 'std_msgs/msg/Float32'),
+        )
     writer.close()
     return truth
 
 
 @pytest.mark.parametrize('storage', [StoragePlugin.MCAP, StoragePlugin.SQLITE3])
-def test_foreign_bag_autodetects_namespace_and_uses_stamps(tmp_path: Path, storage: StoragePlugin) -> None:
+def test_foreign_bag_autodetects_namespace_and_uses_stamps(
+    tmp_path: Path, storage: StoragePlugin
+) -> None:
     truth = _foreign_bag(tmp_path / 'rig_recording', storage=storage)
     run = read_bag(tmp_path / 'rig_recording')
     assert run.scenario == 'rig_recording'
@@ -367,8 +439,16 @@ def test_foreign_bag_autodetects_namespace_and_uses_stamps(tmp_path: Path, stora
     np.testing.assert_allclose(run.setpoint.t, np.array(log) / 1e9, rtol=0, atol=1e-6)
     np.testing.assert_array_equal(run.setpoint.y, sp)
     assert run.gate_a.y.tolist() == [g for _, g in truth['gate']]
-    for empty in ('pressure_b', 'supply_pressure', 'control_effort', 'duty_a', 'gate_b',
-                  'piston_position', 'piston_velocity', 'piston_effort'):
+    for empty in (
+        'pressure_b',
+        'supply_pressure',
+        'control_effort',
+        'duty_a',
+        'gate_b',
+        'piston_position',
+        'piston_velocity',
+        'piston_effort',
+    ):
         assert len(getattr(run, empty)) == 0, empty
 
 
@@ -387,14 +467,25 @@ def test_bare_mcap_file(tmp_path: Path) -> None:
     assert back.equals(RunData(**run.series(), mode='position', scenario='bag'), atol_t_s=1e-12)
 
 
-@pytest.mark.parametrize(('names', 'expected'), [
-    (['/setpoint', '/encoder/position', '/clock'], ''),
-    (['/rig1/setpoint', '/rig1/encoder/position', '/clock'], '/rig1'),
-    (['/rig2/setpoint', '/rig1/setpoint', '/rig2/encoder/position', '/rig1/encoder/position'], '/rig1'),
-    (['/rig2/setpoint', '/rig2/valve_a/gate', '/rig1/setpoint'], '/rig2'),
-    (['/lab/rig/piston/state'], '/lab/rig'),
-    (['/clock', '/rosout'], None),
-])
+@pytest.mark.parametrize(
+    ('names', 'expected'),
+    [
+        (['/setpoint', '/encoder/position', '/clock'], ''),
+        (['/rig1/setpoint', '/rig1/encoder/position', '/clock'], '/rig1'),
+        (
+            [
+                '/rig2/setpoint',
+                '/rig1/setpoint',
+                '/rig2/encoder/position',
+                '/rig1/encoder/position',
+            ],
+            '/rig1',
+        ),
+        (['/rig2/setpoint', '/rig2/valve_a/gate', '/rig1/setpoint'], '/rig2'),
+        (['/lab/rig/piston/state'], '/lab/rig'),
+        (['/clock', '/rosout'], None),
+    ],
+)
 def test_detect_namespace(names: list[str], expected: str | None) -> None:
     assert detect_namespace(names) == expected
 
@@ -426,10 +517,17 @@ def test_read_wrong_type_names_topic(tmp_path: Path) -> None:
     writer = Writer(tmp_path / 'bag', version=8, storage_plugin=StoragePlugin.MCAP)
     writer.open()
     conn = writer.add_connection('/setpoint', 'std_msgs/msg/Float32', typestore=TYPESTORE)
-    writer.write(conn, 1, TYPESTORE.serialize_cdr(TYPESTORE.types['std_msgs/msg/Float32'](1.0),
-                                                  'std_msgs/msg/Float32'))
+    writer.write(
+        conn,
+        1,
+        TYPESTORE.serialize_cdr(
+            TYPESTORE.types['std_msgs/msg/Float32'](1.0), 'std_msgs/msg/Float32'
+        ),
+    )
     writer.close()
-    with pytest.raises(BagError, match='/setpoint: type std_msgs/msg/Float32, expected std_msgs/msg/Float64'):
+    with pytest.raises(
+        BagError, match='/setpoint: type std_msgs/msg/Float32, expected std_msgs/msg/Float64'
+    ):
         read_bag(tmp_path / 'bag')
 
 
@@ -453,8 +551,10 @@ def test_write_refuses_unsorted_times(tmp_path: Path) -> None:
 
 
 def test_write_refuses_mismatched_piston_state(tmp_path: Path) -> None:
-    run = RunData(piston_position=TimeSeries([0.0, 1.0], [0.0, 0.1]),
-                  piston_velocity=TimeSeries([0.0, 0.5], [0.0, 0.1]))
+    run = RunData(
+        piston_position=TimeSeries([0.0, 1.0], [0.0, 0.1]),
+        piston_velocity=TimeSeries([0.0, 0.5], [0.0, 0.1]),
+    )
     with pytest.raises(ValueError, match='piston_velocity: .*must equal piston_position.t'):
         write_bag(tmp_path / 'bag', run)
 
@@ -464,7 +564,7 @@ def test_write_refuses_mismatched_piston_state(tmp_path: Path) -> None:
 
 def test_tool_modules_import_without_rclpy() -> None:
     """The ROS-less ``simulate`` path: tools must not import rclpy at module level."""
-    code = textwrap.dedent('''
+    code = textwrap.dedent("""
         import sys
         class Block:
             def find_spec(self, name, path=None, target=None):
@@ -475,5 +575,5 @@ def test_tool_modules_import_without_rclpy() -> None:
         import pneumatic_rig.tools.topics, pneumatic_rig.tools.run_data
         import pneumatic_rig.tools.bag, pneumatic_rig.tools.metrics, pneumatic_rig.tools.plots
         assert not any(m == 'rclpy' or m.startswith('rclpy.') for m in sys.modules)
-    ''')
+    """)
     subprocess.run([sys.executable, '-c', code], check=True, timeout=120)

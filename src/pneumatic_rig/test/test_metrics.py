@@ -1,4 +1,5 @@
 """Metrics against independent oracles: analytic second-order step response, sines, switch counts."""
+
 from __future__ import annotations
 
 import json
@@ -7,8 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.optimize import brentq
-
 from pneumatic_rig.tools.metrics import (
     METRIC_KEYS,
     compute_metrics,
@@ -18,17 +17,39 @@ from pneumatic_rig.tools.metrics import (
     write_metrics,
 )
 from pneumatic_rig.tools.run_data import RunData, TimeSeries
+from scipy.optimize import brentq
 
 DESIGN_KEYS = [
-    'scenario', 'sim_time_s', 'wall_time_s', 'real_time_factor',
-    'steady_state_error_m', 'steady_state_error_n', 'max_abs_error_m', 'max_abs_error_n',
-    'rms_error_m', 'rms_error_n', 'overshoot_percent', 'peak_time_s', 'rise_time_s',
-    'settling_time_s', 'steady_state_error_percent', 'pressure_a_min_pa', 'pressure_a_max_pa',
-    'pressure_b_min_pa', 'pressure_b_max_pa', 'valve_a_switches', 'valve_b_switches',
+    'scenario',
+    'sim_time_s',
+    'wall_time_s',
+    'real_time_factor',
+    'steady_state_error_m',
+    'steady_state_error_n',
+    'max_abs_error_m',
+    'max_abs_error_n',
+    'rms_error_m',
+    'rms_error_n',
+    'overshoot_percent',
+    'peak_time_s',
+    'rise_time_s',
+    'settling_time_s',
+    'steady_state_error_percent',
+    'pressure_a_min_pa',
+    'pressure_a_max_pa',
+    'pressure_b_min_pa',
+    'pressure_b_max_pa',
+    'valve_a_switches',
+    'valve_b_switches',
     'air_consumption_kg',
 ]
-STEP_KEYS = ('overshoot_percent', 'peak_time_s', 'rise_time_s', 'settling_time_s',
-             'steady_state_error_percent')
+STEP_KEYS = (
+    'overshoot_percent',
+    'peak_time_s',
+    'rise_time_s',
+    'settling_time_s',
+    'steady_state_error_percent',
+)
 DT = 1e-3
 
 
@@ -37,12 +58,23 @@ def second_order(tau: np.ndarray | float, zeta: float, wn: float) -> np.ndarray:
     tau = np.asarray(tau, dtype=float)
     wd = wn * math.sqrt(1 - zeta**2)
     tt = np.clip(tau, 0.0, None)
-    s = 1 - np.exp(-zeta * wn * tt) * (np.cos(wd * tt) + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * tt))
+    s = 1 - np.exp(-zeta * wn * tt) * (
+        np.cos(wd * tt) + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * tt)
+    )
     return np.where(tau >= 0, s, 0.0)
 
 
-def step_run(zeta: float, wn: float, *, r0: float, r1: float, t_step: float, duration: float,
-             setpoint_dt: float = 0.01, mode: str = 'position') -> RunData:
+def step_run(
+    zeta: float,
+    wn: float,
+    *,
+    r0: float,
+    r1: float,
+    t_step: float,
+    duration: float,
+    setpoint_dt: float = 0.01,
+    mode: str = 'position',
+) -> RunData:
     t = np.arange(round(duration / DT)) * DT
     ts = np.arange(round(duration / setpoint_dt)) * setpoint_dt
     y = r0 + (r1 - r0) * second_order(t - t_step, zeta, wn)
@@ -56,12 +88,17 @@ def step_run(zeta: float, wn: float, *, r0: float, r1: float, t_step: float, dur
 # ---------------------------------------------------------------- step response oracle
 
 
-@pytest.mark.parametrize(('zeta', 'wn', 'r0', 'r1'), [
-    (0.3, 10.0, 0.02, 0.12),    # upward step
-    (0.5, 25.0, 0.15, 0.05),    # downward step
-    (0.15, 6.0, 0.0, 0.2),      # lightly damped, slow
-])
-def test_underdamped_step_against_analytic_formulas(zeta: float, wn: float, r0: float, r1: float) -> None:
+@pytest.mark.parametrize(
+    ('zeta', 'wn', 'r0', 'r1'),
+    [
+        (0.3, 10.0, 0.02, 0.12),  # upward step
+        (0.5, 25.0, 0.15, 0.05),  # downward step
+        (0.15, 6.0, 0.0, 0.2),  # lightly damped, slow
+    ],
+)
+def test_underdamped_step_against_analytic_formulas(
+    zeta: float, wn: float, r0: float, r1: float
+) -> None:
     t_step = 1.0
     run = step_run(zeta, wn, r0=r0, r1=r1, t_step=t_step, duration=12.0)
     m = compute_metrics(run)
@@ -81,7 +118,9 @@ def test_underdamped_step_against_analytic_formulas(zeta: float, wn: float, r0: 
     outside = np.flatnonzero(np.abs(second_order(dense, zeta, wn) - 1) > 0.02)
     j = outside[-1]
     side = np.sign(second_order(dense[j], zeta, wn) - 1)
-    t_settle = brentq(lambda x: side * (second_order(x, zeta, wn) - 1) - 0.02, dense[j], dense[j + 1])
+    t_settle = brentq(
+        lambda x: side * (second_order(x, zeta, wn) - 1) - 0.02, dense[j], dense[j + 1]
+    )
     assert m['settling_time_s'] == pytest.approx(t_settle, abs=1e-4)
     envelope = -math.log(0.02 * math.sqrt(1 - zeta**2)) / (zeta * wn)
     assert m['settling_time_s'] <= envelope  # inside the exponential envelope bound
@@ -90,7 +129,9 @@ def test_underdamped_step_against_analytic_formulas(zeta: float, wn: float, r0: 
     tail = np.arange(10999, 12000) * DT - t_step  # last 1 s, both ends included
     residual = 1 - second_order(tail, zeta, wn)
     assert m['steady_state_error_percent'] == pytest.approx(100 * abs(residual.mean()), abs=1e-9)
-    assert m['steady_state_error_m'] == pytest.approx(abs(r1 - r0) * np.abs(residual).mean(), abs=1e-12)
+    assert m['steady_state_error_m'] == pytest.approx(
+        abs(r1 - r0) * np.abs(residual).mean(), abs=1e-12
+    )
     assert m['steady_state_error_percent'] < 1e-3
     assert m['steady_state_error_n'] is None
     assert m['max_abs_error_m'] == pytest.approx(abs(r1 - r0), rel=1e-9)  # right at the step
@@ -107,7 +148,9 @@ def test_step_metrics_are_measured_from_the_step_time() -> None:
 def test_force_mode_fills_newton_keys() -> None:
     run = step_run(0.4, 15.0, r0=0.0, r1=200.0, t_step=1.0, duration=6.0, mode='force')
     m = compute_metrics(run)
-    assert m['overshoot_percent'] == pytest.approx(100 * math.exp(-0.4 * math.pi / math.sqrt(0.84)), abs=1e-3)
+    assert m['overshoot_percent'] == pytest.approx(
+        100 * math.exp(-0.4 * math.pi / math.sqrt(0.84)), abs=1e-3
+    )
     for key in ('steady_state_error', 'max_abs_error', 'rms_error'):
         assert m[f'{key}_m'] is None
         assert m[f'{key}_n'] is not None
@@ -153,8 +196,10 @@ def test_sine_tracking_error_amplitude(amp_err: float, freq_hz: float, phase: fl
     w = 2 * math.pi * freq_hz
     r = 0.1 + 0.05 * np.sin(w * t)
     y = r - amp_err * np.sin(w * t + phase)
-    m = compute_metrics(RunData(setpoint=TimeSeries(t, r), encoder_position=TimeSeries(t, y),
-                                scenario='sine'), wall_time_s=2.0)
+    m = compute_metrics(
+        RunData(setpoint=TimeSeries(t, r), encoder_position=TimeSeries(t, y), scenario='sine'),
+        wall_time_s=2.0,
+    )
     assert m['max_abs_error_m'] == pytest.approx(amp_err, rel=1e-5)
     assert m['rms_error_m'] == pytest.approx(amp_err / math.sqrt(2), rel=1e-4)
     assert m['steady_state_error_m'] is None  # no constant segment
@@ -174,8 +219,11 @@ def test_sample_and_hold_onto_encoder_times() -> None:
 def test_constant_segments_and_first_step() -> None:
     ref = TimeSeries([0.0, 0.5, 1.0, 1.5, 2.0, 4.0], [0.0, 0.0, 0.1, 0.1, 0.1, 0.3])
     segs = constant_segments(ref, 6.0)
-    assert [(s.start_s, s.end_s, s.value) for s in segs] == [(0.0, 1.0, 0.0), (1.0, 4.0, 0.1),
-                                                             (4.0, 6.0, 0.3)]
+    assert [(s.start_s, s.end_s, s.value) for s in segs] == [
+        (0.0, 1.0, 0.0),
+        (1.0, 4.0, 0.1),
+        (4.0, 6.0, 0.3),
+    ]
     step = find_first_step(ref, 6.0)
     assert step is not None
     assert (step.time_s, step.r0, step.r1, step.end_s) == (1.0, 0.0, 0.1, 4.0)
@@ -186,13 +234,16 @@ def test_constant_segments_and_first_step() -> None:
 # ---------------------------------------------------------------- valves, pressures, keys
 
 
-@pytest.mark.parametrize(('gates', 'expected'), [
-    ([False, False, True, True, False, True, False, False], 4),
-    ([True, False], 1),
-    ([True, True, True], 0),
-    ([False], 0),
-    ([], None),
-])
+@pytest.mark.parametrize(
+    ('gates', 'expected'),
+    [
+        ([False, False, True, True, False, True, False, False], 4),
+        ([True, False], 1),
+        ([True, True, True], 0),
+        ([False], 0),
+        ([], None),
+    ],
+)
 def test_switch_counting(gates: list[bool], expected: int | None) -> None:
     t = np.arange(len(gates)) * DT
     run = RunData(gate_a=TimeSeries(t, np.array(gates, dtype=bool)))
@@ -213,7 +264,8 @@ def test_keys_pressures_air_and_nulls() -> None:
     run = RunData(
         pressure_a=TimeSeries(t, 2e5 + 1e5 * np.sin(t)),
         pressure_b=TimeSeries(t, np.linspace(6e5, 1.5e5, t.size)),
-        air_consumption_kg=3.5e-3, scenario='pressures_only',
+        air_consumption_kg=3.5e-3,
+        scenario='pressures_only',
     )
     m = compute_metrics(run)
     assert list(m) == DESIGN_KEYS == list(METRIC_KEYS)
@@ -223,8 +275,13 @@ def test_keys_pressures_air_and_nulls() -> None:
     assert m['air_consumption_kg'] == 3.5e-3
     assert m['scenario'] == 'pressures_only'
     assert m['wall_time_s'] is None and m['real_time_factor'] is None
-    for key in ('steady_state_error_m', 'max_abs_error_m', 'rms_error_m', *STEP_KEYS,
-                'valve_a_switches'):
+    for key in (
+        'steady_state_error_m',
+        'max_abs_error_m',
+        'rms_error_m',
+        *STEP_KEYS,
+        'valve_a_switches',
+    ):
         assert m[key] is None, key
 
 
@@ -236,8 +293,9 @@ def test_empty_run_has_every_key() -> None:
 
 
 def test_sim_time_override() -> None:
-    m = compute_metrics(RunData(setpoint=TimeSeries([0.0, 14.999], [0.0, 0.0])), sim_time_s=15.0,
-                        wall_time_s=3.0)
+    m = compute_metrics(
+        RunData(setpoint=TimeSeries([0.0, 14.999], [0.0, 0.0])), sim_time_s=15.0, wall_time_s=3.0
+    )
     assert m['sim_time_s'] == 15.0
     assert m['real_time_factor'] == 5.0
 

@@ -1,4 +1,5 @@
 """controller alone against a probe node: the PID's output, sensor-triggered sampling, gains at run time, startup errors."""
+
 from __future__ import annotations
 
 import os
@@ -7,12 +8,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from pneumatic_rig.nodes.controller import Controller
+from pneumatic_rig.nodes.qos import rig_qos
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
-
-from pneumatic_rig.nodes.controller import Controller
-from pneumatic_rig.nodes.qos import rig_qos
 
 LASHIP = Path(__file__).resolve().parents[3] / 'config' / 'laship.yaml'
 
@@ -20,14 +20,27 @@ LASHIP = Path(__file__).resolve().parents[3] / 'config' / 'laship.yaml'
 @pytest.fixture
 def loop(ros):  # noqa: ANN001, ANN201
     h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
-    node = h.add(Controller(context=h.context, parameter_overrides=[Parameter('use_sim_time', value=True)]))
-    out: dict[str, list[float]] = {'control_effort': [], 'valve_a/duty_cycle': [], 'valve_b/duty_cycle': []}
+    node = h.add(
+        Controller(context=h.context, parameter_overrides=[Parameter('use_sim_time', value=True)])
+    )
+    out: dict[str, list[float]] = {
+        'control_effort': [],
+        'valve_a/duty_cycle': [],
+        'valve_b/duty_cycle': [],
+    }
     for topic in out:
-        h.probe.create_subscription(Float64, topic, lambda m, t=topic: out[t].append(m.data), rig_qos(100))
+        h.probe.create_subscription(
+            Float64, topic, lambda m, t=topic: out[t].append(m.data), rig_qos(100)
+        )
     setpoint = h.probe.create_publisher(Float64, 'setpoint', rig_qos())
     encoder = h.probe.create_publisher(JointState, 'encoder/position', rig_qos())
-    assert h.spin_until(lambda: setpoint.get_subscription_count() >= 1 and encoder.get_subscription_count() >= 1
-                        and node._pub_u.get_subscription_count() >= 1)
+    assert h.spin_until(
+        lambda: (
+            setpoint.get_subscription_count() >= 1
+            and encoder.get_subscription_count() >= 1
+            and node._pub_u.get_subscription_count() >= 1
+        )
+    )
 
     def reading(t_ns: int, x: float) -> None:
         msg = JointState(name=['piston'], position=[x])
@@ -59,7 +72,9 @@ def test_sensor_triggered_pid_and_laship_duty_law(loop) -> None:  # noqa: ANN001
     assert len(out['control_effort']) == 1
     reading(2_000_000, 0.0702)
     assert len(out['control_effort']) == 2
-    assert out['control_effort'][-1] < 0.5  # moved towards the setpoint; derivative on measurement damps
+    assert (
+        out['control_effort'][-1] < 0.5
+    )  # moved towards the setpoint; derivative on measurement damps
     reading(5_000_000, 0.0702)  # two sample instants without a reading
     assert node.missed_deadlines == 2
 
@@ -67,10 +82,14 @@ def test_sensor_triggered_pid_and_laship_duty_law(loop) -> None:  # noqa: ANN001
 def test_gains_change_at_run_time_validated(loop) -> None:  # noqa: ANN001
     h, node, out, setpoint, reading = loop
     assert not node.set_parameters([Parameter('pid.p', value=-5.0)])[0].successful
-    result = node.set_parameters([Parameter('pid.u_min', value=2.0)])[0]  # u_min >= u_max: the core refuses
+    result = node.set_parameters([Parameter('pid.u_min', value=2.0)])[
+        0
+    ]  # u_min >= u_max: the core refuses
     assert not result.successful and 'u_min' in result.reason
     assert node.core.pid.gains.p == 1000.0
-    assert node.set_parameters([Parameter('pid.p', value=100.0), Parameter('pid.d', value=0.0)])[0].successful
+    assert node.set_parameters([Parameter('pid.p', value=100.0), Parameter('pid.d', value=0.0)])[
+        0
+    ].successful
     h.publish_clock(500_000)
     setpoint.publish(Float64(data=0.071))
     h.spin_for(0.01)
@@ -78,12 +97,26 @@ def test_gains_change_at_run_time_validated(loop) -> None:  # noqa: ANN001
     assert out['control_effort'][-1] == pytest.approx(0.1)
 
 
-def test_a_bad_parameter_file_value_exits_with_code_2_and_one_clear_line(tmp_path: Path, ros_domain_id: int) -> None:
+def test_a_bad_parameter_file_value_exits_with_code_2_and_one_clear_line(
+    tmp_path: Path, ros_domain_id: int
+) -> None:
     bad = tmp_path / 'bad.yaml'
     bad.write_text(LASHIP.read_text().replace('p: 1000.0', 'p: 1000'))
     env = {**os.environ, 'ROS_DOMAIN_ID': str(ros_domain_id)}
-    proc = subprocess.run([sys.executable, '-m', 'pneumatic_rig.nodes.controller', '--ros-args', '--params-file', str(bad)],
-                          capture_output=True, text=True, timeout=60, env=env)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            '-m',
+            'pneumatic_rig.nodes.controller',
+            '--ros-args',
+            '--params-file',
+            str(bad),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env,
+    )
     assert proc.returncode == 2
     assert 'Traceback' not in proc.stderr + proc.stdout
     fatal = [line for line in (proc.stderr + proc.stdout).splitlines() if 'FATAL' in line]

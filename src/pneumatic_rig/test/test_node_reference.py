@@ -1,24 +1,31 @@
 """reference alone against a probe node: the profile on setpoint (sim time), changes at run time."""
+
 from __future__ import annotations
 
 import pytest
-from rclpy.parameter import Parameter
-from std_msgs.msg import Float64
-
 from pneumatic_rig.nodes.qos import rig_qos
 from pneumatic_rig.nodes.reference import Reference
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64
 
 
 @pytest.fixture
 def ref(ros):  # noqa: ANN001, ANN201
     h = ros()
-    overrides = [Parameter('use_sim_time', value=True), Parameter('reference.kind', value='step'),
-                 Parameter('reference.initial_value', value=0.07), Parameter('reference.final_value', value=0.08),
-                 Parameter('reference.step_time_s', value=0.005), Parameter('publish_rate_hz', value=1000.0)]
+    overrides = [
+        Parameter('use_sim_time', value=True),
+        Parameter('reference.kind', value='step'),
+        Parameter('reference.initial_value', value=0.07),
+        Parameter('reference.final_value', value=0.08),
+        Parameter('reference.step_time_s', value=0.005),
+        Parameter('publish_rate_hz', value=1000.0),
+    ]
     node = h.add(Reference(context=h.context, parameter_overrides=overrides))
     got: list[tuple[int, float]] = []
     h.now = 0
-    h.probe.create_subscription(Float64, 'setpoint', lambda m: got.append((h.now, m.data)), rig_qos(100))
+    h.probe.create_subscription(
+        Float64, 'setpoint', lambda m: got.append((h.now, m.data)), rig_qos(100)
+    )
     assert h.spin_until(lambda: node._pub.get_subscription_count() >= 1)
 
     def run_to(ms: int) -> None:
@@ -39,15 +46,28 @@ def test_step_published_on_change(ref) -> None:  # noqa: ANN001
 
 def test_profile_changes_at_run_time_validated(ref) -> None:  # noqa: ANN001
     _, node, got, run_to = ref
-    bad = node.set_parameters_atomically([Parameter('reference.kind', value='sine'), Parameter('reference.offset', value=0.07),
-                               Parameter('reference.amplitude', value=0.01),
-                               Parameter('reference.frequency_hz', value=-1.0)])
+    bad = node.set_parameters_atomically(
+        [
+            Parameter('reference.kind', value='sine'),
+            Parameter('reference.offset', value=0.07),
+            Parameter('reference.amplitude', value=0.01),
+            Parameter('reference.frequency_hz', value=-1.0),
+        ]
+    )
     assert not bad.successful and 'frequency_hz' in bad.reason
     assert node.profile.kind == 'step'  # nothing applied
     single = node.set_parameters([Parameter('reference.final_value', value=0.09)])[0]
     assert single.successful and node.profile.final_value == 0.09
-    assert node.set_parameters_atomically([Parameter('reference.kind', value='sine'), Parameter('reference.offset', value=0.07),
-                                Parameter('reference.amplitude', value=0.01),
-                                Parameter('reference.frequency_hz', value=50.0)]).successful
+    assert node.set_parameters_atomically(
+        [
+            Parameter('reference.kind', value='sine'),
+            Parameter('reference.offset', value=0.07),
+            Parameter('reference.amplitude', value=0.01),
+            Parameter('reference.frequency_hz', value=50.0),
+        ]
+    ).successful
     run_to(5)
-    assert got[-1] == (5_000_000, pytest.approx(0.07 + 0.01 * __import__('math').sin(2 * 3.141592653589793 * 50 * 0.005)))
+    assert got[-1] == (
+        5_000_000,
+        pytest.approx(0.07 + 0.01 * __import__('math').sin(2 * 3.141592653589793 * 50 * 0.005)),
+    )

@@ -1,15 +1,14 @@
 """valve_driver alone against a probe node: PWM edge timing (sim time), fail-safe timing (real time), parameters."""
+
 from __future__ import annotations
 
 import time
 from pathlib import Path
 
-import pytest
-from rclpy.parameter import Parameter
-from std_msgs.msg import Bool, Float64
-
 from pneumatic_rig.nodes.qos import rig_qos
 from pneumatic_rig.nodes.valve_driver import ValveDriver
+from rclpy.parameter import Parameter
+from std_msgs.msg import Bool, Float64
 
 LASHIP = Path(__file__).resolve().parents[3] / 'config' / 'laship.yaml'
 
@@ -30,10 +29,15 @@ def _setup(ros, *, sim: bool, **overrides: float):  # noqa: ANN001, ANN202
     h.sim_now = 0
     for v in 'ab':
         h.probe.create_subscription(
-            Bool, f'valve_{v}/gate', lambda m, v=v: gates[v].append((now(), m.data)), rig_qos(100))
+            Bool, f'valve_{v}/gate', lambda m, v=v: gates[v].append((now(), m.data)), rig_qos(100)
+        )
     duty = {v: h.probe.create_publisher(Float64, f'valve_{v}/duty_cycle', rig_qos()) for v in 'ab'}
-    assert h.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in duty.values())
-                        and node._pub['a'].get_subscription_count() >= 1)
+    assert h.spin_until(
+        lambda: (
+            all(p.get_subscription_count() >= 1 for p in duty.values())
+            and node._pub['a'].get_subscription_count() >= 1
+        )
+    )
     return h, node, gates, duty
 
 
@@ -42,8 +46,12 @@ def test_parameters_from_the_params_file_and_validated_changes(ros) -> None:  # 
     assert node.get_parameter('pwm.period_s').value == 0.033
     assert node.get_parameter('command_timeout_s').value == 0.5
     assert not node.set_parameters([Parameter('pwm.period_s', value=-1.0)])[0].successful
-    assert not node.set_parameters([Parameter('pwm.period_s', value=1)])[0].successful  # an integer
-    assert not node.set_parameters([Parameter('pwm.min_pulse_width_s', value=0.001)])[0].successful  # read-only
+    assert not node.set_parameters([Parameter('pwm.period_s', value=1)])[
+        0
+    ].successful  # an integer
+    assert not node.set_parameters([Parameter('pwm.min_pulse_width_s', value=0.001)])[
+        0
+    ].successful  # read-only
     assert node.set_parameters([Parameter('pwm.period_s', value=0.02)])[0].successful
     assert node.pwm['a'].period_s == 0.02
 
@@ -59,8 +67,11 @@ def test_edges_at_the_pwm_timing_in_sim_time(ros) -> None:  # noqa: ANN001
     t = 1_000_000
     end = 45_000_000
     while t < end:  # step to the earliest due timer of the node, as the lockstep clock owner does
-        due = min(t + max(tm.time_until_next_call(), 0) for tm in node.timers
-                  if tm.time_until_next_call() is not None)
+        due = min(
+            t + max(tm.time_until_next_call(), 0)
+            for tm in node.timers
+            if tm.time_until_next_call() is not None
+        )
         t = min(due, end) if due > t else t + 1
         h.sim_now = t
         h.publish_clock(t)
@@ -69,8 +80,16 @@ def test_edges_at_the_pwm_timing_in_sim_time(ros) -> None:  # noqa: ANN001
         h.spin_for(0.002)
     h.spin_for(0.05)
     edges = gates['a']
-    expected = [(10_000_000, True), (13_000_000, False), (20_000_000, True), (23_000_000, False),
-                (30_000_000, True), (33_000_000, False), (40_000_000, True), (43_000_000, False)]
+    expected = [
+        (10_000_000, True),
+        (13_000_000, False),
+        (20_000_000, True),
+        (23_000_000, False),
+        (30_000_000, True),
+        (33_000_000, False),
+        (40_000_000, True),
+        (43_000_000, False),
+    ]
     assert [(round(ts, -3), state) for ts, state in edges] == expected
     assert all(0 <= ts - exp < 2 for (ts, _), (exp, _) in zip(edges, expected))  # ns-rounded up
     assert gates['b'] == []
@@ -86,7 +105,9 @@ def test_fail_safe_de_energises_both_valves_after_the_timeout(ros) -> None:  # n
     last_command = h.probe.get_clock().now().nanoseconds
     assert gates['a'] and gates['a'][-1][1] and gates['b'][-1][1]
     assert not node.failsafe_active
-    assert h.spin_until(lambda: node.failsafe_active and not gates['a'][-1][1] and not gates['b'][-1][1], 2.0)
+    assert h.spin_until(
+        lambda: node.failsafe_active and not gates['a'][-1][1] and not gates['b'][-1][1], 2.0
+    )
     off_a = gates['a'][-1][0] - last_command
     assert 0.2e9 - 0.02e9 <= off_a <= 0.2e9 + 0.1e9, off_a * 1e-9
     # commands again: re-armed from the next period start

@@ -1,4 +1,5 @@
 """Plots: files exist and are real, non-blank PNGs; decimation keeps envelopes and every gate edge."""
+
 from __future__ import annotations
 
 import struct
@@ -8,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from matplotlib.image import imread
-
 from pneumatic_rig.tools.plots import PANELS, decimate_minmax, plot_compare, plot_run, step_points
 from pneumatic_rig.tools.run_data import RunData, TimeSeries
 
@@ -22,21 +22,33 @@ def synthetic_run(duration_s: float = 15.0, dt_s: float = 1e-3, mode: str = 'pos
     zeta, wn = 0.4, 12.0
     wd = wn * np.sqrt(1 - zeta**2)
     tau = np.clip(t - 1.0, 0.0, None)
-    s = 1 - np.exp(-zeta * wn * tau) * (np.cos(wd * tau) + zeta / np.sqrt(1 - zeta**2) * np.sin(wd * tau))
+    s = 1 - np.exp(-zeta * wn * tau) * (
+        np.cos(wd * tau) + zeta / np.sqrt(1 - zeta**2) * np.sin(wd * tau)
+    )
     y = np.round(0.1 * np.where(t >= 1.0, s, 0.0) / 1e-5) * 1e-5
     u = np.clip(30.0 * (r - y), -1.0, 1.0)
     duty_a, duty_b = np.clip(u, 0, 1), np.clip(-u, 0, 1)
     phase = (t * 40.0) % 1.0
     series = {
-        'setpoint': r, 'control_effort': u, 'duty_a': duty_a, 'duty_b': duty_b,
-        'gate_a': phase < duty_a, 'gate_b': phase < duty_b,
-        'encoder_position': y, 'pressure_a': 3e5 + 2e5 * np.tanh(4 * u),
-        'pressure_b': 3e5 - 2e5 * np.tanh(4 * u), 'supply_pressure': np.full(t.size, 7e5),
-        'piston_position': y, 'piston_velocity': np.gradient(y, dt_s), 'piston_effort': 500.0 * u,
+        'setpoint': r,
+        'control_effort': u,
+        'duty_a': duty_a,
+        'duty_b': duty_b,
+        'gate_a': phase < duty_a,
+        'gate_b': phase < duty_b,
+        'encoder_position': y,
+        'pressure_a': 3e5 + 2e5 * np.tanh(4 * u),
+        'pressure_b': 3e5 - 2e5 * np.tanh(4 * u),
+        'supply_pressure': np.full(t.size, 7e5),
+        'piston_position': y,
+        'piston_velocity': np.gradient(y, dt_s),
+        'piston_effort': 500.0 * u,
     }
     if mode == 'force':
         series['setpoint'] = 500.0 * r
-    return RunData(**{k: TimeSeries(t, v) for k, v in series.items()}, mode=mode, scenario='synthetic')
+    return RunData(
+        **{k: TimeSeries(t, v) for k, v in series.items()}, mode=mode, scenario='synthetic'
+    )
 
 
 def assert_png(path: Path) -> None:
@@ -67,8 +79,9 @@ def test_plot_run_writes_every_panel_and_overview(tmp_path: Path, mode: str) -> 
 
 def test_plot_run_of_a_real_rig_bag_without_ground_truth_or_gates(tmp_path: Path) -> None:
     full = synthetic_run(duration_s=3.0)
-    run = RunData(setpoint=full.setpoint, encoder_position=full.encoder_position,
-                  pressure_a=full.pressure_a)
+    run = RunData(
+        setpoint=full.setpoint, encoder_position=full.encoder_position, pressure_a=full.pressure_a
+    )
     for path in plot_run(run, tmp_path):
         assert_png(path)
 
@@ -83,8 +96,12 @@ def test_plot_compare(tmp_path: Path) -> None:
     a = synthetic_run(duration_s=6.0)
     b = synthetic_run(duration_s=5.0, dt_s=2e-3)
     paths = plot_compare(a, b, tmp_path, labels=('sim', 'rig'))
-    assert [p.name for p in paths] == ['compare_position.png', 'compare_error.png',
-                                       'compare_pressures.png', 'compare_overview.png']
+    assert [p.name for p in paths] == [
+        'compare_position.png',
+        'compare_error.png',
+        'compare_pressures.png',
+        'compare_overview.png',
+    ]
     for path in paths:
         assert_png(path)
 

@@ -13,6 +13,7 @@ call (recording the state at every sensor instant), filters the sensor block, th
 controller samples of that period. This is exact, not an approximation, and keeps Python out
 of the per-step work.
 """
+
 from __future__ import annotations
 
 import math
@@ -48,7 +49,9 @@ class LoopRecord:
     control_effort: np.ndarray
     duty_a: np.ndarray
     duty_b: np.ndarray
-    reading_valid: np.ndarray | None = None  # (n, 3) bool: position, pressure a, pressure b published
+    reading_valid: np.ndarray | None = (
+        None  # (n, 3) bool: position, pressure a, pressure b published
+    )
     gate_a_edges: list[tuple[float, bool]] = field(default_factory=list)
     gate_b_edges: list[tuple[float, bool]] = field(default_factory=list)
     supply_pressure_pa: float = 0.0
@@ -56,8 +59,12 @@ class LoopRecord:
 
 
 def _gate_segments(
-    t_start: float, t_end: float, gate_a: bool, gate_b: bool,
-    edges_a: list[tuple[float, bool]], edges_b: list[tuple[float, bool]],
+    t_start: float,
+    t_end: float,
+    gate_a: bool,
+    gate_b: bool,
+    edges_a: list[tuple[float, bool]],
+    edges_b: list[tuple[float, bool]],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, bool]:
     """Piecewise-constant gates on [t_start, t_end] from the edges: ends, gates a, gates b, final gates."""
     events = sorted([(t, 0, g) for t, g in edges_a] + [(t, 1, g) for t, g in edges_b])
@@ -83,8 +90,16 @@ class ClosedLoop:
     """Run a rig: ``controller=None`` is open loop (``u`` = the reference's value, clipped to [-1, 1])."""
 
     def __init__(
-        self, *, plant: Plant, sensors: SensorSuite, controller: RigController | None, pwm_a: Pwm, pwm_b: Pwm,
-        reference: Profile, control_period_s: float, open_loop_law: Callable[[float], tuple[float, float]] | None = None,
+        self,
+        *,
+        plant: Plant,
+        sensors: SensorSuite,
+        controller: RigController | None,
+        pwm_a: Pwm,
+        pwm_b: Pwm,
+        reference: Profile,
+        control_period_s: float,
+        open_loop_law: Callable[[float], tuple[float, float]] | None = None,
         faults: Sequence[Fault] = (),
     ) -> None:
         if controller is None and open_loop_law is None:
@@ -101,7 +116,9 @@ class ClosedLoop:
         pitch = getattr(sensors.position, 'pitch_m', 0.0)
         self.sensor_faults = SensorFaults(self.faults, seed=sensors.seed, encoder_pitch_m=pitch)
 
-    def run(self, duration_s: float, *, progress: Callable[[float], None] | None = None) -> LoopRecord:
+    def run(
+        self, duration_s: float, *, progress: Callable[[float], None] | None = None
+    ) -> LoopRecord:
         """Simulate ``duration_s`` [s] from the plant's initial state; ``progress(t_s)`` once per PWM period."""
         plant, sensors = self.plant, self.sensors
         nominal = plant.parameters
@@ -117,8 +134,14 @@ class ClosedLoop:
         pwm_b.reset(0.0)
         state = plant.state_vector
         packed, step_s = plant.packed_parameters, plant.parameters.integration_step_s
-        sensor_t = np.arange(int(math.floor(duration_s * sensors.sample_rate_hz + 1e-9)) + 1) / sensors.sample_rate_hz
-        control_t = np.arange(int(math.floor(duration_s / self.control_period_s + 1e-9)) + 1) * self.control_period_s
+        sensor_t = (
+            np.arange(int(math.floor(duration_s * sensors.sample_rate_hz + 1e-9)) + 1)
+            / sensors.sample_rate_hz
+        )
+        control_t = (
+            np.arange(int(math.floor(duration_s / self.control_period_s + 1e-9)) + 1)
+            * self.control_period_s
+        )
         sampled = np.empty((sensor_t.size, 5))
         readings = np.empty((sensor_t.size, 3))
         valid = np.ones((sensor_t.size, 3), dtype=bool)
@@ -149,7 +172,9 @@ class ClosedLoop:
             new_b = pwm_b.advance(before) if before >= pwm_b.t_now_s else []
             edges_a += new_a
             edges_b += new_b
-            ends, gates_a, gates_b, gate_a_end, gate_b_end = _gate_segments(t_plant, window_end, gate_a, gate_b, new_a, new_b)
+            ends, gates_a, gates_b, gate_a_end, gate_b_end = _gate_segments(
+                t_plant, window_end, gate_a, gate_b, new_a, new_b
+            )
             # apply edges exactly at t_plant (period-start edges) before integrating
             # a sample within SIMULTANEOUS_S of the period start belongs to it (float times of k * period)
             edge = window_end + SIMULTANEOUS_S if include_end else window_end - SIMULTANEOUS_S
@@ -157,17 +182,32 @@ class ClosedLoop:
             if window_end >= duration_s:
                 j_end = sensor_t.size
             if j_end > i_sensor or window_end > t_plant:
-                advance_sampled(state, packed, ends, gates_a, gates_b, sensor_t[i_sensor:j_end], step_s,
-                                sampled[i_sensor:j_end])
+                advance_sampled(
+                    state,
+                    packed,
+                    ends,
+                    gates_a,
+                    gates_b,
+                    sensor_t[i_sensor:j_end],
+                    step_s,
+                    sampled[i_sensor:j_end],
+                )
                 t_plant = window_end
             gate_a, gate_b = gate_a_end, gate_b_end
             block = sampled[i_sensor:j_end]
             times_block = sensor_t[i_sensor:j_end]
             for column, (channel, sensor, source) in enumerate(
-                    (('position', sensors.position, 0), ('pressure_a', sensors.pressure_a, 2), ('pressure_b', sensors.pressure_b, 3))):
+                (
+                    ('position', sensors.position, 0),
+                    ('pressure_a', sensors.pressure_a, 2),
+                    ('pressure_b', sensors.pressure_b, 3),
+                )
+            ):
                 values = sensor.read_block(block[:, source])
                 if self.sensor_faults.faults:
-                    values, valid[i_sensor:j_end, column] = self.sensor_faults.apply(channel, times_block, values)
+                    values, valid[i_sensor:j_end, column] = self.sensor_faults.apply(
+                        channel, times_block, values
+                    )
                 readings[i_sensor:j_end, column] = values
             # controller samples in [t_start, window_end): each sees the latest reading at or before it
             k_end = int(np.searchsorted(control_t, edge, side='left'))
@@ -175,10 +215,14 @@ class ClosedLoop:
                 k_end = control_t.size
             if k_end > i_control:
                 times = control_t[i_control:k_end]
-                if self.sensor_faults.faults:  # the controller keeps the last reading that was published
+                if (
+                    self.sensor_faults.faults
+                ):  # the controller keeps the last reading that was published
                     values = []
                     for t_c in times.tolist():
-                        j_last = int(np.searchsorted(sensor_t, t_c + SIMULTANEOUS_S, side='right')) - 1
+                        j_last = (
+                            int(np.searchsorted(sensor_t, t_c + SIMULTANEOUS_S, side='right')) - 1
+                        )
                         for column in range(3):
                             if valid[j_last, column]:
                                 latest_valid[column] = readings[j_last, column]
@@ -190,7 +234,9 @@ class ClosedLoop:
                 for t_c, (position, pressure_a, pressure_b) in zip(times.tolist(), values):
                     r = reference_value(t_c)
                     if controller_update is not None:
-                        u, duty_a, duty_b = controller_update(r, position, pressure_a, pressure_b, dt if control else 0.0)
+                        u, duty_a, duty_b = controller_update(
+                            r, position, pressure_a, pressure_b, dt if control else 0.0
+                        )
                     else:
                         u = min(1.0, max(-1.0, r))
                         duty_a, duty_b = open_loop_law(u)  # type: ignore[misc]
@@ -214,10 +260,21 @@ class ClosedLoop:
         outputs = np.array(control)
         plant.set_parameters(nominal)
         return LoopRecord(
-            sensor_time_s=sensor_t, encoder_position_m=readings[:, 0].copy(), pressure_a_pa=readings[:, 1].copy(),
-            pressure_b_pa=readings[:, 2].copy(), piston_position_m=sampled[:, 0].copy(),
-            piston_velocity_m_per_s=sampled[:, 1].copy(), piston_force_n=sampled[:, 4].copy(),
-            control_time_s=control_t, setpoint=outputs[:, 0].copy(), control_effort=outputs[:, 1].copy(),
-            duty_a=outputs[:, 2].copy(), duty_b=outputs[:, 3].copy(), reading_valid=valid, gate_a_edges=edges_a, gate_b_edges=edges_b,
-            supply_pressure_pa=plant.parameters.supply_pressure_pa, air_consumption_kg=plant.state().supply_air_mass_kg,
+            sensor_time_s=sensor_t,
+            encoder_position_m=readings[:, 0].copy(),
+            pressure_a_pa=readings[:, 1].copy(),
+            pressure_b_pa=readings[:, 2].copy(),
+            piston_position_m=sampled[:, 0].copy(),
+            piston_velocity_m_per_s=sampled[:, 1].copy(),
+            piston_force_n=sampled[:, 4].copy(),
+            control_time_s=control_t,
+            setpoint=outputs[:, 0].copy(),
+            control_effort=outputs[:, 1].copy(),
+            duty_a=outputs[:, 2].copy(),
+            duty_b=outputs[:, 3].copy(),
+            reading_valid=valid,
+            gate_a_edges=edges_a,
+            gate_b_edges=edges_b,
+            supply_pressure_pa=plant.parameters.supply_pressure_pa,
+            air_consumption_kg=plant.state().supply_air_mass_kg,
         )

@@ -5,6 +5,7 @@ Force mode (Faudzi et al. 2012, eq. 1): the controlled force is computed from th
 chamber pressures as the PSoC does, ``F = (p_a - p_atm) A_a - (p_b - p_atm) A_b`` [N]
 (gauge pressures, which makes it the net pneumatic force on the piston in +x).
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping
@@ -19,10 +20,16 @@ MODES = ('position', 'force')
 
 
 def pneumatic_force_estimate(
-    pressure_a_pa: float, pressure_b_pa: float, area_a_m2: float, area_b_m2: float, ambient_pressure_pa: float,
+    pressure_a_pa: float,
+    pressure_b_pa: float,
+    area_a_m2: float,
+    area_b_m2: float,
+    ambient_pressure_pa: float,
 ) -> float:
     """Net pneumatic force [N] in +x from absolute chamber pressures (Faudzi eq. 1 with gauge pressures)."""
-    return (pressure_a_pa - ambient_pressure_pa) * area_a_m2 - (pressure_b_pa - ambient_pressure_pa) * area_b_m2
+    return (pressure_a_pa - ambient_pressure_pa) * area_a_m2 - (
+        pressure_b_pa - ambient_pressure_pa
+    ) * area_b_m2
 
 
 @dataclass(frozen=True)
@@ -67,15 +74,24 @@ class RigController:
         self.pid.reset()
         self.last_output = (0.0, *self._law(0.0))
 
-    def measured_value(self, position_m: float, pressure_a_pa: float, pressure_b_pa: float) -> float:
+    def measured_value(
+        self, position_m: float, pressure_a_pa: float, pressure_b_pa: float
+    ) -> float:
         """The controlled variable: position [m] or the force estimate [N]."""
         if self.mode == 'position':
             return position_m
         p = self.parameters
-        return pneumatic_force_estimate(pressure_a_pa, pressure_b_pa, p.area_a_m2, p.area_b_m2, p.ambient_pressure_pa)
+        return pneumatic_force_estimate(
+            pressure_a_pa, pressure_b_pa, p.area_a_m2, p.area_b_m2, p.ambient_pressure_pa
+        )
 
     def update(
-        self, setpoint: float, position_m: float, pressure_a_pa: float, pressure_b_pa: float, dt_s: float,
+        self,
+        setpoint: float,
+        position_m: float,
+        pressure_a_pa: float,
+        pressure_b_pa: float,
+        dt_s: float,
     ) -> tuple[float, float, float]:
         """One controller sample: ``(u in [-1, 1], duty_a, duty_b)``."""
         if self.mode == 'position':

@@ -34,10 +34,11 @@ Laws, chosen by name (:func:`duty_cycle_law`):
 All laws are continuous in ``u`` (also at 0) and return plain Python floats. A
 non-finite ``u`` is the caller's bug and raises ``ValueError``.
 """
+
 from __future__ import annotations
 
-from collections.abc import Callable
 import math
+from collections.abc import Callable
 
 from pneumatic_rig_model.errors import ConfigError
 
@@ -120,7 +121,10 @@ DUTY_CYCLE_LAWS: dict[str, DutyCycleLaw] = {
 
 
 def duty_cycle_law(
-    name: str, *, source: str = '<parameters>', key: str = 'duty_cycle_law',
+    name: str,
+    *,
+    source: str = '<parameters>',
+    key: str = 'duty_cycle_law',
 ) -> DutyCycleLaw:
     """Return the duty-cycle law called ``name`` (one of :data:`DUTY_CYCLE_LAWS`).
 

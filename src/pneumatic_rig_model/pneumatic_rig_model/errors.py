@@ -1,4 +1,5 @@
 """Exceptions of the core. Messages name the file (``source``) and key they are about."""
+
 from __future__ import annotations
 
 

@@ -22,6 +22,7 @@ sensor_noise_burst        position, pressure_a, pressure_b  extra noise std [m o
 encoder_missed_counts     position                        counts lost at the start (stay lost)
 ========================  ==============================  ==========================================
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -36,17 +37,42 @@ from .errors import ConfigError
 from .parameter_reader import ParameterReader
 from .plant_parameters import PlantParameters
 
-PLANT_FAULTS = ('valve_stuck_open', 'valve_stuck_closed', 'valve_slow', 'leak_between_chambers', 'leak_to_atmosphere',
-                'supply_pressure', 'load_force', 'friction_increase')
-SENSOR_FAULTS = ('sensor_dropout', 'sensor_frozen', 'sensor_bias', 'sensor_noise_burst', 'encoder_missed_counts')
+PLANT_FAULTS = (
+    'valve_stuck_open',
+    'valve_stuck_closed',
+    'valve_slow',
+    'leak_between_chambers',
+    'leak_to_atmosphere',
+    'supply_pressure',
+    'load_force',
+    'friction_increase',
+)
+SENSOR_FAULTS = (
+    'sensor_dropout',
+    'sensor_frozen',
+    'sensor_bias',
+    'sensor_noise_burst',
+    'encoder_missed_counts',
+)
 _TARGETS = {
-    'valve_stuck_open': ('a', 'b'), 'valve_stuck_closed': ('a', 'b'), 'valve_slow': ('a', 'b'),
+    'valve_stuck_open': ('a', 'b'),
+    'valve_stuck_closed': ('a', 'b'),
+    'valve_slow': ('a', 'b'),
     'leak_to_atmosphere': ('a', 'b'),
     **{kind: ('position', 'pressure_a', 'pressure_b') for kind in SENSOR_FAULTS[:4]},
     'encoder_missed_counts': ('position',),
 }
-_NEEDS_VALUE = {'valve_slow', 'leak_between_chambers', 'leak_to_atmosphere', 'supply_pressure', 'load_force',
-                'friction_increase', 'sensor_bias', 'sensor_noise_burst', 'encoder_missed_counts'}
+_NEEDS_VALUE = {
+    'valve_slow',
+    'leak_between_chambers',
+    'leak_to_atmosphere',
+    'supply_pressure',
+    'load_force',
+    'friction_increase',
+    'sensor_bias',
+    'sensor_noise_burst',
+    'encoder_missed_counts',
+}
 
 
 @dataclass(frozen=True)
@@ -63,7 +89,9 @@ class Fault:
         return self.start_s <= t_s < self.end_s
 
 
-def faults_from_parameters(entries: Sequence[Mapping[str, Any]], *, source: str, key: str = 'scenario.faults') -> list[Fault]:
+def faults_from_parameters(
+    entries: Sequence[Mapping[str, Any]], *, source: str, key: str = 'scenario.faults'
+) -> list[Fault]:
     """Faults from a scenario's ``faults:`` list; :class:`ConfigError` naming the entry's key."""
     if not isinstance(entries, Sequence) or isinstance(entries, str):
         raise ConfigError(source, key, 'expected a list of {kind, start_s, end_s, target, value}')
@@ -77,7 +105,11 @@ def faults_from_parameters(entries: Sequence[Mapping[str, Any]], *, source: str,
         if kind is None:
             raise ConfigError(source, where + 'kind', 'missing (required)')
         start = reader.number('start_s', minimum=0.0, unit='s')
-        end = reader.number('end_s', math.inf, unit='s') if entry.get('end_s') is not None else math.inf
+        end = (
+            reader.number('end_s', math.inf, unit='s')
+            if entry.get('end_s') is not None
+            else math.inf
+        )
         if end <= start:
             raise ConfigError(source, where + 'end_s', f'must be after start_s ({start} s)')
         target = ''
@@ -85,7 +117,9 @@ def faults_from_parameters(entries: Sequence[Mapping[str, Any]], *, source: str,
             target = reader.choice('target', _TARGETS[kind])
         value = 0.0
         if kind in _NEEDS_VALUE:
-            value = reader.number('value', minimum=0.0 if kind not in ('load_force', 'sensor_bias') else None)
+            value = reader.number(
+                'value', minimum=0.0 if kind not in ('load_force', 'sensor_bias') else None
+            )
         for extra in entry:
             if extra not in reader.used and extra != 'end_s':
                 raise ConfigError(source, where + str(extra), f'unknown key for a {kind} fault')
@@ -93,7 +127,13 @@ def faults_from_parameters(entries: Sequence[Mapping[str, Any]], *, source: str,
     return faults
 
 
-FAULT_PARAMETER_KEYS = ('faults.kind', 'faults.target', 'faults.start_s', 'faults.end_s', 'faults.value')
+FAULT_PARAMETER_KEYS = (
+    'faults.kind',
+    'faults.target',
+    'faults.start_s',
+    'faults.end_s',
+    'faults.value',
+)
 
 
 def faults_to_parameters(faults: Sequence[Fault]) -> dict[str, list[Any]]:
@@ -116,10 +156,17 @@ def faults_from_arrays(params: Mapping[str, Any], *, source: str) -> list[Fault]
     columns = {key: list(params.get(key, [])) for key in FAULT_PARAMETER_KEYS}
     lengths = {len(v) for v in columns.values()}
     if len(lengths) > 1:
-        raise ConfigError(source, 'faults', f'faults.kind, .target, .start_s, .end_s, .value must have equal lengths, got {sorted(lengths)}')
+        raise ConfigError(
+            source,
+            'faults',
+            f'faults.kind, .target, .start_s, .end_s, .value must have equal lengths, got {sorted(lengths)}',
+        )
     entries = []
     for i in range(lengths.pop() if lengths else 0):
-        entry: dict[str, Any] = {'kind': columns['faults.kind'][i], 'start_s': float(columns['faults.start_s'][i])}
+        entry: dict[str, Any] = {
+            'kind': columns['faults.kind'][i],
+            'start_s': float(columns['faults.start_s'][i]),
+        }
         if columns['faults.target'][i]:
             entry['target'] = columns['faults.target'][i]
         if math.isfinite(columns['faults.end_s'][i]):
@@ -130,7 +177,9 @@ def faults_from_arrays(params: Mapping[str, Any], *, source: str) -> list[Fault]
     return faults_from_parameters(entries, source=source, key='faults')
 
 
-def apply_plant_faults(nominal: PlantParameters, faults: Sequence[Fault], t_s: float) -> PlantParameters:
+def apply_plant_faults(
+    nominal: PlantParameters, faults: Sequence[Fault], t_s: float
+) -> PlantParameters:
     """The plant parameters with every plant fault active at ``t_s`` applied to ``nominal``."""
     p = nominal
     for fault in faults:
@@ -143,7 +192,9 @@ def apply_plant_faults(nominal: PlantParameters, faults: Sequence[Fault], t_s: f
             if kind == 'valve_slow':
                 valve = dataclasses.replace(valve, switching_time_s=fault.value)
             else:
-                valve = dataclasses.replace(valve, stuck='energised' if kind == 'valve_stuck_open' else 'de_energised')
+                valve = dataclasses.replace(
+                    valve, stuck='energised' if kind == 'valve_stuck_open' else 'de_energised'
+                )
             p = dataclasses.replace(p, **{name: valve})
         elif kind == 'leak_between_chambers':
             p = dataclasses.replace(p, leak_ab_conductance_m3_per_s_pa=fault.value)
@@ -166,7 +217,9 @@ def change_times(faults: Sequence[Fault]) -> list[float]:
 class SensorFaults:
     """What the sensor faults do to a block of readings of one channel."""
 
-    def __init__(self, faults: Sequence[Fault], *, seed: int, encoder_pitch_m: float = 0.0) -> None:
+    def __init__(
+        self, faults: Sequence[Fault], *, seed: int, encoder_pitch_m: float = 0.0
+    ) -> None:
         self.faults = [f for f in faults if f.kind in SENSOR_FAULTS]
         self.encoder_pitch_m = encoder_pitch_m
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
@@ -175,7 +228,9 @@ class SensorFaults:
     def reset(self) -> None:
         self._last.clear()
 
-    def apply(self, channel: str, times: np.ndarray, readings: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def apply(
+        self, channel: str, times: np.ndarray, readings: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """``(readings, valid)`` for ``channel`` at ``times``: faults applied, ``valid`` False where dropped."""
         valid = np.ones(times.shape, dtype=bool)
         out = np.array(readings, dtype=float)

@@ -19,6 +19,7 @@ A restriction is stored as six *coefficients* per direction (:func:`iso6358_coef
 :func:`orifice_coefficients`), so that the kernel does no square root or division that does
 not depend on the pressures.
 """
+
 from __future__ import annotations
 
 import math
@@ -35,19 +36,36 @@ LAW_ORIFICE = 1
 
 
 def iso6358_coefficients(
-    conductance_m3_per_s_pa: float, critical_ratio: float, upstream_temperature_k: float,
-    reference_density_kg_per_m3: float, reference_temperature_k: float, laminar_ratio: float,
+    conductance_m3_per_s_pa: float,
+    critical_ratio: float,
+    upstream_temperature_k: float,
+    reference_density_kg_per_m3: float,
+    reference_temperature_k: float,
+    laminar_ratio: float,
 ) -> np.ndarray:
     """``(gain, b, 1/(1-b), laminar_ratio, laminar_slope, 0)`` of one ISO 6358 flow direction."""
-    gain = conductance_m3_per_s_pa * reference_density_kg_per_m3 * math.sqrt(reference_temperature_k / upstream_temperature_k)
+    gain = (
+        conductance_m3_per_s_pa
+        * reference_density_kg_per_m3
+        * math.sqrt(reference_temperature_k / upstream_temperature_k)
+    )
     s = (laminar_ratio - critical_ratio) / (1.0 - critical_ratio)
-    slope = math.sqrt(max(0.0, 1.0 - s * s)) / (1.0 - laminar_ratio) if laminar_ratio > critical_ratio else 1.0 / (1.0 - laminar_ratio)
-    return np.array([gain, critical_ratio, 1.0 / (1.0 - critical_ratio), laminar_ratio, slope, 0.0])
+    slope = (
+        math.sqrt(max(0.0, 1.0 - s * s)) / (1.0 - laminar_ratio)
+        if laminar_ratio > critical_ratio
+        else 1.0 / (1.0 - laminar_ratio)
+    )
+    return np.array(
+        [gain, critical_ratio, 1.0 / (1.0 - critical_ratio), laminar_ratio, slope, 0.0]
+    )
 
 
 def orifice_coefficients(
-    effective_area_m2: float, upstream_temperature_k: float, heat_capacity_ratio: float,
-    gas_constant_j_per_kg_k: float, laminar_ratio: float,
+    effective_area_m2: float,
+    upstream_temperature_k: float,
+    heat_capacity_ratio: float,
+    gas_constant_j_per_kg_k: float,
+    laminar_ratio: float,
 ) -> np.ndarray:
     """``(choked gain, Pcr, subsonic gain, k, laminar_ratio, laminar_slope)`` of an orifice (Faudzi eq. 8-10)."""
     k, r_gas = heat_capacity_ratio, gas_constant_j_per_kg_k
@@ -56,11 +74,15 @@ def orifice_coefficients(
     c2 = math.sqrt(2.0 * k / (r_gas * (k - 1.0)))
     critical = (2.0 / (k + 1.0)) ** (k / (k - 1.0))
     at_limit = laminar_ratio ** (1.0 / k) * math.sqrt(1.0 - laminar_ratio ** ((k - 1.0) / k))
-    return np.array([scale * c1, critical, scale * c2, k, laminar_ratio, at_limit / (1.0 - laminar_ratio)])
+    return np.array(
+        [scale * c1, critical, scale * c2, k, laminar_ratio, at_limit / (1.0 - laminar_ratio)]
+    )
 
 
-@njit(cache=True, error_model="numpy")
-def one_way_flow(law: int, upstream_pressure_pa: float, downstream_pressure_pa: float, c: np.ndarray, o: int) -> float:
+@njit(cache=True, error_model='numpy')
+def one_way_flow(
+    law: int, upstream_pressure_pa: float, downstream_pressure_pa: float, c: np.ndarray, o: int
+) -> float:
     """Mass flow [kg/s] from upstream to downstream (>= 0) with coefficients ``c[o:o+6]``."""
     if upstream_pressure_pa <= downstream_pressure_pa:
         return 0.0
@@ -77,10 +99,15 @@ def one_way_flow(law: int, upstream_pressure_pa: float, downstream_pressure_pa: 
     k = c[o + 3]
     if ratio > c[o + 4]:
         return c[o + 2] * upstream_pressure_pa * c[o + 5] * (1.0 - ratio)
-    return c[o + 2] * upstream_pressure_pa * ratio ** (1.0 / k) * math.sqrt(1.0 - ratio ** ((k - 1.0) / k))
+    return (
+        c[o + 2]
+        * upstream_pressure_pa
+        * ratio ** (1.0 / k)
+        * math.sqrt(1.0 - ratio ** ((k - 1.0) / k))
+    )
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model='numpy')
 def two_way_flow(law: int, p1_pa: float, p2_pa: float, c: np.ndarray, o: int) -> float:
     """Signed mass flow [kg/s] from port 1 to port 2 of a restriction with coefficients
     ``c[o:o+6]`` for 1 -> 2 and ``c[o+6:o+12]`` for 2 -> 1 (negative: from 2 to 1)."""
@@ -92,24 +119,44 @@ def two_way_flow(law: int, p1_pa: float, p2_pa: float, c: np.ndarray, o: int) ->
 
 
 def iso6358_mass_flow(
-    upstream_pressure_pa: float, downstream_pressure_pa: float, conductance_m3_per_s_pa: float,
-    critical_ratio: float, upstream_temperature_k: float, reference_density_kg_per_m3: float = 1.185,
-    reference_temperature_k: float = 293.15, laminar_ratio: float = DEFAULT_LAMINAR_RATIO,
+    upstream_pressure_pa: float,
+    downstream_pressure_pa: float,
+    conductance_m3_per_s_pa: float,
+    critical_ratio: float,
+    upstream_temperature_k: float,
+    reference_density_kg_per_m3: float = 1.185,
+    reference_temperature_k: float = 293.15,
+    laminar_ratio: float = DEFAULT_LAMINAR_RATIO,
 ) -> float:
     """ISO 6358 mass flow [kg/s] from upstream to downstream (zero if downstream >= upstream)."""
-    c = iso6358_coefficients(conductance_m3_per_s_pa, critical_ratio, upstream_temperature_k,
-                             reference_density_kg_per_m3, reference_temperature_k, laminar_ratio)
+    c = iso6358_coefficients(
+        conductance_m3_per_s_pa,
+        critical_ratio,
+        upstream_temperature_k,
+        reference_density_kg_per_m3,
+        reference_temperature_k,
+        laminar_ratio,
+    )
     return float(one_way_flow(LAW_ISO6358, upstream_pressure_pa, downstream_pressure_pa, c, 0))
 
 
 def orifice_mass_flow(
-    upstream_pressure_pa: float, downstream_pressure_pa: float, effective_area_m2: float,
-    upstream_temperature_k: float, heat_capacity_ratio: float = 1.4, gas_constant_j_per_kg_k: float = 287.0,
+    upstream_pressure_pa: float,
+    downstream_pressure_pa: float,
+    effective_area_m2: float,
+    upstream_temperature_k: float,
+    heat_capacity_ratio: float = 1.4,
+    gas_constant_j_per_kg_k: float = 287.0,
     laminar_ratio: float = DEFAULT_LAMINAR_RATIO,
 ) -> float:
     """Orifice mass flow [kg/s] (Faudzi eq. 8-10) with ``effective_area_m2 = Cf * Av``."""
-    c = orifice_coefficients(effective_area_m2, upstream_temperature_k, heat_capacity_ratio,
-                             gas_constant_j_per_kg_k, laminar_ratio)
+    c = orifice_coefficients(
+        effective_area_m2,
+        upstream_temperature_k,
+        heat_capacity_ratio,
+        gas_constant_j_per_kg_k,
+        laminar_ratio,
+    )
     return float(one_way_flow(LAW_ORIFICE, upstream_pressure_pa, downstream_pressure_pa, c, 0))
 
 

@@ -5,6 +5,7 @@ through a :class:`ParameterReader`, which turns a missing key, a wrong type or a
 implausible number into one :class:`~pneumatic_rig_model.errors.ConfigError` naming the
 file and the key.
 """
+
 from __future__ import annotations
 
 import math
@@ -60,17 +61,29 @@ class ParameterReader:
         full, value = self._raw(key, default)
         if isinstance(value, int) and not isinstance(value, bool):
             # rclpy refuses an integer for a declared double: catch it here too, without ROS
-            raise ConfigError(self.source, full, f'expected a floating-point number{_in(unit)} (write {value}.0, not {value})')
+            raise ConfigError(
+                self.source,
+                full,
+                f'expected a floating-point number{_in(unit)} (write {value}.0, not {value})',
+            )
         if not isinstance(value, float):
             raise ConfigError(self.source, full, f'expected a number{_in(unit)}, got {value!r}')
         if not math.isfinite(value):
-            raise ConfigError(self.source, full, f'expected a finite number{_in(unit)}, got {value!r}')
+            raise ConfigError(
+                self.source, full, f'expected a finite number{_in(unit)}, got {value!r}'
+            )
         if positive and value <= 0.0:
-            raise ConfigError(self.source, full, f'expected a positive number{_in(unit)}, got {value!r}')
+            raise ConfigError(
+                self.source, full, f'expected a positive number{_in(unit)}, got {value!r}'
+            )
         if minimum is not None and value < minimum:
-            raise ConfigError(self.source, full, f'expected a number >= {minimum}{_in(unit)}, got {value!r}')
+            raise ConfigError(
+                self.source, full, f'expected a number >= {minimum}{_in(unit)}, got {value!r}'
+            )
         if maximum is not None and value > maximum:
-            raise ConfigError(self.source, full, f'expected a number <= {maximum}{_in(unit)}, got {value!r}')
+            raise ConfigError(
+                self.source, full, f'expected a number <= {maximum}{_in(unit)}, got {value!r}'
+            )
         return value
 
     def integer(self, key: str, default: Any = _MISSING, *, minimum: int | None = None) -> int:
@@ -78,7 +91,9 @@ class ParameterReader:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(self.source, full, f'expected an integer, got {value!r}')
         if minimum is not None and value < minimum:
-            raise ConfigError(self.source, full, f'expected an integer >= {minimum}, got {value!r}')
+            raise ConfigError(
+                self.source, full, f'expected an integer >= {minimum}, got {value!r}'
+            )
         return value
 
     def boolean(self, key: str, default: Any = _MISSING) -> bool:
@@ -91,16 +106,22 @@ class ParameterReader:
         full, value = self._raw(key, default)
         allowed = tuple(choices)
         if not isinstance(value, str) or value not in allowed:
-            raise ConfigError(self.source, full, f'expected one of {", ".join(allowed)}, got {value!r}')
+            raise ConfigError(
+                self.source, full, f'expected one of {", ".join(allowed)}, got {value!r}'
+            )
         return value
 
-    def numbers(self, key: str, default: Any = _MISSING, *, length: int | None = None, unit: str = '') -> tuple[float, ...]:
+    def numbers(
+        self, key: str, default: Any = _MISSING, *, length: int | None = None, unit: str = ''
+    ) -> tuple[float, ...]:
         """A list of finite floats, of ``length`` items if given."""
         full, value = self._raw(key, default)
         if not isinstance(value, (list, tuple)) or any(
             not isinstance(item, float) or not math.isfinite(item) for item in value
         ):
-            raise ConfigError(self.source, full, f'expected a list of finite numbers{_in(unit)}, got {value!r}')
+            raise ConfigError(
+                self.source, full, f'expected a list of finite numbers{_in(unit)}, got {value!r}'
+            )
         if length is not None and len(value) != length:
             raise ConfigError(self.source, full, f'expected {length} numbers, got {len(value)}')
         return tuple(float(item) for item in value)
@@ -110,7 +131,9 @@ class ParameterReader:
         heads = tuple(prefixes) if prefixes is not None else (self.prefix,)
         for key in sorted(self._params):
             if key.startswith(heads) and key not in self.used:
-                raise ConfigError(self.source, key, 'unknown key (misspelt, or not a parameter of this rig)')
+                raise ConfigError(
+                    self.source, key, 'unknown key (misspelt, or not a parameter of this rig)'
+                )
 
 
 def require_float(source: str, key: str, value: Any) -> float:
@@ -121,9 +144,14 @@ def require_float(source: str, key: str, value: Any) -> float:
     callers' own validation says what range is valid).
     """
     if isinstance(value, bool) or not isinstance(value, float):
-        hint = (f' (write {float(value)!r}, not {value!r})'
-                if isinstance(value, int) and not isinstance(value, bool) else '')
-        raise ConfigError(source, key, f'expected a float{hint}, got {type(value).__name__} {value!r}')
+        hint = (
+            f' (write {float(value)!r}, not {value!r})'
+            if isinstance(value, int) and not isinstance(value, bool)
+            else ''
+        )
+        raise ConfigError(
+            source, key, f'expected a float{hint}, got {type(value).__name__} {value!r}'
+        )
     return value
 
 

@@ -58,11 +58,12 @@ control_toolbox and Astrom & Hagglund's discrete PID): after ``n`` updates with 
 error ``e``, ``integral == i * e * n * h`` and the last command is
 ``p * e + i * e * (n - 1) * h`` (unsaturated).
 """
+
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
-import math
 from typing import Any
 
 from pneumatic_rig_model.errors import ConfigError
@@ -89,8 +90,15 @@ _ANTIWINDUP_CODES = {
 }
 
 _FLOAT_FIELDS = (
-    'p', 'i', 'd', 'u_min', 'u_max', 'i_min', 'i_max',
-    'tracking_time_constant_s', 'derivative_filter_time_constant_s',
+    'p',
+    'i',
+    'd',
+    'u_min',
+    'u_max',
+    'i_min',
+    'i_max',
+    'tracking_time_constant_s',
+    'derivative_filter_time_constant_s',
 )
 _STR_FIELDS = ('antiwindup', 'derivative_on')
 _REQUIRED_FIELDS = ('p', 'i', 'd')
@@ -147,20 +155,28 @@ class PidGains:
                 raise _FieldError(name, f'expected a number, got {value!r}')
             if math.isnan(value):
                 raise _FieldError(name, 'expected a number, got NaN')
-        for name in ('p', 'i', 'd', 'tracking_time_constant_s',
-                     'derivative_filter_time_constant_s'):
+        for name in (
+            'p',
+            'i',
+            'd',
+            'tracking_time_constant_s',
+            'derivative_filter_time_constant_s',
+        ):
             value = getattr(self, name)
             if not (0.0 <= value < _INF):
                 raise _FieldError(name, f'expected a finite value >= 0, got {value!r}')
         if not self.u_min < self.u_max:
             raise _FieldError(
-                'u_min', f'expected u_min < u_max, got u_min={self.u_min!r}, u_max={self.u_max!r}')
+                'u_min', f'expected u_min < u_max, got u_min={self.u_min!r}, u_max={self.u_max!r}'
+            )
         if not self.i_min <= 0.0:
             raise _FieldError('i_min', f'expected i_min <= 0, got {self.i_min!r}')
         if not self.i_max >= 0.0:
             raise _FieldError('i_max', f'expected i_max >= 0, got {self.i_max!r}')
-        for name, allowed in (('antiwindup', ANTIWINDUP_STRATEGIES),
-                              ('derivative_on', DERIVATIVE_SOURCES)):
+        for name, allowed in (
+            ('antiwindup', ANTIWINDUP_STRATEGIES),
+            ('derivative_on', DERIVATIVE_SOURCES),
+        ):
             value = getattr(self, name)
             if value not in allowed:
                 names = ', '.join(repr(a) for a in allowed)
@@ -184,7 +200,11 @@ class PidGains:
 
     @classmethod
     def from_parameters(
-        cls, params: Mapping[str, Any], *, source: str, prefix: str = 'pid.',
+        cls,
+        params: Mapping[str, Any],
+        *,
+        source: str,
+        prefix: str = 'pid.',
     ) -> PidGains:
         """Read gains from flat parameter keys ``<prefix><field>`` and validate them.
 
@@ -204,7 +224,7 @@ class PidGains:
         for key, value in params.items():
             if not key.startswith(prefix):
                 continue
-            name = key[len(prefix):]
+            name = key[len(prefix) :]
             if name not in known:
                 allowed = ', '.join(prefix + f.name for f in fields(cls))
                 raise ConfigError(source, key, f'unknown key; expected one of {allowed}') from None
@@ -237,9 +257,23 @@ class Pid:
     """
 
     __slots__ = (
-        '_gains', '_p', '_i', '_d', '_u_min', '_u_max', '_i_min', '_i_max',
-        '_mode', '_tt', '_tf', '_on_error',
-        '_integral', '_derivative', '_x_prev', '_has_prev', '_command',
+        '_gains',
+        '_p',
+        '_i',
+        '_d',
+        '_u_min',
+        '_u_max',
+        '_i_min',
+        '_i_max',
+        '_mode',
+        '_tt',
+        '_tf',
+        '_on_error',
+        '_integral',
+        '_derivative',
+        '_x_prev',
+        '_has_prev',
+        '_command',
     )
 
     def __init__(self, gains: PidGains) -> None:

@@ -20,6 +20,7 @@ largest flow slope into the smallest volume, so that ``lambda * h_sub <= 1``: st
 stiff 9e-6 m^3 pipes whatever the step. End stops are inelastic: the piston never leaves
 [0, L] and a stop never adds energy.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -29,8 +30,15 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .flow import (COEFFICIENTS, LAW_ISO6358, LAW_ORIFICE, iso6358_coefficients, max_flow_slope_per_pa,
-                   orifice_coefficients, two_way_flow)
+from .flow import (
+    COEFFICIENTS,
+    LAW_ISO6358,
+    LAW_ORIFICE,
+    iso6358_coefficients,
+    max_flow_slope_per_pa,
+    orifice_coefficients,
+    two_way_flow,
+)
 from .plant_parameters import PlantParameters, Restriction, ValveParameters
 
 # --- state vector -----------------------------------------------------------------------
@@ -52,10 +60,39 @@ S_FORCE = 14  # net pneumatic force of the last step [N]
 STATE_SIZE = 15
 
 # --- parameter vector -------------------------------------------------------------------
-(P_STROKE, P_AREA_A, P_AREA_B, P_DEAD_A, P_DEAD_B, P_SUPPLY, P_AMBIENT, P_R, P_TEMPERATURE,
- P_HEAT_RATIO, P_N, P_N_PIPE, P_RHO0, P_T0, P_LAMINAR, P_MASS, P_LOAD,
- P_FS_POS, P_FS_NEG, P_VLIM_POS, P_VLIM_NEG, P_STICK_RATIO, P_CP0, P_CP1, P_CP2, P_CN0, P_CN1, P_CN2,
- P_WIRING, P_LAW, P_SUBSTEPS) = range(31)
+(
+    P_STROKE,
+    P_AREA_A,
+    P_AREA_B,
+    P_DEAD_A,
+    P_DEAD_B,
+    P_SUPPLY,
+    P_AMBIENT,
+    P_R,
+    P_TEMPERATURE,
+    P_HEAT_RATIO,
+    P_N,
+    P_N_PIPE,
+    P_RHO0,
+    P_T0,
+    P_LAMINAR,
+    P_MASS,
+    P_LOAD,
+    P_FS_POS,
+    P_FS_NEG,
+    P_VLIM_POS,
+    P_VLIM_NEG,
+    P_STICK_RATIO,
+    P_CP0,
+    P_CP1,
+    P_CP2,
+    P_CN0,
+    P_CN1,
+    P_CN2,
+    P_WIRING,
+    P_LAW,
+    P_SUBSTEPS,
+) = range(31)
 P_VALVE_A = 31  # supply path (1-2) coefficients, exhaust path (2-3) coefficients, 3 dynamics
 RESTRICTION = 2 * COEFFICIENTS  # coefficients of both directions of one restriction
 V_SUPPLY, V_EXHAUST = 0, RESTRICTION
@@ -63,16 +100,24 @@ V_OPEN_DELAY, V_CLOSE_DELAY, V_SWITCH = 2 * RESTRICTION, 2 * RESTRICTION + 1, 2 
 V_STUCK = 2 * RESTRICTION + 3  # -1: works; 0: stuck de-energised; 1: stuck energised
 VALVE_SIZE = 2 * RESTRICTION + 4
 P_VALVE_B = P_VALVE_A + VALVE_SIZE
-P_FCV_A = P_VALVE_B + VALVE_SIZE  # enabled, path coefficients (1 = pipe side, 2 = chamber side), 1 / pipe volume
+P_FCV_A = (
+    P_VALVE_B + VALVE_SIZE
+)  # enabled, path coefficients (1 = pipe side, 2 = chamber side), 1 / pipe volume
 F_PATH, F_INVERSE_VOLUME = 1, 1 + RESTRICTION
 FCV_SIZE = 2 + RESTRICTION
 P_FCV_B = P_FCV_A + FCV_SIZE
 P_LEAKS = P_FCV_B + FCV_SIZE  # flag, then leak a-b, a-atmosphere, b-atmosphere coefficients
-P_LEAK_AB, P_LEAK_A, P_LEAK_B = P_LEAKS + 1, P_LEAKS + 1 + RESTRICTION, P_LEAKS + 1 + 2 * RESTRICTION
+P_LEAK_AB, P_LEAK_A, P_LEAK_B = (
+    P_LEAKS + 1,
+    P_LEAKS + 1 + RESTRICTION,
+    P_LEAKS + 1 + 2 * RESTRICTION,
+)
 P_FRICTION_SCALE = P_LEAKS + 1 + 3 * RESTRICTION
 PARAMETER_SIZE = P_FRICTION_SCALE + 1
 WIRING_THREE_WAY = 0  # a 3/2 valve per chamber: energised = supply, de-energised = exhaust
-WIRING_INLET_OUTLET = 1  # chamber a: 2/2 inlet valve a, 2/2 outlet valve b; chamber b held at supply
+WIRING_INLET_OUTLET = (
+    1  # chamber a: 2/2 inlet valve a, 2/2 outlet valve b; chamber b held at supply
+)
 
 
 def _restriction_coefficients(r: Restriction, p: PlantParameters) -> list[float]:
@@ -80,30 +125,70 @@ def _restriction_coefficients(r: Restriction, p: PlantParameters) -> list[float]
     blocks = []
     for size, ratio in ((r.size_12, r.critical_ratio_12), (r.size_21, r.critical_ratio_21)):
         if p.flow_law == 'iso6358':
-            blocks += list(iso6358_coefficients(size, ratio, g.temperature_k, g.reference_density_kg_per_m3,
-                                                g.reference_temperature_k, p.laminar_ratio))
+            blocks += list(
+                iso6358_coefficients(
+                    size,
+                    ratio,
+                    g.temperature_k,
+                    g.reference_density_kg_per_m3,
+                    g.reference_temperature_k,
+                    p.laminar_ratio,
+                )
+            )
         else:
-            blocks += list(orifice_coefficients(size, g.temperature_k, g.heat_capacity_ratio,
-                                                g.gas_constant_j_per_kg_k, p.laminar_ratio))
+            blocks += list(
+                orifice_coefficients(
+                    size,
+                    g.temperature_k,
+                    g.heat_capacity_ratio,
+                    g.gas_constant_j_per_kg_k,
+                    p.laminar_ratio,
+                )
+            )
     return blocks
 
 
 def _valve_values(v: ValveParameters, p: PlantParameters) -> list[float]:
-    return (_restriction_coefficients(v.supply_path, p) + _restriction_coefficients(v.exhaust_path, p)
-            + [v.opening_delay_s, v.closing_delay_s, v.switching_time_s,
-               {'none': -1.0, 'de_energised': 0.0, 'energised': 1.0}[v.stuck]])
+    return (
+        _restriction_coefficients(v.supply_path, p)
+        + _restriction_coefficients(v.exhaust_path, p)
+        + [
+            v.opening_delay_s,
+            v.closing_delay_s,
+            v.switching_time_s,
+            {'none': -1.0, 'de_energised': 0.0, 'energised': 1.0}[v.stuck],
+        ]
+    )
 
 
 def pack_parameters(p: PlantParameters) -> np.ndarray:
     """The kernel's parameter vector for ``p`` (substeps included)."""
     c, g, f = p.cylinder, p.gas, p.friction
     values = [
-        c.stroke_m, c.piston_area_a_m2, c.piston_area_b_m2, c.dead_volume_a_m3, c.dead_volume_b_m3,
-        p.supply_pressure_pa, p.ambient_pressure_pa, g.gas_constant_j_per_kg_k, g.temperature_k,
-        g.heat_capacity_ratio, g.polytropic_index, g.pipe_polytropic_index, g.reference_density_kg_per_m3,
-        g.reference_temperature_k, p.laminar_ratio, p.moving_mass_kg, p.external_force_n,
-        f.static_positive_n, f.static_negative_n, f.limit_speed_positive_m_per_s, f.limit_speed_negative_m_per_s,
-        f.stick_speed_ratio, *f.curve_positive, *f.curve_negative,
+        c.stroke_m,
+        c.piston_area_a_m2,
+        c.piston_area_b_m2,
+        c.dead_volume_a_m3,
+        c.dead_volume_b_m3,
+        p.supply_pressure_pa,
+        p.ambient_pressure_pa,
+        g.gas_constant_j_per_kg_k,
+        g.temperature_k,
+        g.heat_capacity_ratio,
+        g.polytropic_index,
+        g.pipe_polytropic_index,
+        g.reference_density_kg_per_m3,
+        g.reference_temperature_k,
+        p.laminar_ratio,
+        p.moving_mass_kg,
+        p.external_force_n,
+        f.static_positive_n,
+        f.static_negative_n,
+        f.limit_speed_positive_m_per_s,
+        f.limit_speed_negative_m_per_s,
+        f.stick_speed_ratio,
+        *f.curve_positive,
+        *f.curve_negative,
         float(WIRING_THREE_WAY if p.wiring == 'three_way_per_chamber' else WIRING_INLET_OUTLET),
         float(LAW_ISO6358 if p.flow_law == 'iso6358' else LAW_ORIFICE),
         float(pressure_substeps(p)),
@@ -111,13 +196,25 @@ def pack_parameters(p: PlantParameters) -> np.ndarray:
     values += _valve_values(p.valve_a, p) + _valve_values(p.valve_b, p)
     for fcv in (p.flow_control_a, p.flow_control_b):
         inverse_volume = 1.0 / fcv.pipe_volume_m3 if fcv.enabled else 0.0
-        values += [1.0 if fcv.enabled else 0.0, *_restriction_coefficients(fcv.path, p), inverse_volume]
-    leaks = (p.leak_ab_conductance_m3_per_s_pa, p.leak_a_conductance_m3_per_s_pa, p.leak_b_conductance_m3_per_s_pa)
+        values += [
+            1.0 if fcv.enabled else 0.0,
+            *_restriction_coefficients(fcv.path, p),
+            inverse_volume,
+        ]
+    leaks = (
+        p.leak_ab_conductance_m3_per_s_pa,
+        p.leak_a_conductance_m3_per_s_pa,
+        p.leak_b_conductance_m3_per_s_pa,
+    )
     values.append(1.0 if any(c > 0.0 for c in leaks) else 0.0)
-    iso_law = dataclasses.replace(p, flow_law='iso6358')  # leaks are ISO 6358 orifices whatever the valves are
+    iso_law = dataclasses.replace(
+        p, flow_law='iso6358'
+    )  # leaks are ISO 6358 orifices whatever the valves are
     for conductance in leaks:
         ratio = p.leak_critical_ratio
-        values += _restriction_coefficients(Restriction(max(conductance, 1e-30), ratio, max(conductance, 1e-30), ratio), iso_law)
+        values += _restriction_coefficients(
+            Restriction(max(conductance, 1e-30), ratio, max(conductance, 1e-30), ratio), iso_law
+        )
     values.append(p.friction_scale)
     packed = np.array(values, dtype=np.float64)
     assert packed.shape == (PARAMETER_SIZE,)
@@ -131,29 +228,52 @@ def pressure_substeps(p: PlantParameters) -> int:
 
     def path_slope(r: Restriction) -> float:
         c = np.array(_restriction_coefficients(r, p))
-        return max(max_flow_slope_per_pa(law, c[:COEFFICIENTS]), max_flow_slope_per_pa(law, c[COEFFICIENTS:]))
+        return max(
+            max_flow_slope_per_pa(law, c[:COEFFICIENTS]),
+            max_flow_slope_per_pa(law, c[COEFFICIENTS:]),
+        )
 
     rt = g.gas_constant_j_per_kg_k * g.temperature_k
     worst = 0.0
-    for valve, fcv, dead in ((p.valve_a, p.flow_control_a, p.cylinder.dead_volume_a_m3),
-                             (p.valve_b, p.flow_control_b, p.cylinder.dead_volume_b_m3)):
+    for valve, fcv, dead in (
+        (p.valve_a, p.flow_control_a, p.cylinder.dead_volume_a_m3),
+        (p.valve_b, p.flow_control_b, p.cylinder.dead_volume_b_m3),
+    ):
         valve_slope = path_slope(valve.supply_path) + path_slope(valve.exhaust_path)
         if p.wiring == 'inlet_outlet_chamber_a':  # both valves act on chamber a
-            valve_slope = (path_slope(p.valve_a.supply_path) + path_slope(p.valve_b.exhaust_path))
+            valve_slope = path_slope(p.valve_a.supply_path) + path_slope(p.valve_b.exhaust_path)
         if fcv.enabled:
             fcv_slope = path_slope(fcv.path)
-            worst = max(worst, g.pipe_polytropic_index * rt / fcv.pipe_volume_m3 * (valve_slope + fcv_slope))
+            worst = max(
+                worst,
+                g.pipe_polytropic_index * rt / fcv.pipe_volume_m3 * (valve_slope + fcv_slope),
+            )
             worst = max(worst, g.polytropic_index * rt / dead * fcv_slope)
         else:
             worst = max(worst, g.polytropic_index * rt / dead * valve_slope)
-    for leak, dead in ((p.leak_ab_conductance_m3_per_s_pa + p.leak_a_conductance_m3_per_s_pa, p.cylinder.dead_volume_a_m3),
-                       (p.leak_ab_conductance_m3_per_s_pa + p.leak_b_conductance_m3_per_s_pa, p.cylinder.dead_volume_b_m3)):
+    for leak, dead in (
+        (
+            p.leak_ab_conductance_m3_per_s_pa + p.leak_a_conductance_m3_per_s_pa,
+            p.cylinder.dead_volume_a_m3,
+        ),
+        (
+            p.leak_ab_conductance_m3_per_s_pa + p.leak_b_conductance_m3_per_s_pa,
+            p.cylinder.dead_volume_b_m3,
+        ),
+    ):
         if leak > 0.0:
-            worst = max(worst, g.polytropic_index * rt / dead * (leak / (1.0 - p.laminar_ratio)) * g.reference_density_kg_per_m3)
+            worst = max(
+                worst,
+                g.polytropic_index
+                * rt
+                / dead
+                * (leak / (1.0 - p.laminar_ratio))
+                * g.reference_density_kg_per_m3,
+            )
     return max(1, math.ceil(worst * p.integration_step_s / 1.0))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model='numpy')
 def _sliding_friction(speed: float, direction: float, pr: np.ndarray) -> float:
     """Friction magnitude [N] while sliding at ``speed`` >= 0 in ``direction`` (+1 or -1).
 
@@ -174,12 +294,12 @@ def _sliding_friction(speed: float, direction: float, pr: np.ndarray) -> float:
     return scale * (static + (at_limit - static) * (speed - stick) / (limit - stick))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model='numpy')
 def _static_friction(direction: float, pr: np.ndarray) -> float:
     return pr[P_FRICTION_SCALE] * (pr[P_FS_POS] if direction > 0.0 else pr[P_FS_NEG])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model='numpy')
 def _from_rest(applied_force: float, h: float, pr: np.ndarray) -> tuple[float, float]:
     """``(v_new, dx)`` after ``h`` from rest: stuck unless the force exceeds static friction."""
     direction = 1.0 if applied_force >= 0.0 else -1.0
@@ -190,8 +310,10 @@ def _from_rest(applied_force: float, h: float, pr: np.ndarray) -> tuple[float, f
     return v_new, 0.5 * v_new * h
 
 
-@njit(cache=True, error_model="numpy")
-def _motion_update(v: float, applied_force: float, h: float, pr: np.ndarray) -> tuple[float, float]:
+@njit(cache=True, error_model='numpy')
+def _motion_update(
+    v: float, applied_force: float, h: float, pr: np.ndarray
+) -> tuple[float, float]:
     """Velocity after ``h`` [s] of ``applied_force`` [N] against stick-slip friction, and the distance moved.
 
     Stick is set-valued: a piston at rest stays there while the applied force is within the
@@ -202,7 +324,9 @@ def _motion_update(v: float, applied_force: float, h: float, pr: np.ndarray) -> 
     if v == 0.0:
         return _from_rest(applied_force, h, pr)
     direction = 1.0 if v > 0.0 else -1.0
-    acceleration = (applied_force - direction * _sliding_friction(abs(v), direction, pr)) / pr[P_MASS]
+    acceleration = (applied_force - direction * _sliding_friction(abs(v), direction, pr)) / pr[
+        P_MASS
+    ]
     v_new = v + h * acceleration
     if v_new * direction > 0.0:
         return v_new, 0.5 * (v + v_new) * h
@@ -211,8 +335,10 @@ def _motion_update(v: float, applied_force: float, h: float, pr: np.ndarray) -> 
     return v_after, 0.5 * v * to_rest + dx_after
 
 
-@njit(cache=True, error_model="numpy")
-def _spool_update(opening: float, delay: float, gate: float, h: float, pr: np.ndarray, base: int) -> tuple[float, float]:
+@njit(cache=True, error_model='numpy')
+def _spool_update(
+    opening: float, delay: float, gate: float, h: float, pr: np.ndarray, base: int
+) -> tuple[float, float]:
     """Advance a spool opening by ``h``: wait out the delay, then travel at 1 / switching time."""
     if opening == gate:
         return opening, 0.0
@@ -228,10 +354,16 @@ def _spool_update(opening: float, delay: float, gate: float, h: float, pr: np.nd
     return max(gate, opening - step), 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model='numpy')
 def _side_rates(
-    side: int, chamber: float, pipe: float, opening_a: float, opening_b: float, inverse_volume: float,
-    dv_dt: float, pr: np.ndarray,
+    side: int,
+    chamber: float,
+    pipe: float,
+    opening_a: float,
+    opening_b: float,
+    inverse_volume: float,
+    dv_dt: float,
+    pr: np.ndarray,
 ) -> tuple[float, float, float]:
     """``(dp_chamber/dt, dp_pipe/dt, supply mass flow)`` of one side [Pa/s, Pa/s, kg/s]."""
     rt = pr[P_R] * pr[P_TEMPERATURE]
@@ -271,9 +403,16 @@ def _side_rates(
     return dchamber, dpipe, q_supply
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model='numpy')
 def _leak_rates(
-    pa: float, pb: float, da: float, db: float, qb: float, inverse_va: float, inverse_vb: float, pr: np.ndarray,
+    pa: float,
+    pb: float,
+    da: float,
+    db: float,
+    qb: float,
+    inverse_va: float,
+    inverse_vb: float,
+    pr: np.ndarray,
 ) -> tuple[float, float, float]:
     """Add the leak flows (fault injection) to the chamber pressure rates and supply flow."""
     rt = pr[P_R] * pr[P_TEMPERATURE]
@@ -282,14 +421,22 @@ def _leak_rates(
     q_a = two_way_flow(LAW_ISO6358, pa, pr[P_AMBIENT], pr, P_LEAK_A)
     q_b = two_way_flow(LAW_ISO6358, pb, pr[P_AMBIENT], pr, P_LEAK_B)
     da -= n * inverse_va * rt * (q_ab + q_a)
-    if int(pr[P_WIRING]) == WIRING_INLET_OUTLET:  # chamber b held by the regulator: it makes up the loss
+    if (
+        int(pr[P_WIRING]) == WIRING_INLET_OUTLET
+    ):  # chamber b held by the regulator: it makes up the loss
         return da, db, qb + q_b - q_ab
     return da, db + n * inverse_vb * rt * (q_ab - q_b), qb
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model='numpy')
 def _pressure_step(
-    s: np.ndarray, pr: np.ndarray, h: float, dva_dt: float, dvb_dt: float, inverse_va: float, inverse_vb: float,
+    s: np.ndarray,
+    pr: np.ndarray,
+    h: float,
+    dva_dt: float,
+    dvb_dt: float,
+    inverse_va: float,
+    inverse_vb: float,
 ) -> None:
     """Heun (explicit trapezoidal, 2nd order) step of the pipe and chamber pressures over ``h`` (in place)."""
     oa, ob = s[S_OPENING_A], s[S_OPENING_B]
@@ -301,7 +448,9 @@ def _pressure_step(
     da2, dpa2, qa2 = _side_rates(0, pa + h * da1, ppa + h * dpa1, oa, ob, inverse_va, dva_dt, pr)
     db2, dpb2, qb2 = _side_rates(1, pb + h * db1, ppb + h * dpb1, oa, ob, inverse_vb, dvb_dt, pr)
     if pr[P_LEAKS] > 0.0:
-        da2, db2, qb2 = _leak_rates(pa + h * da1, pb + h * db1, da2, db2, qb2, inverse_va, inverse_vb, pr)
+        da2, db2, qb2 = _leak_rates(
+            pa + h * da1, pb + h * db1, da2, db2, qb2, inverse_va, inverse_vb, pr
+        )
     s[S_PRESSURE_A] = pa + 0.5 * h * (da1 + da2)
     s[S_PRESSURE_B] = pb + 0.5 * h * (db1 + db2)
     s[S_PIPE_A] = ppa + 0.5 * h * (dpa1 + dpa2)
@@ -309,8 +458,10 @@ def _pressure_step(
     s[S_SUPPLY_MASS] += 0.5 * h * (qa1 + qa2 + qb1 + qb2)
 
 
-@njit(cache=True, error_model="numpy")
-def advance(s: np.ndarray, pr: np.ndarray, gate_a: bool, gate_b: bool, duration_s: float, step_s: float) -> None:
+@njit(cache=True, error_model='numpy')
+def advance(
+    s: np.ndarray, pr: np.ndarray, gate_a: bool, gate_b: bool, duration_s: float, step_s: float
+) -> None:
     """Integrate the plant state ``s`` (in place) for ``duration_s`` with the gates held.
 
     ``duration_s`` is split into equal steps no longer than ``step_s``, so the plant lands
@@ -336,10 +487,16 @@ def advance(s: np.ndarray, pr: np.ndarray, gate_a: bool, gate_b: bool, duration_
         s[S_GATE_B] = gb
     stroke, area_a, area_b = pr[P_STROKE], pr[P_AREA_A], pr[P_AREA_B]
     for _ in range(steps):
-        s[S_OPENING_A], s[S_DELAY_A] = _spool_update(s[S_OPENING_A], s[S_DELAY_A], ga, h, pr, P_VALVE_A)
-        s[S_OPENING_B], s[S_DELAY_B] = _spool_update(s[S_OPENING_B], s[S_DELAY_B], gb, h, pr, P_VALVE_B)
+        s[S_OPENING_A], s[S_DELAY_A] = _spool_update(
+            s[S_OPENING_A], s[S_DELAY_A], ga, h, pr, P_VALVE_A
+        )
+        s[S_OPENING_B], s[S_DELAY_B] = _spool_update(
+            s[S_OPENING_B], s[S_DELAY_B], gb, h, pr, P_VALVE_B
+        )
         # mechanics: implicit friction, trapezoidal position, inelastic stops
-        force = s[S_PRESSURE_A] * area_a - s[S_PRESSURE_B] * area_b - pr[P_AMBIENT] * (area_a - area_b)
+        force = (
+            s[S_PRESSURE_A] * area_a - s[S_PRESSURE_B] * area_b - pr[P_AMBIENT] * (area_a - area_b)
+        )
         applied = force - pr[P_LOAD]
         x = s[S_POSITION]
         v = s[S_VELOCITY]
@@ -375,9 +532,14 @@ def advance(s: np.ndarray, pr: np.ndarray, gate_a: bool, gate_b: bool, duration_
         s[S_TIME] += h
 
 
-@njit(cache=True, error_model="numpy")
-def advance_many(states: np.ndarray, parameters: np.ndarray, gates: np.ndarray, durations_s: np.ndarray,
-                 step_s: float) -> None:
+@njit(cache=True, error_model='numpy')
+def advance_many(
+    states: np.ndarray,
+    parameters: np.ndarray,
+    gates: np.ndarray,
+    durations_s: np.ndarray,
+    step_s: float,
+) -> None:
     """Integrate N cylinders (rows of ``states`` / ``parameters``, ``gates`` (N, 2) bool), cylinder i
     for ``durations_s[i]`` [s] (shape (N,))."""
     for i in range(states.shape[0]):
@@ -389,10 +551,16 @@ def advance_many(states: np.ndarray, parameters: np.ndarray, gates: np.ndarray, 
 SAMPLED_STATE = (S_POSITION, S_VELOCITY, S_PRESSURE_A, S_PRESSURE_B, S_FORCE)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model='numpy')
 def advance_sampled(
-    s: np.ndarray, pr: np.ndarray, segment_end_s: np.ndarray, segment_gate_a: np.ndarray,
-    segment_gate_b: np.ndarray, sample_time_s: np.ndarray, step_s: float, out: np.ndarray,
+    s: np.ndarray,
+    pr: np.ndarray,
+    segment_end_s: np.ndarray,
+    segment_gate_a: np.ndarray,
+    segment_gate_b: np.ndarray,
+    sample_time_s: np.ndarray,
+    step_s: float,
+    out: np.ndarray,
 ) -> None:
     """Integrate through gate segments and record the state at the sample times (in place).
 
@@ -471,17 +639,30 @@ class Plant:
         s[:] = 0.0
         s[S_POSITION] = p.initial_position_m
         s[S_PRESSURE_A] = p.initial_pressure_a_pa
-        s[S_PRESSURE_B] = p.supply_pressure_pa if p.wiring == 'inlet_outlet_chamber_a' else p.initial_pressure_b_pa
+        s[S_PRESSURE_B] = (
+            p.supply_pressure_pa
+            if p.wiring == 'inlet_outlet_chamber_a'
+            else p.initial_pressure_b_pa
+        )
         s[S_PIPE_A] = s[S_PRESSURE_A]
         s[S_PIPE_B] = s[S_PRESSURE_B]
         c = p.cylinder
-        s[S_FORCE] = (s[S_PRESSURE_A] * c.piston_area_a_m2 - s[S_PRESSURE_B] * c.piston_area_b_m2
-                      - p.ambient_pressure_pa * (c.piston_area_a_m2 - c.piston_area_b_m2))
+        s[S_FORCE] = (
+            s[S_PRESSURE_A] * c.piston_area_a_m2
+            - s[S_PRESSURE_B] * c.piston_area_b_m2
+            - p.ambient_pressure_pa * (c.piston_area_a_m2 - c.piston_area_b_m2)
+        )
 
     def advance(self, duration_s: float, gate_a: bool, gate_b: bool) -> None:
         """Integrate for ``duration_s`` [s] with the solenoids energised (True) or not."""
-        advance(self.state_vector, self._packed, bool(gate_a), bool(gate_b), float(duration_s),
-                self.parameters.integration_step_s)
+        advance(
+            self.state_vector,
+            self._packed,
+            bool(gate_a),
+            bool(gate_b),
+            float(duration_s),
+            self.parameters.integration_step_s,
+        )
 
     @property
     def time_s(self) -> float:
@@ -516,7 +697,9 @@ class PlantArray:
             raise ValueError('PlantArray needs at least one cylinder')
         steps = {p.integration_step_s for p in parameters}
         if len(steps) != 1:
-            raise ValueError(f'all cylinders need the same integration_step_s, got {sorted(steps)}')
+            raise ValueError(
+                f'all cylinders need the same integration_step_s, got {sorted(steps)}'
+            )
         self.plants = [Plant(p) for p in parameters]
         self.step_s = steps.pop()
         self.states = np.stack([plant.state_vector for plant in self.plants])
@@ -543,7 +726,9 @@ class PlantArray:
         else:
             durations = np.ascontiguousarray(duration_s, dtype=np.float64)
             if durations.shape != (len(self.plants),):
-                raise ValueError(f'one duration per cylinder ({len(self.plants)}) expected, got shape {durations.shape}')
+                raise ValueError(
+                    f'one duration per cylinder ({len(self.plants)}) expected, got shape {durations.shape}'
+                )
         advance_many(self.states, self.packed, self.gates, durations, self.step_s)
 
     def advance_cylinder(self, index: int, duration_s: float) -> None:

@@ -3,6 +3,7 @@
 Keys are those of the rig files' ``plant_simulator`` section merged with ``/**``
 (``config/laship.yaml``, ``config/ipa.yaml``); SI units, absolute pressures.
 """
+
 from __future__ import annotations
 
 import math
@@ -135,23 +136,39 @@ class PlantParameters:
         reader = ParameterReader(params, source=source)
         plant = _read_plant(reader)
         reader.refuse_unknown(
-            ('cylinder.', 'gas.', 'valve_a.', 'valve_b.', 'flow_control_a.', 'flow_control_b.', 'friction.',
-             'load.', 'pneumatics.', 'initial.')
+            (
+                'cylinder.',
+                'gas.',
+                'valve_a.',
+                'valve_b.',
+                'flow_control_a.',
+                'flow_control_b.',
+                'friction.',
+                'load.',
+                'pneumatics.',
+                'initial.',
+            )
         )
         return plant
 
 
-def _read_restriction_iso(reader: ParameterReader, forward: str, backward: str | None) -> Restriction:
+def _read_restriction_iso(
+    reader: ParameterReader, forward: str, backward: str | None
+) -> Restriction:
     size_12 = reader.number(f'{forward}_conductance_m3_per_s_pa', positive=True, unit='m^3/(s*Pa)')
     ratio_12 = reader.number(f'{forward}_critical_ratio', minimum=0.0, maximum=0.999)
     if backward is None:
         return Restriction(size_12, ratio_12, size_12, ratio_12)
-    size_21 = reader.number(f'{backward}_conductance_m3_per_s_pa', positive=True, unit='m^3/(s*Pa)')
+    size_21 = reader.number(
+        f'{backward}_conductance_m3_per_s_pa', positive=True, unit='m^3/(s*Pa)'
+    )
     ratio_21 = reader.number(f'{backward}_critical_ratio', minimum=0.0, maximum=0.999)
     return Restriction(size_12, ratio_12, size_21, ratio_21)
 
 
-def _read_restriction_orifice(reader: ParameterReader, path: str, discharge_coefficient: float) -> Restriction:
+def _read_restriction_orifice(
+    reader: ParameterReader, path: str, discharge_coefficient: float
+) -> Restriction:
     diameter = reader.number(f'{path}_orifice_diameter_m', positive=True, unit='m')
     area = discharge_coefficient * math.pi / 4.0 * diameter * diameter
     return Restriction(area, 0.0, area, 0.0)
@@ -179,7 +196,11 @@ def _read_flow_control(reader: ParameterReader, flow_law: str) -> FlowControlPar
     if not enabled:
         return FlowControlParameters(False, Restriction(0.0, 0.0, 0.0, 0.0), 0.0)
     if flow_law != 'iso6358':
-        raise ConfigError(reader.source, reader.prefix + 'enabled', 'flow-control valves need pneumatics.flow_law: iso6358')
+        raise ConfigError(
+            reader.source,
+            reader.prefix + 'enabled',
+            'flow-control valves need pneumatics.flow_law: iso6358',
+        )
     path = _read_restriction_iso(reader, 'to_chamber', 'from_chamber')
     pipe = reader.number('pipe_volume_m3', positive=True, unit='m^3')
     return FlowControlParameters(True, path, pipe)
@@ -189,11 +210,19 @@ def _read_friction(reader: ParameterReader) -> FrictionParameters:
     return FrictionParameters(
         static_positive_n=reader.number('static_positive_n', minimum=0.0, unit='N'),
         static_negative_n=reader.number('static_negative_n', minimum=0.0, unit='N'),
-        limit_speed_positive_m_per_s=reader.number('limit_speed_positive_m_per_s', positive=True, unit='m/s'),
-        limit_speed_negative_m_per_s=reader.number('limit_speed_negative_m_per_s', positive=True, unit='m/s'),
+        limit_speed_positive_m_per_s=reader.number(
+            'limit_speed_positive_m_per_s', positive=True, unit='m/s'
+        ),
+        limit_speed_negative_m_per_s=reader.number(
+            'limit_speed_negative_m_per_s', positive=True, unit='m/s'
+        ),
         stick_speed_ratio=reader.number('stick_speed_ratio', positive=True, maximum=1.0),
-        curve_positive=reader.numbers('curve_positive_coefficients', length=3, unit='N, N*s/m, N*s^2/m^2'),  # type: ignore[arg-type]
-        curve_negative=reader.numbers('curve_negative_coefficients', length=3, unit='N, N*s/m, N*s^2/m^2'),  # type: ignore[arg-type]
+        curve_positive=reader.numbers(
+            'curve_positive_coefficients', length=3, unit='N, N*s/m, N*s^2/m^2'
+        ),  # type: ignore[arg-type]
+        curve_negative=reader.numbers(
+            'curve_negative_coefficients', length=3, unit='N, N*s/m, N*s^2/m^2'
+        ),  # type: ignore[arg-type]
     )
 
 
@@ -209,13 +238,19 @@ def _read_plant(reader: ParameterReader) -> PlantParameters:
     g = reader.child('gas.')
     k = g.number('heat_capacity_ratio', minimum=1.0001, maximum=1.7)
     gas = GasParameters(
-        gas_constant_j_per_kg_k=g.number('gas_constant_j_per_kg_k', positive=True, unit='J/(kg*K)'),
+        gas_constant_j_per_kg_k=g.number(
+            'gas_constant_j_per_kg_k', positive=True, unit='J/(kg*K)'
+        ),
         heat_capacity_ratio=k,
         polytropic_index=g.number('polytropic_index', k, minimum=1.0, maximum=k),
         pipe_polytropic_index=g.number('pipe_polytropic_index', 1.0, minimum=1.0, maximum=k),
         temperature_k=g.number('temperature_k', positive=True, unit='K'),
-        reference_density_kg_per_m3=g.number('reference_density_kg_per_m3', 1.185, positive=True, unit='kg/m^3'),
-        reference_temperature_k=g.number('reference_temperature_k', 293.15, positive=True, unit='K'),
+        reference_density_kg_per_m3=g.number(
+            'reference_density_kg_per_m3', 1.185, positive=True, unit='kg/m^3'
+        ),
+        reference_temperature_k=g.number(
+            'reference_temperature_k', 293.15, positive=True, unit='K'
+        ),
     )
     pn = reader.child('pneumatics.')
     wiring = pn.choice('wiring', WIRINGS)
@@ -224,13 +259,21 @@ def _read_plant(reader: ParameterReader) -> PlantParameters:
     supply = reader.number('supply_pressure_pa', positive=True, unit='Pa (absolute)')
     ambient = reader.number('ambient_pressure_pa', positive=True, unit='Pa (absolute)')
     if supply <= ambient:
-        raise ConfigError(reader.source, 'supply_pressure_pa', f'must exceed ambient_pressure_pa ({ambient} Pa); pressures are absolute')
+        raise ConfigError(
+            reader.source,
+            'supply_pressure_pa',
+            f'must exceed ambient_pressure_pa ({ambient} Pa); pressures are absolute',
+        )
     fr = _read_friction(reader.child('friction.'))
     load = reader.child('load.')
     init = reader.child('initial.')
     position = init.number('position_m', minimum=0.0, maximum=cylinder.stroke_m, unit='m')
-    pressure_a = init.number('pressure_a_pa', minimum=ambient, maximum=supply, unit='Pa (absolute)')
-    pressure_b = init.number('pressure_b_pa', minimum=ambient, maximum=supply, unit='Pa (absolute)')
+    pressure_a = init.number(
+        'pressure_a_pa', minimum=ambient, maximum=supply, unit='Pa (absolute)'
+    )
+    pressure_b = init.number(
+        'pressure_b_pa', minimum=ambient, maximum=supply, unit='Pa (absolute)'
+    )
     step = reader.number('integration_step_s', positive=True, maximum=1.0e-3, unit='s')
     return PlantParameters(
         cylinder=cylinder,

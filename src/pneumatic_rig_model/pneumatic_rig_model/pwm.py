@@ -19,6 +19,7 @@ effect, see :attr:`Pwm.period_s`). With the duty ``d`` latched at ``s_k``:
 index, never by accumulating increments, so they are exact to float precision however
 long the run. Only real changes of the gate are reported as edges.
 """
+
 from __future__ import annotations
 
 import math
@@ -44,18 +45,30 @@ class Pwm:
     """
 
     __slots__ = (
-        '_period', '_pending_period', '_min_pulse', '_phase', '_anchor', '_k',
-        '_next_start', '_t_off', '_t_now', '_gate', '_duty', '_latched_duty',
+        '_period',
+        '_pending_period',
+        '_min_pulse',
+        '_phase',
+        '_anchor',
+        '_k',
+        '_next_start',
+        '_t_off',
+        '_t_now',
+        '_gate',
+        '_duty',
+        '_latched_duty',
     )
 
-    def __init__(self, period_s: float, *, min_pulse_width_s: float = 0.0,
-                 phase_s: float = 0.0) -> None:
+    def __init__(
+        self, period_s: float, *, min_pulse_width_s: float = 0.0, phase_s: float = 0.0
+    ) -> None:
         period_s = _check_period(period_s)
         min_pulse_width_s = float(min_pulse_width_s)
         if not (0.0 <= min_pulse_width_s < period_s):
             raise ValueError(
                 'min_pulse_width_s must satisfy 0 <= min_pulse_width_s < period_s '
-                f'({period_s!r}), got {min_pulse_width_s!r}')
+                f'({period_s!r}), got {min_pulse_width_s!r}'
+            )
         phase_s = float(phase_s)
         if not _isfinite(phase_s):
             raise ValueError(f'phase_s must be finite, got {phase_s!r}')
@@ -84,7 +97,8 @@ class Pwm:
         value = _check_period(value)
         if not self._min_pulse < value:
             raise ValueError(
-                f'period_s must be > min_pulse_width_s ({self._min_pulse!r}), got {value!r}')
+                f'period_s must be > min_pulse_width_s ({self._min_pulse!r}), got {value!r}'
+            )
         self._pending_period = value
 
     @property
@@ -185,12 +199,14 @@ class Pwm:
             # fast path: nothing happens before t_end
             if not t_end_s >= self._t_now:
                 raise ValueError(
-                    f't_end_s must be finite and >= t_now_s ({self._t_now!r}), got {t_end_s!r}')
+                    f't_end_s must be finite and >= t_now_s ({self._t_now!r}), got {t_end_s!r}'
+                )
             self._t_now = t_end_s
             return []
         if not (self._t_now <= t_end_s < _INF):
             raise ValueError(
-                f't_end_s must be finite and >= t_now_s ({self._t_now!r}), got {t_end_s!r}')
+                f't_end_s must be finite and >= t_now_s ({self._t_now!r}), got {t_end_s!r}'
+            )
         edges: list[tuple[float, bool]] = []
         gate = self._gate
         while True:
@@ -239,14 +255,23 @@ class Pwm:
             anchor, k = start, 0
         else:
             anchor, k = self._anchor, self._k + 1
-        on, t_off = _latch(self._duty, period, self._min_pulse, anchor, k, start, anchor + (k + 1) * period)
+        on, t_off = _latch(
+            self._duty, period, self._min_pulse, anchor, k, start, anchor + (k + 1) * period
+        )
         if on != self._gate:
             return start
         return t_off  # on all along to t_off (inf: no change; later periods latch the same duty)
 
 
-def _latch(duty: float, period: float, min_pulse: float, anchor: float, k: int, start: float,
-           next_start: float) -> tuple[bool, float]:
+def _latch(
+    duty: float,
+    period: float,
+    min_pulse: float,
+    anchor: float,
+    k: int,
+    start: float,
+    next_start: float,
+) -> tuple[bool, float]:
     """The gate at the start of period ``k`` (``start``, up to ``next_start``) with ``duty`` latched,
     and the time it switches off within that period (inf: it does not)."""
     on_time = duty * period

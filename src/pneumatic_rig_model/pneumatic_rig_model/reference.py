@@ -13,14 +13,15 @@ A non-finite time raises ``ValueError``. Constructors validate their arguments
 from flat ROS-style parameters and raises :class:`~pneumatic_rig_model.errors.ConfigError`
 naming the key.
 """
+
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
 import array
+import math
+from abc import ABC, abstractmethod
 from bisect import bisect_right
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
-import math
 from typing import Any, ClassVar
 
 import numpy as np
@@ -65,9 +66,11 @@ def _number(field: str, value: Any) -> float:
 
 def _numbers(field: str, value: Any) -> tuple[float, ...]:
     if isinstance(value, (str, bytes)) or not isinstance(
-            value, (Sequence, array.array, np.ndarray)):
+        value, (Sequence, array.array, np.ndarray)
+    ):
         raise _FieldError(
-            field, f'expected a list of numbers, got {type(value).__name__} {value!r}')
+            field, f'expected a list of numbers, got {type(value).__name__} {value!r}'
+        )
     if len(value) == 0:
         raise _FieldError(field, 'expected a non-empty list of numbers, got []')
     out = []
@@ -79,11 +82,13 @@ def _numbers(field: str, value: Any) -> tuple[float, ...]:
     return tuple(out)
 
 
-def _same_length(field: str, reference_field: str, a: tuple[float, ...],
-                 b: tuple[float, ...]) -> None:
+def _same_length(
+    field: str, reference_field: str, a: tuple[float, ...], b: tuple[float, ...]
+) -> None:
     if len(a) != len(b):
         raise _FieldError(
-            field, f'expected {len(b)} elements (as many as {reference_field}), got {len(a)}')
+            field, f'expected {len(b)} elements (as many as {reference_field}), got {len(a)}'
+        )
 
 
 def _check_time(t_s: float) -> float:
@@ -154,8 +159,9 @@ class MultiStep(Profile):
     _times_array: np.ndarray = field(repr=False, compare=False)
     _levels_array: np.ndarray = field(repr=False, compare=False)
 
-    def __init__(self, initial_value: float, times_s: Sequence[float],
-                 values: Sequence[float]) -> None:
+    def __init__(
+        self, initial_value: float, times_s: Sequence[float], values: Sequence[float]
+    ) -> None:
         object.__setattr__(self, 'initial_value', _number('initial_value', initial_value))
         times = _numbers('times_s', times_s)
         levels = _numbers('values', values)
@@ -163,8 +169,10 @@ class MultiStep(Profile):
         for index in range(1, len(times)):
             if not times[index] > times[index - 1]:
                 raise _FieldError(
-                    'times_s', f'expected strictly increasing times, got {times[index - 1]!r} '
-                    f'then {times[index]!r} (elements {index - 1}, {index})')
+                    'times_s',
+                    f'expected strictly increasing times, got {times[index - 1]!r} '
+                    f'then {times[index]!r} (elements {index - 1}, {index})',
+                )
         object.__setattr__(self, 'times_s', times)
         object.__setattr__(self, 'levels', levels)
         object.__setattr__(self, '_times_array', np.array(times))
@@ -208,12 +216,14 @@ class Sine(Profile):
         if t_s < self.start_time_s:
             return self.offset
         return self.offset + self.amplitude * _sin(
-            _TWO_PI * self.frequency_hz * (t_s - self.start_time_s) + self.phase_rad)
+            _TWO_PI * self.frequency_hz * (t_s - self.start_time_s) + self.phase_rad
+        )
 
     def values(self, t: npt.ArrayLike) -> np.ndarray:
         times = _as_times(t)
         wave = self.offset + self.amplitude * np.sin(
-            _TWO_PI * self.frequency_hz * (times - self.start_time_s) + self.phase_rad)
+            _TWO_PI * self.frequency_hz * (times - self.start_time_s) + self.phase_rad
+        )
         return np.where(times < self.start_time_s, self.offset, wave)
 
 
@@ -238,9 +248,14 @@ class MultiSine(Profile):
     start_time_s: float
     _components: tuple[tuple[float, float, float], ...] = field(repr=False, compare=False)
 
-    def __init__(self, offset: float, amplitudes: Sequence[float],
-                 frequencies_hz: Sequence[float], phases_rad: Sequence[float] | None = None,
-                 start_time_s: float = 0.0) -> None:
+    def __init__(
+        self,
+        offset: float,
+        amplitudes: Sequence[float],
+        frequencies_hz: Sequence[float],
+        phases_rad: Sequence[float] | None = None,
+        start_time_s: float = 0.0,
+    ) -> None:
         object.__setattr__(self, 'offset', _number('offset', offset))
         amps = _numbers('amplitudes', amplitudes)
         freqs = _numbers('frequencies_hz', frequencies_hz)
@@ -248,7 +263,8 @@ class MultiSine(Profile):
         for index, f in enumerate(freqs):
             if not f > 0.0:
                 raise _FieldError(
-                    'frequencies_hz', f'element {index}: expected a value > 0, got {f!r}')
+                    'frequencies_hz', f'element {index}: expected a value > 0, got {f!r}'
+                )
         if phases_rad is None:
             phases = (0.0,) * len(amps)
         else:
@@ -258,8 +274,9 @@ class MultiSine(Profile):
         object.__setattr__(self, 'frequencies_hz', freqs)
         object.__setattr__(self, 'phases_rad', phases)
         object.__setattr__(self, 'start_time_s', _number('start_time_s', start_time_s))
-        object.__setattr__(self, '_components', tuple(
-            (a, _TWO_PI * f, p) for a, f, p in zip(amps, freqs, phases)))
+        object.__setattr__(
+            self, '_components', tuple((a, _TWO_PI * f, p) for a, f, p in zip(amps, freqs, phases))
+        )
 
     def value(self, t_s: float) -> float:
         _check_time(t_s)
@@ -298,8 +315,10 @@ class Ramp(Profile):
             object.__setattr__(self, f.name, _number(f.name, getattr(self, f.name)))
         if not self.end_time_s > self.start_time_s:
             raise _FieldError(
-                'end_time_s', f'expected end_time_s > start_time_s ({self.start_time_s!r}), '
-                f'got {self.end_time_s!r}')
+                'end_time_s',
+                f'expected end_time_s > start_time_s ({self.start_time_s!r}), '
+                f'got {self.end_time_s!r}',
+            )
 
     def value(self, t_s: float) -> float:
         _check_time(t_s)
@@ -313,13 +332,18 @@ class Ramp(Profile):
     def values(self, t: npt.ArrayLike) -> np.ndarray:
         times = _as_times(t)
         fraction = np.clip(
-            (times - self.start_time_s) / (self.end_time_s - self.start_time_s), 0.0, 1.0)
+            (times - self.start_time_s) / (self.end_time_s - self.start_time_s), 0.0, 1.0
+        )
         return self.initial_value + fraction * (self.final_value - self.initial_value)
 
 
 #: Constructor of each ``reference.kind``.
 PROFILE_KINDS: dict[str, type[Profile]] = {
-    'step': Step, 'multi_step': MultiStep, 'sine': Sine, 'multi_sine': MultiSine, 'ramp': Ramp,
+    'step': Step,
+    'multi_step': MultiStep,
+    'sine': Sine,
+    'multi_sine': MultiSine,
+    'ramp': Ramp,
 }
 
 # (required, optional, list-valued) parameter names per kind: the constructor arguments
@@ -327,14 +351,20 @@ _KIND_FIELDS: dict[str, tuple[tuple[str, ...], tuple[str, ...], frozenset[str]]]
     'step': (('initial_value', 'final_value', 'step_time_s'), (), frozenset()),
     'multi_step': (('initial_value', 'times_s', 'values'), (), frozenset({'times_s', 'values'})),
     'sine': (('offset', 'amplitude', 'frequency_hz'), ('phase_rad', 'start_time_s'), frozenset()),
-    'multi_sine': (('offset', 'amplitudes', 'frequencies_hz'), ('phases_rad', 'start_time_s'),
-                   frozenset({'amplitudes', 'frequencies_hz', 'phases_rad'})),
+    'multi_sine': (
+        ('offset', 'amplitudes', 'frequencies_hz'),
+        ('phases_rad', 'start_time_s'),
+        frozenset({'amplitudes', 'frequencies_hz', 'phases_rad'}),
+    ),
     'ramp': (('initial_value', 'final_value', 'start_time_s', 'end_time_s'), (), frozenset()),
 }
 
 
 def reference_from_parameters(
-    params: Mapping[str, Any], *, source: str, prefix: str = 'reference.',
+    params: Mapping[str, Any],
+    *,
+    source: str,
+    prefix: str = 'reference.',
 ) -> Profile:
     """Build a profile from flat keys ``<prefix>kind`` and ``<prefix><argument>``.
 
@@ -350,7 +380,7 @@ def reference_from_parameters(
             unknown key, a wrong type, NaN/inf, mismatched list lengths, non-increasing
             times or any other value the constructor refuses.
     """
-    ours = {key[len(prefix):]: value for key, value in params.items() if key.startswith(prefix)}
+    ours = {key[len(prefix) :]: value for key, value in params.items() if key.startswith(prefix)}
     kind_key = prefix + 'kind'
     if 'kind' not in ours:
         allowed = ', '.join(repr(k) for k in PROFILE_KINDS)
@@ -364,26 +394,30 @@ def reference_from_parameters(
         if name not in required and name not in optional:
             allowed = ', '.join(prefix + n for n in ('kind',) + required + optional)
             raise ConfigError(
-                source, prefix + name,
-                f'unknown key for kind {kind!r}; expected one of {allowed}') from None
+                source, prefix + name, f'unknown key for kind {kind!r}; expected one of {allowed}'
+            ) from None
     for name in required:
         if name not in ours:
             what = 'a list of floats' if name in lists else 'a float'
             raise ConfigError(
-                source, prefix + name, f'missing; kind {kind!r} expects {what}') from None
+                source, prefix + name, f'missing; kind {kind!r} expects {what}'
+            ) from None
     for name, value in ours.items():
         key = prefix + name
         if name in lists:
             if isinstance(value, (str, bytes)) or not isinstance(
-                    value, (Sequence, array.array, np.ndarray)):
+                value, (Sequence, array.array, np.ndarray)
+            ):
                 raise ConfigError(
-                    source, key,
-                    f'expected a list of floats, got {type(value).__name__} {value!r}') from None
+                    source, key, f'expected a list of floats, got {type(value).__name__} {value!r}'
+                ) from None
             for index, item in enumerate(value):
                 if isinstance(item, bool) or not isinstance(item, float):
                     raise ConfigError(
-                        source, key, f'element {index}: expected a float, got '
-                        f'{type(item).__name__} {item!r}') from None
+                        source,
+                        key,
+                        f'element {index}: expected a float, got {type(item).__name__} {item!r}',
+                    ) from None
         else:
             require_float(source, key, value)
     try:

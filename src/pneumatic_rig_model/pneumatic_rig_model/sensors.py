@@ -10,6 +10,7 @@ Noise is drawn from a seeded :class:`numpy.random.Generator`, so the same seed g
 same readings. Filters are designed with :func:`scipy.signal.butter` and start in their
 steady state at the first reading (a real filter has been running before the recording).
 """
+
 from __future__ import annotations
 
 import math
@@ -45,7 +46,9 @@ class QuantisingEncoder:
 
 
 @njit(cache=True, error_model='numpy')
-def _filter_block(b: np.ndarray, a: np.ndarray, z: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+def _filter_block(
+    b: np.ndarray, a: np.ndarray, z: np.ndarray, x: np.ndarray, y: np.ndarray
+) -> None:
     """Direct form II transposed IIR filter, the recursion of :func:`scipy.signal.lfilter`
     (``a[0] == 1``); state ``z`` (``zi`` -> ``zf``) updated in place, output into ``y``."""
     order = b.shape[0] - 1
@@ -67,20 +70,30 @@ class FilteredTransducer:
     """
 
     def __init__(
-        self, *, noise_std: float, filter_order: int, cutoff_hz: float, sample_rate_hz: float,
+        self,
+        *,
+        noise_std: float,
+        filter_order: int,
+        cutoff_hz: float,
+        sample_rate_hz: float,
         rng: np.random.Generator,
     ) -> None:
         if noise_std < 0.0 or not math.isfinite(noise_std):
             raise ValueError(f'noise_std must be finite and >= 0, got {noise_std!r}')
         if cutoff_hz < 0.0 or (cutoff_hz > 0.0 and cutoff_hz >= sample_rate_hz / 2.0):
-            raise ValueError(f'cutoff_hz must be in [0, {sample_rate_hz / 2.0}) (Nyquist), got {cutoff_hz!r}')
+            raise ValueError(
+                f'cutoff_hz must be in [0, {sample_rate_hz / 2.0}) (Nyquist), got {cutoff_hz!r}'
+            )
         self.noise_std = noise_std
         self._rng = rng
         self._noise = np.empty(0)
         self._next = 0
         self.filtered = cutoff_hz > 0.0 and filter_order > 0
         if self.filtered:
-            self._b, self._a = (np.asarray(v, dtype=float) for v in signal.butter(filter_order, cutoff_hz, fs=sample_rate_hz))
+            self._b, self._a = (
+                np.asarray(v, dtype=float)
+                for v in signal.butter(filter_order, cutoff_hz, fs=sample_rate_hz)
+            )
             self._steady_state = signal.lfilter_zi(self._b, self._a)
         self._z: np.ndarray | None = None
 
@@ -98,7 +111,7 @@ class FilteredTransducer:
                 self._noise = self._rng.standard_normal(_NOISE_BLOCK) * self.noise_std
                 self._next = 0
             take = min(n, self._noise.size - self._next)
-            parts.append(self._noise[self._next:self._next + take])
+            parts.append(self._noise[self._next : self._next + take])
             self._next += take
             n -= take
         return parts[0] if len(parts) == 1 else np.concatenate(parts)
@@ -174,14 +187,18 @@ class SensorSuite:
             self.position = QuantisingEncoder(p.encoder_pitch_m)
         else:
             self.position = FilteredTransducer(
-                noise_std=p.position_noise_std_m, filter_order=p.position_filter_order,
-                cutoff_hz=p.position_filter_cutoff_hz, sample_rate_hz=sample_rate_hz,
+                noise_std=p.position_noise_std_m,
+                filter_order=p.position_filter_order,
+                cutoff_hz=p.position_filter_cutoff_hz,
+                sample_rate_hz=sample_rate_hz,
                 rng=np.random.default_rng(streams[0]),
             )
         self.pressure_a, self.pressure_b = (
             FilteredTransducer(
-                noise_std=p.pressure_noise_std_pa, filter_order=p.pressure_filter_order,
-                cutoff_hz=p.pressure_filter_cutoff_hz, sample_rate_hz=sample_rate_hz,
+                noise_std=p.pressure_noise_std_pa,
+                filter_order=p.pressure_filter_order,
+                cutoff_hz=p.pressure_filter_cutoff_hz,
+                sample_rate_hz=sample_rate_hz,
                 rng=np.random.default_rng(stream),
             )
             for stream in streams[1:]

@@ -1,4 +1,5 @@
 """Fixtures of the core's tests: plant parameters built directly (no rig file)."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -6,9 +7,13 @@ import math
 from collections.abc import Callable
 
 import pytest
-
 from pneumatic_rig_model.plant_parameters import (
-    CylinderParameters, FlowControlParameters, FrictionParameters, GasParameters, PlantParameters, Restriction,
+    CylinderParameters,
+    FlowControlParameters,
+    FrictionParameters,
+    GasParameters,
+    PlantParameters,
+    Restriction,
     ValveParameters,
 )
 
@@ -17,16 +22,34 @@ NO_FRICTION = FrictionParameters(0.0, 0.0, 1e-3, 1e-3, 0.05, (0.0, 0.0, 0.0), (0
 
 def _laship_like(**changes: object) -> PlantParameters:
     """Locateli's rig (Table 1-2) with the flow-control valves, 7 bar absolute supply."""
-    valve_a = ValveParameters(Restriction(6.90e-9, 0.33, 6.90e-9, 0.33), Restriction(6.17e-9, 0.36, 6.17e-9, 0.36), 0.0, 0.0, 0.0)
-    valve_b = ValveParameters(Restriction(7.03e-9, 0.30, 7.03e-9, 0.30), Restriction(6.16e-9, 0.33, 6.16e-9, 0.33), 0.0, 0.0, 0.0)
+    valve_a = ValveParameters(
+        Restriction(6.90e-9, 0.33, 6.90e-9, 0.33),
+        Restriction(6.17e-9, 0.36, 6.17e-9, 0.36),
+        0.0,
+        0.0,
+        0.0,
+    )
+    valve_b = ValveParameters(
+        Restriction(7.03e-9, 0.30, 7.03e-9, 0.30),
+        Restriction(6.16e-9, 0.33, 6.16e-9, 0.33),
+        0.0,
+        0.0,
+        0.0,
+    )
     parameters = PlantParameters(
         cylinder=CylinderParameters(0.16, 1.15e-2, 1.15e-2, 2.832e-5, 2.83e-5),
         gas=GasParameters(288.0, 1.4, 1.4, 1.0, 293.15, 1.22, 293.15),
         valve_a=valve_a,
         valve_b=valve_b,
-        flow_control_a=FlowControlParameters(True, Restriction(5.70e-9, 0.26, 2.80e-9, 0.56), 9e-6),
-        flow_control_b=FlowControlParameters(True, Restriction(4.91e-9, 0.23, 2.74e-9, 0.60), 9e-6),
-        friction=FrictionParameters(250.0, 230.0, 0.003, 0.003, 0.05, (180.0, 3000.0, 20000.0), (170.0, 2800.0, 25000.0)),
+        flow_control_a=FlowControlParameters(
+            True, Restriction(5.70e-9, 0.26, 2.80e-9, 0.56), 9e-6
+        ),
+        flow_control_b=FlowControlParameters(
+            True, Restriction(4.91e-9, 0.23, 2.74e-9, 0.60), 9e-6
+        ),
+        friction=FrictionParameters(
+            250.0, 230.0, 0.003, 0.003, 0.05, (180.0, 3000.0, 20000.0), (170.0, 2800.0, 25000.0)
+        ),
         moving_mass_kg=2.16,
         external_force_n=0.0,
         supply_pressure_pa=7.0e5,
@@ -47,13 +70,24 @@ def _differential_cylinder(**changes: object) -> PlantParameters:
     bore = math.pi / 4 * 0.040**2
     annulus = bore - math.pi / 4 * 0.016**2
     area = 1.2e-6  # Cf * Av of a ~1.4 mm orifice
-    valve = ValveParameters(Restriction(area, 0.0, area, 0.0), Restriction(area, 0.0, area, 0.0), 0.0, 0.0, 0.0)
+    valve = ValveParameters(
+        Restriction(area, 0.0, area, 0.0), Restriction(area, 0.0, area, 0.0), 0.0, 0.0, 0.0
+    )
     off = FlowControlParameters(False, Restriction(0.0, 0.0, 0.0, 0.0), 0.0)
     parameters = _laship_like(
         cylinder=CylinderParameters(0.2, bore, annulus, 5e-6, 5e-6),
-        valve_a=valve, valve_b=valve, flow_control_a=off, flow_control_b=off, flow_law='orifice',
-        wiring='inlet_outlet_chamber_a', friction=NO_FRICTION, moving_mass_kg=0.5,
-        supply_pressure_pa=7.013e5, initial_position_m=0.1, initial_pressure_a_pa=4.0e5, initial_pressure_b_pa=7.013e5,
+        valve_a=valve,
+        valve_b=valve,
+        flow_control_a=off,
+        flow_control_b=off,
+        flow_law='orifice',
+        wiring='inlet_outlet_chamber_a',
+        friction=NO_FRICTION,
+        moving_mass_kg=0.5,
+        supply_pressure_pa=7.013e5,
+        initial_position_m=0.1,
+        initial_pressure_a_pa=4.0e5,
+        initial_pressure_b_pa=7.013e5,
     )
     return dataclasses.replace(parameters, **changes)
 

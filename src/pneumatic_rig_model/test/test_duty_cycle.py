@@ -1,11 +1,11 @@
 """Tests of pneumatic_rig_model.duty_cycle."""
+
 from __future__ import annotations
 
 import math
 
 import numpy as np
 import pytest
-
 from pneumatic_rig_model.duty_cycle import (
     DUTY_CYCLE_LAWS,
     duty_cycle_law,
@@ -27,30 +27,33 @@ def test_laship_matches_locateli_fig10_discussion() -> None:
     assert duty_a == pytest.approx(0.8)
 
 
-@pytest.mark.parametrize(('name', 'u', 'expected'), [
-    # Locateli eq. (6)
-    ('laship', 0.0, (1.0, 1.0)),
-    ('laship', 0.3, (1.0, 0.7)),
-    ('laship', -0.3, (0.7, 1.0)),
-    ('laship', 1.0, (1.0, 0.0)),
-    ('laship', -1.0, (0.0, 1.0)),
-    ('laship', 2.5, (1.0, 0.0)),
-    ('laship', -7.0, (0.0, 1.0)),
-    # Faudzi valve table: a = inlet, b = outlet of the regulated chamber
-    ('ipa', 0.0, (0.0, 0.0)),
-    ('ipa', 0.4, (0.4, 0.0)),
-    ('ipa', -0.4, (0.0, 0.4)),
-    ('ipa', 1.0, (1.0, 0.0)),
-    ('ipa', -1.0, (0.0, 1.0)),
-    ('ipa', 3.0, (1.0, 0.0)),
-    ('ipa', -3.0, (0.0, 1.0)),
-    # complementary
-    ('symmetric', 0.0, (0.5, 0.5)),
-    ('symmetric', 0.5, (0.75, 0.25)),
-    ('symmetric', -0.5, (0.25, 0.75)),
-    ('symmetric', 1.0, (1.0, 0.0)),
-    ('symmetric', -2.0, (0.0, 1.0)),
-])
+@pytest.mark.parametrize(
+    ('name', 'u', 'expected'),
+    [
+        # Locateli eq. (6)
+        ('laship', 0.0, (1.0, 1.0)),
+        ('laship', 0.3, (1.0, 0.7)),
+        ('laship', -0.3, (0.7, 1.0)),
+        ('laship', 1.0, (1.0, 0.0)),
+        ('laship', -1.0, (0.0, 1.0)),
+        ('laship', 2.5, (1.0, 0.0)),
+        ('laship', -7.0, (0.0, 1.0)),
+        # Faudzi valve table: a = inlet, b = outlet of the regulated chamber
+        ('ipa', 0.0, (0.0, 0.0)),
+        ('ipa', 0.4, (0.4, 0.0)),
+        ('ipa', -0.4, (0.0, 0.4)),
+        ('ipa', 1.0, (1.0, 0.0)),
+        ('ipa', -1.0, (0.0, 1.0)),
+        ('ipa', 3.0, (1.0, 0.0)),
+        ('ipa', -3.0, (0.0, 1.0)),
+        # complementary
+        ('symmetric', 0.0, (0.5, 0.5)),
+        ('symmetric', 0.5, (0.75, 0.25)),
+        ('symmetric', -0.5, (0.25, 0.75)),
+        ('symmetric', 1.0, (1.0, 0.0)),
+        ('symmetric', -2.0, (0.0, 1.0)),
+    ],
+)
 def test_law_table(name: str, u: float, expected: tuple[float, float]) -> None:
     result = duty_cycle_law(name)(u)
     assert result == pytest.approx(expected, abs=1e-15)
@@ -124,8 +127,7 @@ def test_lookup_by_name(name: str) -> None:
 @pytest.mark.parametrize('name', ['LASHIP', 'eq6', '', 'symetric', 3, None])
 def test_unknown_name_lists_allowed(name: object) -> None:
     with pytest.raises(ConfigError, match="expected one of 'laship', 'ipa', 'symmetric'") as info:
-        duty_cycle_law(
-            name, source='rig.yaml', key='controller.duty_cycle_law')  # type: ignore[arg-type]
+        duty_cycle_law(name, source='rig.yaml', key='controller.duty_cycle_law')  # type: ignore[arg-type]
     assert info.value.key == 'controller.duty_cycle_law'
     assert str(info.value).startswith('rig.yaml: controller.duty_cycle_law: ')
 

@@ -1,11 +1,11 @@
 """Valve flow laws: ISO 6358 (Locateli eq. 1-2) and the orifice (Faudzi eq. 8-10)."""
+
 from __future__ import annotations
 
 import math
 
 import numpy as np
 import pytest
-
 from pneumatic_rig_model.flow import iso6358_mass_flow, orifice_mass_flow
 
 C, B, T, RHO0, T0 = 6.90e-9, 0.33, 293.15, 1.22, 293.15

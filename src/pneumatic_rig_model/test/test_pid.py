@@ -1,4 +1,5 @@
 """Tests of pneumatic_rig_model.pid against analytic oracles."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -7,7 +8,6 @@ import subprocess
 import sys
 
 import pytest
-
 from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.pid import ANTIWINDUP_STRATEGIES, Pid, PidGains
 
@@ -23,19 +23,23 @@ def run_constant(pid: Pid, error: float, dt_s: float, steps: int) -> list[float]
 
 # -- proportional ---------------------------------------------------------------------
 
-@pytest.mark.parametrize(('p', 'error', 'u_min', 'u_max', 'expected'), [
-    (2.0, 0.1, -1.0, 1.0, 0.2),
-    (2.0, -0.1, -1.0, 1.0, -0.2),
-    (1000.0, 0.0005, -1.0, 1.0, 0.5),
-    (1000.0, 0.01, -1.0, 1.0, 1.0),      # clamped high
-    (1000.0, -0.01, -1.0, 1.0, -1.0),    # clamped low
-    (1000.0, -0.01, 0.0, 1.0, 0.0),      # asymmetric clamp
-    (3.0, 2.0, -INF, INF, 6.0),          # no clamp
-])
+
+@pytest.mark.parametrize(
+    ('p', 'error', 'u_min', 'u_max', 'expected'),
+    [
+        (2.0, 0.1, -1.0, 1.0, 0.2),
+        (2.0, -0.1, -1.0, 1.0, -0.2),
+        (1000.0, 0.0005, -1.0, 1.0, 0.5),
+        (1000.0, 0.01, -1.0, 1.0, 1.0),  # clamped high
+        (1000.0, -0.01, -1.0, 1.0, -1.0),  # clamped low
+        (1000.0, -0.01, 0.0, 1.0, 0.0),  # asymmetric clamp
+        (3.0, 2.0, -INF, INF, 6.0),  # no clamp
+    ],
+)
 @pytest.mark.parametrize('antiwindup', ANTIWINDUP_STRATEGIES)
 def test_p_only_is_p_times_error_clamped(
-        p: float, error: float, u_min: float, u_max: float, expected: float,
-        antiwindup: str) -> None:
+    p: float, error: float, u_min: float, u_max: float, expected: float, antiwindup: str
+) -> None:
     pid = Pid(PidGains(p, 0.0, 0.0, u_min=u_min, u_max=u_max, antiwindup=antiwindup))
     for u in run_constant(pid, error, 0.001, 5):
         assert u == pytest.approx(expected, rel=1e-12, abs=1e-15)
@@ -45,14 +49,19 @@ def test_p_only_is_p_times_error_clamped(
 
 # -- integral -------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize('antiwindup', ANTIWINDUP_STRATEGIES)
-@pytest.mark.parametrize(('i', 'error', 'dt_s', 'steps'), [
-    (70.0, 0.01, 0.001, 1000),
-    (70.0, -0.002, 5e-5, 4000),
-    (1.0, 3.0, 0.033, 50),
-])
+@pytest.mark.parametrize(
+    ('i', 'error', 'dt_s', 'steps'),
+    [
+        (70.0, 0.01, 0.001, 1000),
+        (70.0, -0.002, 5e-5, 4000),
+        (1.0, 3.0, 0.033, 50),
+    ],
+)
 def test_integral_of_constant_error_grows_linearly(
-        antiwindup: str, i: float, error: float, dt_s: float, steps: int) -> None:
+    antiwindup: str, i: float, error: float, dt_s: float, steps: int
+) -> None:
     pid = Pid(PidGains(0.0, i, 0.0, antiwindup=antiwindup, **WIDE))
     commands = run_constant(pid, error, dt_s, steps)
     # forward-Euler integral: the command uses the integral up to the previous step
@@ -68,11 +77,14 @@ def test_pi_command_is_p_error_plus_integral() -> None:
     assert commands[-1] == pytest.approx(p * e + i * e * 199 * dt, rel=1e-9)
 
 
-@pytest.mark.parametrize(('i_min', 'i_max', 'error', 'limit'), [
-    (-0.3, 0.3, 1.0, 0.3),
-    (-0.3, 0.3, -1.0, -0.3),
-    (0.0, 0.5, -1.0, 0.0),
-])
+@pytest.mark.parametrize(
+    ('i_min', 'i_max', 'error', 'limit'),
+    [
+        (-0.3, 0.3, 1.0, 0.3),
+        (-0.3, 0.3, -1.0, -0.3),
+        (0.0, 0.5, -1.0, 0.0),
+    ],
+)
 def test_integral_clamp(i_min: float, i_max: float, error: float, limit: float) -> None:
     pid = Pid(PidGains(0.0, 1.0, 0.0, i_min=i_min, i_max=i_max, **WIDE))
     run_constant(pid, error, 0.01, 500)
@@ -81,6 +93,7 @@ def test_integral_clamp(i_min: float, i_max: float, error: float, limit: float) 
 
 
 # -- anti-windup ----------------------------------------------------------------------
+
 
 def wound_up(antiwindup: str, **changes: float) -> Pid:
     """P = 0.5, I = 1: a constant error of +1 saturates the output (|u| <= 1) for 2 s."""
@@ -105,7 +118,8 @@ def test_conditional_integration_stops_while_saturated_in_same_direction() -> No
 
 @pytest.mark.parametrize(('error', 'integrates'), [(1.0, False), (-1.0, True)])
 def test_conditional_integration_integrates_when_error_leads_out(
-        error: float, integrates: bool) -> None:
+    error: float, integrates: bool
+) -> None:
     gains = PidGains(0.1, 1.0, 0.0, u_min=-10.0, u_max=10.0, antiwindup='conditional_integration')
     pid = Pid(gains)
     run_constant(pid, 1.0, 0.01, 200)  # I = 2, not saturated
@@ -120,13 +134,17 @@ def test_conditional_integration_integrates_when_error_leads_out(
         assert pid.integral == before
 
 
-@pytest.mark.parametrize(('p', 'i', 'd', 'tt', 'expected_tt'), [
-    (0.5, 1.0, 0.0, 0.0, 0.5),                     # default Ti = p/i
-    (1000.0, 70.0, 1.0, 0.0, math.sqrt(1.0 / 70.0)),  # default sqrt(Ti*Td) = sqrt(d/i)
-    (0.5, 1.0, 0.0, 0.2, 0.2),                     # explicit
-])
+@pytest.mark.parametrize(
+    ('p', 'i', 'd', 'tt', 'expected_tt'),
+    [
+        (0.5, 1.0, 0.0, 0.0, 0.5),  # default Ti = p/i
+        (1000.0, 70.0, 1.0, 0.0, math.sqrt(1.0 / 70.0)),  # default sqrt(Ti*Td) = sqrt(d/i)
+        (0.5, 1.0, 0.0, 0.2, 0.2),  # explicit
+    ],
+)
 def test_back_calculation_fixed_point(
-        p: float, i: float, d: float, tt: float, expected_tt: float) -> None:
+    p: float, i: float, d: float, tt: float, expected_tt: float
+) -> None:
     gains = PidGains(p, i, d, antiwindup='back_calculation', tracking_time_constant_s=tt)
     assert gains.effective_tracking_time_constant_s == pytest.approx(expected_tt)
     pid = Pid(gains)
@@ -159,8 +177,9 @@ def test_back_calculation_unwinds_faster_than_none() -> None:
 
 
 def test_back_calculation_with_tt_below_dt_is_dead_beat() -> None:
-    pid = Pid(PidGains(0.5, 1.0, 0.0, antiwindup='back_calculation',
-                       tracking_time_constant_s=1e-6))
+    pid = Pid(
+        PidGains(0.5, 1.0, 0.0, antiwindup='back_calculation', tracking_time_constant_s=1e-6)
+    )
     run_constant(pid, 1.0, 0.01, 100)
     # gain min(h/Tt, 1) = 1: I = u_max - p*e + i*e*h each step, no oscillation
     assert pid.integral == pytest.approx(1.0 - 0.5 + 0.01)
@@ -174,6 +193,7 @@ def test_back_calculation_without_integral_does_nothing() -> None:
 
 
 # -- derivative -----------------------------------------------------------------------
+
 
 def test_derivative_on_measurement_gives_no_kick_on_setpoint_step() -> None:
     p, d, dt = 2.0, 0.5, 0.001
@@ -205,19 +225,26 @@ def test_derivative_of_measurement_ramp(derivative_on: str, sign: float) -> None
 
 
 @pytest.mark.parametrize('tf', [0.002, 0.01, 0.1])
-@pytest.mark.parametrize('dts', [
-    [0.001] * 300,
-    [5e-5] * 4000,
-    [0.0007, 0.0013, 0.0004, 0.002] * 80,   # irregular sampling
-])
+@pytest.mark.parametrize(
+    'dts',
+    [
+        [0.001] * 300,
+        [5e-5] * 4000,
+        [0.0007, 0.0013, 0.0004, 0.002] * 80,  # irregular sampling
+    ],
+)
 @pytest.mark.parametrize('derivative_on', ['measurement', 'error'])
 def test_derivative_filter_step_response_is_first_order(
-        tf: float, dts: list[float], derivative_on: str) -> None:
+    tf: float, dts: list[float], derivative_on: str
+) -> None:
     # a ramp in the measurement is a step in its derivative; the filtered derivative
     # follows rate * (1 - exp(-(t - t0) / Tf)) from the first sample t0 on
     rate, d = 0.05, 2.0
-    pid = Pid(PidGains(0.0, 0.0, d, derivative_on=derivative_on,
-                       derivative_filter_time_constant_s=tf, **WIDE))
+    pid = Pid(
+        PidGains(
+            0.0, 0.0, d, derivative_on=derivative_on, derivative_filter_time_constant_s=tf, **WIDE
+        )
+    )
     t = 0.0
     assert pid.update(0.0, 0.0, 0.001) == 0.0
     for dt in dts:
@@ -227,6 +254,7 @@ def test_derivative_filter_step_response_is_first_order(
 
 
 # -- time step, non-finite inputs, gains changes, reset -------------------------------
+
 
 def test_dt_zero_returns_last_command_and_changes_nothing() -> None:
     pid = Pid(PidGains(1.0, 1.0, 1.0, **WIDE))
@@ -243,11 +271,19 @@ def test_invalid_dt_raises(dt_s: float) -> None:
         pid.update(1.0, 0.0, dt_s)
 
 
-@pytest.mark.parametrize(('setpoint', 'measurement'), [
-    (NAN, 0.0), (0.0, NAN), (INF, 0.0), (0.0, -INF), (INF, INF),
-])
+@pytest.mark.parametrize(
+    ('setpoint', 'measurement'),
+    [
+        (NAN, 0.0),
+        (0.0, NAN),
+        (INF, 0.0),
+        (0.0, -INF),
+        (INF, INF),
+    ],
+)
 def test_non_finite_input_returns_last_command_and_keeps_state(
-        setpoint: float, measurement: float) -> None:
+    setpoint: float, measurement: float
+) -> None:
     gains = PidGains(10.0, 5.0, 0.1, derivative_filter_time_constant_s=0.01)
     pid, twin = Pid(gains), Pid(gains)
     inputs = [(0.01 * k, 0.004 * k) for k in range(1, 30)]
@@ -323,7 +359,8 @@ def test_reset_clears_state() -> None:
     assert (pid.last_command, pid.integral) == (0.0, 0.0)
     fresh = Pid(gains)
     assert [pid.update(0.5, 0.1 * k, 0.01) for k in range(5)] == [
-        fresh.update(0.5, 0.1 * k, 0.01) for k in range(5)]
+        fresh.update(0.5, 0.1 * k, 0.01) for k in range(5)
+    ]
 
 
 def test_update_returns_python_float() -> None:
@@ -334,46 +371,72 @@ def test_update_returns_python_float() -> None:
 # -- parameters -----------------------------------------------------------------------
 
 FULL_PARAMETERS = {
-    'pid.p': 1000.0, 'pid.i': 70.0, 'pid.d': 1.0,
-    'pid.u_min': -1.0, 'pid.u_max': 1.0, 'pid.i_min': -0.5, 'pid.i_max': 0.5,
-    'pid.antiwindup': 'back_calculation', 'pid.tracking_time_constant_s': 0.1,
-    'pid.derivative_filter_time_constant_s': 0.002, 'pid.derivative_on': 'error',
-    'other.key': 3, 'pidx': 'ignored',
+    'pid.p': 1000.0,
+    'pid.i': 70.0,
+    'pid.d': 1.0,
+    'pid.u_min': -1.0,
+    'pid.u_max': 1.0,
+    'pid.i_min': -0.5,
+    'pid.i_max': 0.5,
+    'pid.antiwindup': 'back_calculation',
+    'pid.tracking_time_constant_s': 0.1,
+    'pid.derivative_filter_time_constant_s': 0.002,
+    'pid.derivative_on': 'error',
+    'other.key': 3,
+    'pidx': 'ignored',
 }
 
 
 def test_from_parameters_reads_every_field() -> None:
     gains = PidGains.from_parameters(FULL_PARAMETERS, source='laship.yaml')
     assert gains == PidGains(
-        1000.0, 70.0, 1.0, u_min=-1.0, u_max=1.0, i_min=-0.5, i_max=0.5,
-        antiwindup='back_calculation', tracking_time_constant_s=0.1,
-        derivative_filter_time_constant_s=0.002, derivative_on='error')
+        1000.0,
+        70.0,
+        1.0,
+        u_min=-1.0,
+        u_max=1.0,
+        i_min=-0.5,
+        i_max=0.5,
+        antiwindup='back_calculation',
+        tracking_time_constant_s=0.1,
+        derivative_filter_time_constant_s=0.002,
+        derivative_on='error',
+    )
 
 
 def test_from_parameters_defaults_and_prefix() -> None:
     gains = PidGains.from_parameters(
         {'position_pid.p': 1.0, 'position_pid.i': 0.0, 'position_pid.d': 0.0, 'pid.p': -1},
-        source='x', prefix='position_pid.')
+        source='x',
+        prefix='position_pid.',
+    )
     assert gains == PidGains(1.0, 0.0, 0.0)
 
 
-@pytest.mark.parametrize(('changes', 'key', 'match'), [
-    ({'pid.p': None}, 'pid.p', 'missing; expected a float'),
-    ({'pid.d': None}, 'pid.d', 'missing'),
-    ({'pid.p': 1000}, 'pid.p', r'expected a float \(write 1000.0, not 1000\), got int'),
-    ({'pid.i': True}, 'pid.i', 'expected a float, got bool'),
-    ({'pid.i': '70.0'}, 'pid.i', 'expected a float, got str'),
-    ({'pid.p': NAN}, 'pid.p', 'NaN'),
-    ({'pid.p': -1.0}, 'pid.p', 'expected a finite value >= 0'),
-    ({'pid.u_min': 1.0}, 'pid.u_min', 'expected u_min < u_max'),
-    ({'pid.antiwindup': 'clamping'}, 'pid.antiwindup',
-     "expected one of 'none', 'conditional_integration', 'back_calculation'"),
-    ({'pid.antiwindup': 1.0}, 'pid.antiwindup', 'expected a string'),
-    ({'pid.kp': 1.0}, 'pid.kp', 'unknown key; expected one of pid.p, pid.i, pid.d'),
-    ({'pid.u_clamp_max': 1.0}, 'pid.u_clamp_max', 'unknown key'),
-])
+@pytest.mark.parametrize(
+    ('changes', 'key', 'match'),
+    [
+        ({'pid.p': None}, 'pid.p', 'missing; expected a float'),
+        ({'pid.d': None}, 'pid.d', 'missing'),
+        ({'pid.p': 1000}, 'pid.p', r'expected a float \(write 1000.0, not 1000\), got int'),
+        ({'pid.i': True}, 'pid.i', 'expected a float, got bool'),
+        ({'pid.i': '70.0'}, 'pid.i', 'expected a float, got str'),
+        ({'pid.p': NAN}, 'pid.p', 'NaN'),
+        ({'pid.p': -1.0}, 'pid.p', 'expected a finite value >= 0'),
+        ({'pid.u_min': 1.0}, 'pid.u_min', 'expected u_min < u_max'),
+        (
+            {'pid.antiwindup': 'clamping'},
+            'pid.antiwindup',
+            "expected one of 'none', 'conditional_integration', 'back_calculation'",
+        ),
+        ({'pid.antiwindup': 1.0}, 'pid.antiwindup', 'expected a string'),
+        ({'pid.kp': 1.0}, 'pid.kp', 'unknown key; expected one of pid.p, pid.i, pid.d'),
+        ({'pid.u_clamp_max': 1.0}, 'pid.u_clamp_max', 'unknown key'),
+    ],
+)
 def test_from_parameters_errors_name_the_key(
-        changes: dict[str, object], key: str, match: str) -> None:
+    changes: dict[str, object], key: str, match: str
+) -> None:
     params = {k: v for k, v in FULL_PARAMETERS.items() if k not in changes}
     params.update({k: v for k, v in changes.items() if v is not None})
     with pytest.raises(ConfigError, match=match) as info:
@@ -385,13 +448,10 @@ def test_from_parameters_errors_name_the_key(
 
 # -- the core stays ROS-free ------------------------------------------------------------
 
+
 @pytest.mark.parametrize('module', ['pid', 'duty_cycle', 'pwm', 'reference'])
 def test_module_imports_without_rclpy(module: str) -> None:
-    code = (
-        'import sys\n'
-        "sys.modules['rclpy'] = None\n"
-        f'import pneumatic_rig_model.{module}\n'
-    )
+    code = f"import sys\nsys.modules['rclpy'] = None\nimport pneumatic_rig_model.{module}\n"
     subprocess.run([sys.executable, '-c', code], check=True)
 
 

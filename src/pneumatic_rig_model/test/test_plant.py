@@ -1,4 +1,5 @@
 """Physical properties of the plant (Faudzi eq. 3-4, Locateli eq. 3-5): conservation, balance, stick, stops."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -7,25 +8,29 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
-
 from pneumatic_rig_model.plant import Plant
 from pneumatic_rig_model.plant_parameters import FrictionParameters, PlantParameters
 
 
 def chamber_volumes(p: PlantParameters, x: float) -> tuple[float, float]:
     c = p.cylinder
-    return c.dead_volume_a_m3 + c.piston_area_a_m2 * x, c.dead_volume_b_m3 + c.piston_area_b_m2 * (c.stroke_m - x)
+    return c.dead_volume_a_m3 + c.piston_area_a_m2 * x, c.dead_volume_b_m3 + c.piston_area_b_m2 * (
+        c.stroke_m - x
+    )
 
 
 @pytest.mark.parametrize('polytropic_index', [1.0, 1.4])
 def test_closed_chamber_follows_the_polytropic_law_while_the_piston_moves(
-    differential_cylinder: Callable[..., PlantParameters], polytropic_index: float,
+    differential_cylinder: Callable[..., PlantParameters],
+    polytropic_index: float,
 ) -> None:
     # chamber a closed (both 2/2 valves off), chamber b at supply pushes the piston: p V^n must stay constant
     p = differential_cylinder()
     p = dataclasses.replace(p, gas=dataclasses.replace(p.gas, polytropic_index=polytropic_index))
     plant = Plant(p)
-    invariant0 = p.initial_pressure_a_pa * chamber_volumes(p, p.initial_position_m)[0] ** polytropic_index
+    invariant0 = (
+        p.initial_pressure_a_pa * chamber_volumes(p, p.initial_position_m)[0] ** polytropic_index
+    )
     moved = 0.0
     for _ in range(200):
         plant.advance(1e-3, False, False)
@@ -36,8 +41,12 @@ def test_closed_chamber_follows_the_polytropic_law_while_the_piston_moves(
     assert moved > 0.01  # the test is about a moving piston
 
 
-def test_supply_air_mass_equals_the_air_that_filled_a_fixed_chamber(differential_cylinder: Callable[..., PlantParameters]) -> None:
-    p = differential_cylinder(initial_position_m=0.0, external_force_n=1.0e4)  # a load holds it at the stop
+def test_supply_air_mass_equals_the_air_that_filled_a_fixed_chamber(
+    differential_cylinder: Callable[..., PlantParameters],
+) -> None:
+    p = differential_cylinder(
+        initial_position_m=0.0, external_force_n=1.0e4
+    )  # a load holds it at the stop
     p = dataclasses.replace(p, gas=dataclasses.replace(p.gas, polytropic_index=1.0))
     plant = Plant(p)
     plant.advance(0.2, True, False)  # inlet open, outlet closed
@@ -46,15 +55,23 @@ def test_supply_air_mass_equals_the_air_that_filled_a_fixed_chamber(differential
     volume = chamber_volumes(p, 0.0)[0]
     rt = p.gas.gas_constant_j_per_kg_k * p.gas.temperature_k
     assert s.pressure_a_pa > p.initial_pressure_a_pa + 1e5
-    assert s.supply_air_mass_kg == pytest.approx((s.pressure_a_pa - p.initial_pressure_a_pa) * volume / rt, rel=1e-3)
+    assert s.supply_air_mass_kg == pytest.approx(
+        (s.pressure_a_pa - p.initial_pressure_a_pa) * volume / rt, rel=1e-3
+    )
 
 
-def test_a_balanced_piston_stays_at_rest(differential_cylinder: Callable[..., PlantParameters]) -> None:
+def test_a_balanced_piston_stays_at_rest(
+    differential_cylinder: Callable[..., PlantParameters],
+) -> None:
     # p_a A_a - p_b A_b - p_atm (A_a - A_b) = F_load: no motion without friction
     p = differential_cylinder()
     c = p.cylinder
     load = 35.0
-    pressure_a = (load + p.initial_pressure_b_pa * c.piston_area_b_m2 + p.ambient_pressure_pa * (c.piston_area_a_m2 - c.piston_area_b_m2)) / c.piston_area_a_m2
+    pressure_a = (
+        load
+        + p.initial_pressure_b_pa * c.piston_area_b_m2
+        + p.ambient_pressure_pa * (c.piston_area_a_m2 - c.piston_area_b_m2)
+    ) / c.piston_area_a_m2
     plant = Plant(dataclasses.replace(p, external_force_n=load, initial_pressure_a_pa=pressure_a))
     plant.advance(1.0, False, False)
     s = plant.state()
@@ -62,11 +79,15 @@ def test_a_balanced_piston_stays_at_rest(differential_cylinder: Callable[..., Pl
     assert abs(s.pneumatic_force_n - load) < 1e-6
 
 
-def test_below_static_friction_the_piston_stays_stuck(laship_like: Callable[..., PlantParameters]) -> None:
+def test_below_static_friction_the_piston_stays_stuck(
+    laship_like: Callable[..., PlantParameters],
+) -> None:
     p = laship_like()
     area = p.cylinder.piston_area_a_m2
     just_below = p.friction.static_positive_n * 0.95 / area  # pressure difference [Pa]
-    plant = Plant(dataclasses.replace(p, initial_pressure_b_pa=p.initial_pressure_a_pa - just_below))
+    plant = Plant(
+        dataclasses.replace(p, initial_pressure_b_pa=p.initial_pressure_a_pa - just_below)
+    )
     plant.state_vector[2:6] = [7.0e5, 7.0e5 - just_below, 7.0e5, 7.0e5 - just_below]
     # both valves energised: both chambers at supply... keep B below by holding its pressure: advance in tiny steps
     x0 = plant.state().position_m
@@ -77,7 +98,9 @@ def test_below_static_friction_the_piston_stays_stuck(laship_like: Callable[...,
     assert plant.state().velocity_m_per_s == 0.0
 
 
-def test_above_static_friction_the_piston_breaks_away(laship_like: Callable[..., PlantParameters]) -> None:
+def test_above_static_friction_the_piston_breaks_away(
+    laship_like: Callable[..., PlantParameters],
+) -> None:
     p = laship_like()
     above = p.friction.static_positive_n * 1.05 / p.cylinder.piston_area_a_m2
     plant = Plant(p)
@@ -89,8 +112,12 @@ def test_above_static_friction_the_piston_breaks_away(laship_like: Callable[...,
 
 
 @pytest.mark.parametrize('gates, stop', [((True, False), 'end'), ((False, True), 'start')])
-def test_end_stops_hold_and_add_no_energy(laship_like: Callable[..., PlantParameters], gates: tuple[bool, bool], stop: str) -> None:
-    p = laship_like(friction=FrictionParameters(0.0, 0.0, 1e-3, 1e-3, 0.05, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
+def test_end_stops_hold_and_add_no_energy(
+    laship_like: Callable[..., PlantParameters], gates: tuple[bool, bool], stop: str
+) -> None:
+    p = laship_like(
+        friction=FrictionParameters(0.0, 0.0, 1e-3, 1e-3, 0.05, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    )
     plant = Plant(p)
     positions, speeds = [], []
     for _ in range(4000):
@@ -110,7 +137,16 @@ def test_end_stops_hold_and_add_no_energy(laship_like: Callable[..., PlantParame
 
 def fixed_gating_run(parameters: PlantParameters) -> tuple[float, float, float]:
     """15 s of the LASHIP plant under a decisive gating pattern: final x, min p_a, min p_b."""
-    phases = [(1.0, 0.4), (1.0, 1.0), (0.4, 1.0), (1.0, 1.0), (1.0, 0.3), (1.0, 1.0), (0.5, 1.0), (1.0, 1.0)]
+    phases = [
+        (1.0, 0.4),
+        (1.0, 1.0),
+        (0.4, 1.0),
+        (1.0, 1.0),
+        (1.0, 0.3),
+        (1.0, 1.0),
+        (0.5, 1.0),
+        (1.0, 1.0),
+    ]
     plant = Plant(parameters)
     period = 0.033
     low_a = low_b = math.inf
@@ -125,7 +161,9 @@ def fixed_gating_run(parameters: PlantParameters) -> tuple[float, float, float]:
     return plant.state().position_m, low_a, low_b
 
 
-def test_halving_the_step_changes_a_15_s_run_by_less_than_a_micrometre(laship_like: Callable[..., PlantParameters]) -> None:
+def test_halving_the_step_changes_a_15_s_run_by_less_than_a_micrometre(
+    laship_like: Callable[..., PlantParameters],
+) -> None:
     coarse = fixed_gating_run(laship_like(integration_step_s=5e-5))
     fine = fixed_gating_run(laship_like(integration_step_s=2.5e-5))
     assert abs(coarse[0] - fine[0]) < 1e-6
@@ -134,17 +172,26 @@ def test_halving_the_step_changes_a_15_s_run_by_less_than_a_micrometre(laship_li
     assert abs(coarse[0] - 0.07) > 0.005  # the piston really moved
 
 
-def test_the_stiff_pipes_stay_stable_at_a_coarse_step(laship_like: Callable[..., PlantParameters]) -> None:
+def test_the_stiff_pipes_stay_stable_at_a_coarse_step(
+    laship_like: Callable[..., PlantParameters],
+) -> None:
     plant = Plant(laship_like(integration_step_s=1e-3))
     assert plant.pressure_substeps > 1
     for k in range(300):
         plant.advance(0.0165, k % 2 == 0, k % 3 == 0)
         s = plant.state()
-        for pressure in (s.pressure_a_pa, s.pressure_b_pa, s.pipe_pressure_a_pa, s.pipe_pressure_b_pa):
+        for pressure in (
+            s.pressure_a_pa,
+            s.pressure_b_pa,
+            s.pipe_pressure_a_pa,
+            s.pipe_pressure_b_pa,
+        ):
             assert 101325.0 * 0.999 <= pressure <= 7.0e5 * 1.001
 
 
-def test_valve_delay_and_switching_time_shape_the_spool_opening(laship_like: Callable[..., PlantParameters]) -> None:
+def test_valve_delay_and_switching_time_shape_the_spool_opening(
+    laship_like: Callable[..., PlantParameters],
+) -> None:
     p = laship_like()
     valve = dataclasses.replace(p.valve_a, opening_delay_s=2e-3, switching_time_s=1e-3)
     plant = Plant(dataclasses.replace(p, valve_a=valve))
@@ -156,7 +203,9 @@ def test_valve_delay_and_switching_time_shape_the_spool_opening(laship_like: Cal
     assert plant.state().valve_opening_a == 1.0
 
 
-def test_an_array_of_cylinders_integrates_each_as_a_single_plant_would(laship_like: Callable[..., PlantParameters]) -> None:
+def test_an_array_of_cylinders_integrates_each_as_a_single_plant_would(
+    laship_like: Callable[..., PlantParameters],
+) -> None:
     from pneumatic_rig_model.plant import PlantArray
 
     parameters = [laship_like(initial_position_m=0.02 + 0.01 * i) for i in range(5)]
@@ -174,7 +223,8 @@ def test_an_array_of_cylinders_integrates_each_as_a_single_plant_would(laship_li
 
 
 def test_cylinders_of_an_array_advanced_alone_then_together_match_single_plants(
-        laship_like: Callable[..., PlantParameters]) -> None:
+    laship_like: Callable[..., PlantParameters],
+) -> None:
     """A gate change on one cylinder integrates that cylinder alone to the change; the array then
     brings every cylinder to a common time with per-cylinder durations: the same states as single plants."""
     from pneumatic_rig_model.plant import PlantArray

@@ -1,10 +1,10 @@
 """Tests of pneumatic_rig_model.pwm against the analytic gate timeline."""
+
 from __future__ import annotations
 
 import math
 
 import pytest
-
 from pneumatic_rig_model.pwm import Pwm
 
 Edge = tuple[float, bool]
@@ -40,15 +40,19 @@ def on_time(edges: list[Edge], t0: float, t1: float, initial: bool = False) -> f
     return total
 
 
-@pytest.mark.parametrize(('period_s', 'duty', 'phase_s', 'step_s'), [
-    (0.033, 0.5, 0.0, 0.001),       # LASHIP period, 1 kHz controller
-    (0.033, 0.8, 0.0, 5e-5),        # LASHIP integration step
-    (0.033, 0.13, 0.004, 0.0007),   # steps incommensurate with the period
-    (0.02, 0.999, 0.0, 0.003),
-    (0.01, 0.01, 0.0075, 0.001),
-])
+@pytest.mark.parametrize(
+    ('period_s', 'duty', 'phase_s', 'step_s'),
+    [
+        (0.033, 0.5, 0.0, 0.001),  # LASHIP period, 1 kHz controller
+        (0.033, 0.8, 0.0, 5e-5),  # LASHIP integration step
+        (0.033, 0.13, 0.004, 0.0007),  # steps incommensurate with the period
+        (0.02, 0.999, 0.0, 0.003),
+        (0.01, 0.01, 0.0075, 0.001),
+    ],
+)
 def test_timeline_matches_analytic_over_100_periods(
-        period_s: float, duty: float, phase_s: float, step_s: float) -> None:
+    period_s: float, duty: float, phase_s: float, step_s: float
+) -> None:
     pwm = Pwm(period_s, phase_s=phase_s)
     pwm.set_duty_cycle(duty)
     periods = 100
@@ -90,7 +94,7 @@ def test_duty_latched_at_period_start() -> None:
     pwm = Pwm(0.01)
     pwm.set_duty_cycle(0.5)
     assert pwm.advance(0.002) == [(0.0, True)]
-    pwm.set_duty_cycle(0.2)            # mid-period: the 50 % pulse runs on
+    pwm.set_duty_cycle(0.2)  # mid-period: the 50 % pulse runs on
     assert pwm.latched_duty_cycle == 0.5
     assert pwm.advance(0.01) == [(0.005, False), (0.01, True)]
     assert pwm.latched_duty_cycle == 0.2
@@ -106,13 +110,16 @@ def test_duty_set_mid_period_waits_for_next_start() -> None:
     assert pwm.advance(0.0101) == [(0.01, True)]
 
 
-@pytest.mark.parametrize(('duty', 'effective_duty', 'edge_count'), [
-    (0.05, 0.0, 0),      # on-pulse 0.5 ms < 1 ms: dropped, gate stays off
-    (0.1, 0.1, 20),      # on-pulse exactly 1 ms: kept
-    (0.5, 0.5, 20),
-    (0.9, 0.9, 20),      # off-gap exactly 1 ms: kept
-    (0.95, 1.0, 1),      # off-gap 0.5 ms < 1 ms: dropped, gate stays on
-])
+@pytest.mark.parametrize(
+    ('duty', 'effective_duty', 'edge_count'),
+    [
+        (0.05, 0.0, 0),  # on-pulse 0.5 ms < 1 ms: dropped, gate stays off
+        (0.1, 0.1, 20),  # on-pulse exactly 1 ms: kept
+        (0.5, 0.5, 20),
+        (0.9, 0.9, 20),  # off-gap exactly 1 ms: kept
+        (0.95, 1.0, 1),  # off-gap 0.5 ms < 1 ms: dropped, gate stays on
+    ],
+)
 def test_min_pulse_width(duty: float, effective_duty: float, edge_count: int) -> None:
     # 1 ms less a hair, so that the exactly-1-ms cases are not at the mercy of rounding
     pwm = Pwm(0.01, min_pulse_width_s=0.001 * (1 - 1e-9))
@@ -171,7 +178,12 @@ def test_period_change_takes_effect_at_next_start() -> None:
     assert pwm.period_s == 0.02
     # the period in progress keeps 10 ms; the new one starts at 0.02
     assert pwm.advance(0.05) == [
-        (0.015, False), (0.02, True), (0.03, False), (0.04, True), (0.05, False)]
+        (0.015, False),
+        (0.02, True),
+        (0.03, False),
+        (0.04, True),
+        (0.05, False),
+    ]
     edges = pwm.advance(0.04 + 100 * 0.02 - 1e-9)
     expected = analytic_edges(0.02, 0.5, 0.04, 100)[2:]
     assert len(edges) == len(expected)
@@ -182,7 +194,7 @@ def test_reset_arms_the_generator_at_its_time() -> None:
     pwm = Pwm(0.01)
     pwm.set_duty_cycle(0.5)
     pwm.advance(0.123)
-    pwm.reset(0.2)                          # a period start
+    pwm.reset(0.2)  # a period start
     assert (pwm.t_now_s, pwm.gate, pwm.duty_cycle) == (0.2, False, 0.0)
     pwm.set_duty_cycle(0.3)
     assert pwm.advance(0.2) == [(0.2, True)]  # latched at 0.2 itself
@@ -194,7 +206,10 @@ def test_periods_before_phase_exist() -> None:
     pwm = Pwm(0.01, phase_s=0.0125)
     pwm.set_duty_cycle(0.5)
     assert pwm.advance(0.0126) == [
-        (pytest.approx(0.0025), True), (pytest.approx(0.0075), False), (0.0125, True)]
+        (pytest.approx(0.0025), True),
+        (pytest.approx(0.0075), False),
+        (0.0125, True),
+    ]
 
 
 def test_reset_mid_period_waits_for_next_start() -> None:
@@ -238,26 +253,32 @@ def test_advance_to_now_is_empty() -> None:
     assert pwm.advance(0.003) == []
 
 
-@pytest.mark.parametrize(('kwargs', 'match'), [
-    ({'period_s': 0.0}, 'period_s must be finite and > 0'),
-    ({'period_s': -0.01}, 'period_s must be finite and > 0'),
-    ({'period_s': math.nan}, 'period_s must be finite and > 0'),
-    ({'period_s': math.inf}, 'period_s must be finite and > 0'),
-    ({'period_s': 0.01, 'min_pulse_width_s': -1e-3}, 'min_pulse_width_s must satisfy'),
-    ({'period_s': 0.01, 'min_pulse_width_s': 0.01}, 'min_pulse_width_s must satisfy'),
-    ({'period_s': 0.01, 'min_pulse_width_s': math.nan}, 'min_pulse_width_s must satisfy'),
-    ({'period_s': 0.01, 'phase_s': math.nan}, 'phase_s must be finite'),
-])
+@pytest.mark.parametrize(
+    ('kwargs', 'match'),
+    [
+        ({'period_s': 0.0}, 'period_s must be finite and > 0'),
+        ({'period_s': -0.01}, 'period_s must be finite and > 0'),
+        ({'period_s': math.nan}, 'period_s must be finite and > 0'),
+        ({'period_s': math.inf}, 'period_s must be finite and > 0'),
+        ({'period_s': 0.01, 'min_pulse_width_s': -1e-3}, 'min_pulse_width_s must satisfy'),
+        ({'period_s': 0.01, 'min_pulse_width_s': 0.01}, 'min_pulse_width_s must satisfy'),
+        ({'period_s': 0.01, 'min_pulse_width_s': math.nan}, 'min_pulse_width_s must satisfy'),
+        ({'period_s': 0.01, 'phase_s': math.nan}, 'phase_s must be finite'),
+    ],
+)
 def test_invalid_construction(kwargs: dict[str, float], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         Pwm(**kwargs)
 
 
-@pytest.mark.parametrize(('value', 'match'), [
-    (0.0, 'period_s must be finite and > 0'),
-    (math.nan, 'period_s must be finite and > 0'),
-    (0.0005, r'period_s must be > min_pulse_width_s \(0.001\)'),
-])
+@pytest.mark.parametrize(
+    ('value', 'match'),
+    [
+        (0.0, 'period_s must be finite and > 0'),
+        (math.nan, 'period_s must be finite and > 0'),
+        (0.0005, r'period_s must be > min_pulse_width_s \(0.001\)'),
+    ],
+)
 def test_invalid_period_refused_and_old_kept(value: float, match: str) -> None:
     pwm = Pwm(0.01, min_pulse_width_s=0.001)
     with pytest.raises(ValueError, match=match):

@@ -1,4 +1,5 @@
 """Small helpers shared by the rig nodes: the executor of ``main()``, stamps, timer slack."""
+
 from __future__ import annotations
 
 import ctypes
@@ -34,9 +35,11 @@ def make_executor(kind: str | None = None, *, context: Any = None) -> Any:
     kind = kind or os.environ.get('PNEUMATIC_RIG_EXECUTOR', 'events')
     if kind == 'single':
         from rclpy.executors import SingleThreadedExecutor
+
         return SingleThreadedExecutor(context=context)
     if kind == 'events':
         from rclpy.experimental import EventsExecutor
+
         return EventsExecutor(context=context)
     raise ValueError(f"executor must be 'events' or 'single', got {kind!r}")
 
@@ -106,7 +109,9 @@ def spin_nodes(nodes: list[Any]) -> None:
         stop.append(signum)
 
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    previous[signal.SIGUSR1] = signal.signal(signal.SIGUSR1, lambda signum, frame: reset.append(signum))
+    previous[signal.SIGUSR1] = signal.signal(
+        signal.SIGUSR1, lambda signum, frame: reset.append(signum)
+    )
     context = nodes[0].context
     executor = make_executor(context=context)
     for node in nodes:
@@ -148,12 +153,16 @@ def counted_publisher(node: Any, msg_type: Any, topic: str, qos: Any) -> Any:
     def on_matched(info: Any) -> None:
         try:
             name = holder['name']
-            node.matched_at.setdefault(name, []).append((int(info.current_count), node.published.get(name, 0)))
+            node.matched_at.setdefault(name, []).append(
+                (int(info.current_count), node.published.get(name, 0))
+            )
         except Exception:  # noqa: BLE001 - an event callback never raises
             pass
 
     if os.environ.get('PNEUMATIC_RIG_STATS_DIR'):
-        publisher = node.create_publisher(msg_type, topic, qos, event_callbacks=PublisherEventCallbacks(matched=on_matched))
+        publisher = node.create_publisher(
+            msg_type, topic, qos, event_callbacks=PublisherEventCallbacks(matched=on_matched)
+        )
     else:
         publisher = node.create_publisher(msg_type, topic, qos)
     holder['name'] = publisher.topic_name
@@ -184,7 +193,9 @@ def on_clock_reset(node: Any, callback: Any) -> Any:
         except Exception as error:  # noqa: BLE001
             node.get_logger().error(f'clock reset: {error}', throttle_duration_sec=1.0)
 
-    threshold = JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=False)
+    threshold = JumpThreshold(
+        min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=False
+    )
     return clock.create_jump_callback(threshold, post_callback=post)
 
 
@@ -231,7 +242,9 @@ def params_file_error(args: list[str] | None) -> str | None:
         if not isinstance(document, dict):
             return f'{path}: expected a mapping of node names to {{ros__parameters: ...}}'
         for key, section in document.items():
-            if not isinstance(section, dict) or not isinstance(section.get('ros__parameters'), dict):
+            if not isinstance(section, dict) or not isinstance(
+                section.get('ros__parameters'), dict
+            ):
                 return f'{path}: {key}: expected a mapping with ros__parameters (a mapping of parameters)'
     return None
 
@@ -251,8 +264,10 @@ def window_stats(node: Any) -> dict[str, Any]:
     t0 = getattr(node, '_window_t0', None)
     base = getattr(node, '_window_published', {})
     published = getattr(node, 'published', {})
-    return {'window_s': None if t0 is None else time.monotonic() - t0,
-            'window_published': {k: v - base.get(k, 0) for k, v in published.items()}}
+    return {
+        'window_s': None if t0 is None else time.monotonic() - t0,
+        'window_published': {k: v - base.get(k, 0) for k, v in published.items()},
+    }
 
 
 def stats_path(node: Any) -> Any:
@@ -288,11 +303,9 @@ def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> 
     Exit status 2 with one FATAL line for an unusable parameter file or parameter
     (:class:`~pneumatic_rig_model.errors.ConfigError`), 0 otherwise.
     """
-    import rclpy
+    from pneumatic_rig_model.errors import ConfigError
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
-
-    from pneumatic_rig_model.errors import ConfigError
 
     reduce_timer_slack()  # before rclpy.init: the middleware's threads inherit it
     install_reset_handler()

@@ -35,24 +35,32 @@ dropped. A reading after more than ``reading_timeout_s`` without one (a sensor o
 that stopped) restarts the PID instead of integrating the gap. A backward jump of the
 clock (sim time reset) restarts the controller likewise (the last setpoint is kept).
 """
+
 from __future__ import annotations
 
 import dataclasses
 import math
 from typing import Any
 
+from pneumatic_rig_model.controller import ControllerParameters, RigController
+from pneumatic_rig_model.duty_cycle import duty_cycle_law
+from pneumatic_rig_model.errors import ConfigError
+from pneumatic_rig_model.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_SOURCES
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64
 
-from pneumatic_rig_model.controller import ControllerParameters, RigController
-from pneumatic_rig_model.duty_cycle import duty_cycle_law
-from pneumatic_rig_model.errors import ConfigError
-from pneumatic_rig_model.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_SOURCES
-
 from . import parameters as P
-from .common import counted_publisher, fast_now_ns, on_clock_reset, open_window, run_node, stamp_ns, window_stats
+from .common import (
+    counted_publisher,
+    fast_now_ns,
+    on_clock_reset,
+    open_window,
+    run_node,
+    stamp_ns,
+    window_stats,
+)
 from .qos import rig_qos
 
 NODE_NAME = 'controller'
@@ -61,7 +69,12 @@ GRID_SETTLE_SAMPLES = 20
 MODES = ('position', 'force', 'open_loop')
 
 PID_SPECS: tuple[P.Spec, ...] = (
-    P.d('pid.p', 'Proportional gain [u/m in position mode, u/N in force mode]', read_only=False, minimum=0.0),
+    P.d(
+        'pid.p',
+        'Proportional gain [u/m in position mode, u/N in force mode]',
+        read_only=False,
+        minimum=0.0,
+    ),
     P.d('pid.i', 'Integral gain [u/(m*s) or u/(N*s)]', read_only=False, minimum=0.0),
     P.d('pid.d', 'Derivative gain [u*s/m or u*s/N]', read_only=False, minimum=0.0),
     P.d('pid.u_min', 'Lower output clamp [u]', read_only=False),
@@ -69,37 +82,88 @@ PID_SPECS: tuple[P.Spec, ...] = (
     P.d('pid.i_min', 'Lower clamp of the integral contribution [u]', read_only=False),
     P.d('pid.i_max', 'Upper clamp of the integral contribution [u]', read_only=False),
     P.s('pid.antiwindup', 'Anti-windup strategy', choices=ANTIWINDUP_STRATEGIES, read_only=False),
-    P.d('pid.tracking_time_constant_s', 'Back-calculation tracking time constant Tt [s] (0: default)',
-        read_only=False, minimum=0.0),
-    P.d('pid.derivative_filter_time_constant_s', 'Derivative low-pass time constant Tf [s] (0: none)',
-        read_only=False, minimum=0.0),
-    P.s('pid.derivative_on', 'Derivative of the measurement (no kick) or of the error',
-        choices=DERIVATIVE_SOURCES, read_only=False),
+    P.d(
+        'pid.tracking_time_constant_s',
+        'Back-calculation tracking time constant Tt [s] (0: default)',
+        read_only=False,
+        minimum=0.0,
+    ),
+    P.d(
+        'pid.derivative_filter_time_constant_s',
+        'Derivative low-pass time constant Tf [s] (0: none)',
+        read_only=False,
+        minimum=0.0,
+    ),
+    P.s(
+        'pid.derivative_on',
+        'Derivative of the measurement (no kick) or of the error',
+        choices=DERIVATIVE_SOURCES,
+        read_only=False,
+    ),
 )
 
 SPECS: tuple[P.Spec, ...] = (
     P.d('sample_period_s', 'Controller sample period [s]', 0.001, minimum=1.0e-5, maximum=0.1),
-    P.s('mode', 'Controlled variable: position [m], force [N], or open_loop (u = setpoint)', 'position',
-        choices=MODES),
-    P.s('duty_cycle_law', 'Law from u to the two duty cycles', choices=('laship', 'ipa', 'symmetric')),
-    P.s('trigger', 'sensor: sample on the reading (low latency, deterministic); timer: on a timer',
-        'sensor', choices=('sensor', 'timer')),
+    P.s(
+        'mode',
+        'Controlled variable: position [m], force [N], or open_loop (u = setpoint)',
+        'position',
+        choices=MODES,
+    ),
+    P.s(
+        'duty_cycle_law',
+        'Law from u to the two duty cycles',
+        choices=('laship', 'ipa', 'symmetric'),
+    ),
+    P.s(
+        'trigger',
+        'sensor: sample on the reading (low latency, deterministic); timer: on a timer',
+        'sensor',
+        choices=('sensor', 'timer'),
+    ),
     P.d('cylinder.piston_area_a_m2', 'Piston area a, for the force estimate [m^2]', minimum=0.0),
     P.d('cylinder.piston_area_b_m2', 'Piston area b, for the force estimate [m^2]', minimum=0.0),
-    P.d('ambient_pressure_pa', 'Ambient pressure, absolute, for the force estimate [Pa]', minimum=0.0),
-    P.d('cylinder.stroke_m', 'Cylinder stroke [m]: position setpoints outside [0, stroke] are rejected (unset: '
-        'no bound)', minimum=0.0),
-    P.d('supply_pressure_pa', 'Supply pressure, absolute [Pa]: force setpoints beyond what it can push are '
-        'rejected (unset: no bound)', minimum=0.0),
-    P.d('reading_timeout_s', 'A reading after a longer gap restarts the PID instead of integrating the gap [s]',
-        0.5, minimum=1.0e-4, maximum=3600.0),
-    P.b('publish_only_subscribed', 'Skip control_effort while nobody subscribes to it (looked up every 0.1 s; '
-        'the duty cycles are always sent): for many cylinders', False),
+    P.d(
+        'ambient_pressure_pa',
+        'Ambient pressure, absolute, for the force estimate [Pa]',
+        minimum=0.0,
+    ),
+    P.d(
+        'cylinder.stroke_m',
+        'Cylinder stroke [m]: position setpoints outside [0, stroke] are rejected (unset: '
+        'no bound)',
+        minimum=0.0,
+    ),
+    P.d(
+        'supply_pressure_pa',
+        'Supply pressure, absolute [Pa]: force setpoints beyond what it can push are '
+        'rejected (unset: no bound)',
+        minimum=0.0,
+    ),
+    P.d(
+        'reading_timeout_s',
+        'A reading after a longer gap restarts the PID instead of integrating the gap [s]',
+        0.5,
+        minimum=1.0e-4,
+        maximum=3600.0,
+    ),
+    P.b(
+        'publish_only_subscribed',
+        'Skip control_effort while nobody subscribes to it (looked up every 0.1 s; '
+        'the duty cycles are always sent): for many cylinders',
+        False,
+    ),
     P.QOS_DEPTH,
 ) + PID_SPECS
 
-_CORE_KEYS = P.names(PID_SPECS) | {'sample_period_s', 'mode', 'duty_cycle_law', 'cylinder.piston_area_a_m2',
-                                   'cylinder.piston_area_b_m2', 'ambient_pressure_pa'}
+_CORE_KEYS = P.names(PID_SPECS) | {
+    'sample_period_s',
+    'mode',
+    'duty_cycle_law',
+    'cylinder.piston_area_a_m2',
+    'cylinder.piston_area_b_m2',
+    'ambient_pressure_pa',
+}
 
 
 def controller_parameters(flat: dict[str, Any], *, source: str) -> ControllerParameters:
@@ -130,8 +194,12 @@ class Controller(Node):
         self.longest_miss = 0
         self.late_samples = 0
         self.late_readings = 0
-        self.rejected: dict[str, int] = {'setpoint': 0, 'encoder/position': 0, 'chamber_a/pressure': 0,
-                                         'chamber_b/pressure': 0}
+        self.rejected: dict[str, int] = {
+            'setpoint': 0,
+            'encoder/position': 0,
+            'chamber_a/pressure': 0,
+            'chamber_b/pressure': 0,
+        }
         self.restarts = 0
         self.resets = 0
         self.last_error = math.nan
@@ -165,27 +233,43 @@ class Controller(Node):
         self._msg_u = Float64()
         self._only_subscribed = self.get_parameter('publish_only_subscribed').value
         self._effort_wanted = True
-        self._lookup_every = max(1, round(0.1 / self._period_s))  # samples between subscription look-ups
+        self._lookup_every = max(
+            1, round(0.1 / self._period_s)
+        )  # samples between subscription look-ups
         self._msg_a = Float64()
         self._msg_b = Float64()
         self.create_subscription(Float64, 'setpoint', self._on_setpoint, qos)
         trigger = self._flat['trigger']
         sensor_trigger = self._sensor_trigger = trigger == 'sensor'
         if self.mode == 'force':
-            self.create_subscription(FluidPressure, 'chamber_a/pressure',
-                                     self._on_pa_trigger if sensor_trigger else self._on_pa, qos)
-            self.create_subscription(FluidPressure, 'chamber_b/pressure',
-                                     self._on_pb_trigger if sensor_trigger else self._on_pb, qos)
+            self.create_subscription(
+                FluidPressure,
+                'chamber_a/pressure',
+                self._on_pa_trigger if sensor_trigger else self._on_pa,
+                qos,
+            )
+            self.create_subscription(
+                FluidPressure,
+                'chamber_b/pressure',
+                self._on_pb_trigger if sensor_trigger else self._on_pb,
+                qos,
+            )
         else:
-            self.create_subscription(JointState, 'encoder/position',
-                                     self._on_encoder_trigger if sensor_trigger else self._on_encoder, qos)
+            self.create_subscription(
+                JointState,
+                'encoder/position',
+                self._on_encoder_trigger if sensor_trigger else self._on_encoder,
+                qos,
+            )
         self.timer = None
         if not sensor_trigger:
             self.timer = self.create_timer(self._period_s, self._on_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
-        self.get_logger().info(f'{self.mode} control, {parameters.duty_cycle_law} law, sample period '
-                               f'{parameters.sample_period_s} s ({trigger}-triggered)')
+        self.get_logger().info(
+            f'{self.mode} control, {parameters.duty_cycle_law} law, sample period '
+            f'{parameters.sample_period_s} s ({trigger}-triggered)'
+        )
 
     @staticmethod
     def _range(flat: dict[str, Any]) -> tuple[float, float, str]:
@@ -194,9 +278,19 @@ class Controller(Node):
         if mode == 'position' and 'cylinder.stroke_m' in flat:
             return 0.0, float(flat['cylinder.stroke_m']), 'm'
         if mode == 'force' and 'supply_pressure_pa' in flat:
-            gauge = max(0.0, float(flat['supply_pressure_pa']) - float(flat['ambient_pressure_pa']))
-            return -gauge * float(flat['cylinder.piston_area_b_m2']), gauge * float(flat['cylinder.piston_area_a_m2']), 'N'
-        return -math.inf, math.inf, 'm' if mode == 'position' else ('N' if mode == 'force' else 'u')
+            gauge = max(
+                0.0, float(flat['supply_pressure_pa']) - float(flat['ambient_pressure_pa'])
+            )
+            return (
+                -gauge * float(flat['cylinder.piston_area_b_m2']),
+                gauge * float(flat['cylinder.piston_area_a_m2']),
+                'N',
+            )
+        return (
+            -math.inf,
+            math.inf,
+            'm' if mode == 'position' else ('N' if mode == 'force' else 'u'),
+        )
 
     # -- inputs ----------------------------------------------------------------------
     def _on_setpoint(self, msg: Float64) -> None:
@@ -207,7 +301,8 @@ class Controller(Node):
             self.rejected['setpoint'] += 1
             self.get_logger().warning(
                 f'setpoint: {value!r} rejected (valid: [{low:g}, {high:g}] {unit}, finite); keeping {self._sp!r}',
-                throttle_duration_sec=1.0)
+                throttle_duration_sec=1.0,
+            )
             return
         self._sp_prev = self._sp
         self._sp = value
@@ -228,8 +323,10 @@ class Controller(Node):
         x = position[index]
         if not math.isfinite(x):
             self.rejected['encoder/position'] += 1
-            self.get_logger().warning(f'encoder/position: {x!r} rejected (not finite); keeping {self._x!r}',
-                                      throttle_duration_sec=1.0)
+            self.get_logger().warning(
+                f'encoder/position: {x!r} rejected (not finite); keeping {self._x!r}',
+                throttle_duration_sec=1.0,
+            )
             return False
         t = stamp_ns(msg.header.stamp)
         if t < self._x_ns:
@@ -243,8 +340,10 @@ class Controller(Node):
         t, p = stamp_ns(msg.header.stamp), msg.fluid_pressure
         if not math.isfinite(p):
             self.rejected['chamber_a/pressure'] += 1
-            self.get_logger().warning(f'chamber_a/pressure: {p!r} rejected (not finite); keeping {self._pa!r}',
-                                      throttle_duration_sec=1.0)
+            self.get_logger().warning(
+                f'chamber_a/pressure: {p!r} rejected (not finite); keeping {self._pa!r}',
+                throttle_duration_sec=1.0,
+            )
             return False
         if t < self._pa_ns:
             self.late_readings += 1
@@ -257,8 +356,10 @@ class Controller(Node):
         t, p = stamp_ns(msg.header.stamp), msg.fluid_pressure
         if not math.isfinite(p):
             self.rejected['chamber_b/pressure'] += 1
-            self.get_logger().warning(f'chamber_b/pressure: {p!r} rejected (not finite); keeping {self._pb!r}',
-                                      throttle_duration_sec=1.0)
+            self.get_logger().warning(
+                f'chamber_b/pressure: {p!r} rejected (not finite); keeping {self._pb!r}',
+                throttle_duration_sec=1.0,
+            )
             return False
         if t < self._pb_ns:
             self.late_readings += 1
@@ -334,7 +435,9 @@ class Controller(Node):
         self._x_ns = self._pa_ns = self._pb_ns = -1
         self._sp_prev = self._sp
         self._sp_ns = -1
-        self.get_logger().warning(f'clock jumped back to {now_ns * 1e-9:.6f} s: controller restarted')
+        self.get_logger().warning(
+            f'clock jumped back to {now_ns * 1e-9:.6f} s: controller restarted'
+        )
 
     # -- the sample ------------------------------------------------------------------
     def _sample(self, t_ns: int) -> None:
@@ -343,8 +446,10 @@ class Controller(Node):
             last = self._last_sample_ns
             if last is not None and t_ns - last > self._reading_timeout_ns:
                 self.restarts += 1
-                self.get_logger().warning(f'no reading for {(t_ns - last) * 1e-9:.3f} s: controller restarted',
-                                          throttle_duration_sec=1.0)
+                self.get_logger().warning(
+                    f'no reading for {(t_ns - last) * 1e-9:.3f} s: controller restarted',
+                    throttle_duration_sec=1.0,
+                )
                 self._restart()
                 last = None
             if self._grid_origin_ns is None:
@@ -353,7 +458,9 @@ class Controller(Node):
             if self._grid_samples < GRID_SETTLE_SAMPLES:
                 self._grid_samples += 1
                 phase = (t_ns - origin) % period
-                if phase < period // 2:  # earlier in its slot than the first reading: that one came late
+                if (
+                    phase < period // 2
+                ):  # earlier in its slot than the first reading: that one came late
                     origin = self._grid_origin_ns = origin - (period // 2 - phase)
             slot = (t_ns - origin) // period
             self._next_due_ns = origin + (slot + 1) * period
@@ -375,8 +482,11 @@ class Controller(Node):
                 duty_a, duty_b = self._law(u)
             else:
                 u, duty_a, duty_b = self.core.update(setpoint, self._x, self._pa, self._pb, dt)
-                self.last_error = setpoint - (self._x if self.mode == 'position'
-                                              else self.core.measured_value(self._x, self._pa, self._pb))
+                self.last_error = setpoint - (
+                    self._x
+                    if self.mode == 'position'
+                    else self.core.measured_value(self._x, self._pa, self._pb)
+                )
             self.sample_count += 1
             # the duty cycles first: they are on the loop's critical path, the effort is for the record
             self._msg_a.data = duty_a
@@ -397,8 +507,9 @@ class Controller(Node):
                 if lateness > period:
                     self.late_samples += 1
         except Exception as error:  # noqa: BLE001 - callbacks never raise; the valve driver fail-safes
-            self.get_logger().error(f'control sample failed: {error}; no command sent',
-                                    throttle_duration_sec=1.0)
+            self.get_logger().error(
+                f'control sample failed: {error}; no command sent', throttle_duration_sec=1.0
+            )
 
     def reset_stats(self) -> None:
         """Start a measurement window: deadline counts from here (SIGUSR1, benchmarks)."""
@@ -411,13 +522,25 @@ class Controller(Node):
 
     def stats(self) -> dict[str, Any]:
         """Counts for benchmarks (written at exit by ``main()``; deadlines since :meth:`reset_stats`)."""
-        return {**window_stats(self), 'window_samples': self.sample_count - self._window_samples,
-                'sample_period_s': self._period_s, 'node': self.get_fully_qualified_name(), 'published': dict(self.published),
-                'matched_at': {k: list(v) for k, v in self.matched_at.items()}, 'callbacks': self.callback_count,
-                'samples': self.sample_count, 'missed_deadlines': self.missed_deadlines,
-                'longest_miss': self.longest_miss, 'late_samples': self.late_samples,
-                'late_readings': self.late_readings, 'rejected': dict(self.rejected), 'restarts': self.restarts,
-                'resets': self.resets, 'last_error': self.last_error, 'setpoint': self._sp}
+        return {
+            **window_stats(self),
+            'window_samples': self.sample_count - self._window_samples,
+            'sample_period_s': self._period_s,
+            'node': self.get_fully_qualified_name(),
+            'published': dict(self.published),
+            'matched_at': {k: list(v) for k, v in self.matched_at.items()},
+            'callbacks': self.callback_count,
+            'samples': self.sample_count,
+            'missed_deadlines': self.missed_deadlines,
+            'longest_miss': self.longest_miss,
+            'late_samples': self.late_samples,
+            'late_readings': self.late_readings,
+            'rejected': dict(self.rejected),
+            'restarts': self.restarts,
+            'resets': self.resets,
+            'last_error': self.last_error,
+            'setpoint': self._sp,
+        }
 
     def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
         ours = [c for c in changes if c.name in P.names(PID_SPECS)]

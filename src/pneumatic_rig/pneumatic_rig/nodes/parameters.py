@@ -12,6 +12,7 @@ missing by name (:class:`~pneumatic_rig_model.errors.ConfigError`).
 ``from_parameters`` constructors read, so a node validates a change at run time by
 building the new core object from the would-be parameter set (:func:`with_changes`).
 """
+
 from __future__ import annotations
 
 import math
@@ -19,13 +20,15 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from pneumatic_rig_model.errors import ConfigError
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterUninitializedException)
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterUninitializedException,
+)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-
-from pneumatic_rig_model.errors import ConfigError
 
 DOUBLE = Parameter.Type.DOUBLE
 INTEGER = Parameter.Type.INTEGER
@@ -34,8 +37,14 @@ STRING = Parameter.Type.STRING
 DOUBLES = Parameter.Type.DOUBLE_ARRAY
 STRINGS = Parameter.Type.STRING_ARRAY
 
-_TYPE_NAMES = {DOUBLE: 'double', INTEGER: 'integer', BOOL: 'bool', STRING: 'string', DOUBLES: 'double array',
-               STRINGS: 'string array'}
+_TYPE_NAMES = {
+    DOUBLE: 'double',
+    INTEGER: 'integer',
+    BOOL: 'bool',
+    STRING: 'string',
+    DOUBLES: 'double array',
+    STRINGS: 'string array',
+}
 
 
 @dataclass(frozen=True)
@@ -58,36 +67,66 @@ class Spec:
 
     def descriptor(self) -> ParameterDescriptor:
         d = ParameterDescriptor(
-            name=self.name, type=int(self.type.value), description=self.description,
+            name=self.name,
+            type=int(self.type.value),
+            description=self.description,
             read_only=self.read_only,
         )
         if self.choices:
             d.additional_constraints = 'one of: ' + ', '.join(self.choices)
         if self.type == DOUBLE and (self.minimum is not None or self.maximum is not None):
-            d.floating_point_range = [FloatingPointRange(
-                from_value=-math.inf if self.minimum is None else float(self.minimum),
-                to_value=math.inf if self.maximum is None else float(self.maximum), step=0.0)]
+            d.floating_point_range = [
+                FloatingPointRange(
+                    from_value=-math.inf if self.minimum is None else float(self.minimum),
+                    to_value=math.inf if self.maximum is None else float(self.maximum),
+                    step=0.0,
+                )
+            ]
         if self.type == INTEGER and (self.minimum is not None or self.maximum is not None):
-            d.integer_range = [IntegerRange(
-                from_value=-(2 ** 63) if self.minimum is None else int(self.minimum),
-                to_value=2 ** 63 - 1 if self.maximum is None else int(self.maximum), step=1)]
+            d.integer_range = [
+                IntegerRange(
+                    from_value=-(2**63) if self.minimum is None else int(self.minimum),
+                    to_value=2**63 - 1 if self.maximum is None else int(self.maximum),
+                    step=1,
+                )
+            ]
         return d
 
 
-def d(name: str, description: str, default: float | None = None, *, read_only: bool = True,
-      minimum: float | None = None, maximum: float | None = None) -> Spec:
+def d(
+    name: str,
+    description: str,
+    default: float | None = None,
+    *,
+    read_only: bool = True,
+    minimum: float | None = None,
+    maximum: float | None = None,
+) -> Spec:
     """A double parameter."""
     return Spec(name, DOUBLE, description, default, read_only, minimum, maximum)
 
 
-def s(name: str, description: str, default: str | None = None, *, choices: Sequence[str] = (),
-      read_only: bool = True) -> Spec:
+def s(
+    name: str,
+    description: str,
+    default: str | None = None,
+    *,
+    choices: Sequence[str] = (),
+    read_only: bool = True,
+) -> Spec:
     """A string parameter."""
     return Spec(name, STRING, description, default, read_only, choices=tuple(choices))
 
 
-def i(name: str, description: str, default: int | None = None, *, minimum: int | None = None,
-      maximum: int | None = None, read_only: bool = True) -> Spec:
+def i(
+    name: str,
+    description: str,
+    default: int | None = None,
+    *,
+    minimum: int | None = None,
+    maximum: int | None = None,
+    read_only: bool = True,
+) -> Spec:
     """An integer parameter."""
     return Spec(name, INTEGER, description, default, read_only, minimum, maximum)
 
@@ -97,18 +136,27 @@ def b(name: str, description: str, default: bool | None = None, *, read_only: bo
     return Spec(name, BOOL, description, default, read_only)
 
 
-def da(name: str, description: str, default: Sequence[float] | None = None, *, read_only: bool = True) -> Spec:
+def da(
+    name: str, description: str, default: Sequence[float] | None = None, *, read_only: bool = True
+) -> Spec:
     """A double-array parameter."""
     return Spec(name, DOUBLES, description, None if default is None else list(default), read_only)
 
 
-def sa(name: str, description: str, default: Sequence[str] | None = None, *, read_only: bool = True) -> Spec:
+def sa(
+    name: str, description: str, default: Sequence[str] | None = None, *, read_only: bool = True
+) -> Spec:
     """A string-array parameter."""
     return Spec(name, STRINGS, description, None if default is None else list(default), read_only)
 
 
-QOS_DEPTH = i('qos_depth', 'History depth of the reliable, volatile, keep-last rig topics [messages]',
-              10, minimum=1, maximum=10000)
+QOS_DEPTH = i(
+    'qos_depth',
+    'History depth of the reliable, volatile, keep-last rig topics [messages]',
+    10,
+    minimum=1,
+    maximum=10000,
+)
 
 
 def declare(node: Node, specs: Iterable[Spec]) -> None:
@@ -129,16 +177,22 @@ def declare(node: Node, specs: Iterable[Spec]) -> None:
                     node.get_parameter(spec.name)
                 except ParameterUninitializedException:
                     node.set_parameters([Parameter(spec.name, spec.type, [])])
-        except InvalidParameterTypeException as error:
+        except InvalidParameterTypeException:
             given = _override_type(node, spec.name)
             hint = ''
             if spec.type == DOUBLE and given == 'integer':
                 hint = ' (write it with a decimal point, e.g. 1000.0)'
-            raise ConfigError(node.get_fully_qualified_name(), spec.name,
-                              f'expected a {_TYPE_NAMES[spec.type]}, got {given or "another type"}{hint}') from None
+            raise ConfigError(
+                node.get_fully_qualified_name(),
+                spec.name,
+                f'expected a {_TYPE_NAMES[spec.type]}, got {given or "another type"}{hint}',
+            ) from None
         except InvalidParameterValueException as error:
-            raise ConfigError(node.get_fully_qualified_name(), spec.name,
-                              f'value out of range ({_range_text(spec)}): {error}') from None
+            raise ConfigError(
+                node.get_fully_qualified_name(),
+                spec.name,
+                f'value out of range ({_range_text(spec)}): {error}',
+            ) from None
 
 
 def _override_type(node: Node, name: str) -> str:
@@ -146,8 +200,12 @@ def _override_type(node: Node, name: str) -> str:
     parameter = overrides.get(name)
     if parameter is None:
         return ''
-    return {Parameter.Type.INTEGER: 'integer', Parameter.Type.DOUBLE: 'double', Parameter.Type.STRING: 'string',
-            Parameter.Type.BOOL: 'bool'}.get(parameter.type_, parameter.type_.name.lower())
+    return {
+        Parameter.Type.INTEGER: 'integer',
+        Parameter.Type.DOUBLE: 'double',
+        Parameter.Type.STRING: 'string',
+        Parameter.Type.BOOL: 'bool',
+    }.get(parameter.type_, parameter.type_.name.lower())
 
 
 def _range_text(spec: Spec) -> str:
@@ -191,5 +249,24 @@ def names(specs: Iterable[Spec]) -> frozenset[str]:
     return frozenset(spec.name for spec in specs)
 
 
-__all__ = ['BOOL', 'DOUBLE', 'DOUBLES', 'INTEGER', 'QOS_DEPTH', 'STRING', 'STRINGS', 'Spec', 'b', 'd', 'da', 'declare',
-           'flat_values', 'i', 'names', 's', 'sa', 'with_changes', 'ParameterType']
+__all__ = [
+    'BOOL',
+    'DOUBLE',
+    'DOUBLES',
+    'INTEGER',
+    'QOS_DEPTH',
+    'STRING',
+    'STRINGS',
+    'Spec',
+    'b',
+    'd',
+    'da',
+    'declare',
+    'flat_values',
+    'i',
+    'names',
+    's',
+    'sa',
+    'with_changes',
+    'ParameterType',
+]

@@ -43,6 +43,7 @@ time skipped is logged). A backward jump of the clock (sim time reset) restarts 
 cylinder from its initial state at the new time. Every plant parameter is structural:
 read-only.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -52,22 +53,44 @@ import time
 from typing import Any
 
 import numpy as np
+from pneumatic_rig_model.errors import ConfigError
+from pneumatic_rig_model.faults import (
+    FAULT_PARAMETER_KEYS,
+    PLANT_FAULTS,
+    SENSOR_FAULTS,
+    Fault,
+    SensorFaults,
+    apply_plant_faults,
+    faults_from_arrays,
+)
+from pneumatic_rig_model.plant import (
+    S_FORCE,
+    S_OPENING_A,
+    S_OPENING_B,
+    S_POSITION,
+    S_PRESSURE_A,
+    S_PRESSURE_B,
+    S_SUPPLY_MASS,
+    S_VELOCITY,
+    PlantArray,
+)
+from pneumatic_rig_model.plant_parameters import PlantParameters
+from pneumatic_rig_model.sensors import SensorParameters, SensorSuite
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
 
-from rclpy.node import Node
-
-from pneumatic_rig_model.errors import ConfigError
-from pneumatic_rig_model.faults import (FAULT_PARAMETER_KEYS, PLANT_FAULTS, SENSOR_FAULTS, Fault, SensorFaults,
-                                        apply_plant_faults, faults_from_arrays)
-from pneumatic_rig_model.plant import (S_FORCE, S_OPENING_A, S_OPENING_B, S_POSITION, S_PRESSURE_A, S_PRESSURE_B,
-                                       S_SUPPLY_MASS, S_VELOCITY, PlantArray)
-from pneumatic_rig_model.plant_parameters import PlantParameters
-from pneumatic_rig_model.sensors import SensorParameters, SensorSuite
-
 from . import parameters as P
-from .common import counted_publisher, fast_now_ns, on_clock_reset, open_window, run_node, stamp, window_stats
+from .common import (
+    counted_publisher,
+    fast_now_ns,
+    on_clock_reset,
+    open_window,
+    run_node,
+    stamp,
+    window_stats,
+)
 from .qos import rig_qos
 
 NODE_NAME = 'plant_simulator'
@@ -79,27 +102,91 @@ CHANNELS = ('position', 'pressure_a', 'pressure_b')
 
 def _valve_specs(prefix: str, label: str) -> list[P.Spec]:
     return [
-        P.d(f'{prefix}supply_conductance_m3_per_s_pa', f'{label}: sonic conductance C of the supply path 1-2 [m^3/(s*Pa)] (ISO 6358)', minimum=0.0),
-        P.d(f'{prefix}supply_critical_ratio', f'{label}: critical pressure ratio b of the supply path [-]', minimum=0.0, maximum=0.999),
-        P.d(f'{prefix}exhaust_conductance_m3_per_s_pa', f'{label}: sonic conductance C of the exhaust path 2-3 [m^3/(s*Pa)]', minimum=0.0),
-        P.d(f'{prefix}exhaust_critical_ratio', f'{label}: critical pressure ratio b of the exhaust path [-]', minimum=0.0, maximum=0.999),
-        P.d(f'{prefix}discharge_coefficient', f'{label}: discharge coefficient Cf (orifice law) [-]', minimum=0.0, maximum=1.0),
-        P.d(f'{prefix}supply_orifice_diameter_m', f'{label}: supply orifice diameter (orifice law) [m]', minimum=0.0),
-        P.d(f'{prefix}exhaust_orifice_diameter_m', f'{label}: exhaust orifice diameter (orifice law) [m]', minimum=0.0),
-        P.d(f'{prefix}opening_delay_s', f'{label}: delay from energising to spool motion [s]', minimum=0.0),
-        P.d(f'{prefix}closing_delay_s', f'{label}: delay from de-energising to spool motion [s]', minimum=0.0),
+        P.d(
+            f'{prefix}supply_conductance_m3_per_s_pa',
+            f'{label}: sonic conductance C of the supply path 1-2 [m^3/(s*Pa)] (ISO 6358)',
+            minimum=0.0,
+        ),
+        P.d(
+            f'{prefix}supply_critical_ratio',
+            f'{label}: critical pressure ratio b of the supply path [-]',
+            minimum=0.0,
+            maximum=0.999,
+        ),
+        P.d(
+            f'{prefix}exhaust_conductance_m3_per_s_pa',
+            f'{label}: sonic conductance C of the exhaust path 2-3 [m^3/(s*Pa)]',
+            minimum=0.0,
+        ),
+        P.d(
+            f'{prefix}exhaust_critical_ratio',
+            f'{label}: critical pressure ratio b of the exhaust path [-]',
+            minimum=0.0,
+            maximum=0.999,
+        ),
+        P.d(
+            f'{prefix}discharge_coefficient',
+            f'{label}: discharge coefficient Cf (orifice law) [-]',
+            minimum=0.0,
+            maximum=1.0,
+        ),
+        P.d(
+            f'{prefix}supply_orifice_diameter_m',
+            f'{label}: supply orifice diameter (orifice law) [m]',
+            minimum=0.0,
+        ),
+        P.d(
+            f'{prefix}exhaust_orifice_diameter_m',
+            f'{label}: exhaust orifice diameter (orifice law) [m]',
+            minimum=0.0,
+        ),
+        P.d(
+            f'{prefix}opening_delay_s',
+            f'{label}: delay from energising to spool motion [s]',
+            minimum=0.0,
+        ),
+        P.d(
+            f'{prefix}closing_delay_s',
+            f'{label}: delay from de-energising to spool motion [s]',
+            minimum=0.0,
+        ),
         P.d(f'{prefix}switching_time_s', f'{label}: spool travel time [s]', minimum=0.0),
     ]
 
 
 def _flow_control_specs(prefix: str, label: str) -> list[P.Spec]:
     return [
-        P.b(f'{prefix}enabled', f'{label}: flow-control valve (with check valve) and pipe volume present'),
-        P.d(f'{prefix}to_chamber_conductance_m3_per_s_pa', f'{label}: conductance towards the chamber, path 2-1 [m^3/(s*Pa)]', minimum=0.0),
-        P.d(f'{prefix}to_chamber_critical_ratio', f'{label}: critical ratio towards the chamber [-]', minimum=0.0, maximum=0.999),
-        P.d(f'{prefix}from_chamber_conductance_m3_per_s_pa', f'{label}: conductance out of the chamber, path 1-2 [m^3/(s*Pa)]', minimum=0.0),
-        P.d(f'{prefix}from_chamber_critical_ratio', f'{label}: critical ratio out of the chamber [-]', minimum=0.0, maximum=0.999),
-        P.d(f'{prefix}pipe_volume_m3', f'{label}: pipe volume between on/off valve and flow-control valve [m^3]', minimum=0.0),
+        P.b(
+            f'{prefix}enabled',
+            f'{label}: flow-control valve (with check valve) and pipe volume present',
+        ),
+        P.d(
+            f'{prefix}to_chamber_conductance_m3_per_s_pa',
+            f'{label}: conductance towards the chamber, path 2-1 [m^3/(s*Pa)]',
+            minimum=0.0,
+        ),
+        P.d(
+            f'{prefix}to_chamber_critical_ratio',
+            f'{label}: critical ratio towards the chamber [-]',
+            minimum=0.0,
+            maximum=0.999,
+        ),
+        P.d(
+            f'{prefix}from_chamber_conductance_m3_per_s_pa',
+            f'{label}: conductance out of the chamber, path 1-2 [m^3/(s*Pa)]',
+            minimum=0.0,
+        ),
+        P.d(
+            f'{prefix}from_chamber_critical_ratio',
+            f'{label}: critical ratio out of the chamber [-]',
+            minimum=0.0,
+            maximum=0.999,
+        ),
+        P.d(
+            f'{prefix}pipe_volume_m3',
+            f'{label}: pipe volume between on/off valve and flow-control valve [m^3]',
+            minimum=0.0,
+        ),
     ]
 
 
@@ -110,73 +197,183 @@ PLANT_SPECS: tuple[P.Spec, ...] = (
     P.d('cylinder.piston_area_b_m2', 'Piston area on the side of chamber b [m^2]', minimum=0.0),
     P.d('cylinder.dead_volume_a_m3', 'Dead volume of chamber a at x = 0 [m^3]', minimum=0.0),
     P.d('cylinder.dead_volume_b_m3', 'Dead volume of chamber b at x = L [m^3]', minimum=0.0),
-    P.d('supply_pressure_pa', 'Supply pressure, absolute [Pa]; also published on supply/pressure', minimum=0.0),
+    P.d(
+        'supply_pressure_pa',
+        'Supply pressure, absolute [Pa]; also published on supply/pressure',
+        minimum=0.0,
+    ),
     P.d('ambient_pressure_pa', 'Ambient pressure, absolute [Pa]', minimum=0.0),
     P.d('gas.gas_constant_j_per_kg_k', 'Specific gas constant R of air [J/(kg*K)]', minimum=0.0),
     P.d('gas.heat_capacity_ratio', 'Heat capacity ratio k [-]', minimum=1.0, maximum=1.7),
-    P.d('gas.polytropic_index', 'Polytropic index n of the chambers [-] (k: adiabatic, 1: isothermal)', minimum=1.0, maximum=1.7),
-    P.d('gas.pipe_polytropic_index', 'Polytropic index of the pipe volumes [-]', minimum=1.0, maximum=1.7),
+    P.d(
+        'gas.polytropic_index',
+        'Polytropic index n of the chambers [-] (k: adiabatic, 1: isothermal)',
+        minimum=1.0,
+        maximum=1.7,
+    ),
+    P.d(
+        'gas.pipe_polytropic_index',
+        'Polytropic index of the pipe volumes [-]',
+        minimum=1.0,
+        maximum=1.7,
+    ),
     P.d('gas.temperature_k', 'Supply and chamber temperature [K]', minimum=0.0),
-    P.d('gas.reference_density_kg_per_m3', 'ISO 6358 reference density rho0 [kg/m^3]', minimum=0.0),
+    P.d(
+        'gas.reference_density_kg_per_m3', 'ISO 6358 reference density rho0 [kg/m^3]', minimum=0.0
+    ),
     P.d('gas.reference_temperature_k', 'ISO 6358 reference temperature T0 [K]', minimum=0.0),
     P.d('load.moving_mass_kg', 'Moving mass M (piston, rod, load) [kg]', minimum=0.0),
     P.d('load.external_force_n', 'External load force against +x [N]'),
-    P.s('pneumatics.wiring', 'Valve wiring', choices=('three_way_per_chamber', 'inlet_outlet_chamber_a')),
+    P.s(
+        'pneumatics.wiring',
+        'Valve wiring',
+        choices=('three_way_per_chamber', 'inlet_outlet_chamber_a'),
+    ),
     P.s('pneumatics.flow_law', 'Flow law of the valves', choices=('iso6358', 'orifice')),
-    P.d('pneumatics.laminar_ratio', 'Pressure ratio above which the ISO 6358 flow is linearised [-]', minimum=0.9, maximum=0.99999),
+    P.d(
+        'pneumatics.laminar_ratio',
+        'Pressure ratio above which the ISO 6358 flow is linearised [-]',
+        minimum=0.9,
+        maximum=0.99999,
+    ),
     *_valve_specs('valve_a.', 'valve a'),
     *_valve_specs('valve_b.', 'valve b'),
     *_flow_control_specs('flow_control_a.', 'flow-control valve a'),
     *_flow_control_specs('flow_control_b.', 'flow-control valve b'),
     P.d('friction.static_positive_n', 'Static friction moving in +x [N]', minimum=0.0),
     P.d('friction.static_negative_n', 'Static friction moving in -x [N]', minimum=0.0),
-    P.d('friction.limit_speed_positive_m_per_s', 'Limit speed of the stick-slip map in +x [m/s]', minimum=0.0),
-    P.d('friction.limit_speed_negative_m_per_s', 'Limit speed of the stick-slip map in -x [m/s]', minimum=0.0),
-    P.d('friction.stick_speed_ratio', 'Stick speed as a fraction of the limit speed [-]', minimum=0.0, maximum=1.0),
-    P.da('friction.curve_positive_coefficients', 'Sliding friction c0 [N], c1 [N*s/m], c2 [N*s^2/m^2] in +x'),
-    P.da('friction.curve_negative_coefficients', 'Sliding friction c0 [N], c1 [N*s/m], c2 [N*s^2/m^2] in -x'),
+    P.d(
+        'friction.limit_speed_positive_m_per_s',
+        'Limit speed of the stick-slip map in +x [m/s]',
+        minimum=0.0,
+    ),
+    P.d(
+        'friction.limit_speed_negative_m_per_s',
+        'Limit speed of the stick-slip map in -x [m/s]',
+        minimum=0.0,
+    ),
+    P.d(
+        'friction.stick_speed_ratio',
+        'Stick speed as a fraction of the limit speed [-]',
+        minimum=0.0,
+        maximum=1.0,
+    ),
+    P.da(
+        'friction.curve_positive_coefficients',
+        'Sliding friction c0 [N], c1 [N*s/m], c2 [N*s^2/m^2] in +x',
+    ),
+    P.da(
+        'friction.curve_negative_coefficients',
+        'Sliding friction c0 [N], c1 [N*s/m], c2 [N*s^2/m^2] in -x',
+    ),
     P.d('initial.position_m', 'Initial piston position [m]', minimum=0.0),
     P.d('initial.pressure_a_pa', 'Initial pressure of chamber a, absolute [Pa]', minimum=0.0),
     P.d('initial.pressure_b_pa', 'Initial pressure of chamber b, absolute [Pa]', minimum=0.0),
-    P.d('integration_step_s', 'Largest integration step of the plant [s]', minimum=0.0, maximum=1.0e-3),
+    P.d(
+        'integration_step_s',
+        'Largest integration step of the plant [s]',
+        minimum=0.0,
+        maximum=1.0e-3,
+    ),
 )
 
 #: Sensor parameters (``sensors.*``), read-only.
 SENSOR_SPECS: tuple[P.Spec, ...] = (
     P.s('sensors.position.kind', 'Position sensor', choices=('encoder', 'analog')),
     P.d('sensors.position.encoder_pitch_m', 'Encoder pitch (encoder kind) [m]', minimum=0.0),
-    P.d('sensors.position.noise_std_m', 'Position noise, standard deviation (analog kind) [m]', minimum=0.0),
-    P.i('sensors.position.filter_order', 'Butterworth low-pass order of the position transducer (analog kind)', minimum=0),
-    P.d('sensors.position.filter_cutoff_hz', 'Low-pass cut-off of the position transducer [Hz] (0: none)', minimum=0.0),
+    P.d(
+        'sensors.position.noise_std_m',
+        'Position noise, standard deviation (analog kind) [m]',
+        minimum=0.0,
+    ),
+    P.i(
+        'sensors.position.filter_order',
+        'Butterworth low-pass order of the position transducer (analog kind)',
+        minimum=0,
+    ),
+    P.d(
+        'sensors.position.filter_cutoff_hz',
+        'Low-pass cut-off of the position transducer [Hz] (0: none)',
+        minimum=0.0,
+    ),
     P.d('sensors.pressure.noise_std_pa', 'Pressure noise, standard deviation [Pa]', minimum=0.0),
-    P.i('sensors.pressure.filter_order', 'Butterworth low-pass order of the pressure transducers', minimum=0),
-    P.d('sensors.pressure.filter_cutoff_hz', 'Low-pass cut-off of the pressure transducers [Hz] (0: none)', minimum=0.0),
+    P.i(
+        'sensors.pressure.filter_order',
+        'Butterworth low-pass order of the pressure transducers',
+        minimum=0,
+    ),
+    P.d(
+        'sensors.pressure.filter_cutoff_hz',
+        'Low-pass cut-off of the pressure transducers [Hz] (0: none)',
+        minimum=0.0,
+    ),
 )
 
 
 NODE_SPECS: tuple[P.Spec, ...] = (
-    P.d('publish_rate_hz', 'Sensor sampling and publishing rate [Hz]', 1000.0, minimum=1.0, maximum=20000.0),
-    P.i('seed', 'Seed of the sensor noise: the same seed gives the same readings (cylinder k: seed + k)', 1,
-        minimum=0),
-    P.d('max_advance_s', 'Longest plant advance in one step in real time [s]; more is skipped with a warning',
-        0.1, minimum=1.0e-4, maximum=10.0),
-    P.i('cylinders', 'Number of cylinders simulated by this node (one namespace each)', 1, minimum=1, maximum=1000),
-    P.b('publish_only_subscribed', 'Skip a sensor or state topic nobody subscribes to (subscriptions looked up '
-        'every 0.1 s): for many cylinders; false (default): every topic at publish_rate_hz, as the rig', False),
+    P.d(
+        'publish_rate_hz',
+        'Sensor sampling and publishing rate [Hz]',
+        1000.0,
+        minimum=1.0,
+        maximum=20000.0,
+    ),
+    P.i(
+        'seed',
+        'Seed of the sensor noise: the same seed gives the same readings (cylinder k: seed + k)',
+        1,
+        minimum=0,
+    ),
+    P.d(
+        'max_advance_s',
+        'Longest plant advance in one step in real time [s]; more is skipped with a warning',
+        0.1,
+        minimum=1.0e-4,
+        maximum=10.0,
+    ),
+    P.i(
+        'cylinders',
+        'Number of cylinders simulated by this node (one namespace each)',
+        1,
+        minimum=1,
+        maximum=1000,
+    ),
+    P.b(
+        'publish_only_subscribed',
+        'Skip a sensor or state topic nobody subscribes to (subscriptions looked up '
+        'every 0.1 s): for many cylinders; false (default): every topic at publish_rate_hz, as the rig',
+        False,
+    ),
     P.QOS_DEPTH,
 )
 
 #: Timed faults (pneumatic_rig_model.faults), parallel arrays; changeable at run time.
 FAULT_SPECS: tuple[P.Spec, ...] = (
-    P.sa('faults.kind', 'Fault kinds (valve_stuck_open, valve_stuck_closed, valve_slow, leak_between_chambers, '
-         'leak_to_atmosphere, supply_pressure, load_force, friction_increase, sensor_dropout, sensor_frozen, '
-         'sensor_bias, sensor_noise_burst, encoder_missed_counts)', [], read_only=False),
-    P.sa('faults.target', "Fault targets: valve a/b, chamber a/b, sensor position/pressure_a/pressure_b, '' (none)",
-         [], read_only=False),
+    P.sa(
+        'faults.kind',
+        'Fault kinds (valve_stuck_open, valve_stuck_closed, valve_slow, leak_between_chambers, '
+        'leak_to_atmosphere, supply_pressure, load_force, friction_increase, sensor_dropout, sensor_frozen, '
+        'sensor_bias, sensor_noise_burst, encoder_missed_counts)',
+        [],
+        read_only=False,
+    ),
+    P.sa(
+        'faults.target',
+        "Fault targets: valve a/b, chamber a/b, sensor position/pressure_a/pressure_b, '' (none)",
+        [],
+        read_only=False,
+    ),
     P.da('faults.start_s', 'Fault starts [s since the node started]', [], read_only=False),
-    P.da('faults.end_s', 'Fault ends [s since the node started] (.inf: never)', [], read_only=False),
-    P.da('faults.value', 'Fault values (switching time [s], conductance [m^3/(s*Pa)], pressure [Pa], force [N], '
-         'friction scale, bias [m or Pa], noise std [m or Pa], counts; 0 where unused)', [], read_only=False),
+    P.da(
+        'faults.end_s', 'Fault ends [s since the node started] (.inf: never)', [], read_only=False
+    ),
+    P.da(
+        'faults.value',
+        'Fault values (switching time [s], conductance [m^3/(s*Pa)], pressure [Pa], force [N], '
+        'friction scale, bias [m or Pa], noise std [m or Pa], counts; 0 where unused)',
+        [],
+        read_only=False,
+    ),
 )
 
 _NAMESPACE = re.compile(r'^[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$')
@@ -190,13 +387,17 @@ def default_cylinder_namespaces(count: int) -> list[str]:
 def _check_namespaces(namespaces: list[str], count: int, source: str) -> list[str]:
     key = 'cylinder_namespaces'
     if len(namespaces) != count:
-        raise ConfigError(source, key, f'expected {count} namespaces (one per cylinder), got {len(namespaces)}')
+        raise ConfigError(
+            source, key, f'expected {count} namespaces (one per cylinder), got {len(namespaces)}'
+        )
     cleaned = [ns.strip('/') for ns in namespaces]
     for ns in cleaned:
         if ns == '' and count == 1:
             continue
         if not _NAMESPACE.match(ns):
-            raise ConfigError(source, key, f'{ns!r} is not a relative namespace (letters, digits, _ and /)')
+            raise ConfigError(
+                source, key, f'{ns!r} is not a relative namespace (letters, digits, _ and /)'
+            )
     if len(set(cleaned)) != len(cleaned):
         raise ConfigError(source, key, f'namespaces must be distinct, got {namespaces}')
     return cleaned
@@ -216,9 +417,28 @@ def _topic(namespace: str, name: str) -> str:
 class _Cylinder:
     """One cylinder's sensors, sensor faults, publishers and reused messages."""
 
-    __slots__ = ('index', 'namespace', 'sensors', 'sensor_faults', 'faulted_channels', 'pub_encoder', 'pub_pa',
-                 'pub_pb', 'pub_supply', 'pub_state', 'msg_encoder', 'msg_pa', 'msg_pb', 'msg_supply', 'msg_state',
-                 'keys', 'failed', 'seed', 'subscriptions', 'wanted')
+    __slots__ = (
+        'index',
+        'namespace',
+        'sensors',
+        'sensor_faults',
+        'faulted_channels',
+        'pub_encoder',
+        'pub_pa',
+        'pub_pb',
+        'pub_supply',
+        'pub_state',
+        'msg_encoder',
+        'msg_pa',
+        'msg_pb',
+        'msg_supply',
+        'msg_state',
+        'keys',
+        'failed',
+        'seed',
+        'subscriptions',
+        'wanted',
+    )
 
     def __init__(self, index: int, namespace: str, sensors: SensorSuite, seed: int) -> None:
         self.index = index
@@ -229,12 +449,18 @@ class _Cylinder:
         self.faulted_channels: tuple[str, ...] = ()
         self.failed = False
         self.msg_encoder = JointState(name=[JOINT_NAME], position=[0.0])
-        self.msg_state = JointState(name=list(STATE_JOINTS), position=[0.0, 0.0, 0.0], velocity=[0.0, 0.0, 0.0],
-                                    effort=[0.0, 0.0, 0.0])
+        self.msg_state = JointState(
+            name=list(STATE_JOINTS),
+            position=[0.0, 0.0, 0.0],
+            velocity=[0.0, 0.0, 0.0],
+            effort=[0.0, 0.0, 0.0],
+        )
         self.msg_pa = FluidPressure(variance=0.0)
         self.msg_pb = FluidPressure(variance=0.0)
         self.msg_supply = FluidPressure(variance=0.0)
-        self.wanted = [True] * 5  # encoder, pressure a, pressure b, supply, state: publish (see publish_only_subscribed)
+        self.wanted = (
+            [True] * 5
+        )  # encoder, pressure a, pressure b, supply, state: publish (see publish_only_subscribed)
 
 
 class PlantSimulator(Node):
@@ -245,9 +471,20 @@ class PlantSimulator(Node):
         P.declare(self, PLANT_SPECS + SENSOR_SPECS + NODE_SPECS + FAULT_SPECS)
         source = self._source = self.get_fully_qualified_name()
         count = self.get_parameter('cylinders').value
-        P.declare(self, (P.sa('cylinder_namespaces', 'Namespace of each cylinder, relative to the node\'s '
-                              "(one cylinder: '' = the node's own)", default_cylinder_namespaces(count)),))
-        namespaces = _check_namespaces(list(self.get_parameter('cylinder_namespaces').value), count, source)
+        P.declare(
+            self,
+            (
+                P.sa(
+                    'cylinder_namespaces',
+                    "Namespace of each cylinder, relative to the node's "
+                    "(one cylinder: '' = the node's own)",
+                    default_cylinder_namespaces(count),
+                ),
+            ),
+        )
+        namespaces = _check_namespaces(
+            list(self.get_parameter('cylinder_namespaces').value), count, source
+        )
         flat = P.flat_values(self, PLANT_SPECS + SENSOR_SPECS)
         plant_flat = {k: v for k, v in flat.items() if not k.startswith('sensors.')}
         self.plant_parameters = PlantParameters.from_parameters(plant_flat, source=source)
@@ -264,9 +501,18 @@ class PlantSimulator(Node):
         self._states = self.array.states
         self._gates = self.array.gates
         try:
-            self.cylinders = [_Cylinder(k, ns, SensorSuite(self.sensor_parameters, sample_rate_hz=rate, seed=seed + k),
-                                        seed + k) for k, ns in enumerate(namespaces)]
-        except ValueError as error:  # e.g. a filter cut-off at or above the Nyquist frequency of publish_rate_hz
+            self.cylinders = [
+                _Cylinder(
+                    k,
+                    ns,
+                    SensorSuite(self.sensor_parameters, sample_rate_hz=rate, seed=seed + k),
+                    seed + k,
+                )
+                for k, ns in enumerate(namespaces)
+            ]
+        except (
+            ValueError
+        ) as error:  # e.g. a filter cut-off at or above the Nyquist frequency of publish_rate_hz
             raise ConfigError(source, 'sensors', f'{error} (publish_rate_hz = {rate})') from None
         self.sensors = self.cylinders[0].sensors
         self._max_advance_ns = int(self.get_parameter('max_advance_s').value * 1e9)
@@ -274,7 +520,9 @@ class PlantSimulator(Node):
         self._now_ns = fast_now_ns(self.get_clock())
         self._origin_ns = self._now_ns()
         self._last_ns = self._origin_ns  # every cylinder has been integrated to here
-        self._cylinder_ns = np.full(count, self._origin_ns, dtype=np.int64)  # each cylinder's own time (>= _last_ns)
+        self._cylinder_ns = np.full(
+            count, self._origin_ns, dtype=np.int64
+        )  # each cylinder's own time (>= _last_ns)
         self._cylinders_apart = False  # True: some cylinder is ahead of _last_ns
         self._started = False
         self.callback_count = 0
@@ -298,18 +546,36 @@ class PlantSimulator(Node):
         qos = rig_qos(self.get_parameter('qos_depth').value)
         for cyl in self.cylinders:
             ns = cyl.namespace
-            cyl.pub_encoder = counted_publisher(self, JointState, _topic(ns, 'encoder/position'), qos)
-            cyl.pub_pa = counted_publisher(self, FluidPressure, _topic(ns, 'chamber_a/pressure'), qos)
-            cyl.pub_pb = counted_publisher(self, FluidPressure, _topic(ns, 'chamber_b/pressure'), qos)
-            cyl.pub_supply = counted_publisher(self, FluidPressure, _topic(ns, 'supply/pressure'), qos)
+            cyl.pub_encoder = counted_publisher(
+                self, JointState, _topic(ns, 'encoder/position'), qos
+            )
+            cyl.pub_pa = counted_publisher(
+                self, FluidPressure, _topic(ns, 'chamber_a/pressure'), qos
+            )
+            cyl.pub_pb = counted_publisher(
+                self, FluidPressure, _topic(ns, 'chamber_b/pressure'), qos
+            )
+            cyl.pub_supply = counted_publisher(
+                self, FluidPressure, _topic(ns, 'supply/pressure'), qos
+            )
             cyl.pub_state = counted_publisher(self, JointState, _topic(ns, 'piston/state'), qos)
-            cyl.keys = tuple(p.topic_name for p in (cyl.pub_encoder, cyl.pub_pa, cyl.pub_pb, cyl.pub_supply,
-                                                    cyl.pub_state))
+            cyl.keys = tuple(
+                p.topic_name
+                for p in (cyl.pub_encoder, cyl.pub_pa, cyl.pub_pb, cyl.pub_supply, cyl.pub_state)
+            )
             cyl.subscriptions = [
-                self.create_subscription(Bool, _topic(ns, 'valve_a/gate'),
-                                         lambda m, k=cyl.index: self._on_gate(k, 0, m), qos),
-                self.create_subscription(Bool, _topic(ns, 'valve_b/gate'),
-                                         lambda m, k=cyl.index: self._on_gate(k, 1, m), qos),
+                self.create_subscription(
+                    Bool,
+                    _topic(ns, 'valve_a/gate'),
+                    lambda m, k=cyl.index: self._on_gate(k, 0, m),
+                    qos,
+                ),
+                self.create_subscription(
+                    Bool,
+                    _topic(ns, 'valve_b/gate'),
+                    lambda m, k=cyl.index: self._on_gate(k, 1, m),
+                    qos,
+                ),
             ]
         self._pub_encoder = self.cylinders[0].pub_encoder
         self._only_subscribed = self.get_parameter('publish_only_subscribed').value
@@ -325,7 +591,8 @@ class PlantSimulator(Node):
         where = f'{count} cylinders ({", ".join(namespaces)})' if count > 1 else 'one cylinder'
         self.get_logger().info(
             f'plant ready: {where}, {self.plant_parameters.wiring}, x0 = {self.plant_parameters.initial_position_m} m, '
-            f'publishing at {rate} Hz' + (f', {len(self.faults)} faults' if self.faults else ''))
+            f'publishing at {rate} Hz' + (f', {len(self.faults)} faults' if self.faults else '')
+        )
 
     # -- faults ----------------------------------------------------------------------
     def _set_faults(self, faults: list[Fault], now_ns: int) -> None:
@@ -333,39 +600,76 @@ class PlantSimulator(Node):
         origin = self._origin_ns
         for k in self._active:  # the faults replaced while active end here
             fault = self.faults[k]
-            self.fault_events.append({'t_s': (now_ns - origin) / 1e9, 'event': 'end', 'kind': fault.kind,
-                                      'target': fault.target, 'value': fault.value})
+            self.fault_events.append(
+                {
+                    't_s': (now_ns - origin) / 1e9,
+                    'event': 'end',
+                    'kind': fault.kind,
+                    'target': fault.target,
+                    'value': fault.value,
+                }
+            )
         self.faults = list(faults)
-        self._fault_ns = [(origin + round(f.start_s * 1e9), None if math.isinf(f.end_s) else origin + round(f.end_s * 1e9))
-                          for f in self.faults]
-        self._changes_ns = sorted({t for pair in self._fault_ns for t in pair if t is not None and t > now_ns})
+        self._fault_ns = [
+            (
+                origin + round(f.start_s * 1e9),
+                None if math.isinf(f.end_s) else origin + round(f.end_s * 1e9),
+            )
+            for f in self.faults
+        ]
+        self._changes_ns = sorted(
+            {t for pair in self._fault_ns for t in pair if t is not None and t > now_ns}
+        )
         pitch = self.sensor_parameters.encoder_pitch_m
         for cyl in self.cylinders:
-            channels = tuple(c for c in CHANNELS if any(f.kind in SENSOR_FAULTS and f.target == c for f in self.faults))
+            channels = tuple(
+                c
+                for c in CHANNELS
+                if any(f.kind in SENSOR_FAULTS and f.target == c for f in self.faults)
+            )
             cyl.faulted_channels = channels
-            cyl.sensor_faults = SensorFaults(self.faults, seed=cyl.seed, encoder_pitch_m=pitch) if channels else None
+            cyl.sensor_faults = (
+                SensorFaults(self.faults, seed=cyl.seed, encoder_pitch_m=pitch)
+                if channels
+                else None
+            )
         self._active_plant = ()
         self._active = ()
         self._apply_faults(now_ns, force=True)
 
     def _apply_faults(self, t_ns: int, *, force: bool = False) -> None:
         """Plant parameters with the faults active at ``t_ns`` (start <= t < end), for every cylinder."""
-        active = tuple(k for k, (start, end) in enumerate(self._fault_ns) if start <= t_ns and (end is None or t_ns < end))
+        active = tuple(
+            k
+            for k, (start, end) in enumerate(self._fault_ns)
+            if start <= t_ns and (end is None or t_ns < end)
+        )
         if active != self._active:
             t_s = (t_ns - self._origin_ns) / 1e9
             for k in sorted(set(active) ^ set(self._active)):
                 fault = self.faults[k]
                 what = 'starts' if k in active else 'ends'
-                self.fault_events.append({'t_s': t_s, 'event': 'start' if k in active else 'end', 'kind': fault.kind,
-                                          'target': fault.target, 'value': fault.value})
+                self.fault_events.append(
+                    {
+                        't_s': t_s,
+                        'event': 'start' if k in active else 'end',
+                        'kind': fault.kind,
+                        'target': fault.target,
+                        'value': fault.value,
+                    }
+                )
                 target = f' {fault.target}' if fault.target else ''
-                self.get_logger().info(f'fault {fault.kind}{target} (value {fault.value:g}) {what} at {t_s:.6f} s')
+                self.get_logger().info(
+                    f'fault {fault.kind}{target} (value {fault.value:g}) {what} at {t_s:.6f} s'
+                )
             self._active = active
         plant_active = tuple(k for k in active if self.faults[k].kind in PLANT_FAULTS)
         if plant_active == self._active_plant and not force:
             return
         self._active_plant = plant_active
-        always = [dataclasses.replace(self.faults[k], start_s=0.0, end_s=math.inf) for k in plant_active]
+        always = [
+            dataclasses.replace(self.faults[k], start_s=0.0, end_s=math.inf) for k in plant_active
+        ]
         parameters = apply_plant_faults(self.plant_parameters, always, 0.0)
         for plant in self.array.plants:
             plant.set_parameters(parameters)
@@ -383,7 +687,9 @@ class PlantSimulator(Node):
             return elapsed_ns
         self.get_logger().warning(
             f'{elapsed_ns * 1e-9:.3f} s since the last plant step (stalled or clock jump); '
-            f'integrating {self._max_advance_ns * 1e-9} s of it', throttle_duration_sec=5.0)
+            f'integrating {self._max_advance_ns * 1e-9} s of it',
+            throttle_duration_sec=5.0,
+        )
         self.skipped_s += (elapsed_ns - self._max_advance_ns) * 1e-9
         return self._max_advance_ns
 
@@ -426,19 +732,25 @@ class PlantSimulator(Node):
             if self._changes_ns and self._changes_ns[0] <= now_ns:
                 self._advance_to(now_ns)  # a fault instant on the way: every cylinder through it
             elif len(self.cylinders) > 1:
-                self._integrate_cylinder(index, now_ns)  # the other cylinders catch up at the next tick
+                self._integrate_cylinder(
+                    index, now_ns
+                )  # the other cylinders catch up at the next tick
             else:
                 self._integrate(now_ns)
             self._gates[index, valve] = bool(msg.data)
         except Exception as error:  # noqa: BLE001 - callbacks never raise
-            self.get_logger().error(f'valve gate of cylinder {index}: {error}', throttle_duration_sec=1.0)
+            self.get_logger().error(
+                f'valve gate of cylinder {index}: {error}', throttle_duration_sec=1.0
+            )
 
     def _on_timer(self) -> None:
         self.callback_count += 1
         try:
             t0 = time.perf_counter_ns()
             now_ns = self._now_ns()
-            if now_ns < self._last_ns:  # the clock went back without a jump callback (system time): go on from here
+            if (
+                now_ns < self._last_ns
+            ):  # the clock went back without a jump callback (system time): go on from here
                 self._set_time(now_ns)
             if not self._started:
                 # the plant runs from its creation; but a first step after a slow start-up
@@ -475,14 +787,18 @@ class PlantSimulator(Node):
         for cyl in self.cylinders:
             cyl.sensors.reset()
             cyl.failed = False
-        self.get_logger().warning(f'clock jumped back to {now_ns * 1e-9:.6f} s: plant restarted from its initial state')
+        self.get_logger().warning(
+            f'clock jumped back to {now_ns * 1e-9:.6f} s: plant restarted from its initial state'
+        )
 
     # -- publishing ------------------------------------------------------------------
     def _look_up_subscriptions(self) -> None:
         """``publish_only_subscribed``: which topics of each cylinder have a subscriber now."""
         for cyl in self.cylinders:
-            cyl.wanted = [p.get_subscription_count() > 0 for p in
-                          (cyl.pub_encoder, cyl.pub_pa, cyl.pub_pb, cyl.pub_supply, cyl.pub_state)]
+            cyl.wanted = [
+                p.get_subscription_count() > 0
+                for p in (cyl.pub_encoder, cyl.pub_pa, cyl.pub_pb, cyl.pub_supply, cyl.pub_state)
+            ]
 
     def _publish(self, now_ns: int) -> None:
         if self._only_subscribed and self.samples % self._wanted_every == 0:
@@ -496,11 +812,17 @@ class PlantSimulator(Node):
             x, v, pa, pb = s[S_POSITION], s[S_VELOCITY], s[S_PRESSURE_A], s[S_PRESSURE_B]
             if not (math.isfinite(x) and math.isfinite(pa) and math.isfinite(pb)):
                 if not cyl.failed:
-                    self.get_logger().error(f'plant state of cylinder {cyl.index} is not finite; publishing stopped')
+                    self.get_logger().error(
+                        f'plant state of cylinder {cyl.index} is not finite; publishing stopped'
+                    )
                 cyl.failed = True
                 continue
             sensors = cyl.sensors
-            readings = [sensors.position.read(x), sensors.pressure_a.read(pa), sensors.pressure_b.read(pb)]
+            readings = [
+                sensors.position.read(x),
+                sensors.pressure_a.read(pa),
+                sensors.pressure_b.read(pb),
+            ]
             valid = [True, True, True]
             if cyl.faulted_channels:
                 if t_s is None:
@@ -525,8 +847,12 @@ class PlantSimulator(Node):
                 _publish_pressure(cyl.pub_pb, cyl.msg_pb, now_ns, readings[2])
                 published[keys[2]] += 1
             if wanted[3]:
-                _publish_pressure(cyl.pub_supply, cyl.msg_supply, now_ns,
-                                  float(self.array.plants[cyl.index].parameters.supply_pressure_pa))
+                _publish_pressure(
+                    cyl.pub_supply,
+                    cyl.msg_supply,
+                    now_ns,
+                    float(self.array.plants[cyl.index].parameters.supply_pressure_pa),
+                )
                 published[keys[3]] += 1
             if wanted[4]:
                 st = cyl.msg_state
@@ -557,7 +883,9 @@ class PlantSimulator(Node):
         except Exception as error:  # noqa: BLE001 - never half a change: the old faults stay
             return SetParametersResult(successful=False, reason=f'faults: {error}')
         self._fault_flat = would_be
-        self.get_logger().info(f'faults: {len(faults)} set at {(now_ns - self._origin_ns) / 1e9:.6f} s')
+        self.get_logger().info(
+            f'faults: {len(faults)} set at {(now_ns - self._origin_ns) / 1e9:.6f} s'
+        )
         return SetParametersResult(successful=True)
 
     # -- results ---------------------------------------------------------------------
@@ -581,14 +909,24 @@ class PlantSimulator(Node):
 
     def stats(self) -> dict[str, Any]:
         """Counts and timings for benchmarks (written at exit by ``main()``; timings since :meth:`reset_stats`)."""
-        return {**window_stats(self), 'window_samples': self.samples - self._window_samples,
-                'rate_hz': 1.0 / self.publish_period_s, 'namespaces': [c.namespace for c in self.cylinders],
-            'node': self.get_fully_qualified_name(), 'cylinders': len(self.cylinders), 'samples': self.samples,
-            'published': dict(self.published), 'matched_at': {k: list(v) for k, v in self.matched_at.items()},
-            'callbacks': self.callback_count, 'late_ticks': self.late_ticks,
-            'max_tick_gap_s': self.max_tick_gap_ns * 1e-9, 'skipped_s': self.skipped_s,
-            'tick_time_s': self.tick_time_ns * 1e-9, 'max_tick_time_s': self.max_tick_time_ns * 1e-9,
-            'fault_events': list(self.fault_events), 'resets': self.resets,
+        return {
+            **window_stats(self),
+            'window_samples': self.samples - self._window_samples,
+            'rate_hz': 1.0 / self.publish_period_s,
+            'namespaces': [c.namespace for c in self.cylinders],
+            'node': self.get_fully_qualified_name(),
+            'cylinders': len(self.cylinders),
+            'samples': self.samples,
+            'published': dict(self.published),
+            'matched_at': {k: list(v) for k, v in self.matched_at.items()},
+            'callbacks': self.callback_count,
+            'late_ticks': self.late_ticks,
+            'max_tick_gap_s': self.max_tick_gap_ns * 1e-9,
+            'skipped_s': self.skipped_s,
+            'tick_time_s': self.tick_time_ns * 1e-9,
+            'max_tick_time_s': self.max_tick_time_ns * 1e-9,
+            'fault_events': list(self.fault_events),
+            'resets': self.resets,
             'final_position_m': [float(x) for x in self._states[:, S_POSITION]],
             'air_consumption_kg': [float(m) for m in self._states[:, S_SUPPLY_MASS]],
         }

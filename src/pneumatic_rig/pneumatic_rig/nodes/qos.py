@@ -1,4 +1,5 @@
 """QoS of the rig topics (DESIGN: reliable, volatile, keep-last; depth a parameter)."""
+
 from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy

@@ -12,20 +12,27 @@ profile from the would-be parameter set (the fields of the new kind only; fields
 kinds are ignored) and refuses the change with the core's message if it is invalid.
 A backward jump of the clock (sim time reset) restarts the profile at the new time.
 """
+
 from __future__ import annotations
 
 import inspect
 from typing import Any
 
+from pneumatic_rig_model.errors import ConfigError
+from pneumatic_rig_model.reference import PROFILE_KINDS, Profile, reference_from_parameters
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
-from pneumatic_rig_model.errors import ConfigError
-from pneumatic_rig_model.reference import PROFILE_KINDS, Profile, reference_from_parameters
-
 from . import parameters as P
-from .common import counted_publisher, fast_now_ns, on_clock_reset, open_window, run_node, window_stats
+from .common import (
+    counted_publisher,
+    fast_now_ns,
+    on_clock_reset,
+    open_window,
+    run_node,
+    window_stats,
+)
 from .qos import rig_qos
 
 NODE_NAME = 'reference'
@@ -33,7 +40,11 @@ PREFIX = 'reference.'
 
 REFERENCE_SPECS: tuple[P.Spec, ...] = (
     P.s('reference.kind', 'Profile kind', choices=tuple(PROFILE_KINDS), read_only=False),
-    P.d('reference.initial_value', 'step, multi_step, ramp: value before the first change [m or N]', read_only=False),
+    P.d(
+        'reference.initial_value',
+        'step, multi_step, ramp: value before the first change [m or N]',
+        read_only=False,
+    ),
     P.d('reference.final_value', 'step, ramp: value after the change [m or N]', read_only=False),
     P.d('reference.step_time_s', 'step: time of the step [s]', read_only=False),
     P.da('reference.times_s', 'multi_step: times of the steps [s], increasing', read_only=False),
@@ -42,7 +53,11 @@ REFERENCE_SPECS: tuple[P.Spec, ...] = (
     P.d('reference.amplitude', 'sine: amplitude [m or N]', read_only=False),
     P.d('reference.frequency_hz', 'sine: frequency [Hz]', read_only=False),
     P.d('reference.phase_rad', 'sine: phase [rad]', read_only=False),
-    P.d('reference.start_time_s', 'sine, multi_sine, ramp: start of the wave or ramp [s]', read_only=False),
+    P.d(
+        'reference.start_time_s',
+        'sine, multi_sine, ramp: start of the wave or ramp [s]',
+        read_only=False,
+    ),
     P.da('reference.amplitudes', 'multi_sine: amplitudes [m or N]', read_only=False),
     P.da('reference.frequencies_hz', 'multi_sine: frequencies [Hz]', read_only=False),
     P.da('reference.phases_rad', 'multi_sine: phases [rad]', read_only=False),
@@ -50,9 +65,20 @@ REFERENCE_SPECS: tuple[P.Spec, ...] = (
 )
 
 SPECS: tuple[P.Spec, ...] = REFERENCE_SPECS + (
-    P.d('publish_rate_hz', 'Rate at which the profile is evaluated [Hz]', 1000.0, minimum=0.1, maximum=20000.0),
-    P.d('repeat_period_s', 'An unchanged value is republished at least this often [s]', 0.1,
-        minimum=1.0e-4, maximum=3600.0),
+    P.d(
+        'publish_rate_hz',
+        'Rate at which the profile is evaluated [Hz]',
+        1000.0,
+        minimum=0.1,
+        maximum=20000.0,
+    ),
+    P.d(
+        'repeat_period_s',
+        'An unchanged value is republished at least this often [s]',
+        0.1,
+        minimum=1.0e-4,
+        maximum=3600.0,
+    ),
     P.QOS_DEPTH,
 )
 
@@ -90,9 +116,13 @@ class Reference(Node):
         self.published: dict[str, int] = {}
         self.matched_at: dict[str, list[tuple[int, int]]] = {}
         self._msg = Float64()
-        self._pub = counted_publisher(self, Float64, 'setpoint', rig_qos(self.get_parameter('qos_depth').value))
+        self._pub = counted_publisher(
+            self, Float64, 'setpoint', rig_qos(self.get_parameter('qos_depth').value)
+        )
         self._key = self._pub.topic_name
-        self.timer = self.create_timer(1.0 / self.get_parameter('publish_rate_hz').value, self._on_timer)
+        self.timer = self.create_timer(
+            1.0 / self.get_parameter('publish_rate_hz').value, self._on_timer
+        )
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
         open_window(self)
@@ -127,9 +157,14 @@ class Reference(Node):
 
     def stats(self) -> dict[str, Any]:
         """Counts for benchmarks (written at exit by ``main()``)."""
-        return {**window_stats(self), 'node': self.get_fully_qualified_name(), 'published': dict(self.published),
-                'matched_at': {k: list(v) for k, v in self.matched_at.items()}, 'callbacks': self.callback_count,
-                'resets': self.resets}
+        return {
+            **window_stats(self),
+            'node': self.get_fully_qualified_name(),
+            'published': dict(self.published),
+            'matched_at': {k: list(v) for k, v in self.matched_at.items()},
+            'callbacks': self.callback_count,
+            'resets': self.resets,
+        }
 
     def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
         ours = [c for c in changes if c.name.startswith(PREFIX)]

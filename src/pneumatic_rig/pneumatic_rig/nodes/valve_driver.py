@@ -29,31 +29,55 @@ PWM time is the node's ROS time minus the time the node started (0 under sim tim
 ``pwm.period_s`` and ``command_timeout_s`` change at run time (validated; a new period
 takes effect at the next period start).
 """
+
 from __future__ import annotations
 
 import math
 from typing import Any
 
+from pneumatic_rig_model.errors import ConfigError
+from pneumatic_rig_model.pwm import Pwm
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Bool, Float64
 
-from pneumatic_rig_model.errors import ConfigError
-from pneumatic_rig_model.pwm import Pwm
-
 from . import parameters as P
-from .common import counted_publisher, fast_now_ns, on_clock_reset, open_window, run_node, window_stats
+from .common import (
+    counted_publisher,
+    fast_now_ns,
+    on_clock_reset,
+    open_window,
+    run_node,
+    window_stats,
+)
 from .qos import rig_qos
 
 NODE_NAME = 'valve_driver'
 
 SPECS: tuple[P.Spec, ...] = (
-    P.d('pwm.period_s', 'PWM period [s]; a change takes effect at the next period start', 0.033,
-        read_only=False, minimum=1.0e-5, maximum=10.0),
-    P.d('pwm.min_pulse_width_s', 'Shortest on-pulse or off-gap produced [s]; shorter ones are dropped', 0.0,
-        minimum=0.0, maximum=10.0),
-    P.d('command_timeout_s', 'Fail-safe: both valves de-energised if a duty command is older than this [s]',
-        0.5, read_only=False, minimum=1.0e-4, maximum=3600.0),
+    P.d(
+        'pwm.period_s',
+        'PWM period [s]; a change takes effect at the next period start',
+        0.033,
+        read_only=False,
+        minimum=1.0e-5,
+        maximum=10.0,
+    ),
+    P.d(
+        'pwm.min_pulse_width_s',
+        'Shortest on-pulse or off-gap produced [s]; shorter ones are dropped',
+        0.0,
+        minimum=0.0,
+        maximum=10.0,
+    ),
+    P.d(
+        'command_timeout_s',
+        'Fail-safe: both valves de-energised if a duty command is older than this [s]',
+        0.5,
+        read_only=False,
+        minimum=1.0e-4,
+        maximum=3600.0,
+    ),
     P.QOS_DEPTH,
 )
 
@@ -94,12 +118,16 @@ class ValveDriver(Node):
         self._gate_msg = Bool()
         qos = rig_qos(self.get_parameter('qos_depth').value)
         self._pub = {v: counted_publisher(self, Bool, f'valve_{v}/gate', qos) for v in VALVES}
-        self._gate_readers: dict[str, int | None] = {v: None for v in VALVES}  # subscriptions last looked up
+        self._gate_readers: dict[str, int | None] = {
+            v: None for v in VALVES
+        }  # subscriptions last looked up
         self._commands = {v: 0 for v in VALVES}
         self._pub_key = {v: self._pub[v].topic_name for v in VALVES}
         self.create_subscription(Float64, 'valve_a/duty_cycle', self._on_duty_a, qos)
         self.create_subscription(Float64, 'valve_b/duty_cycle', self._on_duty_b, qos)
-        self._edge_timer = {v: self.create_timer(period, lambda v=v: self._on_edge_timer(v)) for v in VALVES}
+        self._edge_timer = {
+            v: self.create_timer(period, lambda v=v: self._on_edge_timer(v)) for v in VALVES
+        }
         for timer in self._edge_timer.values():
             timer.cancel()
         self._watchdog = self.create_timer(self._timeout_s, self._on_watchdog)
@@ -107,7 +135,9 @@ class ValveDriver(Node):
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
         self._window_failsafes = 0
         open_window(self)
-        self.get_logger().info(f'PWM period {period} s, fail-safe after {self._timeout_s} s without a command')
+        self.get_logger().info(
+            f'PWM period {period} s, fail-safe after {self._timeout_s} s without a command'
+        )
 
     # -- time ------------------------------------------------------------------------
     def _now_s(self) -> float:
@@ -148,7 +178,9 @@ class ValveDriver(Node):
             self.rejected['a'] += 1
             self.get_logger().warning(  # one call site per topic: throttled per topic
                 f'valve_a/duty_cycle: {duty!r} rejected (a duty cycle is in [0, 1]); keeping '
-                f'{self.pwm["a"].duty_cycle!r}', throttle_duration_sec=1.0)
+                f'{self.pwm["a"].duty_cycle!r}',
+                throttle_duration_sec=1.0,
+            )
             return
         self._on_duty('a', duty)
 
@@ -159,7 +191,9 @@ class ValveDriver(Node):
             self.rejected['b'] += 1
             self.get_logger().warning(
                 f'valve_b/duty_cycle: {duty!r} rejected (a duty cycle is in [0, 1]); keeping '
-                f'{self.pwm["b"].duty_cycle!r}', throttle_duration_sec=1.0)
+                f'{self.pwm["b"].duty_cycle!r}',
+                throttle_duration_sec=1.0,
+            )
             return
         self._on_duty('b', duty)
 
@@ -184,8 +218,9 @@ class ValveDriver(Node):
                 self.get_logger().info('duty commands again: valves re-armed')
             self._schedule(valve, now_s)
         except Exception as error:  # noqa: BLE001 - callbacks never raise
-            self.get_logger().error(f'valve_{valve}/duty_cycle: {error}; command ignored',
-                                    throttle_duration_sec=1.0)
+            self.get_logger().error(
+                f'valve_{valve}/duty_cycle: {error}; command ignored', throttle_duration_sec=1.0
+            )
 
     def _on_edge_timer(self, valve: str) -> None:
         self.callback_count += 1
@@ -193,7 +228,11 @@ class ValveDriver(Node):
             now_s = self._now_s()
             scheduled = self._scheduled_s[valve]
             # the timer fires at the ns-rounded edge; never advance short of the edge itself
-            target = now_s if scheduled is None or now_s >= scheduled or scheduled - now_s > 1e-6 else scheduled
+            target = (
+                now_s
+                if scheduled is None or now_s >= scheduled or scheduled - now_s > 1e-6
+                else scheduled
+            )
             self._advance(valve, target)
             self._scheduled_s[valve] = None
             self._schedule(valve, now_s)
@@ -234,7 +273,9 @@ class ValveDriver(Node):
             if now_ns - self._commanded_ns[valve] >= self._timeout_ns:
                 self._watchdog.cancel()
                 what = 'no new' if self._commanded[valve] else 'no'
-                self._failsafe(f'{what} duty command on valve_{valve}/duty_cycle within {self._timeout_s} s')
+                self._failsafe(
+                    f'{what} duty command on valve_{valve}/duty_cycle within {self._timeout_s} s'
+                )
             else:
                 self._arm_watchdog(now_ns)  # commands came meanwhile: the deadline moved
         except Exception as error:  # noqa: BLE001 - callbacks never raise
@@ -274,7 +315,9 @@ class ValveDriver(Node):
                 self._publish_gate(valve, False)
         self.failsafe_active = False
         self._arm_watchdog(now_ns)
-        self.get_logger().warning(f'clock jumped back to {now_ns * 1e-9:.6f} s: PWM restarted, valves de-energised')
+        self.get_logger().warning(
+            f'clock jumped back to {now_ns * 1e-9:.6f} s: PWM restarted, valves de-energised'
+        )
 
     def reset_stats(self) -> None:
         """Start a measurement window: fail-safes counted from here (SIGUSR1, benchmarks)."""
@@ -283,10 +326,17 @@ class ValveDriver(Node):
 
     def stats(self) -> dict[str, Any]:
         """Counts for benchmarks (written at exit by ``main()``; ``window_*`` since :meth:`reset_stats`)."""
-        return {**window_stats(self), 'node': self.get_fully_qualified_name(), 'published': dict(self.published),
-                'matched_at': {k: list(v) for k, v in self.matched_at.items()}, 'callbacks': self.callback_count,
-                'failsafe_count': self.failsafe_count, 'rejected': dict(self.rejected), 'resets': self.resets,
-                'window_failsafes': self.failsafe_count - self._window_failsafes}
+        return {
+            **window_stats(self),
+            'node': self.get_fully_qualified_name(),
+            'published': dict(self.published),
+            'matched_at': {k: list(v) for k, v in self.matched_at.items()},
+            'callbacks': self.callback_count,
+            'failsafe_count': self.failsafe_count,
+            'rejected': dict(self.rejected),
+            'resets': self.resets,
+            'window_failsafes': self.failsafe_count - self._window_failsafes,
+        }
 
     def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
         period = None
@@ -302,7 +352,9 @@ class ValveDriver(Node):
             except (TypeError, ValueError) as error:
                 return SetParametersResult(successful=False, reason=f'pwm.period_s: {error}')
         if timeout is not None and not (isinstance(timeout, float) and timeout > 0.0):
-            return SetParametersResult(successful=False, reason='command_timeout_s: expected a float > 0')
+            return SetParametersResult(
+                successful=False, reason='command_timeout_s: expected a float > 0'
+            )
         if period is not None:
             for pwm in self.pwm.values():
                 pwm.period_s = period

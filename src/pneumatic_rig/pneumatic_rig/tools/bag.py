@@ -16,6 +16,7 @@ at about a third of its cost. Measured on the 2-CPU dev machine, 15 s run,
 0.79 s per 100k even for a constant payload, so the whole ``write_bag`` takes
 about 1.1 s per 100k messages with either storage.
 """
+
 from __future__ import annotations
 
 import struct
@@ -193,18 +194,22 @@ def _joint_batch(topic: str, t: NDArray[np.float64], columns: list[NDArray[np.fl
     empty = np.empty(0, dtype=np.float64)
     arrays = [np.zeros(1) if col.size else empty for col in columns]
     msg = _TYPESTORE.types[tp.JOINT_STATE](
-        header=header, name=[tp.JOINT_NAME],
-        position=arrays[0], velocity=arrays[1], effort=arrays[2],
+        header=header,
+        name=[tp.JOINT_NAME],
+        position=arrays[0],
+        velocity=arrays[1],
+        effort=arrays[2],
     )
     stamps = _to_ns(t)
     sec, nsec = _split_ns(stamps)
     slots = _Slots(tp.JOINT_STATE, msg, stamps.size)
     serialize, view, store = slots.serialize, slots.view, _TYPESTORE
     end = 0
-    filled = [(arr, col.astype(np.float64).tolist())
-              for arr, col in zip(arrays, columns) if col.size]
+    filled = [
+        (arr, col.astype(np.float64).tolist()) for arr, col in zip(arrays, columns) if col.size
+    ]
     if len(filled) == 1:
-        (arr, values), = filled
+        ((arr, values),) = filled
         for pos, s, ns, value in zip(slots.positions, sec, nsec, values):
             stamp.sec = s
             stamp.nanosec = ns
@@ -261,14 +266,22 @@ def _batches(run: RunData) -> list[_Batch]:
                 'message, so its times must equal piston_position.t'
             )
             raise ValueError(msg)
-    sensors = [run.encoder_position.t, run.pressure_a.t, run.pressure_b.t,
-               run.supply_pressure.t, state_t]
+    sensors = [
+        run.encoder_position.t,
+        run.pressure_a.t,
+        run.pressure_b.t,
+        run.supply_pressure.t,
+        state_t,
+    ]
     clock = np.unique(_to_ns(np.concatenate(sensors)))
 
     scalars = {
-        'setpoint': run.setpoint, 'control_effort': run.control_effort,
-        'valve_a/duty_cycle': run.duty_a, 'valve_b/duty_cycle': run.duty_b,
-        'valve_a/gate': run.gate_a, 'valve_b/gate': run.gate_b,
+        'setpoint': run.setpoint,
+        'control_effort': run.control_effort,
+        'valve_a/duty_cycle': run.duty_a,
+        'valve_b/duty_cycle': run.duty_b,
+        'valve_a/gate': run.gate_a,
+        'valve_b/gate': run.gate_b,
     }
     out: list[_Batch] = []
     for topic in tp.TOPICS:
@@ -342,7 +355,8 @@ def write_bag(
     # order of topics.TOPICS (setpoint, sensors, controller, valves).
     stamps = np.concatenate([b.stamps_ns for b in batches])
     which = np.concatenate(
-        [np.full(b.stamps_ns.size, k, dtype=np.int64) for k, b in enumerate(batches)])
+        [np.full(b.stamps_ns.size, k, dtype=np.int64) for k, b in enumerate(batches)]
+    )
     rank = np.array([-1 if b.topic == tp.CLOCK_TOPIC else k for k, b in enumerate(batches)])
     order = np.lexsort((rank[which], stamps))
     base = np.cumsum([0] + [len(b.data) for b in batches])[:-1]
@@ -364,13 +378,15 @@ def write_bag(
     try:
         qos = [_qos(qos_depth)]
         conns = [
-            writer.add_connection(tp.resolve(b.topic, ns), b.msgtype, typestore=_TYPESTORE,
-                                  offered_qos_profiles=qos)
+            writer.add_connection(
+                tp.resolve(b.topic, ns), b.msgtype, typestore=_TYPESTORE, offered_qos_profiles=qos
+            )
             for b in batches
         ]
         write = writer.write
-        for k, t_ns, start, end in zip(which[order].tolist(), stamps[order].tolist(),
-                                       starts.tolist(), ends.tolist()):
+        for k, t_ns, start, end in zip(
+            which[order].tolist(), stamps[order].tolist(), starts.tolist(), ends.tolist()
+        ):
             write(conns[k], t_ns, blob[start:end])
         writer.close()
     except BaseException as exc:
@@ -446,7 +462,8 @@ def _stamps_ns(msgs: list[Any]) -> list[int]:
 
 
 def _joint_columns(
-    msgs: list[Any], fields_: tuple[str, ...],
+    msgs: list[Any],
+    fields_: tuple[str, ...],
 ) -> list[tuple[list[int], list[float]]]:
     """Per field (``'position'``, ...): stamps [ns] and values of joint ``piston``.
 
@@ -542,20 +559,30 @@ def _read(reader: Reader, path: Path, namespace: str | None) -> RunData:
                 continue
             msgs = _decode(datas, tp.TOPIC_TYPES[rel])
             if rel == 'encoder/position':
-                (t_col, y_col), = _joint_columns(msgs, ('position',))
+                ((t_col, y_col),) = _joint_columns(msgs, ('position',))
                 series[signal] = _series(t_col, y_col)
             elif rel == 'piston/state':
                 cols = _joint_columns(msgs, ('position', 'velocity', 'effort'))
                 for name, (t_col, y_col) in zip(
-                        ('piston_position', 'piston_velocity', 'piston_effort'), cols):
+                    ('piston_position', 'piston_velocity', 'piston_effort'), cols
+                ):
                     series[name] = _series(t_col, y_col)
             elif tp.TOPIC_TYPES[rel] == tp.FLUID_PRESSURE:
                 series[signal] = _series(_stamps_ns(msgs), [m.fluid_pressure for m in msgs])
             else:
-                series[signal] = _series(log_ns, [m.data for m in msgs],
-                                         boolean=tp.TOPIC_TYPES[rel] == tp.BOOL)
-    except (ReaderError, SerdeError, OSError, ValueError, IndexError, AttributeError,
-            struct.error, UnicodeDecodeError) as exc:
+                series[signal] = _series(
+                    log_ns, [m.data for m in msgs], boolean=tp.TOPIC_TYPES[rel] == tp.BOOL
+                )
+    except (
+        ReaderError,
+        SerdeError,
+        OSError,
+        ValueError,
+        IndexError,
+        AttributeError,
+        struct.error,
+        UnicodeDecodeError,
+    ) as exc:
         msg = f'{path}: cannot decode bag: {exc}'
         raise BagError(msg) from None
 
@@ -570,4 +597,3 @@ def _read(reader: Reader, path: Path, namespace: str | None) -> RunData:
         air_kg = None
     scenario = custom.get(CUSTOM_SCENARIO, path.stem if path.is_file() else path.name)
     return RunData(**series, mode=mode, scenario=scenario, air_consumption_kg=air_kg)
-

@@ -17,6 +17,7 @@ sqlite3 gets the ``metadata.yaml`` rebuilt from its tables. That is what ``ros2 
 DIR`` does for a ROS user (it rebuilds ``metadata.yaml`` from the storage files), plus the
 MCAP index, which rosbags needs and rosbag2 does not.
 """
+
 from __future__ import annotations
 
 import shutil
@@ -26,11 +27,26 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ['McapScan', 'RecoveryError', 'RecoveryReport', 'describe_unfinished', 'find_storage_file', 'is_unfinished',
-           'recover_bag', 'scan_mcap']
+__all__ = [
+    'McapScan',
+    'RecoveryError',
+    'RecoveryReport',
+    'describe_unfinished',
+    'find_storage_file',
+    'is_unfinished',
+    'recover_bag',
+    'scan_mcap',
+]
 
 MAGIC = b'\x89MCAP0\r\n'
-_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_FOOTER, _OP_DATA_END = 0x03, 0x04, 0x05, 0x06, 0x02, 0x0F
+_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_FOOTER, _OP_DATA_END = (
+    0x03,
+    0x04,
+    0x05,
+    0x06,
+    0x02,
+    0x0F,
+)
 CUSTOM_RECOVERED = 'pneumatic_rig.recovered'
 
 
@@ -49,8 +65,12 @@ class McapScan:
     """
 
     path: Path
-    schemas: dict[int, tuple[str, str, str]] = field(default_factory=dict)  # id -> (name, encoding, data)
-    channels: dict[int, tuple[int, str, str, dict[str, str]]] = field(default_factory=dict)  # id -> (schema, topic, enc, metadata)
+    schemas: dict[int, tuple[str, str, str]] = field(
+        default_factory=dict
+    )  # id -> (name, encoding, data)
+    channels: dict[int, tuple[int, str, str, dict[str, str]]] = field(
+        default_factory=dict
+    )  # id -> (schema, topic, enc, metadata)
     messages: list[tuple[int, int, bytes]] = field(default_factory=list)
     complete: bool = False
     file_bytes: int = 0
@@ -61,7 +81,11 @@ class McapScan:
         """Topic -> number of messages."""
         out = {topic: 0 for _, topic, _, _ in self.channels.values()}
         for channel_id, _, _ in self.messages:
-            topic = self.channels[channel_id][1] if channel_id in self.channels else f'<channel {channel_id}>'
+            topic = (
+                self.channels[channel_id][1]
+                if channel_id in self.channels
+                else f'<channel {channel_id}>'
+            )
             out[topic] = out.get(topic, 0) + 1
         return out
 
@@ -77,7 +101,7 @@ def _string(buf: memoryview, pos: int) -> tuple[str, int]:
     end = pos + 4 + n
     if end > len(buf):
         raise IndexError
-    return bytes(buf[pos + 4:end]).decode(), end
+    return bytes(buf[pos + 4 : end]).decode(), end
 
 
 def _records(buf: memoryview, scan: McapScan, *, in_chunk: bool) -> int:
@@ -100,7 +124,7 @@ def _records(buf: memoryview, scan: McapScan, *, in_chunk: bool) -> int:
                 name, p = _string(body, 2)
                 encoding, p = _string(body, p)
                 (n,) = struct.unpack_from('<I', body, p)
-                scan.schemas[sid] = (name, encoding, bytes(body[p + 4:p + 4 + n]).decode())
+                scan.schemas[sid] = (name, encoding, bytes(body[p + 4 : p + 4 + n]).decode())
             elif op == _OP_CHANNEL:
                 cid, sid = struct.unpack_from('<HH', body, 0)
                 topic, p = _string(body, 4)
@@ -137,7 +161,7 @@ def _chunk_header(body: memoryview) -> tuple[str, int, int]:
 
 def _chunk(body: memoryview, scan: McapScan) -> None:
     compression, n, p = _chunk_header(body)
-    data = bytes(body[p:p + n])
+    data = bytes(body[p : p + n])
     if compression == 'zstd':
         try:
             from compression import zstd  # type: ignore[import-not-found]
@@ -146,6 +170,7 @@ def _chunk(body: memoryview, scan: McapScan) -> None:
         data = zstd.decompress(data)
     elif compression == 'lz4':
         import lz4.frame  # type: ignore[import-untyped]
+
         data = lz4.frame.decompress(data)
     elif compression:
         raise RecoveryError(f'{scan.path}: chunk compression {compression!r} not supported')
@@ -172,7 +197,7 @@ def scan_mcap(path: Path) -> McapScan:
     scan = McapScan(path=path, file_bytes=len(data))
     if not data.startswith(MAGIC):
         raise RecoveryError(f'{path}: not an MCAP file (no magic)')
-    used = _records(memoryview(data)[len(MAGIC):], scan, in_chunk=False) + len(MAGIC)
+    used = _records(memoryview(data)[len(MAGIC) :], scan, in_chunk=False) + len(MAGIC)
     scan.lost_bytes = 0 if scan.complete else len(data) - used
     return scan
 
@@ -181,7 +206,9 @@ def find_storage_file(bag: Path) -> Path:
     """The one ``.mcap`` or ``.db3`` file of the bag directory ``bag``."""
     files = sorted(p for p in Path(bag).iterdir() if p.suffix in ('.mcap', '.db3'))
     if len(files) != 1:
-        raise RecoveryError(f'{bag}: expected one .mcap or .db3 storage file, found {[p.name for p in files] or "none"}')
+        raise RecoveryError(
+            f'{bag}: expected one .mcap or .db3 storage file, found {[p.name for p in files] or "none"}'
+        )
     return files[0]
 
 
@@ -213,10 +240,14 @@ class RecoveryReport:
         span = ''
         if self.time_range_ns:
             span = f', {(self.time_range_ns[1] - self.time_range_ns[0]) * 1e-9:.3f} s of log time'
-        lines = [f'{self.bag}: recovered {self.message_count} messages on {len(self.counts)} topics{span} ({self.storage})']
+        lines = [
+            f'{self.bag}: recovered {self.message_count} messages on {len(self.counts)} topics{span} ({self.storage})'
+        ]
         if self.lost_bytes > 0:
-            lines.append(f'  the last {self.lost_bytes} bytes of the file were a record cut short '
-                         f'({self.partial_chunk_messages} complete messages taken from it, the rest lost)')
+            lines.append(
+                f'  the last {self.lost_bytes} bytes of the file were a record cut short '
+                f'({self.partial_chunk_messages} complete messages taken from it, the rest lost)'
+            )
         if self.backup is not None:
             lines.append(f'  the unfinished file is kept as {self.backup}')
         return '\n'.join(lines)
@@ -251,9 +282,14 @@ def _recover_mcap(bag: Path, storage_file: Path) -> RecoveryReport:
             if not name:
                 continue
             qos = parse_qos(metadata.get('offered_qos_profiles', '') or [])
-            connections[cid] = writer.add_connection(topic, name, msgdef=msgdef, rihs01=_rihs01(name, msgdef),
-                                                     serialization_format=encoding or 'cdr',
-                                                     offered_qos_profiles=qos)
+            connections[cid] = writer.add_connection(
+                topic,
+                name,
+                msgdef=msgdef,
+                rihs01=_rihs01(name, msgdef),
+                serialization_format=encoding or 'cdr',
+                offered_qos_profiles=qos,
+            )
         for cid, t_ns, data in sorted(scan.messages, key=lambda m: m[1]):
             connection = connections.get(cid)
             if connection is not None:
@@ -269,10 +305,19 @@ def _recover_mcap(bag: Path, storage_file: Path) -> RecoveryReport:
     new_file.rename(bag / new_file.name)
     (target / 'metadata.yaml').rename(bag / 'metadata.yaml')
     shutil.rmtree(work, ignore_errors=True)
-    counts = {scan.channels[c][1]: n for c, n in ((c, sum(1 for m in scan.messages if m[0] == c)) for c in connections)}
-    return RecoveryReport(bag=bag, storage='mcap', counts=counts, time_range_ns=scan.time_range_ns(),
-                          lost_bytes=scan.lost_bytes, partial_chunk_messages=scan.partial_chunk_messages,
-                          backup=backup)
+    counts = {
+        scan.channels[c][1]: n
+        for c, n in ((c, sum(1 for m in scan.messages if m[0] == c)) for c in connections)
+    }
+    return RecoveryReport(
+        bag=bag,
+        storage='mcap',
+        counts=counts,
+        time_range_ns=scan.time_range_ns(),
+        lost_bytes=scan.lost_bytes,
+        partial_chunk_messages=scan.partial_chunk_messages,
+        backup=backup,
+    )
 
 
 def _recover_sqlite3(bag: Path, storage_file: Path) -> RecoveryReport:
@@ -281,14 +326,22 @@ def _recover_sqlite3(bag: Path, storage_file: Path) -> RecoveryReport:
     try:
         db = sqlite3.connect(str(storage_file))  # rolls an unfinished transaction back
         try:
-            topics = db.execute('SELECT id, name, type, serialization_format, offered_qos_profiles, '
-                                'type_description_hash FROM topics ORDER BY id').fetchall()
-            counts = dict(db.execute('SELECT topic_id, COUNT(*) FROM messages GROUP BY topic_id').fetchall())
-            first, last = db.execute('SELECT MIN(timestamp), MAX(timestamp) FROM messages').fetchone()
+            topics = db.execute(
+                'SELECT id, name, type, serialization_format, offered_qos_profiles, '
+                'type_description_hash FROM topics ORDER BY id'
+            ).fetchall()
+            counts = dict(
+                db.execute('SELECT topic_id, COUNT(*) FROM messages GROUP BY topic_id').fetchall()
+            )
+            first, last = db.execute(
+                'SELECT MIN(timestamp), MAX(timestamp) FROM messages'
+            ).fetchone()
         finally:
             db.close()
     except sqlite3.DatabaseError as error:
-        raise RecoveryError(f'{storage_file}: cannot read as a rosbag2 sqlite3 file: {error}') from None
+        raise RecoveryError(
+            f'{storage_file}: cannot read as a rosbag2 sqlite3 file: {error}'
+        ) from None
     total = sum(counts.values())
     start = first if first is not None else 0
     duration = (last - first) if first is not None else 0
@@ -300,23 +353,42 @@ def _recover_sqlite3(bag: Path, storage_file: Path) -> RecoveryReport:
         'starting_time': {'nanoseconds_since_epoch': start},
         'message_count': total,
         'topics_with_message_count': [
-            {'topic_metadata': {'name': name, 'type': msgtype, 'serialization_format': fmt,
-                                'offered_qos_profiles': qos, 'type_description_hash': digest},
-             'message_count': counts.get(tid, 0)}
+            {
+                'topic_metadata': {
+                    'name': name,
+                    'type': msgtype,
+                    'serialization_format': fmt,
+                    'offered_qos_profiles': qos,
+                    'type_description_hash': digest,
+                },
+                'message_count': counts.get(tid, 0),
+            }
             for tid, name, msgtype, fmt, qos, digest in topics
         ],
         'compression_format': '',
         'compression_mode': '',
-        'files': [{'path': storage_file.name, 'starting_time': {'nanoseconds_since_epoch': start},
-                   'duration': {'nanoseconds': duration}, 'message_count': total}],
+        'files': [
+            {
+                'path': storage_file.name,
+                'starting_time': {'nanoseconds_since_epoch': start},
+                'duration': {'nanoseconds': duration},
+                'message_count': total,
+            }
+        ],
         'custom_data': {CUSTOM_RECOVERED: 'rebuilt from an unfinished recording'},
         'ros_distro': 'rosbags',
     }
     tmp = bag / 'metadata.yaml.tmp'
-    tmp.write_text(yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False), encoding='utf-8')
+    tmp.write_text(
+        yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False), encoding='utf-8'
+    )
     tmp.replace(bag / 'metadata.yaml')
-    return RecoveryReport(bag=bag, storage='sqlite3', counts={name: counts.get(tid, 0) for tid, name, *_ in topics},
-                          time_range_ns=(first, last) if first is not None else None)
+    return RecoveryReport(
+        bag=bag,
+        storage='sqlite3',
+        counts={name: counts.get(tid, 0) for tid, name, *_ in topics},
+        time_range_ns=(first, last) if first is not None else None,
+    )
 
 
 def recover_bag(bag: Path) -> RecoveryReport:
@@ -345,10 +417,15 @@ def describe_unfinished(bag: Path) -> str:
         counts = scan.counts()
         span = scan.time_range_ns()
         length = f' over {(span[1] - span[0]) * 1e-9:.3f} s' if span else ''
-        text = (f'{bag} is an unfinished recording (no metadata.yaml, MCAP without its summary): '
-                f'{sum(counts.values())} messages on {len(counts)} topics{length} are readable')
+        text = (
+            f'{bag} is an unfinished recording (no metadata.yaml, MCAP without its summary): '
+            f'{sum(counts.values())} messages on {len(counts)} topics{length} are readable'
+        )
         if scan.lost_bytes:
             text += f'; the last {scan.lost_bytes} bytes are a record cut short'
     else:
         text = f'{bag} is an unfinished recording (no metadata.yaml; sqlite3 keeps what was committed)'
-    return text + f'. Recover it with: pneumatic-rig record --recover {bag}   (ROS 2: ros2 bag reindex {bag})'
+    return (
+        text
+        + f'. Recover it with: pneumatic-rig record --recover {bag}   (ROS 2: ros2 bag reindex {bag})'
+    )

@@ -3,6 +3,7 @@
 Every subcommand has ``--help``. Bad scenario or rig files end with one line naming the file
 and the key, and exit status 2.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -17,14 +18,22 @@ from pneumatic_rig_model.errors import ConfigError
 EXIT_CONFIG = 2
 
 
-def _progress_bar(total_s: float, label: str, *, enabled: bool) -> tuple[Callable[[float], None] | None, Callable[[], None]]:
+def _progress_bar(
+    total_s: float, label: str, *, enabled: bool
+) -> tuple[Callable[[float], None] | None, Callable[[], None]]:
     """A tqdm bar over simulated seconds for runs longer than a second (``update(t_s)``, ``close()``)."""
     if not enabled or total_s <= 1.0:
         return None, lambda: None
     from tqdm import tqdm
 
-    bar = tqdm(total=round(total_s, 3), unit='sim s', desc=label, leave=False, file=sys.stderr,
-               bar_format='{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]')
+    bar = tqdm(
+        total=round(total_s, 3),
+        unit='sim s',
+        desc=label,
+        leave=False,
+        file=sys.stderr,
+        bar_format='{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]',
+    )
 
     def update(t_s: float) -> None:
         bar.update(round(min(t_s, total_s), 3) - bar.n)
@@ -44,15 +53,33 @@ def _finish_outputs(run, out_dir: Path, *, wall_time_s: float | None, plots: boo
 
 
 def _print_summary(metrics: dict, out_dir: Path) -> None:
-    keys = ('steady_state_error_m', 'steady_state_error_n', 'max_abs_error_m', 'max_abs_error_n', 'rms_error_m',
-            'overshoot_percent', 'rise_time_s', 'settling_time_s', 'pressure_a_min_pa', 'pressure_a_max_pa',
-            'pressure_b_min_pa', 'pressure_b_max_pa', 'valve_a_switches', 'valve_b_switches', 'air_consumption_kg',
-            'sim_time_s', 'wall_time_s', 'real_time_factor')
-    print(f"scenario {metrics.get('scenario')}")
+    keys = (
+        'steady_state_error_m',
+        'steady_state_error_n',
+        'max_abs_error_m',
+        'max_abs_error_n',
+        'rms_error_m',
+        'overshoot_percent',
+        'rise_time_s',
+        'settling_time_s',
+        'pressure_a_min_pa',
+        'pressure_a_max_pa',
+        'pressure_b_min_pa',
+        'pressure_b_max_pa',
+        'valve_a_switches',
+        'valve_b_switches',
+        'air_consumption_kg',
+        'sim_time_s',
+        'wall_time_s',
+        'real_time_factor',
+    )
+    print(f'scenario {metrics.get("scenario")}')
     for key in keys:
         value = metrics.get(key)
         if value is not None:
-            print(f'  {key:28s} {value:.6g}' if isinstance(value, float) else f'  {key:28s} {value}')
+            print(
+                f'  {key:28s} {value:.6g}' if isinstance(value, float) else f'  {key:28s} {value}'
+            )
     print(f'bag:     {out_dir / "run"}')
     print(f'metrics: {out_dir / "metrics.json"}')
     print(f'plots:   {out_dir}/*.png')
@@ -67,10 +94,16 @@ def _replace_bag_dir(bag_dir: Path) -> None:
     if bag_dir.is_dir() and (bag_dir / 'metadata.yaml').is_file():
         shutil.rmtree(bag_dir)
         return
-    raise ConfigError(str(bag_dir), '<output>', 'exists and is not a rosbag2 bag of an earlier run; choose another --out')
+    raise ConfigError(
+        str(bag_dir),
+        '<output>',
+        'exists and is not a rosbag2 bag of an earlier run; choose another --out',
+    )
 
 
-def simulate_to(scenario_name: str, out_dir: Path, *, plots: bool = True, progress: bool = True) -> dict:
+def simulate_to(
+    scenario_name: str, out_dir: Path, *, plots: bool = True, progress: bool = True
+) -> dict:
     """``simulate``: closed loop in the core, bag + metrics.json + plots in ``out_dir``."""
     from .bag import write_bag
     from .scenario import load_scenario
@@ -91,13 +124,23 @@ def simulate_to(scenario_name: str, out_dir: Path, *, plots: bool = True, progre
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    metrics = simulate_to(args.scenario, args.out, plots=not args.no_plots, progress=not args.quiet)
+    metrics = simulate_to(
+        args.scenario, args.out, plots=not args.no_plots, progress=not args.quiet
+    )
     _print_summary(metrics, args.out)
     return 0
 
 
-def run_to(scenario_name: str, out_dir: Path, *, realtime: bool, in_process: bool, plots: bool = True,
-           progress: bool = True, **graph_options: object) -> dict:
+def run_to(
+    scenario_name: str,
+    out_dir: Path,
+    *,
+    realtime: bool,
+    in_process: bool,
+    plots: bool = True,
+    progress: bool = True,
+    **graph_options: object,
+) -> dict:
     """``run``: the scenario through the node graph, recorded; metrics.json + plots in ``out_dir``."""
     from .bag import read_bag
     from .graph_runner import run_scenario_graph
@@ -107,8 +150,14 @@ def run_to(scenario_name: str, out_dir: Path, *, realtime: bool, in_process: boo
     out_dir.mkdir(parents=True, exist_ok=True)
     _replace_bag_dir(out_dir / 'run')
     start = time.perf_counter()
-    bag = run_scenario_graph(scenario, out_dir, realtime=realtime, in_process=in_process, progress=progress,
-                             **graph_options)  # type: ignore[arg-type]
+    bag = run_scenario_graph(
+        scenario,
+        out_dir,
+        realtime=realtime,
+        in_process=in_process,
+        progress=progress,
+        **graph_options,
+    )  # type: ignore[arg-type]
     wall = time.perf_counter() - start
     run = read_bag(bag)
     run.scenario = scenario.name
@@ -119,8 +168,15 @@ def run_to(scenario_name: str, out_dir: Path, *, realtime: bool, in_process: boo
 def _cmd_run(args: argparse.Namespace) -> int:
     from .graph_runner import graph_options
 
-    metrics = run_to(args.scenario, args.out, realtime=args.realtime, in_process=args.in_process,
-                     plots=not args.no_plots, progress=not args.quiet, **graph_options(args))
+    metrics = run_to(
+        args.scenario,
+        args.out,
+        realtime=args.realtime,
+        in_process=args.in_process,
+        plots=not args.no_plots,
+        progress=not args.quiet,
+        **graph_options(args),
+    )
     _print_summary(metrics, args.out)
     return 0
 
@@ -161,7 +217,9 @@ def compare_bags(bag_a: Path, bag_b: Path, out_dir: Path, *, labels: tuple[str, 
     table = {}
     for key, a in metrics_a.items():
         b = metrics_b.get(key)
-        numeric = isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool)
+        numeric = (
+            isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool)
+        )
         table[key] = {labels[0]: a, labels[1]: b, 'difference': (b - a) if numeric else None}
     (out_dir / 'compare.json').write_text(json.dumps(table, indent=2) + '\n', encoding='utf-8')
     plot_compare(run_a, run_b, out_dir, labels=labels, title=f'{labels[0]} vs {labels[1]}')
@@ -169,12 +227,17 @@ def compare_bags(bag_a: Path, bag_b: Path, out_dir: Path, *, labels: tuple[str, 
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    labels = (args.labels[0], args.labels[1]) if args.labels else (args.bag_a.name, args.bag_b.name)
+    labels = (
+        (args.labels[0], args.labels[1]) if args.labels else (args.bag_a.name, args.bag_b.name)
+    )
     table = compare_bags(args.bag_a, args.bag_b, args.out, labels=labels)
     print(f'{"metric":28s} {labels[0]:>14s} {labels[1]:>14s} {"difference":>14s}')
     for key, row in table.items():
         cells = [row[labels[0]], row[labels[1]], row['difference']]
-        print(f'{key:28s} ' + ' '.join(f'{c:14.6g}' if isinstance(c, float) else f'{str(c):>14s}' for c in cells))
+        print(
+            f'{key:28s} '
+            + ' '.join(f'{c:14.6g}' if isinstance(c, float) else f'{str(c):>14s}' for c in cells)
+        )
     print(f'plots and compare.json in {args.out}')
     return 0
 
@@ -189,11 +252,17 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     out = args.out
-    print('pneumatic-rig demo: LASHIP 10 mm step (Locateli Fig. 6-10) through the four ROS 2 nodes '
-          '(plant_simulator, valve_driver, controller, reference), lockstep sim time, recorded as a rosbag2 bag')
-    metrics = run_to('laship_step_10mm', out, realtime=False, in_process=True, progress=not args.quiet)
+    print(
+        'pneumatic-rig demo: LASHIP 10 mm step (Locateli Fig. 6-10) through the four ROS 2 nodes '
+        '(plant_simulator, valve_driver, controller, reference), lockstep sim time, recorded as a rosbag2 bag'
+    )
+    metrics = run_to(
+        'laship_step_10mm', out, realtime=False, in_process=True, progress=not args.quiet
+    )
     _print_summary(metrics, out)
-    print(f'same scenario without middleware: pneumatic-rig simulate laship_step_10mm --out {out}-simulate')
+    print(
+        f'same scenario without middleware: pneumatic-rig simulate laship_step_10mm --out {out}-simulate'
+    )
     return 0
 
 
@@ -209,49 +278,99 @@ def build_parser() -> argparse.ArgumentParser:
 
     def scenario_command(name: str, help_text: str) -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_text, description=help_text)
-        p.add_argument('scenario', metavar='SCENARIO', help='a name from config/scenarios/ (e.g. laship_step_10mm) or a path')
-        p.add_argument('--out', type=Path, required=True, metavar='DIR', help='output directory (bag in DIR/run, metrics.json, PNG plots)')
+        p.add_argument(
+            'scenario',
+            metavar='SCENARIO',
+            help='a name from config/scenarios/ (e.g. laship_step_10mm) or a path',
+        )
+        p.add_argument(
+            '--out',
+            type=Path,
+            required=True,
+            metavar='DIR',
+            help='output directory (bag in DIR/run, metrics.json, PNG plots)',
+        )
         p.add_argument('--no-plots', action='store_true', help='skip the PNG plots')
         p.add_argument('--quiet', action='store_true', help='no progress bar')
         return p
 
-    p = scenario_command('simulate', 'run a scenario as a closed loop in the model alone (no middleware)')
+    p = scenario_command(
+        'simulate', 'run a scenario as a closed loop in the model alone (no middleware)'
+    )
     p.set_defaults(func=_cmd_simulate)
     p = scenario_command('run', 'run a scenario through the ROS 2 node graph and record it')
-    p.add_argument('--realtime', action='store_true',
-                   help='wall-clock time (with --in-process; separate processes always run in real time)')
-    p.add_argument('--in-process', action='store_true',
-                   help='all nodes in one process, lockstep sim time (default: separate processes, real time)')
+    p.add_argument(
+        '--realtime',
+        action='store_true',
+        help='wall-clock time (with --in-process; separate processes always run in real time)',
+    )
+    p.add_argument(
+        '--in-process',
+        action='store_true',
+        help='all nodes in one process, lockstep sim time (default: separate processes, real time)',
+    )
     from .graph_runner import add_run_arguments
 
     add_run_arguments(p)
     p.set_defaults(func=_cmd_run)
-    p = sub.add_parser('metrics', help='print the metrics of a bag with the rig topics', description='print the metrics (JSON) of a bag with the rig topics')
+    p = sub.add_parser(
+        'metrics',
+        help='print the metrics of a bag with the rig topics',
+        description='print the metrics (JSON) of a bag with the rig topics',
+    )
     p.add_argument('bag', type=Path, metavar='BAG')
-    p.add_argument('--mode', choices=('position', 'force'), help='control mode of the run (default: from the bag, else position)')
+    p.add_argument(
+        '--mode',
+        choices=('position', 'force'),
+        help='control mode of the run (default: from the bag, else position)',
+    )
     p.set_defaults(func=_cmd_metrics)
-    p = sub.add_parser('plot', help="draw the papers' panels from a bag", description="draw the papers' panels from a bag")
+    p = sub.add_parser(
+        'plot',
+        help="draw the papers' panels from a bag",
+        description="draw the papers' panels from a bag",
+    )
     p.add_argument('bag', type=Path, metavar='BAG')
     p.add_argument('--out', type=Path, required=True, metavar='DIR')
     p.add_argument('--mode', choices=('position', 'force'))
     p.set_defaults(func=_cmd_plot)
-    p = sub.add_parser('compare', help='overlay two bags and difference their metrics (e.g. real rig vs simulation)',
-                       description="overlay two bags and difference their metrics: the papers' experimental vs simulation figures")
+    p = sub.add_parser(
+        'compare',
+        help='overlay two bags and difference their metrics (e.g. real rig vs simulation)',
+        description="overlay two bags and difference their metrics: the papers' experimental vs simulation figures",
+    )
     p.add_argument('bag_a', type=Path, metavar='BAG_A')
     p.add_argument('bag_b', type=Path, metavar='BAG_B')
     p.add_argument('--out', type=Path, required=True, metavar='DIR')
-    p.add_argument('--labels', nargs=2, metavar=('LABEL_A', 'LABEL_B'), help='legend labels (default: the bag names)')
+    p.add_argument(
+        '--labels',
+        nargs=2,
+        metavar=('LABEL_A', 'LABEL_B'),
+        help='legend labels (default: the bag names)',
+    )
     p.set_defaults(func=_cmd_compare)
-    p = sub.add_parser('validate', help="run every paper scenario and write DIR/VALIDATION.md", description="run every paper scenario and compare with the papers' figures")
+    p = sub.add_parser(
+        'validate',
+        help='run every paper scenario and write DIR/VALIDATION.md',
+        description="run every paper scenario and compare with the papers' figures",
+    )
     p.add_argument('--out', type=Path, required=True, metavar='DIR')
     p.add_argument('--scenarios', nargs='*', metavar='SCENARIO', help='only these')
     p.add_argument('--quiet', action='store_true')
     p.set_defaults(func=_cmd_validate)
-    p = sub.add_parser('demo', help='the main job: the LASHIP 10 mm step', description='the main job: the LASHIP 10 mm step')
+    p = sub.add_parser(
+        'demo',
+        help='the main job: the LASHIP 10 mm step',
+        description='the main job: the LASHIP 10 mm step',
+    )
     p.add_argument('--out', type=Path, default=Path('out/demo'), metavar='DIR')
     p.add_argument('--quiet', action='store_true')
     p.set_defaults(func=_cmd_demo)
-    p = sub.add_parser('record', help='record the live topics of a rig into a rosbag2 bag', description='record the live topics of a rig into a rosbag2 bag')
+    p = sub.add_parser(
+        'record',
+        help='record the live topics of a rig into a rosbag2 bag',
+        description='record the live topics of a rig into a rosbag2 bag',
+    )
     from .record_command import add_record_arguments
 
     add_record_arguments(p)

@@ -21,6 +21,7 @@ The bag is ``out_dir/run`` (rosbag2, MCAP); metrics and plots are the caller's.
 runs several rig nodes in one process on one executor (:func:`compose_main`; a params file
 keyed by the fully qualified node names, as :func:`write_params_file` writes).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -42,8 +43,17 @@ import yaml
 from . import topics as tp
 from .scenario import Scenario
 
-__all__ = ['NodeProcesses', 'add_run_arguments', 'compose_main', 'graph_options', 'node_parameters', 'read_stats',
-           'run_scenario_graph', 'write_node_params_file', 'write_params_file']
+__all__ = [
+    'NodeProcesses',
+    'add_run_arguments',
+    'compose_main',
+    'graph_options',
+    'node_parameters',
+    'read_stats',
+    'run_scenario_graph',
+    'write_node_params_file',
+    'write_params_file',
+]
 
 NODE_NAMES = ('plant_simulator', 'valve_driver', 'controller', 'reference')
 CUSTOM_SCENARIO = 'pneumatic_rig.scenario'
@@ -92,8 +102,13 @@ def _unflatten(flat: Mapping[str, Any]) -> dict[str, Any]:
     return tree
 
 
-def write_params_file(path: Path, nodes: Mapping[str, Mapping[str, Any]], *, namespace: str = '',
-                      use_sim_time: bool = False) -> Path:
+def write_params_file(
+    path: Path,
+    nodes: Mapping[str, Mapping[str, Any]],
+    *,
+    namespace: str = '',
+    use_sim_time: bool = False,
+) -> Path:
     """A ROS 2 parameter file for the nodes under ``namespace`` (keys = fully qualified node names)."""
     ns = tp.normalize_namespace(namespace)
     document = {}
@@ -109,7 +124,9 @@ def _finite(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
 
 
-def write_node_params_file(path: Path, nodes: Mapping[str, Mapping[str, Any]], *, use_sim_time: bool = False) -> Path:
+def write_node_params_file(
+    path: Path, nodes: Mapping[str, Mapping[str, Any]], *, use_sim_time: bool = False
+) -> Path:
     """A ROS 2 parameter file for nodes in several namespaces: ``{fully qualified name: flat parameters}``."""
     document = {}
     for name, flat in nodes.items():
@@ -121,11 +138,24 @@ def write_node_params_file(path: Path, nodes: Mapping[str, Mapping[str, Any]], *
 
 
 def _custom_data(scenario: Scenario) -> dict[str, str]:
-    data = {CUSTOM_SCENARIO: scenario.name, CUSTOM_MODE: 'force' if scenario.mode == 'force' else 'position'}
+    data = {
+        CUSTOM_SCENARIO: scenario.name,
+        CUSTOM_MODE: 'force' if scenario.mode == 'force' else 'position',
+    }
     faults = getattr(scenario, 'faults', None) or []
     if faults:
-        data[CUSTOM_FAULTS] = json.dumps([{'kind': f.kind, 'target': f.target, 'start_s': f.start_s,
-                                           'end_s': _finite(f.end_s), 'value': f.value} for f in faults])
+        data[CUSTOM_FAULTS] = json.dumps(
+            [
+                {
+                    'kind': f.kind,
+                    'target': f.target,
+                    'start_s': f.start_s,
+                    'end_s': _finite(f.end_s),
+                    'value': f.value,
+                }
+                for f in faults
+            ]
+        )
     return data
 
 
@@ -134,15 +164,22 @@ def fault_events_json(events: list[dict[str, Any]]) -> str:
     return json.dumps(events)
 
 
-def _progress(enabled: bool, total_s: float, label: str) -> tuple[Callable[[float], None] | None, Callable[[], None]]:
+def _progress(
+    enabled: bool, total_s: float, label: str
+) -> tuple[Callable[[float], None] | None, Callable[[], None]]:
     if not enabled:
         return None, lambda: None
     try:
         from tqdm import tqdm
     except ImportError:  # pragma: no cover
         return None, lambda: None
-    bar = tqdm(total=round(total_s, 3), unit='s', desc=label, leave=False,
-               bar_format='{desc}: {n:.1f}/{total:.1f} s {bar} [{elapsed}<{remaining}]')
+    bar = tqdm(
+        total=round(total_s, 3),
+        unit='s',
+        desc=label,
+        leave=False,
+        bar_format='{desc}: {n:.1f}/{total:.1f} s {bar} [{elapsed}<{remaining}]',
+    )
 
     def update(t_s: float) -> None:
         bar.n = min(round(t_s, 3), bar.total)
@@ -153,21 +190,43 @@ def _progress(enabled: bool, total_s: float, label: str) -> tuple[Callable[[floa
 
 def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     """The extra options of ``pneumatic-rig run`` (besides ``--realtime``/``--in-process``)."""
-    parser.add_argument('--namespace', default='', metavar='NS', help='namespace of the rig (e.g. /rig1)')
-    parser.add_argument('--executor', choices=('auto', 'events', 'single', 'lockstep'), default='auto',
-                        help='executor of the in-process runs (auto: the fastest for the mode)')
-    parser.add_argument('--domain-id', type=int, default=None, metavar='N', help='ROS domain (default: $ROS_DOMAIN_ID)')
+    parser.add_argument(
+        '--namespace', default='', metavar='NS', help='namespace of the rig (e.g. /rig1)'
+    )
+    parser.add_argument(
+        '--executor',
+        choices=('auto', 'events', 'single', 'lockstep'),
+        default='auto',
+        help='executor of the in-process runs (auto: the fastest for the mode)',
+    )
+    parser.add_argument(
+        '--domain-id',
+        type=int,
+        default=None,
+        metavar='N',
+        help='ROS domain (default: $ROS_DOMAIN_ID)',
+    )
 
 
 def graph_options(args: argparse.Namespace) -> dict[str, Any]:
     """keyword arguments of :func:`run_scenario_graph` from :func:`add_run_arguments`' options."""
-    return {'namespace': getattr(args, 'namespace', ''), 'executor': getattr(args, 'executor', 'auto'),
-            'domain_id': getattr(args, 'domain_id', None)}
+    return {
+        'namespace': getattr(args, 'namespace', ''),
+        'executor': getattr(args, 'executor', 'auto'),
+        'domain_id': getattr(args, 'domain_id', None),
+    }
 
 
 def run_scenario_graph(
-    scenario: Scenario, out_dir: Path, *, realtime: bool, in_process: bool, progress: bool = True,
-    namespace: str = '', executor: str = 'auto', domain_id: int | None = None,
+    scenario: Scenario,
+    out_dir: Path,
+    *,
+    realtime: bool,
+    in_process: bool,
+    progress: bool = True,
+    namespace: str = '',
+    executor: str = 'auto',
+    domain_id: int | None = None,
     startup_timeout_s: float = 30.0,
 ) -> Path:
     """Run ``scenario`` through the node graph, record every DESIGN topic; return the bag ``out_dir/run``.
@@ -182,35 +241,66 @@ def run_scenario_graph(
     nodes = node_parameters(scenario)
     if in_process and not realtime:
         from .lockstep import Lockstep
+
         update, close = _progress(progress, scenario.duration_s, scenario.name)
         kind = 'lockstep' if executor == 'auto' else executor
         try:
-            with Lockstep([(namespace, nodes)], bag_path=bag, domain_id=domain_id, executor=kind,
-                          custom_data=_custom_data(scenario)) as lockstep:
+            with Lockstep(
+                [(namespace, nodes)],
+                bag_path=bag,
+                domain_id=domain_id,
+                executor=kind,
+                custom_data=_custom_data(scenario),
+            ) as lockstep:
                 stats = lockstep.run(scenario.duration_s, progress=update)
                 air = next(iter(stats.per_rig.values()))['air_consumption_kg']
                 for recorder, rig in zip(lockstep.recorders, lockstep.rigs):
                     recorder.set_custom_data(CUSTOM_AIR, repr(float(air)))
                     if rig.plant_simulator is not None and rig.plant_simulator.fault_events:
-                        recorder.set_custom_data(CUSTOM_FAULT_EVENTS, fault_events_json(rig.plant_simulator.fault_events))
+                        recorder.set_custom_data(
+                            CUSTOM_FAULT_EVENTS,
+                            fault_events_json(rig.plant_simulator.fault_events),
+                        )
         finally:
             close()
         return bag
     if in_process:
-        _run_in_process_realtime(scenario, nodes, bag, namespace=namespace, domain_id=domain_id,
-                                 executor='events' if executor in ('auto', 'lockstep') else executor,
-                                 progress=progress)
+        _run_in_process_realtime(
+            scenario,
+            nodes,
+            bag,
+            namespace=namespace,
+            domain_id=domain_id,
+            executor='events' if executor in ('auto', 'lockstep') else executor,
+            progress=progress,
+        )
         return bag
-    _run_processes(scenario, nodes, bag, out_dir, namespace=namespace, domain_id=domain_id,
-                   progress=progress, startup_timeout_s=startup_timeout_s)
+    _run_processes(
+        scenario,
+        nodes,
+        bag,
+        out_dir,
+        namespace=namespace,
+        domain_id=domain_id,
+        progress=progress,
+        startup_timeout_s=startup_timeout_s,
+    )
     return bag
 
 
 # --------------------------------------------------------------------------- real time, one process
 
 
-def _run_in_process_realtime(scenario: Scenario, nodes: dict[str, dict[str, Any]], bag: Path, *, namespace: str,
-                             domain_id: int | None, executor: str, progress: bool) -> None:
+def _run_in_process_realtime(
+    scenario: Scenario,
+    nodes: dict[str, dict[str, Any]],
+    bag: Path,
+    *,
+    namespace: str,
+    domain_id: int | None,
+    executor: str,
+    progress: bool,
+) -> None:
     import rclpy
     from rclpy.context import Context
     from rclpy.node import Node
@@ -222,7 +312,11 @@ def _run_in_process_realtime(scenario: Scenario, nodes: dict[str, dict[str, Any]
 
     reduce_timer_slack()
     context = Context()
-    rclpy.init(context=context, domain_id=_domain(domain_id), signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(
+        context=context,
+        domain_id=_domain(domain_id),
+        signal_handler_options=SignalHandlerOptions.NO,
+    )
     made: list[Any] = []
     recorder = None
     try:
@@ -230,9 +324,14 @@ def _run_in_process_realtime(scenario: Scenario, nodes: dict[str, dict[str, Any]
         made.append(listener)
         recorder = Recorder(listener, bag, namespace=namespace, custom_data=_custom_data(scenario))
         ns = tp.normalize_namespace(namespace) or '/'
-        rig = {name: cls(context=context, namespace=ns,
-                         parameter_overrides=parameter_overrides(nodes[name], use_sim_time=False))
-               for name, cls in NODE_CLASSES.items()}
+        rig = {
+            name: cls(
+                context=context,
+                namespace=ns,
+                parameter_overrides=parameter_overrides(nodes[name], use_sim_time=False),
+            )
+            for name, cls in NODE_CLASSES.items()
+        }
         made += list(rig.values())
         ex = make_executor(executor, context=context)
         for node in made:
@@ -248,7 +347,9 @@ def _run_in_process_realtime(scenario: Scenario, nodes: dict[str, dict[str, Any]
             close()
         recorder.set_custom_data(CUSTOM_AIR, repr(rig['plant_simulator'].supply_air_mass_kg))
         if rig['plant_simulator'].fault_events:
-            recorder.set_custom_data(CUSTOM_FAULT_EVENTS, fault_events_json(rig['plant_simulator'].fault_events))
+            recorder.set_custom_data(
+                CUSTOM_FAULT_EVENTS, fault_events_json(rig['plant_simulator'].fault_events)
+            )
         ex.shutdown()
     finally:
         if recorder is not None:
@@ -286,9 +387,17 @@ class NodeProcesses:
     end and restart one of them (restart tests).
     """
 
-    def __init__(self, params_file: Path, *, namespace: str, env: dict[str, str], log_dir: Path,
-                 names: tuple[str, ...] = NODE_NAMES, extra_args: list[str] | None = None,
-                 groups: Mapping[str, list[str]] | None = None) -> None:
+    def __init__(
+        self,
+        params_file: Path,
+        *,
+        namespace: str,
+        env: dict[str, str],
+        log_dir: Path,
+        names: tuple[str, ...] = NODE_NAMES,
+        extra_args: list[str] | None = None,
+        groups: Mapping[str, list[str]] | None = None,
+    ) -> None:
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self.logs: dict[str, Path] = {}
         self.commands: dict[str, list[str]] = {}
@@ -298,12 +407,19 @@ class NodeProcesses:
         ros_args = ['--ros-args', '--params-file', str(params_file)]
         if groups is not None:
             for label, members in groups.items():
-                self.commands[label] = ([sys.executable, '-m', 'pneumatic_rig.tools.graph_runner', *members]
-                                        + ros_args + list(extra_args or []))
+                self.commands[label] = (
+                    [sys.executable, '-m', 'pneumatic_rig.tools.graph_runner', *members]
+                    + ros_args
+                    + list(extra_args or [])
+                )
         else:
             for name in names:
-                self.commands[name] = (node_command(name) + ros_args + (['-r', f'__ns:={ns}'] if ns else [])
-                                       + list(extra_args or []))
+                self.commands[name] = (
+                    node_command(name)
+                    + ros_args
+                    + (['-r', f'__ns:={ns}'] if ns else [])
+                    + list(extra_args or [])
+                )
         for label in self.commands:
             self.logs[label] = log_dir / f'{label}.log'
         try:
@@ -319,8 +435,13 @@ class NodeProcesses:
         if old is not None and old.poll() is None:
             raise RuntimeError(f'{label} is still running (pid {old.pid})')
         with self.logs[label].open('ab') as handle:
-            proc = subprocess.Popen(self.commands[label], stdout=handle, stderr=subprocess.STDOUT, env=self.env,
-                                    stdin=subprocess.DEVNULL)
+            proc = subprocess.Popen(
+                self.commands[label],
+                stdout=handle,
+                stderr=subprocess.STDOUT,
+                env=self.env,
+                stdin=subprocess.DEVNULL,
+            )
         self.procs[label] = proc
         return proc
 
@@ -350,7 +471,11 @@ class NodeProcesses:
 
     def stop(self, timeout_s: float = 5.0) -> dict[str, int | None]:
         """SIGINT every child, wait; SIGTERM the stragglers, wait; SIGKILL what is left."""
-        for sig, wait_s in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+        for sig, wait_s in (
+            (signal.SIGINT, timeout_s),
+            (signal.SIGTERM, 2.0),
+            (signal.SIGKILL, 2.0),
+        ):
             alive = [p for p in self.procs.values() if p.poll() is None]
             if not alive:
                 break
@@ -368,8 +493,17 @@ class NodeProcesses:
         return {name: proc.poll() for name, proc in self.procs.items()}
 
 
-def _run_processes(scenario: Scenario, nodes: dict[str, dict[str, Any]], bag: Path, out_dir: Path, *,
-                   namespace: str, domain_id: int | None, progress: bool, startup_timeout_s: float) -> None:
+def _run_processes(
+    scenario: Scenario,
+    nodes: dict[str, dict[str, Any]],
+    bag: Path,
+    out_dir: Path,
+    *,
+    namespace: str,
+    domain_id: int | None,
+    progress: bool,
+    startup_timeout_s: float,
+) -> None:
     import rclpy
     from rclpy.context import Context
     from rclpy.node import Node
@@ -394,17 +528,24 @@ def _run_processes(scenario: Scenario, nodes: dict[str, dict[str, Any]], bag: Pa
         env['PNEUMATIC_RIG_STATS_DIR'] = str(stats_dir)
         try:
             listener = Node('pneumatic_rig_recorder', context=context)
-            recorder = Recorder(listener, bag, namespace=namespace, custom_data=_custom_data(scenario))
+            recorder = Recorder(
+                listener, bag, namespace=namespace, custom_data=_custom_data(scenario)
+            )
             ex = make_executor('events', context=context)
             ex.add_node(listener)
             children = NodeProcesses(params, namespace=namespace, env=env, log_dir=log_dir)
             ns = tp.normalize_namespace(namespace)
-            wanted = [tp.resolve(t, ns) for t in ('encoder/position', 'valve_a/duty_cycle', 'valve_a/gate', 'setpoint')]
+            wanted = [
+                tp.resolve(t, ns)
+                for t in ('encoder/position', 'valve_a/duty_cycle', 'valve_a/gate', 'setpoint')
+            ]
             deadline = time.monotonic() + startup_timeout_s
             while not all(listener.count_publishers(topic) >= 1 for topic in wanted):
                 children.check_alive()
                 if time.monotonic() > deadline:
-                    raise RuntimeError(f'the nodes did not come up within {startup_timeout_s} s (logs in {log_dir})')
+                    raise RuntimeError(
+                        f'the nodes did not come up within {startup_timeout_s} s (logs in {log_dir})'
+                    )
                 ex.spin_once(timeout_sec=0.05)
             update, close = _progress(progress, scenario.duration_s, scenario.name)
             start = time.monotonic()
@@ -422,7 +563,12 @@ def _run_processes(scenario: Scenario, nodes: dict[str, dict[str, Any]], bag: Pa
             if children is not None:
                 children.stop()
             if recorder is not None:
-                events = [e for stats in read_stats(stats_dir) if 'fault_events' in stats for e in stats['fault_events']]
+                events = [
+                    e
+                    for stats in read_stats(stats_dir)
+                    if 'fault_events' in stats
+                    for e in stats['fault_events']
+                ]
                 if events:
                     recorder.set_custom_data(CUSTOM_FAULT_EVENTS, fault_events_json(events))
                 recorder.close()
@@ -456,12 +602,17 @@ def compose_main(argv: list[str] | None = None) -> int:
     nodes write them (``$PNEUMATIC_RIG_STATS_DIR``).
     """
     import rclpy
+    from pneumatic_rig_model.errors import ConfigError
     from rclpy.signals import SignalHandlerOptions
 
-    from pneumatic_rig_model.errors import ConfigError
-
-    from ..nodes.common import (install_reset_handler, linger_if_counted, params_file_error, reduce_timer_slack,
-                                spin_nodes, write_stats)
+    from ..nodes.common import (
+        install_reset_handler,
+        linger_if_counted,
+        params_file_error,
+        reduce_timer_slack,
+        spin_nodes,
+        write_stats,
+    )
 
     install_reset_handler()  # before the slow imports: a benchmark's SIGUSR1 must not end the process
     from ..nodes.controller import Controller
@@ -469,8 +620,12 @@ def compose_main(argv: list[str] | None = None) -> int:
     from ..nodes.reference import Reference
     from ..nodes.valve_driver import ValveDriver
 
-    classes = {'plant_simulator': PlantSimulator, 'valve_driver': ValveDriver, 'controller': Controller,
-               'reference': Reference}
+    classes = {
+        'plant_simulator': PlantSimulator,
+        'valve_driver': ValveDriver,
+        'controller': Controller,
+        'reference': Reference,
+    }
 
     argv = list(sys.argv[1:] if argv is None else argv)
     split = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
@@ -492,7 +647,9 @@ def compose_main(argv: list[str] | None = None) -> int:
         logger.fatal(f'cannot start: {problem}')
         return 2
     try:
-        rclpy.init(args=['graph_runner', *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(
+            args=['graph_runner', *ros_args], signal_handler_options=SignalHandlerOptions.NO
+        )
     except Exception as error:  # noqa: BLE001 - rclpy's RCLError
         logger.fatal(f'cannot start: {str(error).splitlines()[0]}')
         return 2

@@ -35,6 +35,7 @@ and plots are copied there too.
 
 This module imports rclpy only when a run starts (the plugin loads in every pytest session here).
 """
+
 from __future__ import annotations
 
 import itertools
@@ -101,7 +102,9 @@ class RigRun:
         arrays = self.__dict__.get('arrays', {})
         if name in arrays:
             return arrays[name]
-        raise AttributeError(f'{type(self).__name__} has no attribute {name!r} (arrays: {", ".join(arrays)})')
+        raise AttributeError(
+            f'{type(self).__name__} has no attribute {name!r} (arrays: {", ".join(arrays)})'
+        )
 
     @property
     def real_time_factor(self) -> float:
@@ -148,7 +151,9 @@ class RigRun:
         if not self.plots:
             from .plots import plot_run
 
-            self.plots = list(plot_run(self.run, self.out_dir, title=f'{self.scenario} ({self.controller})'))
+            self.plots = list(
+                plot_run(self.run, self.out_dir, title=f'{self.scenario} ({self.controller})')
+            )
         return self.plots
 
     def _fail(self, check: str, detail: str) -> None:
@@ -198,14 +203,21 @@ class RigRun:
                 continue
             worst = int(np.argmax(np.where(late, np.abs(e), -1.0)))
             outside = np.flatnonzero(bad)
-            settled = (f'entered the band for good {t[outside[-1] + 1] - seg.start_s:.3f} s after the change'
-                       if outside[-1] + 1 < t.size else 'never entered the band for good')
+            settled = (
+                f'entered the band for good {t[outside[-1] + 1] - seg.start_s:.3f} s after the change'
+                if outside[-1] + 1 < t.size
+                else 'never entered the band for good'
+            )
             problems.append(
                 f'setpoint {seg.value * (1e3 if unit == "mm" else 1):.4g} {unit} from {seg.start_s - self.t0:.3f} s: '
-                f'|error| {abs(e[worst]) * scale:.3f} {unit} at {t[worst] - self.t0:.3f} s; {settled}')
+                f'|error| {abs(e[worst]) * scale:.3f} {unit} at {t[worst] - self.t0:.3f} s; {settled}'
+            )
         if not checked:
-            self._fail(check, f'no setpoint segment is longer than {within_s:g} s '
-                              '(for a sine or ramp use assert_tracking_error_below)')
+            self._fail(
+                check,
+                f'no setpoint segment is longer than {within_s:g} s '
+                '(for a sine or ramp use assert_tracking_error_below)',
+            )
         if problems:
             self._fail(check, 'FAILED\n  ' + '\n  '.join(problems))
         return self
@@ -218,7 +230,9 @@ class RigRun:
             self._fail(check, 'the setpoint has no step')
         if value >= percent:
             peak = self.metrics.get('peak_time_s')
-            self._fail(check, f'FAILED: overshoot {value:.2f} % (peak {peak:.3f} s after the step)')
+            self._fail(
+                check, f'FAILED: overshoot {value:.2f} % (peak {peak:.3f} s after the step)'
+            )
         return self
 
     def switch_rates(self, window_s: float = 1.0) -> dict[str, tuple[float, float]]:
@@ -242,17 +256,26 @@ class RigRun:
     def assert_no_chatter(self, max_switches_per_s: float, *, window_s: float = 1.0) -> RigRun:
         """No valve gate switches more than ``max_switches_per_s`` times per second in any
         ``window_s`` window (a PWM at period T with a duty strictly inside (0, 1) switches 2/T per second)."""
-        check = f'no valve chatter above {max_switches_per_s:g} switches/s (windows of {window_s:g} s)'
-        problems = [f'valve {valve}: {rate:.1f} switches/s from {start:.3f} s'
-                    for valve, (rate, start) in self.switch_rates(window_s).items() if rate > max_switches_per_s]
+        check = (
+            f'no valve chatter above {max_switches_per_s:g} switches/s (windows of {window_s:g} s)'
+        )
+        problems = [
+            f'valve {valve}: {rate:.1f} switches/s from {start:.3f} s'
+            for valve, (rate, start) in self.switch_rates(window_s).items()
+            if rate > max_switches_per_s
+        ]
         if problems:
             self._fail(check, 'FAILED: ' + '; '.join(problems))
         return self
 
-    def assert_pressures_within(self, min_pa: float | None = None, max_pa: float | None = None) -> RigRun:
+    def assert_pressures_within(
+        self, min_pa: float | None = None, max_pa: float | None = None
+    ) -> RigRun:
         """Both reported chamber pressures within [``min_pa``, ``max_pa``] [Pa absolute] all run long."""
-        check = f'chamber pressures within [{"-inf" if min_pa is None else f"{min_pa / 1e5:g}"}, ' \
-                f'{"inf" if max_pa is None else f"{max_pa / 1e5:g}"}] bar'
+        check = (
+            f'chamber pressures within [{"-inf" if min_pa is None else f"{min_pa / 1e5:g}"}, '
+            f'{"inf" if max_pa is None else f"{max_pa / 1e5:g}"}] bar'
+        )
         problems = []
         for chamber in ('a', 'b'):
             series = getattr(self.run, f'pressure_{chamber}')
@@ -262,10 +285,14 @@ class RigRun:
             y = series.y.astype(float)
             if min_pa is not None and y.min() < min_pa:
                 k = int(np.argmin(y))
-                problems.append(f'chamber {chamber}: {y[k] / 1e5:.3f} bar at {series.t[k] - self.t0:.3f} s')
+                problems.append(
+                    f'chamber {chamber}: {y[k] / 1e5:.3f} bar at {series.t[k] - self.t0:.3f} s'
+                )
             if max_pa is not None and y.max() > max_pa:
                 k = int(np.argmax(y))
-                problems.append(f'chamber {chamber}: {y[k] / 1e5:.3f} bar at {series.t[k] - self.t0:.3f} s')
+                problems.append(
+                    f'chamber {chamber}: {y[k] / 1e5:.3f} bar at {series.t[k] - self.t0:.3f} s'
+                )
         if problems:
             self._fail(check, 'FAILED: ' + '; '.join(problems))
         return self
@@ -295,7 +322,9 @@ class RigRun:
         e, t = np.abs(error.y[late]), error.t[late]
         k = int(np.argmax(e))
         if e[k] >= max_abs:
-            self._fail(check, f'FAILED: |error| {e[k] * scale:.3f} {unit} at {t[k] - self.t0:.3f} s')
+            self._fail(
+                check, f'FAILED: |error| {e[k] * scale:.3f} {unit} at {t[k] - self.t0:.3f} s'
+            )
         return self
 
 
@@ -343,11 +372,18 @@ def _node_factory(controller: Any) -> Callable[..., Any]:
 
 
 def run_rig(
-    scenario: str | os.PathLike[str] | Mapping[str, Any] = 'laship_step_10mm', *,
-    controller: Any = None, controller_parameters: Mapping[str, Any] | None = None,
-    duration_s: float | None = None, reference: Mapping[str, Any] | None = None,
-    overrides: Mapping[str, Mapping[str, Any]] | None = None, execution: str | None = None,
-    namespace: str = '', out_dir: Path, domain_id: int | None = None, startup_timeout_s: float = 30.0,
+    scenario: str | os.PathLike[str] | Mapping[str, Any] = 'laship_step_10mm',
+    *,
+    controller: Any = None,
+    controller_parameters: Mapping[str, Any] | None = None,
+    duration_s: float | None = None,
+    reference: Mapping[str, Any] | None = None,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    execution: str | None = None,
+    namespace: str = '',
+    out_dir: Path,
+    domain_id: int | None = None,
+    startup_timeout_s: float = 30.0,
 ) -> RigRun:
     """Run a scenario against a controller and return the :class:`RigRun` (no pytest needed).
 
@@ -388,10 +424,14 @@ def run_rig(
     if execution not in EXECUTIONS:
         raise ValueError(f'execution must be one of {EXECUTIONS}, got {execution!r}')
     if executable and execution == 'lockstep':
-        raise ValueError('an executable controller runs in its own process on the wall clock: '
-                         "use execution='processes' (or pass its node class to run it in lockstep)")
+        raise ValueError(
+            'an executable controller runs in its own process on the wall clock: '
+            "use execution='processes' (or pass its node class to run it in lockstep)"
+        )
     ours = controller is None or controller == 'ours'
-    if controller_parameters:  # on top of the rig file's controller section (a node ignores what it does not declare)
+    if (
+        controller_parameters
+    ):  # on top of the rig file's controller section (a node ignores what it does not declare)
         nodes['controller'].update(_prefixed(controller_parameters, ''))
     if domain_id is None:
         domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
@@ -404,8 +444,13 @@ def run_rig(
         from .lockstep import Lockstep
 
         factories = None if ours else {'controller': _node_factory(controller)}
-        with Lockstep([(namespace, nodes)], bag_path=bag, domain_id=domain_id, custom_data=custom,
-                      node_factories=factories) as lockstep:
+        with Lockstep(
+            [(namespace, nodes)],
+            bag_path=bag,
+            domain_id=domain_id,
+            custom_data=custom,
+            node_factories=factories,
+        ) as lockstep:
             setup = time.perf_counter() - wall0
             stats = lockstep.run(sc.duration_s)
             air = next(iter(stats.per_rig.values()))['air_consumption_kg']
@@ -413,21 +458,41 @@ def run_rig(
                 recorder.set_custom_data(CUSTOM_AIR, repr(float(air)))
         run_wall = stats.wall_time_s
     else:
-        setup, run_wall = _run_processes(sc, nodes, bag, out_dir, controller=controller, ours=ours,
-                                         namespace=namespace, domain_id=domain_id,
-                                         startup_timeout_s=startup_timeout_s)
+        setup, run_wall = _run_processes(
+            sc,
+            nodes,
+            bag,
+            out_dir,
+            controller=controller,
+            ours=ours,
+            namespace=namespace,
+            domain_id=domain_id,
+            startup_timeout_s=startup_timeout_s,
+        )
     from .bag import read_bag
     from .metrics import compute_metrics
 
     data = read_bag(bag, namespace=namespace)
     data.scenario = sc.name
     data.mode = 'force' if sc.mode == 'force' else 'position'
-    metrics = compute_metrics(data, wall_time_s=run_wall,
-                              sim_time_s=sc.duration_s if execution == 'lockstep' else None)
-    result = RigRun(scenario=sc.name, mode=data.mode, controller=_describe(controller), execution=execution,
-                    domain_id=domain_id, bag=bag, out_dir=out_dir, run=data, metrics=metrics,
-                    sim_time_s=float(metrics['sim_time_s'] or 0.0), wall_time_s=time.perf_counter() - wall0,
-                    setup_time_s=setup, stats=stats)
+    metrics = compute_metrics(
+        data, wall_time_s=run_wall, sim_time_s=sc.duration_s if execution == 'lockstep' else None
+    )
+    result = RigRun(
+        scenario=sc.name,
+        mode=data.mode,
+        controller=_describe(controller),
+        execution=execution,
+        domain_id=domain_id,
+        bag=bag,
+        out_dir=out_dir,
+        run=data,
+        metrics=metrics,
+        sim_time_s=float(metrics['sim_time_s'] or 0.0),
+        wall_time_s=time.perf_counter() - wall0,
+        setup_time_s=setup,
+        stats=stats,
+    )
     result.t0 = 0.0 if execution == 'lockstep' else data.start_time_s()  # sim time starts at 0
     result.arrays = _arrays(data, result.t0)
     return result
@@ -459,8 +524,18 @@ def _arrays(data: Any, t0: float) -> dict[str, Any]:
     }
 
 
-def _run_processes(sc: Any, nodes: dict[str, dict[str, Any]], bag: Path, out_dir: Path, *, controller: Any,
-                   ours: bool, namespace: str, domain_id: int, startup_timeout_s: float) -> tuple[float, float]:
+def _run_processes(
+    sc: Any,
+    nodes: dict[str, dict[str, Any]],
+    bag: Path,
+    out_dir: Path,
+    *,
+    controller: Any,
+    ours: bool,
+    namespace: str,
+    domain_id: int,
+    startup_timeout_s: float,
+) -> tuple[float, float]:
     """Our nodes as processes (wall clock), the recorder (and a node class) here; return (setup, run) [s]."""
     import subprocess
     import tempfile
@@ -470,8 +545,8 @@ def _run_processes(sc: Any, nodes: dict[str, dict[str, Any]], bag: Path, out_dir
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
 
-    from . import topics as tp
     from ..nodes.common import make_executor, reduce_timer_slack
+    from . import topics as tp
     from .graph_runner import NodeProcesses, _custom_data, loopback_environment, write_params_file
     from .lockstep import parameter_overrides
     from .recorder import Recorder
@@ -484,22 +559,37 @@ def _run_processes(sc: Any, nodes: dict[str, dict[str, Any]], bag: Path, out_dir
     names = ('plant_simulator', 'valve_driver') + (('controller',) if ours else ())
     executable = isinstance(controller, (list, tuple))
     context = Context()
-    rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(
+        context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO
+    )
     made: list[Any] = []
     recorder = children = reference = external = None
     log_dir = out_dir / 'logs'
     try:
         with tempfile.TemporaryDirectory(prefix='pneumatic_rig_') as tmp:
-            params = write_params_file(Path(tmp) / 'params.yaml',
-                                       {n: nodes[n] for n in names + ('reference',) + (('controller',) if executable else ())},
-                                       namespace=ns)
+            params = write_params_file(
+                Path(tmp) / 'params.yaml',
+                {
+                    n: nodes[n]
+                    for n in names + ('reference',) + (('controller',) if executable else ())
+                },
+                namespace=ns,
+            )
             listener = Node('rig_harness_recorder', context=context)
             made.append(listener)
-            recorder = Recorder(listener, bag, namespace=ns, custom_data=_custom_data(sc), qos_depth=1000)
+            recorder = Recorder(
+                listener, bag, namespace=ns, custom_data=_custom_data(sc), qos_depth=1000
+            )
             if not ours and not executable:
-                made.append(_node_factory(controller)(
-                    context=context, namespace=ns or '/',
-                    parameter_overrides=parameter_overrides(nodes['controller'], use_sim_time=False)))
+                made.append(
+                    _node_factory(controller)(
+                        context=context,
+                        namespace=ns or '/',
+                        parameter_overrides=parameter_overrides(
+                            nodes['controller'], use_sim_time=False
+                        ),
+                    )
+                )
             executor = make_executor('events', context=context)
             for node in made:
                 executor.add_node(node)
@@ -510,8 +600,13 @@ def _run_processes(sc: Any, nodes: dict[str, dict[str, Any]], bag: Path, out_dir
                     args += ['-r', f'__ns:={ns}']
                 log_dir.mkdir(parents=True, exist_ok=True)
                 with (log_dir / 'controller.log').open('wb') as handle:
-                    external = subprocess.Popen(args, stdout=handle, stderr=subprocess.STDOUT, env=env,
-                                                stdin=subprocess.DEVNULL)
+                    external = subprocess.Popen(
+                        args,
+                        stdout=handle,
+                        stderr=subprocess.STDOUT,
+                        env=env,
+                        stdin=subprocess.DEVNULL,
+                    )
             deadline = time.monotonic() + startup_timeout_s
 
             def wait_until(ready: Callable[[], bool], missing: Callable[[], str]) -> None:
@@ -520,31 +615,46 @@ def _run_processes(sc: Any, nodes: dict[str, dict[str, Any]], bag: Path, out_dir
                     if reference is not None:
                         reference.check_alive()
                     if external is not None and external.poll() is not None:
-                        raise RuntimeError(f'the controller exited with code {external.returncode} '
-                                           f'(log: {log_dir / "controller.log"})')
+                        raise RuntimeError(
+                            f'the controller exited with code {external.returncode} '
+                            f'(log: {log_dir / "controller.log"})'
+                        )
                     if time.monotonic() > deadline:
-                        raise RuntimeError(f'the rig did not come up within {startup_timeout_s} s: {missing()} '
-                                           f'(logs in {log_dir})')
+                        raise RuntimeError(
+                            f'the rig did not come up within {startup_timeout_s} s: {missing()} '
+                            f'(logs in {log_dir})'
+                        )
                     executor.spin_once(timeout_sec=0.05)
 
             def wait_for(topics: tuple[str, ...]) -> None:
                 wanted = [tp.resolve(t, ns) for t in topics]
-                wait_until(lambda: all(listener.count_publishers(topic) >= 1 for topic in wanted),
-                           lambda: 'nobody publishes ' + ', '.join(t for t in wanted if not listener.count_publishers(t)))
+                wait_until(
+                    lambda: all(listener.count_publishers(topic) >= 1 for topic in wanted),
+                    lambda: (
+                        'nobody publishes '
+                        + ', '.join(t for t in wanted if not listener.count_publishers(t))
+                    ),
+                )
 
             # the reference starts last, when the loop can close: its profile's times count from then
             wait_for(('encoder/position', 'valve_a/gate', 'valve_a/duty_cycle'))
             settle = time.monotonic() + 0.3  # let the controller's subscriptions match
             while time.monotonic() < settle:
                 executor.spin_once(timeout_sec=0.05)
-            reference = NodeProcesses(params, namespace=ns, env=env, log_dir=log_dir, names=('reference',))
+            reference = NodeProcesses(
+                params, namespace=ns, env=env, log_dir=log_dir, names=('reference',)
+            )
             wait_for(('setpoint',))
             # graph discovery is not data: the run starts when setpoints arrive (here, and at our
             # controller: ours sends no command before it has one); a participant that misses
             # the others' first announcements is only found at the next one, 3 s later
             first = [tp.resolve(t, ns) for t in ('setpoint', 'valve_a/duty_cycle')]
-            wait_until(lambda: all(recorder.counts.get(topic, 0) for topic in first),
-                       lambda: 'no message on ' + ', '.join(t for t in first if not recorder.counts.get(t, 0)))
+            wait_until(
+                lambda: all(recorder.counts.get(topic, 0) for topic in first),
+                lambda: (
+                    'no message on ' + ', '.join(t for t in first if not recorder.counts.get(t, 0))
+                ),
+            )
             setup = time.perf_counter() - start
             t_run = time.monotonic()
             while time.monotonic() - t_run < sc.duration_s:
@@ -575,12 +685,18 @@ def _run_processes(sc: Any, nodes: dict[str, dict[str, Any]], bag: Path, out_dir
 
 def pytest_addoption(parser: pytest.Parser) -> None:
     group = parser.getgroup('pneumatic_rig', 'pneumatic_rig harness')
-    group.addoption('--rig-artifacts', metavar='DIR', default=None,
-                    help='copy the bag and plots of every rig run of a failing test into DIR')
+    group.addoption(
+        '--rig-artifacts',
+        metavar='DIR',
+        default=None,
+        help='copy the bag and plots of every rig run of a failing test into DIR',
+    )
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    config.addinivalue_line('markers', 'rig(scenario, **options): the run of the `rig` fixture (rig_run arguments)')
+    config.addinivalue_line(
+        'markers', 'rig(scenario, **options): the run of the `rig` fixture (rig_run arguments)'
+    )
 
 
 def _worker_index() -> int:
@@ -589,7 +705,9 @@ def _worker_index() -> int:
 
 
 def _next_domain_id() -> int:
-    salt = zlib.crc32((os.environ.get('PYTEST_XDIST_TESTRUNUID') or str(os.getppid())).encode()) % 200
+    salt = (
+        zlib.crc32((os.environ.get('PYTEST_XDIST_TESTRUNUID') or str(os.getppid())).encode()) % 200
+    )
     return 10 + (salt + 97 * _worker_index() + next(_COUNTER)) % 200
 
 
@@ -603,13 +721,19 @@ def rig_domain_id(request: pytest.FixtureRequest) -> int:
 
 
 @pytest.fixture
-def rig_run(request: pytest.FixtureRequest, tmp_path: Path, rig_domain_id: int) -> Iterator[Callable[..., RigRun]]:
+def rig_run(
+    request: pytest.FixtureRequest, tmp_path: Path, rig_domain_id: int
+) -> Iterator[Callable[..., RigRun]]:
     """``rig_run(scenario, **options) -> RigRun`` (options: :func:`run_rig`); bags under ``tmp_path/rig``."""
     runs: list[RigRun] = request.node.stash.setdefault(_RUNS_KEY, [])
     names: set[str] = set()
 
-    def factory(scenario: Any = 'laship_step_10mm', *, name: str | None = None, **options: Any) -> RigRun:
-        label = name or (Path(str(scenario)).stem if not isinstance(scenario, Mapping) else 'scenario')
+    def factory(
+        scenario: Any = 'laship_step_10mm', *, name: str | None = None, **options: Any
+    ) -> RigRun:
+        label = name or (
+            Path(str(scenario)).stem if not isinstance(scenario, Mapping) else 'scenario'
+        )
         label = re.sub(r'[^A-Za-z0-9_.-]+', '_', label)
         unique, k = label, 1
         while unique in names:
@@ -629,8 +753,10 @@ def rig(request: pytest.FixtureRequest, rig_run: Callable[..., RigRun]) -> RigRu
     """The run that the test's ``@pytest.mark.rig(scenario, **options)`` asks for."""
     marker = request.node.get_closest_marker('rig')
     if marker is None:
-        raise pytest.UsageError("the `rig` fixture needs @pytest.mark.rig('scenario', **options) "
-                                '(or use the rig_run factory)')
+        raise pytest.UsageError(
+            "the `rig` fixture needs @pytest.mark.rig('scenario', **options) "
+            '(or use the rig_run factory)'
+        )
     return rig_run(*marker.args, **marker.kwargs)
 
 
@@ -652,10 +778,16 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) ->
             lines.append(f'(plots of {result.out_dir} failed: {error})')
         where = result.out_dir
         if artifacts:
-            target = Path(artifacts) / re.sub(r'[^A-Za-z0-9_.-]+', '_', item.nodeid) / result.out_dir.name
+            target = (
+                Path(artifacts)
+                / re.sub(r'[^A-Za-z0-9_.-]+', '_', item.nodeid)
+                / result.out_dir.name
+            )
             if target.exists():
                 shutil.rmtree(target)
             shutil.copytree(result.out_dir, target)
             where = target
-        lines.append(f'{result.scenario} ({result.controller}): bag {where / "run"}, plots {where}/*.png')
+        lines.append(
+            f'{result.scenario} ({result.controller}): bag {where / "run"}, plots {where}/*.png'
+        )
     report.sections.append(('rig runs of this test (bag and plots kept)', '\n'.join(lines)))

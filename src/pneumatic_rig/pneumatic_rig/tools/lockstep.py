@@ -28,6 +28,7 @@ class, built with this run's context, the rig's namespace and ``use_sim_time``; 
 timers, subscriptions and publishers join the lockstep like ours. The recorder records the
 DESIGN topics plus every other topic the rig's nodes publish in the rig's namespace.
 """
+
 from __future__ import annotations
 
 import os
@@ -130,8 +131,11 @@ class LockstepExecutor:
                     publisher.publish = self._wrap(publisher.publish, slots, queue)
 
     @staticmethod
-    def _wrap(publish: Callable[[Any], None], slots: list[_SubscriptionSlot],
-              queue: list[_SubscriptionSlot]) -> Callable[[Any], None]:
+    def _wrap(
+        publish: Callable[[Any], None],
+        slots: list[_SubscriptionSlot],
+        queue: list[_SubscriptionSlot],
+    ) -> Callable[[Any], None]:
         append = queue.append
 
         def publish_and_mark(msg: Any) -> None:
@@ -258,7 +262,11 @@ class RigNodes:
     reference: Any
 
     def nodes(self) -> list[Node]:
-        return [n for n in (self.reference, self.plant_simulator, self.controller, self.valve_driver) if n is not None]
+        return [
+            n
+            for n in (self.reference, self.plant_simulator, self.controller, self.valve_driver)
+            if n is not None
+        ]
 
 
 @dataclass
@@ -297,9 +305,15 @@ class Lockstep:
     """
 
     def __init__(
-        self, rigs: Sequence[tuple[str, Mapping[str, Mapping[str, Any]]]], *, bag_path: Path | None = None,
-        domain_id: int | None = None, executor: str = 'lockstep', shared_clock: bool = True,
-        custom_data: Mapping[str, str] | None = None, qos_depth: int = 10,
+        self,
+        rigs: Sequence[tuple[str, Mapping[str, Mapping[str, Any]]]],
+        *,
+        bag_path: Path | None = None,
+        domain_id: int | None = None,
+        executor: str = 'lockstep',
+        shared_clock: bool = True,
+        custom_data: Mapping[str, str] | None = None,
+        qos_depth: int = 10,
         node_factories: Mapping[str, NodeFactory | None] | None = None,
     ) -> None:
         reduce_timer_slack()
@@ -307,7 +321,11 @@ class Lockstep:
         self.context = Context()
         if domain_id is None:
             domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
-        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(
+            context=self.context,
+            domain_id=domain_id,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
         self.executor_kind = executor
         self._closed = False
         self.rigs: list[RigNodes] = []
@@ -316,28 +334,52 @@ class Lockstep:
         try:
             self.clock_node = Node('lockstep_clock', context=self.context)
             self._clock_pub = self.clock_node.create_publisher(Clock, tp.CLOCK_TOPIC, clock_qos())
-            self.listener = Node('lockstep_recorder', context=self.context,
-                                 parameter_overrides=[Parameter('use_sim_time', value=True)])
+            self.listener = Node(
+                'lockstep_recorder',
+                context=self.context,
+                parameter_overrides=[Parameter('use_sim_time', value=True)],
+            )
             factories: dict[str, NodeFactory | None] = dict(NODE_CLASSES)
             for name, factory in (node_factories or {}).items():
                 if name not in NODE_CLASSES:
-                    raise ValueError(f'node_factories: unknown node {name!r} (known: {", ".join(NODE_CLASSES)})')
+                    raise ValueError(
+                        f'node_factories: unknown node {name!r} (known: {", ".join(NODE_CLASSES)})'
+                    )
                 factories[name] = factory
             for namespace, sections in rigs:
                 made: dict[str, Any] = {}
                 for name, factory in factories.items():
-                    made[name] = None if factory is None else factory(
-                        context=self.context, namespace=tp.normalize_namespace(namespace) or '/',
-                        parameter_overrides=parameter_overrides(sections.get(name, {}), use_sim_time=True))
+                    made[name] = (
+                        None
+                        if factory is None
+                        else factory(
+                            context=self.context,
+                            namespace=tp.normalize_namespace(namespace) or '/',
+                            parameter_overrides=parameter_overrides(
+                                sections.get(name, {}), use_sim_time=True
+                            ),
+                        )
+                    )
                 self.rigs.append(RigNodes(namespace=tp.normalize_namespace(namespace), **made))
             if bag_path is not None:
                 for k, rig in enumerate(self.rigs):
-                    path = Path(bag_path) if len(self.rigs) == 1 else Path(bag_path) / (rig.namespace.strip('/') or f'rig{k}')
+                    path = (
+                        Path(bag_path)
+                        if len(self.rigs) == 1
+                        else Path(bag_path) / (rig.namespace.strip('/') or f'rig{k}')
+                    )
                     if len(self.rigs) > 1:
                         path.parent.mkdir(parents=True, exist_ok=True)
-                    self.recorders.append(Recorder(self.listener, path, namespace=rig.namespace,
-                                                   qos_depth=qos_depth, custom_data=custom_data,
-                                                   topics=self._record_topics(rig)))
+                    self.recorders.append(
+                        Recorder(
+                            self.listener,
+                            path,
+                            namespace=rig.namespace,
+                            qos_depth=qos_depth,
+                            custom_data=custom_data,
+                            topics=self._record_topics(rig),
+                        )
+                    )
                 self.recorder = self.recorders[0] if self.recorders else None
             self._all_nodes: list[Node] = [self.clock_node, self.listener]
             for rig in self.rigs:
@@ -382,7 +424,11 @@ class Lockstep:
         for node in rig.nodes():
             for publisher in node.publishers:
                 name = publisher.topic_name
-                if name in known or not name.startswith(prefix) or name in ('/rosout', '/parameter_events'):
+                if (
+                    name in known
+                    or not name.startswith(prefix)
+                    or name in ('/rosout', '/parameter_events')
+                ):
                     continue
                 known.add(name)
                 wanted.append((name, msgtype_of(publisher.msg_type)))
@@ -412,14 +458,18 @@ class Lockstep:
         subscribers: dict[str, int] = {}
         for node in self._all_nodes:
             for subscription in node.subscriptions:
-                subscribers[subscription.topic_name] = subscribers.get(subscription.topic_name, 0) + 1
+                subscribers[subscription.topic_name] = (
+                    subscribers.get(subscription.topic_name, 0) + 1
+                )
         out = []
         for node in self._all_nodes:
             for publisher in node.publishers:
                 want = subscribers.get(publisher.topic_name, 0)
                 if want and publisher.get_subscription_count() < want:
-                    out.append(f'{publisher.topic_name} (from {node.get_name()}: '
-                               f'{publisher.get_subscription_count()} of {want} subscriptions matched)')
+                    out.append(
+                        f'{publisher.topic_name} (from {node.get_name()}: '
+                        f'{publisher.get_subscription_count()} of {want} subscriptions matched)'
+                    )
         return out
 
     def _wait_for_matching(self, timeout_s: float = 10.0) -> None:
@@ -431,11 +481,20 @@ class Lockstep:
                 return
             self.executor.spin_once(timeout_sec=0.01)
         unmatched = self._unmatched()
-        detail = ('; not matched: ' + ', '.join(unmatched) +
-                  ' (a QoS mismatch? the rig topics are reliable, volatile, keep-last)') if unmatched else ''
-        raise RuntimeError('lockstep: the nodes did not discover each other within '
-                           f'{timeout_s} s (is ROS_AUTOMATIC_DISCOVERY_RANGE/ROS_LOCALHOST_ONLY blocking loopback?)'
-                           + detail)
+        detail = (
+            (
+                '; not matched: '
+                + ', '.join(unmatched)
+                + ' (a QoS mismatch? the rig topics are reliable, volatile, keep-last)'
+            )
+            if unmatched
+            else ''
+        )
+        raise RuntimeError(
+            'lockstep: the nodes did not discover each other within '
+            f'{timeout_s} s (is ROS_AUTOMATIC_DISCOVERY_RANGE/ROS_LOCALHOST_ONLY blocking loopback?)'
+            + detail
+        )
 
     # -- stepping --------------------------------------------------------------------
     def _activity(self) -> int:
@@ -523,8 +582,13 @@ class Lockstep:
                 continue
             return spins
 
-    def run(self, duration_s: float, *, progress: Callable[[float], None] | None = None,
-            progress_interval_s: float = 0.5) -> LockstepStats:
+    def run(
+        self,
+        duration_s: float,
+        *,
+        progress: Callable[[float], None] | None = None,
+        progress_interval_s: float = 0.5,
+    ) -> LockstepStats:
         """Advance sim time from now to ``duration_s`` [s]; return the statistics."""
         end_ns = round(duration_s * 1e9)
         stats = LockstepStats(executor=self.executor_kind)

@@ -12,6 +12,7 @@ side cannot tell the two apart. :func:`cylinder_graph` lists the nodes of either
 builds four nodes per rig); the benchmark ``bench/bench_many_cylinders.py`` runs them as
 processes in real time.
 """
+
 from __future__ import annotations
 
 import copy
@@ -44,9 +45,14 @@ def cylinder_namespaces(count: int) -> list[str]:
     return [f'rig{k + 1}' for k in range(count)]
 
 
-def cylinder_graph(nodes: Mapping[str, Mapping[str, Any]], count: int, *, way: str,
-                   references: Sequence[Mapping[str, Any]] | None = None,
-                   overrides: Mapping[str, Mapping[str, Any]] | None = None) -> list[NodeSpec]:
+def cylinder_graph(
+    nodes: Mapping[str, Mapping[str, Any]],
+    count: int,
+    *,
+    way: str,
+    references: Sequence[Mapping[str, Any]] | None = None,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+) -> list[NodeSpec]:
     """The nodes of ``count`` closed loops of the rig ``nodes`` (a scenario's node sections), ``way`` of :data:`WAYS`.
 
     ``references``: per cylinder, ``reference.*`` values (without the prefix) replacing the
@@ -73,13 +79,17 @@ def cylinder_graph(nodes: Mapping[str, Mapping[str, Any]], count: int, *, way: s
         specs.append(NodeSpec('plant_simulator', '/', plant))
     for k, ns in enumerate(namespaces):
         if way == 'namespaces':
-            specs.append(NodeSpec('plant_simulator', f'/{ns}', {**copy.deepcopy(plant), 'seed': seed + k}))
+            specs.append(
+                NodeSpec('plant_simulator', f'/{ns}', {**copy.deepcopy(plant), 'seed': seed + k})
+            )
         reference = section('reference')
         if references is not None:
             reference.update({f'reference.{key}': value for key, value in references[k].items()})
-        specs += [NodeSpec('valve_driver', f'/{ns}', section('valve_driver')),
-                  NodeSpec('controller', f'/{ns}', section('controller')),
-                  NodeSpec('reference', f'/{ns}', reference)]
+        specs += [
+            NodeSpec('valve_driver', f'/{ns}', section('valve_driver')),
+            NodeSpec('controller', f'/{ns}', section('controller')),
+            NodeSpec('reference', f'/{ns}', reference),
+        ]
     return specs
 
 
@@ -89,8 +99,12 @@ def node_classes() -> dict[str, Any]:
     from ..nodes.reference import Reference
     from ..nodes.valve_driver import ValveDriver
 
-    return {'plant_simulator': PlantSimulator, 'valve_driver': ValveDriver, 'controller': Controller,
-            'reference': Reference}
+    return {
+        'plant_simulator': PlantSimulator,
+        'valve_driver': ValveDriver,
+        'controller': Controller,
+        'reference': Reference,
+    }
 
 
 class GraphLockstep:
@@ -118,7 +132,11 @@ class GraphLockstep:
         self.context = Context()
         if domain_id is None:
             domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
-        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(
+            context=self.context,
+            domain_id=domain_id,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
         self._closed = False
         self.nodes: dict[str, Any] = {}
         self._all: list[Any] = []
@@ -128,8 +146,11 @@ class GraphLockstep:
             self._clock_pub = self.clock_node.create_publisher(Clock, '/clock', clock_qos())
             classes = node_classes()
             for spec in specs:
-                node = classes[spec.name](context=self.context, namespace=spec.namespace,
-                                          parameter_overrides=parameter_overrides(spec.parameters, use_sim_time=True))
+                node = classes[spec.name](
+                    context=self.context,
+                    namespace=spec.namespace,
+                    parameter_overrides=parameter_overrides(spec.parameters, use_sim_time=True),
+                )
                 self.nodes[spec.fully_qualified_name] = node
                 self._all.append(node)
             self._wait_for_matching(make_executor('events', context=self.context))
@@ -146,8 +167,12 @@ class GraphLockstep:
         for node in self._all:
             for subscription in node.subscriptions:
                 wanted[subscription.topic_name] = wanted.get(subscription.topic_name, 0) + 1
-        return [p.topic_name for node in self._all for p in node.publishers
-                if p.get_subscription_count() < wanted.get(p.topic_name, 0)]
+        return [
+            p.topic_name
+            for node in self._all
+            for p in node.publishers
+            if p.get_subscription_count() < wanted.get(p.topic_name, 0)
+        ]
 
     def _wait_for_matching(self, executor: Any, timeout_s: float = 20.0) -> None:
         for node in self._all:
@@ -156,7 +181,9 @@ class GraphLockstep:
         try:
             while self._unmatched():
                 if time.monotonic() > deadline:
-                    raise RuntimeError(f'graph lockstep: not matched within {timeout_s} s: {self._unmatched()[:5]}')
+                    raise RuntimeError(
+                        f'graph lockstep: not matched within {timeout_s} s: {self._unmatched()[:5]}'
+                    )
                 executor.spin_once(timeout_sec=0.01)
         finally:
             for node in self._all:

@@ -34,6 +34,7 @@ sample of any signal):
 Keys that do not apply (no step, no data, other mode) are ``None`` (JSON
 ``null``), never missing; NaN is never written. No rclpy here.
 """
+
 from __future__ import annotations
 
 import json
@@ -127,8 +128,9 @@ class Step:
 
     __slots__ = ('closed', 'end_s', 'r0', 'r1', 'time_s')
 
-    def __init__(self, time_s: float, r0: float, r1: float, end_s: float, *,
-                 closed: bool = True) -> None:
+    def __init__(
+        self, time_s: float, r0: float, r1: float, end_s: float, *, closed: bool = True
+    ) -> None:
         """Step time [s], levels before / after, end of the constant segment [s]."""
         self.time_s = time_s
         self.r0 = r0
@@ -138,8 +140,10 @@ class Step:
 
     def __repr__(self) -> str:
         """Debug form."""
-        return (f'Step({self.time_s!r}, {self.r0!r}, {self.r1!r}, {self.end_s!r}, '
-                f'closed={self.closed!r})')
+        return (
+            f'Step({self.time_s!r}, {self.r0!r}, {self.r1!r}, {self.end_s!r}, '
+            f'closed={self.closed!r})'
+        )
 
 
 def _change_tolerance(y: NDArray[np.float64]) -> float:
@@ -171,8 +175,9 @@ def constant_segments(reference: TimeSeries, end_s: float) -> list[SteadySegment
     return segs
 
 
-def find_first_step(reference: TimeSeries, end_s: float, *,
-                    min_hold_s: float = STEP_MIN_HOLD_S) -> Step | None:
+def find_first_step(
+    reference: TimeSeries, end_s: float, *, min_hold_s: float = STEP_MIN_HOLD_S
+) -> Step | None:
     """The first setpoint change whose new value holds at least ``min_hold_s`` [s].
 
     Returns ``None`` for a reference without such a change (constant, sine,
@@ -221,11 +226,18 @@ def step_metrics(step: Step, measured: TimeSeries) -> dict[str, float | None]:
         step time); ``None`` where undefined (see the module docstring).
     """
     out: dict[str, float | None] = dict.fromkeys(
-        ('overshoot_percent', 'peak_time_s', 'rise_time_s', 'settling_time_s',
-         'steady_state_error_percent'))
+        (
+            'overshoot_percent',
+            'peak_time_s',
+            'rise_time_s',
+            'settling_time_s',
+            'steady_state_error_percent',
+        )
+    )
     delta = step.r1 - step.r0
     in_seg = (measured.t >= step.time_s) & (
-        (measured.t <= step.end_s) if step.closed else (measured.t < step.end_s))
+        (measured.t <= step.end_s) if step.closed else (measured.t < step.end_s)
+    )
     t = measured.t[in_seg] - step.time_s
     y = measured.y.astype(np.float64)[in_seg]
     if t.size < 2 or delta == 0.0:
@@ -268,7 +280,8 @@ def _steady_state_error(segs: list[SteadySegment], error: TimeSeries) -> float |
             continue
         last = seg is segs[-1]
         sel = (error.t >= seg.end_s - STEADY_WINDOW_S) & (
-            (error.t <= seg.end_s) if last else (error.t < seg.end_s))
+            (error.t <= seg.end_s) if last else (error.t < seg.end_s)
+        )
         if np.any(sel):
             value = float(np.mean(np.abs(error.y[sel])))
             best = value if best is None else max(best, value)

@@ -11,6 +11,7 @@ drawn envelope is the same at figure resolution); gates and the reference are
 reduced to their change points and drawn as step plots, so every edge is
 exact. No rclpy here.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -41,7 +42,9 @@ _COLORS = {'a': 'tab:blue', 'b': 'tab:red', 'ref': 'black', 'supply': 'tab:gray'
 
 
 def decimate_minmax(
-    t: NDArray[np.float64], y: NDArray[np.float64], max_points: int = MAX_POINTS,
+    t: NDArray[np.float64],
+    y: NDArray[np.float64],
+    max_points: int = MAX_POINTS,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Reduce a line to at most about ``max_points`` points, keeping its envelope.
 
@@ -68,7 +71,8 @@ def decimate_minmax(
 
 
 def step_points(
-    ts: TimeSeries, end_s: float | None = None,
+    ts: TimeSeries,
+    end_s: float | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Change points of a held signal, for ``drawstyle='steps-post'``.
 
@@ -89,8 +93,9 @@ def _rel(t: NDArray[np.float64], t0: float) -> NDArray[np.float64]:
     return t - t0
 
 
-def _line(ax: Axes, ts: TimeSeries, t0: float, scale: float = 1.0, offset: float = 0.0,
-          **kw: Any) -> None:
+def _line(
+    ax: Axes, ts: TimeSeries, t0: float, scale: float = 1.0, offset: float = 0.0, **kw: Any
+) -> None:
     """Draw ``ts`` (times relative to ``t0`` [s], values × ``scale`` + ``offset``), decimated."""
     if len(ts) == 0:
         return
@@ -99,8 +104,15 @@ def _line(ax: Axes, ts: TimeSeries, t0: float, scale: float = 1.0, offset: float
     ax.plot(_rel(t, t0), y * scale + offset, **kw)
 
 
-def _steps(ax: Axes, ts: TimeSeries, t0: float, end_s: float, scale: float = 1.0,
-           offset: float = 0.0, **kw: Any) -> None:
+def _steps(
+    ax: Axes,
+    ts: TimeSeries,
+    t0: float,
+    end_s: float,
+    scale: float = 1.0,
+    offset: float = 0.0,
+    **kw: Any,
+) -> None:
     """Draw a held signal as an exact step plot up to ``end_s`` [s]."""
     if len(ts) == 0:
         return
@@ -126,16 +138,32 @@ def _no_data(ax: Axes) -> None:
 def _legend(ax: Axes) -> None:
     """Legend in one row above the panel (never over the data)."""
     if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc='lower right', bbox_to_anchor=(1.0, 1.0), ncols=6, fontsize='small',
-                  frameon=False, borderaxespad=0.1, handlelength=1.8, columnspacing=1.2)
+        ax.legend(
+            loc='lower right',
+            bbox_to_anchor=(1.0, 1.0),
+            ncols=6,
+            fontsize='small',
+            frameon=False,
+            borderaxespad=0.1,
+            handlelength=1.8,
+            columnspacing=1.2,
+        )
 
 
 def _draw_position(ax: Axes, run: RunData, t0: float, t1: float, label: str = '') -> None:
     quantity, scale, unit = _units(run)
     meas = _measured(run)
     prefix = f'{label} ' if label else ''
-    _steps(ax, run.setpoint, t0, t1, scale, color=_COLORS['ref'], linestyle='--',
-           label=f'{prefix}reference')
+    _steps(
+        ax,
+        run.setpoint,
+        t0,
+        t1,
+        scale,
+        color=_COLORS['ref'],
+        linestyle='--',
+        label=f'{prefix}reference',
+    )
     _line(ax, meas, t0, scale, label=f'{prefix}{"force" if run.mode == "force" else "position"}')
     if not len(meas) and not len(run.setpoint):
         _no_data(ax)
@@ -155,12 +183,30 @@ def _draw_error(ax: Axes, run: RunData, t0: float, label: str = '') -> None:
 def _draw_pressures(ax: Axes, run: RunData, t0: float, label: str = '', **kw: Any) -> None:
     prefix = f'{label} ' if label else ''
     scale = 1.0 / _PA_PER_BAR
-    _line(ax, run.pressure_a, t0, scale, label=f'{prefix}chamber a',
-          **kw.get('a', {'color': _COLORS['a']}))
-    _line(ax, run.pressure_b, t0, scale, label=f'{prefix}chamber b',
-          **kw.get('b', {'color': _COLORS['b']}))
-    _line(ax, run.supply_pressure, t0, scale, label=f'{prefix}supply',
-          **kw.get('supply', {'color': _COLORS['supply'], 'linestyle': ':'}))
+    _line(
+        ax,
+        run.pressure_a,
+        t0,
+        scale,
+        label=f'{prefix}chamber a',
+        **kw.get('a', {'color': _COLORS['a']}),
+    )
+    _line(
+        ax,
+        run.pressure_b,
+        t0,
+        scale,
+        label=f'{prefix}chamber b',
+        **kw.get('b', {'color': _COLORS['b']}),
+    )
+    _line(
+        ax,
+        run.supply_pressure,
+        t0,
+        scale,
+        label=f'{prefix}supply',
+        **kw.get('supply', {'color': _COLORS['supply'], 'linestyle': ':'}),
+    )
     if not (len(run.pressure_a) or len(run.pressure_b) or len(run.supply_pressure)):
         _no_data(ax)
     ax.set_ylabel('Pressure [bar abs]')
@@ -204,9 +250,13 @@ def _new_figure(rows: int, title: str) -> tuple[Figure, list[Axes]]:
     axes[-1].set_xlabel('Time [s]')
     if title:
         fig.suptitle(title, fontsize='medium', y=1.0 - 0.08 / height_in, va='top')
-    fig.subplots_adjust(left=0.85 / width_in, right=1.0 - 0.2 / width_in,
-                        bottom=bottom_in / height_in, top=1.0 - top_in / height_in,
-                        hspace=gap_in / panel_in)
+    fig.subplots_adjust(
+        left=0.85 / width_in,
+        right=1.0 - 0.2 / width_in,
+        bottom=bottom_in / height_in,
+        top=1.0 - top_in / height_in,
+        hspace=gap_in / panel_in,
+    )
     return fig, axes
 
 
@@ -282,26 +332,49 @@ def plot_compare(
     (a0, a1), (b0, b1) = _span(run_a), _span(run_b)
     t_max = max(a1 - a0, b1 - b0, 1e-9)
     la, lb = labels
-    styles_b = {'a': {'color': _COLORS['a'], 'linestyle': '--'},
-                'b': {'color': _COLORS['b'], 'linestyle': '--'},
-                'supply': {'color': _COLORS['supply'], 'linestyle': '-.'}}
+    styles_b = {
+        'a': {'color': _COLORS['a'], 'linestyle': '--'},
+        'b': {'color': _COLORS['b'], 'linestyle': '--'},
+        'supply': {'color': _COLORS['supply'], 'linestyle': '-.'},
+    }
 
     def position(ax: Axes) -> None:
         quantity, scale, unit = _units(run_a)
-        _steps(ax, run_a.setpoint, a0, a1, scale, color='black', linestyle='--',
-               label=f'{la} reference')
-        _steps(ax, run_b.setpoint, b0, b1, scale, color='gray', linestyle=':',
-               label=f'{lb} reference')
+        _steps(
+            ax,
+            run_a.setpoint,
+            a0,
+            a1,
+            scale,
+            color='black',
+            linestyle='--',
+            label=f'{la} reference',
+        )
+        _steps(
+            ax, run_b.setpoint, b0, b1, scale, color='gray', linestyle=':', label=f'{lb} reference'
+        )
         _line(ax, _measured(run_a), a0, scale, color='tab:blue', label=la)
         _line(ax, _measured(run_b), b0, scale, color='tab:orange', label=lb)
         ax.set_ylabel(f'{quantity} [{unit}]')
 
     def error(ax: Axes) -> None:
         _, scale, unit = _units(run_a)
-        _line(ax, tracking_error(run_a.setpoint, _measured(run_a)), a0, scale,
-              color='tab:blue', label=la)
-        _line(ax, tracking_error(run_b.setpoint, _measured(run_b)), b0, scale,
-              color='tab:orange', label=lb)
+        _line(
+            ax,
+            tracking_error(run_a.setpoint, _measured(run_a)),
+            a0,
+            scale,
+            color='tab:blue',
+            label=la,
+        )
+        _line(
+            ax,
+            tracking_error(run_b.setpoint, _measured(run_b)),
+            b0,
+            scale,
+            color='tab:orange',
+            label=lb,
+        )
         ax.axhline(0.0, color='gray', linewidth=0.5)
         ax.set_ylabel(f'Error [{unit}]')
 

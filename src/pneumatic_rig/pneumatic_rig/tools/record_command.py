@@ -11,6 +11,7 @@ complete bag again (:mod:`pneumatic_rig.tools.bag_recovery`).
 
 This module imports rclpy only inside :func:`record` (the CLI imports it lazily).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -28,28 +29,81 @@ EXIT_ERROR = 2
 
 def add_record_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``pneumatic-rig record``."""
-    parser.add_argument('out', type=Path, metavar='DIR', help='bag directory to create (or, with --recover, to recover)')
+    parser.add_argument(
+        'out',
+        type=Path,
+        metavar='DIR',
+        help='bag directory to create (or, with --recover, to recover)',
+    )
     which = parser.add_mutually_exclusive_group()
-    which.add_argument('--topics', nargs='+', metavar='TOPIC',
-                       help='record these topics (relative names are resolved in --namespace); '
-                            'default: the rig topics of the DESIGN table and /clock')
-    which.add_argument('-a', '--all', action='store_true', help='record every topic of the graph (hidden ones with --include-hidden)')
-    parser.add_argument('--namespace', default='', metavar='NS', help='namespace of the rig (e.g. /rig1)')
-    parser.add_argument('--exclude', metavar='REGEX', help='never record topics whose absolute name matches REGEX')
-    parser.add_argument('--include-hidden', action='store_true', help='with --all: also topics with a _hidden part')
-    parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap', help='storage plugin (default: mcap)')
-    parser.add_argument('--duration', type=float, metavar='S', help='stop after S seconds (wall clock)')
-    parser.add_argument('--domain-id', type=int, metavar='N', help='ROS domain (default: $ROS_DOMAIN_ID)')
-    parser.add_argument('--use-sim-time', action='store_true', help='log times from /clock instead of the system clock')
-    parser.add_argument('--depth', type=int, default=1000, metavar='N',
-                        help='keep-last depth of each subscription: messages buffered while the recorder is busy (default 1000)')
-    parser.add_argument('--flush-interval', type=float, default=1.0, metavar='S',
-                        help='put the bag on disk every S seconds: what a killed recording can lose (default 1)')
-    parser.add_argument('--discovery-interval', type=float, default=0.5, metavar='S',
-                        help='look for new topics every S seconds (default 0.5)')
-    parser.add_argument('--recover', action='store_true',
-                        help='make the unfinished bag DIR (a killed recording) a complete bag, then exit')
-    parser.add_argument('--quiet', action='store_true', help='print only errors and the final summary')
+    which.add_argument(
+        '--topics',
+        nargs='+',
+        metavar='TOPIC',
+        help='record these topics (relative names are resolved in --namespace); '
+        'default: the rig topics of the DESIGN table and /clock',
+    )
+    which.add_argument(
+        '-a',
+        '--all',
+        action='store_true',
+        help='record every topic of the graph (hidden ones with --include-hidden)',
+    )
+    parser.add_argument(
+        '--namespace', default='', metavar='NS', help='namespace of the rig (e.g. /rig1)'
+    )
+    parser.add_argument(
+        '--exclude', metavar='REGEX', help='never record topics whose absolute name matches REGEX'
+    )
+    parser.add_argument(
+        '--include-hidden', action='store_true', help='with --all: also topics with a _hidden part'
+    )
+    parser.add_argument(
+        '--storage',
+        choices=('mcap', 'sqlite3'),
+        default='mcap',
+        help='storage plugin (default: mcap)',
+    )
+    parser.add_argument(
+        '--duration', type=float, metavar='S', help='stop after S seconds (wall clock)'
+    )
+    parser.add_argument(
+        '--domain-id', type=int, metavar='N', help='ROS domain (default: $ROS_DOMAIN_ID)'
+    )
+    parser.add_argument(
+        '--use-sim-time',
+        action='store_true',
+        help='log times from /clock instead of the system clock',
+    )
+    parser.add_argument(
+        '--depth',
+        type=int,
+        default=1000,
+        metavar='N',
+        help='keep-last depth of each subscription: messages buffered while the recorder is busy (default 1000)',
+    )
+    parser.add_argument(
+        '--flush-interval',
+        type=float,
+        default=1.0,
+        metavar='S',
+        help='put the bag on disk every S seconds: what a killed recording can lose (default 1)',
+    )
+    parser.add_argument(
+        '--discovery-interval',
+        type=float,
+        default=0.5,
+        metavar='S',
+        help='look for new topics every S seconds (default 0.5)',
+    )
+    parser.add_argument(
+        '--recover',
+        action='store_true',
+        help='make the unfinished bag DIR (a killed recording) a complete bag, then exit',
+    )
+    parser.add_argument(
+        '--quiet', action='store_true', help='print only errors and the final summary'
+    )
 
 
 def _recover(bag: Path) -> int:
@@ -83,7 +137,7 @@ def record(args: argparse.Namespace) -> int:
         return _refuse_existing(bag)
     for name in ('depth', 'flush_interval', 'discovery_interval'):
         if getattr(args, name) <= 0:
-            print(f"error: --{name.replace('_', '-')} must be positive", file=sys.stderr)
+            print(f'error: --{name.replace("_", "-")} must be positive', file=sys.stderr)
             return EXIT_ERROR
 
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -96,8 +150,8 @@ def record(args: argparse.Namespace) -> int:
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
-    from . import topics as tp
     from ..nodes.common import reduce_timer_slack
+    from . import topics as tp
     from .recorder import GraphRecorder, TopicSelection
 
     stop: list[int] = []
@@ -112,21 +166,38 @@ def record(args: argparse.Namespace) -> int:
             print(line, flush=True)
 
     reduce_timer_slack()
-    domain = args.domain_id if args.domain_id is not None else int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
+    domain = (
+        args.domain_id
+        if args.domain_id is not None
+        else int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
+    )
     context = Context()
     rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     recorder = None
     try:
-        node = Node('pneumatic_rig_record', context=context, start_parameter_services=False,
-                    parameter_overrides=[Parameter('use_sim_time', value=bool(args.use_sim_time))])
+        node = Node(
+            'pneumatic_rig_record',
+            context=context,
+            start_parameter_services=False,
+            parameter_overrides=[Parameter('use_sim_time', value=bool(args.use_sim_time))],
+        )
         names = tuple(tp.resolve(name, args.namespace) for name in (args.topics or ()))
-        selection = TopicSelection(names=names, all=bool(args.all), namespace=args.namespace,
-                                   exclude=args.exclude, include_hidden=bool(args.include_hidden))
-        recorder = GraphRecorder(node, bag, selection=selection, storage=args.storage, depth=args.depth, log=log)
-        log(f'recording into {bag} ({args.storage}, ROS domain {domain}); Ctrl-C or SIGTERM stops and closes the bag. '
+        selection = TopicSelection(
+            names=names,
+            all=bool(args.all),
+            namespace=args.namespace,
+            exclude=args.exclude,
+            include_hidden=bool(args.include_hidden),
+        )
+        recorder = GraphRecorder(
+            node, bag, selection=selection, storage=args.storage, depth=args.depth, log=log
+        )
+        log(
+            f'recording into {bag} ({args.storage}, ROS domain {domain}); Ctrl-C or SIGTERM stops and closes the bag. '
             f'If this process is killed, the bag is readable up to its last flush '
-            f'(every {args.flush_interval:g} s): pneumatic-rig record --recover {bag}')
+            f'(every {args.flush_interval:g} s): pneumatic-rig record --recover {bag}'
+        )
         start = time.monotonic()
         next_discovery = start
         next_flush = start + args.flush_interval
@@ -154,7 +225,9 @@ def record(args: argparse.Namespace) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     reason = f'signal {signal.Signals(stop[0]).name}' if stop else 'duration reached'
-    print(f'{bag}: {recorder.message_count} messages on {len(recorder.topics)} topics ({reason}); bag closed')
+    print(
+        f'{bag}: {recorder.message_count} messages on {len(recorder.topics)} topics ({reason}); bag closed'
+    )
     for name in sorted(recorder.topics):
         print(f'  {name:32s} {recorder.counts[name]:8d}')
     for name in selection.missing(recorder.topics):

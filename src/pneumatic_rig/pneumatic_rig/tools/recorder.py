@@ -24,6 +24,7 @@ killed recording loses: it closes the MCAP chunk being filled and hands it to th
 (sqlite3: commits), so a SIGKILLed bag is readable up to its last flush
 (:mod:`pneumatic_rig.tools.bag_recovery` makes it a complete bag again).
 """
+
 from __future__ import annotations
 
 import importlib
@@ -35,13 +36,20 @@ from typing import Any
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from . import topics as tp
 from ..nodes.common import fast_now_ns
 from ..nodes.qos import DEFAULT_QOS_DEPTH, rig_qos
+from . import topics as tp
 
 __all__ = ['GraphRecorder', 'Recorder', 'TopicSelection', 'message_class', 'msgtype_of']
 
@@ -52,9 +60,21 @@ BAG_VERSION = 8
 
 # rclpy's field type names -> .msg primitive names
 _PRIMITIVES = {
-    'boolean': 'bool', 'octet': 'byte', 'char': 'char', 'float': 'float32', 'double': 'float64',
-    'int8': 'int8', 'uint8': 'uint8', 'int16': 'int16', 'uint16': 'uint16', 'int32': 'int32',
-    'uint32': 'uint32', 'int64': 'int64', 'uint64': 'uint64', 'string': 'string', 'wstring': 'wstring',
+    'boolean': 'bool',
+    'octet': 'byte',
+    'char': 'char',
+    'float': 'float32',
+    'double': 'float64',
+    'int8': 'int8',
+    'uint8': 'uint8',
+    'int16': 'int16',
+    'uint16': 'uint16',
+    'int32': 'int32',
+    'uint32': 'uint32',
+    'int64': 'int64',
+    'uint64': 'uint64',
+    'string': 'string',
+    'wstring': 'wstring',
 }
 
 
@@ -66,7 +86,7 @@ def message_class(msgtype: str) -> type:
 
 def msgtype_of(cls: type) -> str:
     """The rclpy message class -> ``'std_msgs/msg/Float64'``."""
-    return f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
+    return f'{cls.__module__.split(".")[0]}/msg/{cls.__name__}'
 
 
 def _msg_field(rcl_type: str) -> tuple[str, list[str]]:
@@ -112,9 +132,12 @@ def _qos_from_rclpy(profile: QoSProfile) -> Qos:
         return QosTime(*divmod(ns, 1_000_000_000))
 
     return Qos(
-        history=QosHistory(int(profile.history)), depth=int(profile.depth),
-        reliability=QosReliability(int(profile.reliability)), durability=QosDurability(int(profile.durability)),
-        deadline=duration(profile.deadline), lifespan=duration(profile.lifespan),
+        history=QosHistory(int(profile.history)),
+        depth=int(profile.depth),
+        reliability=QosReliability(int(profile.reliability)),
+        durability=QosDurability(int(profile.durability)),
+        deadline=duration(profile.deadline),
+        lifespan=duration(profile.lifespan),
         liveliness=QosLiveliness(int(profile.liveliness)),
         liveliness_lease_duration=duration(profile.liveliness_lease_duration),
         avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
@@ -123,11 +146,14 @@ def _qos_from_rclpy(profile: QoSProfile) -> Qos:
 
 def _bag_qos(reliable: bool, depth: int, *, transient_local: bool = False) -> Qos:
     return Qos(
-        history=QosHistory.KEEP_LAST, depth=depth,
+        history=QosHistory.KEEP_LAST,
+        depth=depth,
         reliability=QosReliability.RELIABLE if reliable else QosReliability.BEST_EFFORT,
         durability=QosDurability.TRANSIENT_LOCAL if transient_local else QosDurability.VOLATILE,
-        deadline=_INFINITE, lifespan=_INFINITE,
-        liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=_INFINITE,
+        deadline=_INFINITE,
+        lifespan=_INFINITE,
+        liveliness=QosLiveliness.AUTOMATIC,
+        liveliness_lease_duration=_INFINITE,
         avoid_ros_namespace_conventions=False,
     )
 
@@ -135,14 +161,25 @@ def _bag_qos(reliable: bool, depth: int, *, transient_local: bool = False) -> Qo
 def subscription_qos(reliable: bool, depth: int, *, transient_local: bool = False) -> QoSProfile:
     """Keep-last ``depth``, reliable or best effort, volatile or transient local."""
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=int(depth),
+        history=HistoryPolicy.KEEP_LAST,
+        depth=int(depth),
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL
+        if transient_local
+        else DurabilityPolicy.VOLATILE,
     )
 
 
 class _Topic:
-    __slots__ = ('name', 'msgtype', 'cls', 'connection', 'subscription', 'reliable', 'transient_local')
+    __slots__ = (
+        'name',
+        'msgtype',
+        'cls',
+        'connection',
+        'subscription',
+        'reliable',
+        'transient_local',
+    )
 
     def __init__(self, name: str, msgtype: str, cls: type, connection: Any) -> None:
         self.name = name
@@ -168,8 +205,14 @@ class Recorder:
     """
 
     def __init__(
-        self, node: Node, path: Path, *, namespace: str = '', storage: str = 'mcap',
-        qos_depth: int = DEFAULT_QOS_DEPTH, custom_data: Mapping[str, str] | None = None,
+        self,
+        node: Node,
+        path: Path,
+        *,
+        namespace: str = '',
+        storage: str = 'mcap',
+        qos_depth: int = DEFAULT_QOS_DEPTH,
+        custom_data: Mapping[str, str] | None = None,
         topics: Iterable[tuple[str, str]] | None = None,
     ) -> None:
         self.node = node
@@ -193,15 +236,28 @@ class Recorder:
             for name, msgtype in wanted:
                 full = tp.resolve(name, self.namespace)
                 reliable = full != tp.CLOCK_TOPIC
-                self.add_topic(full, msgtype, reliable=reliable, depth=qos_depth if reliable else max(qos_depth, 10),
-                               offered=[_bag_qos(reliable, qos_depth)])
+                self.add_topic(
+                    full,
+                    msgtype,
+                    reliable=reliable,
+                    depth=qos_depth if reliable else max(qos_depth, 10),
+                    offered=[_bag_qos(reliable, qos_depth)],
+                )
         except BaseException:
             self.close()
             raise
 
     # -- topics ----------------------------------------------------------------------
-    def add_topic(self, name: str, msgtype: str, *, reliable: bool = True, transient_local: bool = False,
-                  depth: int | None = None, offered: list[Qos] | None = None) -> None:
+    def add_topic(
+        self,
+        name: str,
+        msgtype: str,
+        *,
+        reliable: bool = True,
+        transient_local: bool = False,
+        depth: int | None = None,
+        offered: list[Qos] | None = None,
+    ) -> None:
         """Add the connection of the absolute topic ``name`` to the bag and subscribe to it.
 
         ``offered``: the publishers' QoS profiles as the bag records them (default: the
@@ -213,26 +269,43 @@ class Recorder:
             _register(self.typestore, msgtype)
         depth = self.qos_depth if depth is None else depth
         connection = self._writer.add_connection(
-            name, msgtype, typestore=self.typestore,
-            offered_qos_profiles=offered or [_bag_qos(reliable, depth, transient_local=transient_local)])
+            name,
+            msgtype,
+            typestore=self.typestore,
+            offered_qos_profiles=offered
+            or [_bag_qos(reliable, depth, transient_local=transient_local)],
+        )
         topic = _Topic(name, msgtype, cls, connection)
         self.topics[name] = topic
         self.counts[name] = 0
         self.subscribe(topic, reliable=reliable, transient_local=transient_local, depth=depth)
 
-    def subscribe(self, topic: _Topic, *, reliable: bool, transient_local: bool, depth: int) -> None:
+    def subscribe(
+        self, topic: _Topic, *, reliable: bool, transient_local: bool, depth: int
+    ) -> None:
         """(Re)create the subscription of ``topic`` with this QoS (the bag connection stays)."""
         if topic.subscription is not None:
             self.node.destroy_subscription(topic.subscription)
-        write, now_ns, counts, connection, name = self._writer.write, self._now_ns, self.counts, topic.connection, topic.name
+        write, now_ns, counts, connection, name = (
+            self._writer.write,
+            self._now_ns,
+            self.counts,
+            topic.connection,
+            topic.name,
+        )
 
         def callback(data: bytes) -> None:
             counts[name] += 1
             write(connection, now_ns(), data)
 
-        qos = rig_qos(depth) if reliable and not transient_local else subscription_qos(
-            reliable, depth, transient_local=transient_local)
-        topic.subscription = self.node.create_subscription(topic.cls, name, callback, qos, raw=True)
+        qos = (
+            rig_qos(depth)
+            if reliable and not transient_local
+            else subscription_qos(reliable, depth, transient_local=transient_local)
+        )
+        topic.subscription = self.node.create_subscription(
+            topic.cls, name, callback, qos, raw=True
+        )
         topic.reliable = reliable
         topic.transient_local = transient_local
 
@@ -249,8 +322,12 @@ class Recorder:
         """
         taken = 0
         for subscription in self.node.subscriptions:
-            handle, msg_type, raw, callback = (subscription.handle, subscription.msg_type,
-                                               subscription.raw, subscription.callback)
+            handle, msg_type, raw, callback = (
+                subscription.handle,
+                subscription.msg_type,
+                subscription.raw,
+                subscription.callback,
+            )
             while True:
                 with handle:
                     msg_info = handle.take_message(msg_type, raw)
@@ -356,10 +433,20 @@ class GraphRecorder(Recorder):
         log: Called with one line for every topic subscribed or skipped.
     """
 
-    def __init__(self, node: Node, path: Path, *, selection: TopicSelection, storage: str = 'mcap',
-                 depth: int = 1000, custom_data: Mapping[str, str] | None = None,
-                 log: Callable[[str], None] | None = None) -> None:
-        super().__init__(node, path, storage=storage, qos_depth=depth, custom_data=custom_data, topics=())
+    def __init__(
+        self,
+        node: Node,
+        path: Path,
+        *,
+        selection: TopicSelection,
+        storage: str = 'mcap',
+        depth: int = 1000,
+        custom_data: Mapping[str, str] | None = None,
+        log: Callable[[str], None] | None = None,
+    ) -> None:
+        super().__init__(
+            node, path, storage=storage, qos_depth=depth, custom_data=custom_data, topics=()
+        )
         self.selection = selection
         self.log = log or (lambda line: None)
         self.skipped: dict[str, str] = {}
@@ -369,7 +456,9 @@ class GraphRecorder(Recorder):
         if not infos:
             return True, False, []
         reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
-        transient = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+        transient = all(
+            i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos
+        )
         return reliable, transient, [_qos_from_rclpy(i.qos_profile) for i in infos]
 
     def discover(self) -> list[str]:
@@ -387,8 +476,12 @@ class GraphRecorder(Recorder):
                 if topic.reliable and self.node.count_publishers(name):
                     reliable, transient, _ = self._publisher_qos(name)
                     if not reliable:
-                        self.subscribe(topic, reliable=False, transient_local=False, depth=self.qos_depth)
-                        self.log(f'{name}: a best-effort publisher joined: now subscribed best effort')
+                        self.subscribe(
+                            topic, reliable=False, transient_local=False, depth=self.qos_depth
+                        )
+                        self.log(
+                            f'{name}: a best-effort publisher joined: now subscribed best effort'
+                        )
                 continue
             if not self.node.count_publishers(name):
                 continue  # only subscribers so far: no type and QoS to match yet
@@ -397,13 +490,21 @@ class GraphRecorder(Recorder):
                 self.log(f'{name}: published with several types {types}: recording {msgtype}')
             reliable, transient, offered = self._publisher_qos(name)
             try:
-                self.add_topic(name, msgtype, reliable=reliable, transient_local=transient,
-                               depth=self.qos_depth, offered=offered)
+                self.add_topic(
+                    name,
+                    msgtype,
+                    reliable=reliable,
+                    transient_local=transient,
+                    depth=self.qos_depth,
+                    offered=offered,
+                )
             except Exception as error:  # noqa: BLE001 - an unknown type is skipped, not fatal
                 self.skipped[name] = f'{type(error).__name__}: {error}'
                 self.log(f'{name}: not recorded ({msgtype}: {self.skipped[name]})')
                 continue
-            qos = ('reliable' if reliable else 'best effort') + (', transient local' if transient else '')
+            qos = ('reliable' if reliable else 'best effort') + (
+                ', transient local' if transient else ''
+            )
             self.log(f'recording {name} [{msgtype}] ({qos})')
             new.append(name)
         return new

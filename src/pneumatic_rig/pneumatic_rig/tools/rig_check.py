@@ -4,6 +4,7 @@ The nodes declare the same keys as ROS parameters; this is the check the ROS-les
 before they use a rig, so a misspelt, missing, mistyped or implausible value is one
 :class:`ConfigError` naming the file and the key.
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping
@@ -30,8 +31,20 @@ NODE_KEYS = {
 }
 #: Key prefixes each node's core objects read (and refuse unknown keys under).
 NODE_PREFIXES = {
-    'plant_simulator': ('integration_step_s', 'gas.', 'load.', 'pneumatics.', 'valve_a.', 'valve_b.',
-                        'flow_control_a.', 'flow_control_b.', 'friction.', 'initial.', 'sensors.', 'faults.'),
+    'plant_simulator': (
+        'integration_step_s',
+        'gas.',
+        'load.',
+        'pneumatics.',
+        'valve_a.',
+        'valve_b.',
+        'flow_control_a.',
+        'flow_control_b.',
+        'friction.',
+        'initial.',
+        'sensors.',
+        'faults.',
+    ),
     'valve_driver': ('pwm.',),
     'controller': ('pid.', 'sample_period_s', 'mode', 'duty_cycle_law'),
     'reference': ('reference.',),
@@ -47,7 +60,9 @@ def _check_node_keys(node: str, params: Mapping[str, Any], source: str) -> None:
             raise ConfigError(source, f'{node}.{key}', f'unknown key for node {node}')
 
 
-def check_rig(nodes: Mapping[str, Mapping[str, Any]], *, source: str, with_reference: bool = False) -> None:
+def check_rig(
+    nodes: Mapping[str, Mapping[str, Any]], *, source: str, with_reference: bool = False
+) -> None:
     """Raise :class:`ConfigError` for the first problem in a rig's node sections."""
     for node in NODE_KEYS:
         _check_node_keys(node, nodes.get(node, {}), source)
@@ -64,7 +79,9 @@ def check_rig(nodes: Mapping[str, Mapping[str, Any]], *, source: str, with_refer
     period = driver.number('pwm.period_s', positive=True, unit='s')
     pulse = driver.number('pwm.min_pulse_width_s', 0.0, minimum=0.0, unit='s')
     if pulse >= period:
-        raise ConfigError(source, 'pwm.min_pulse_width_s', f'must be shorter than pwm.period_s ({period} s)')
+        raise ConfigError(
+            source, 'pwm.min_pulse_width_s', f'must be shorter than pwm.period_s ({period} s)'
+        )
     driver.number('command_timeout_s', positive=True, unit='s')
     driver.refuse_unknown(('pwm.',))
     ControllerParameters.from_parameters(nodes['controller'], source=source)

@@ -3,6 +3,7 @@
 A rig file is ``node_name: {ros__parameters: {...}}`` with ``/**`` for values every node
 shares; nested mappings flatten to dotted names, exactly as ``--params-file`` does.
 """
+
 from __future__ import annotations
 
 import os
@@ -12,12 +13,13 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-
 from pneumatic_rig_model.errors import ConfigError
 
 NODE_NAMES = ('plant_simulator', 'valve_driver', 'controller', 'reference')
 #: Parameters every rclpy node has; the rig file may set them for any node.
-STANDARD_PARAMETERS = frozenset({'use_sim_time', 'qos_overrides', 'start_type_description_service'})
+STANDARD_PARAMETERS = frozenset(
+    {'use_sim_time', 'qos_overrides', 'start_type_description_service'}
+)
 
 
 def config_directory() -> Path:
@@ -26,10 +28,14 @@ def config_directory() -> Path:
     if override:
         return Path(override)
     here = Path(__file__).resolve()
-    candidates = [here.parents[2] / 'config', here.parents[4] / 'config',
-                  Path(sys.prefix) / 'share' / 'pneumatic_rig' / 'config']
+    candidates = [
+        here.parents[2] / 'config',
+        here.parents[4] / 'config',
+        Path(sys.prefix) / 'share' / 'pneumatic_rig' / 'config',
+    ]
     try:
         from ament_index_python.packages import get_package_share_directory
+
         candidates.insert(0, Path(get_package_share_directory('pneumatic_rig')) / 'config')
     except Exception:  # noqa: BLE001 - no ament index: not installed with colcon
         pass
@@ -55,11 +61,19 @@ def flatten(tree: Mapping[str, Any], *, source: str, prefix: str = '') -> dict[s
 def parse_parameter_tree(document: Any, *, source: str) -> dict[str, dict[str, Any]]:
     """A loaded parameter file -> ``{node_name: flat parameters}`` with ``/**`` merged into each node."""
     if not isinstance(document, Mapping):
-        raise ConfigError(source, '<top level>', 'expected a mapping of node names to {ros__parameters: ...}')
+        raise ConfigError(
+            source, '<top level>', 'expected a mapping of node names to {ros__parameters: ...}'
+        )
     sections: dict[str, dict[str, Any]] = {}
     for node, body in document.items():
-        if not isinstance(body, Mapping) or set(body) != {'ros__parameters'} or not isinstance(body['ros__parameters'], Mapping):
-            raise ConfigError(source, str(node), 'expected exactly one key, ros__parameters, holding a mapping')
+        if (
+            not isinstance(body, Mapping)
+            or set(body) != {'ros__parameters'}
+            or not isinstance(body['ros__parameters'], Mapping)
+        ):
+            raise ConfigError(
+                source, str(node), 'expected exactly one key, ros__parameters, holding a mapping'
+            )
         sections[str(node)] = flatten(body['ros__parameters'], source=source)
     shared = sections.pop('/**', {})
     merged = {}
@@ -91,7 +105,9 @@ def parse_yaml(text: str, *, source: str) -> Any:
     except yaml.YAMLError as error:
         mark = getattr(error, 'problem_mark', None)
         where = f'line {mark.line + 1}' if mark is not None else '<yaml>'
-        raise ConfigError(source, where, f'cannot read as YAML: {getattr(error, "problem", error)}') from None
+        raise ConfigError(
+            source, where, f'cannot read as YAML: {getattr(error, "problem", error)}'
+        ) from None
 
 
 def find_config_file(name_or_path: str, directory: Path) -> Path | None:
@@ -108,5 +124,7 @@ def resolve_rig_file(name_or_path: str) -> Path:
     """``laship`` or ``laship.yaml`` -> the shipped file; an existing path -> itself."""
     found = find_config_file(name_or_path, config_directory())
     if found is None:
-        raise ConfigError(name_or_path, '<file>', f'no such rig file (looked in {config_directory()})')
+        raise ConfigError(
+            name_or_path, '<file>', f'no such rig file (looked in {config_directory()})'
+        )
     return found

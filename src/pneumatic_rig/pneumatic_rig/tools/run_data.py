@@ -6,6 +6,7 @@ messages, the bag log time otherwise. Times are kept as recorded (simulated
 runs start at 0 s, a real rig's bag at its epoch time); metrics and plots work
 relative to :meth:`RunData.start_time_s`. No rclpy here.
 """
+
 from __future__ import annotations
 
 import math
@@ -71,7 +72,11 @@ class TimeSeries:
 
     @classmethod
     def from_lists(
-        cls, t: Iterable[float], y: Iterable[float | bool], *, boolean: bool = False,
+        cls,
+        t: Iterable[float],
+        y: Iterable[float | bool],
+        *,
+        boolean: bool = False,
     ) -> TimeSeries:
         """Build from Python sequences: times [s] and values (bool if ``boolean``)."""
         t_arr = np.fromiter(t, dtype=np.float64)
@@ -241,11 +246,16 @@ class RunBuilder:
         self._y[signal].append(value)
 
     def build(
-        self, *, mode: str = 'position', scenario: str = '',
+        self,
+        *,
+        mode: str = 'position',
+        scenario: str = '',
         air_consumption_kg: float | None = None,
     ) -> RunData:
         """Return the collected samples as a :class:`RunData`."""
         return RunData.from_lists(
-            mode=mode, scenario=scenario, air_consumption_kg=air_consumption_kg,
+            mode=mode,
+            scenario=scenario,
+            air_consumption_kg=air_consumption_kg,
             **{name: (self._t[name], self._y[name]) for name in RunData.SIGNALS},
         )

@@ -20,6 +20,7 @@ Format::
         source: Locateli Fig. 8
         steady_state_error_m: {max: 3.0e-4}
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping
@@ -33,10 +34,27 @@ from pneumatic_rig_model.parameter_reader import ParameterReader
 from pneumatic_rig_model.reference import Profile, reference_from_parameters
 
 from .rig_check import check_rig
-from .rig_file import NODE_NAMES, config_directory, find_config_file, flatten, load_rig_file, read_yaml_file, resolve_rig_file
+from .rig_file import (
+    NODE_NAMES,
+    config_directory,
+    find_config_file,
+    flatten,
+    load_rig_file,
+    read_yaml_file,
+    resolve_rig_file,
+)
 
 SCENARIO_MODES = ('position', 'force', 'open_loop')
-_SCENARIO_KEYS = {'description', 'rig', 'duration_s', 'mode', 'reference', 'overrides', 'paper', 'faults'}
+_SCENARIO_KEYS = {
+    'description',
+    'rig',
+    'duration_s',
+    'mode',
+    'reference',
+    'overrides',
+    'paper',
+    'faults',
+}
 
 
 @dataclass
@@ -51,7 +69,9 @@ class Scenario:
     mode: str
     reference: Profile
     reference_parameters: dict[str, Any]  # flat, 'reference.' prefix
-    nodes: dict[str, dict[str, Any]]  # node name -> flat parameters (with /** merged and overrides applied)
+    nodes: dict[
+        str, dict[str, Any]
+    ]  # node name -> flat parameters (with /** merged and overrides applied)
     paper: dict[str, Any] = field(default_factory=dict)
     faults: list[Fault] = field(default_factory=list)
 
@@ -69,7 +89,9 @@ def resolve_scenario(name_or_path: str) -> Path:
     found = find_config_file(name_or_path, scenario_directory())
     if found is None:
         known = ', '.join(available_scenarios())
-        raise ConfigError(name_or_path, '<scenario>', f'no such scenario file or name (known: {known})')
+        raise ConfigError(
+            name_or_path, '<scenario>', f'no such scenario file or name (known: {known})'
+        )
     return found
 
 
@@ -78,14 +100,25 @@ def load_scenario(name_or_path: str) -> Scenario:
     path = resolve_scenario(name_or_path)
     source = str(path)
     document = read_yaml_file(path)
-    if not isinstance(document, Mapping) or set(document) != {'scenario'} or not isinstance(document['scenario'], Mapping):
+    if (
+        not isinstance(document, Mapping)
+        or set(document) != {'scenario'}
+        or not isinstance(document['scenario'], Mapping)
+    ):
         raise ConfigError(source, '<top level>', 'expected one key, scenario, holding a mapping')
     body = document['scenario']
     for key in body:
         if key not in _SCENARIO_KEYS:
-            raise ConfigError(source, f'scenario.{key}', f'unknown key (known: {", ".join(sorted(_SCENARIO_KEYS))})')
-    flat = flatten({k: v for k, v in body.items() if k in ('duration_s', 'mode', 'rig', 'description')},
-                   source=source, prefix='scenario.')
+            raise ConfigError(
+                source,
+                f'scenario.{key}',
+                f'unknown key (known: {", ".join(sorted(_SCENARIO_KEYS))})',
+            )
+    flat = flatten(
+        {k: v for k, v in body.items() if k in ('duration_s', 'mode', 'rig', 'description')},
+        source=source,
+        prefix='scenario.',
+    )
     reader = ParameterReader(flat, source=source, prefix='scenario.')
     rig_name = body.get('rig')
     if not isinstance(rig_name, str):
@@ -95,23 +128,38 @@ def load_scenario(name_or_path: str) -> Scenario:
     nodes = load_rig_file(rig_path)
     overrides = body.get('overrides', {}) or {}
     if not isinstance(overrides, Mapping):
-        raise ConfigError(source, 'scenario.overrides', 'expected a mapping of node names to parameters')
+        raise ConfigError(
+            source, 'scenario.overrides', 'expected a mapping of node names to parameters'
+        )
     for node, values in overrides.items():
         if node not in NODE_NAMES:
-            raise ConfigError(source, f'scenario.overrides.{node}', f'unknown node (known: {", ".join(NODE_NAMES)})')
+            raise ConfigError(
+                source,
+                f'scenario.overrides.{node}',
+                f'unknown node (known: {", ".join(NODE_NAMES)})',
+            )
         if not isinstance(values, Mapping):
-            raise ConfigError(source, f'scenario.overrides.{node}', 'expected a mapping of parameters')
+            raise ConfigError(
+                source, f'scenario.overrides.{node}', 'expected a mapping of parameters'
+            )
         nodes[node].update(flatten(values, source=source))
     reference_tree = body.get('reference')
     if not isinstance(reference_tree, Mapping):
-        raise ConfigError(source, 'scenario.reference', 'expected a mapping (kind: step | multi_step | sine | multi_sine | ramp, ...)')
+        raise ConfigError(
+            source,
+            'scenario.reference',
+            'expected a mapping (kind: step | multi_step | sine | multi_sine | ramp, ...)',
+        )
     reference_parameters = flatten(reference_tree, source=source, prefix='reference.')
     profile = reference_from_parameters(reference_parameters, source=source, prefix='reference.')
     nodes['reference'].update(reference_parameters)
     mode = reader.choice('mode', SCENARIO_MODES)
     if mode != 'open_loop':
         nodes['controller']['mode'] = mode
-    check_rig(nodes, source=f'{rig_path} (with the overrides of {source})' if overrides else str(rig_path))
+    check_rig(
+        nodes,
+        source=f'{rig_path} (with the overrides of {source})' if overrides else str(rig_path),
+    )
     faults = faults_from_parameters(body.get('faults', []) or [], source=source)
     if faults:  # the graph's plant_simulator applies them from its parameters
         nodes['plant_simulator'].update(faults_to_parameters(faults))

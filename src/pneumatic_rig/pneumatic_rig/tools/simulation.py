@@ -1,10 +1,10 @@
 """Build the closed loop of a scenario from its rig parameters and run it without middleware."""
+
 from __future__ import annotations
 
 from collections.abc import Callable
 
 import numpy as np
-
 from pneumatic_rig_model.closed_loop import ClosedLoop, LoopRecord
 from pneumatic_rig_model.controller import ControllerParameters, RigController
 from pneumatic_rig_model.duty_cycle import duty_cycle_law
@@ -33,12 +33,18 @@ def build_closed_loop(scenario: Scenario) -> ClosedLoop:
     driver = ParameterReader(scenario.nodes['valve_driver'], source=source, prefix='pwm.')
     period = driver.number('period_s', positive=True, unit='s')
     min_pulse = driver.number('min_pulse_width_s', 0.0, minimum=0.0, unit='s')
-    controller_parameters = ControllerParameters.from_parameters(scenario.nodes['controller'], source=source)
+    controller_parameters = ControllerParameters.from_parameters(
+        scenario.nodes['controller'], source=source
+    )
     controller = None if scenario.mode == 'open_loop' else RigController(controller_parameters)
     return ClosedLoop(
-        plant=plant, sensors=sensors, controller=controller,
-        pwm_a=Pwm(period, min_pulse_width_s=min_pulse), pwm_b=Pwm(period, min_pulse_width_s=min_pulse),
-        reference=scenario.reference, control_period_s=controller_parameters.sample_period_s,
+        plant=plant,
+        sensors=sensors,
+        controller=controller,
+        pwm_a=Pwm(period, min_pulse_width_s=min_pulse),
+        pwm_b=Pwm(period, min_pulse_width_s=min_pulse),
+        reference=scenario.reference,
+        control_period_s=controller_parameters.sample_period_s,
         open_loop_law=duty_cycle_law(controller_parameters.duty_cycle_law, source=source),
         faults=scenario.faults,
     )
@@ -64,7 +70,11 @@ def loop_record_to_run(record: LoopRecord, scenario: Scenario) -> RunData:
     """The topics the node graph would publish, as a :class:`RunData`."""
     t_sensor, t_control = record.sensor_time_s, record.control_time_s
     open_loop = scenario.mode == 'open_loop'
-    valid = record.reading_valid if record.reading_valid is not None else np.ones((t_sensor.size, 3), dtype=bool)
+    valid = (
+        record.reading_valid
+        if record.reading_valid is not None
+        else np.ones((t_sensor.size, 3), dtype=bool)
+    )
 
     def published(column: int, values: np.ndarray) -> TimeSeries:
         return TimeSeries(t_sensor[valid[:, column]], values[valid[:, column]])
@@ -79,7 +89,9 @@ def loop_record_to_run(record: LoopRecord, scenario: Scenario) -> RunData:
         encoder_position=published(0, record.encoder_position_m),
         pressure_a=published(1, record.pressure_a_pa),
         pressure_b=published(2, record.pressure_b_pa),
-        supply_pressure=TimeSeries(t_sensor, _supply_pressure(t_sensor, record.supply_pressure_pa, scenario.faults)),
+        supply_pressure=TimeSeries(
+            t_sensor, _supply_pressure(t_sensor, record.supply_pressure_pa, scenario.faults)
+        ),
         piston_position=TimeSeries(t_sensor, record.piston_position_m),
         piston_velocity=TimeSeries(t_sensor, record.piston_velocity_m_per_s),
         piston_effort=TimeSeries(t_sensor, record.piston_force_n),
@@ -89,7 +101,9 @@ def loop_record_to_run(record: LoopRecord, scenario: Scenario) -> RunData:
     )
 
 
-def simulate_scenario(scenario: Scenario, *, progress: Callable[[float], None] | None = None) -> RunData:
+def simulate_scenario(
+    scenario: Scenario, *, progress: Callable[[float], None] | None = None
+) -> RunData:
     """Run the scenario's closed loop in the core for its duration."""
     loop = build_closed_loop(scenario)
     return loop_record_to_run(loop.run(scenario.duration_s, progress=progress), scenario)

@@ -19,6 +19,7 @@ setpoint changes at every sample and the valves switch all along.
   reading) and the longest run of them, the plant's late ticks (a gap > 1.5 periods) and its
   longest gap, from the window opened at the recorder's start (SIGUSR1).
 """
+
 from __future__ import annotations
 
 import json
@@ -30,12 +31,18 @@ from pathlib import Path
 from typing import Any
 
 from . import topics as tp
-from .graph_runner import NodeProcesses, loopback_environment, node_parameters, read_stats, write_params_file
+from .graph_runner import (
+    NodeProcesses,
+    loopback_environment,
+    node_parameters,
+    read_stats,
+    write_params_file,
+)
 from .scenario import load_scenario
 
 __all__ = ['soak', 'lost_messages']
 
-MB = 2 ** 20
+MB = 2**20
 
 
 def _last_join(events: list[list[int]] | list[tuple[int, int]]) -> tuple[int, int] | None:
@@ -48,7 +55,9 @@ def _last_join(events: list[list[int]] | list[tuple[int, int]]) -> tuple[int, in
     return joined
 
 
-def lost_messages(stats: list[dict[str, Any]], recorded: dict[str, int]) -> dict[str, dict[str, int]]:
+def lost_messages(
+    stats: list[dict[str, Any]], recorded: dict[str, int]
+) -> dict[str, dict[str, int]]:
     """Per topic: published after the recorder's match, recorded, and lost (= published - recorded)."""
     out: dict[str, dict[str, int]] = {}
     for node in stats:
@@ -70,9 +79,17 @@ def _fit_mb_per_min(samples: list[tuple[float, float]]) -> float | None:
     return float(np.polyfit(t, y, 1)[0])
 
 
-def soak(duration_s: float, *, out_dir: Path | None = None, domain_id: int | None = None,
-         scenario: str = 'laship_sine_8mm', sample_every_s: float = 5.0, warmup_s: float = 5.0,
-         qos_depth: int | None = None, progress: Any = None) -> dict[str, Any]:
+def soak(
+    duration_s: float,
+    *,
+    out_dir: Path | None = None,
+    domain_id: int | None = None,
+    scenario: str = 'laship_sine_8mm',
+    sample_every_s: float = 5.0,
+    warmup_s: float = 5.0,
+    qos_depth: int | None = None,
+    progress: Any = None,
+) -> dict[str, Any]:
     """Run the soak for ``duration_s`` [s] of recording; return the figures (see the module docstring).
 
     ``out_dir`` keeps the bag, the logs and the node statistics (default: a temporary
@@ -116,7 +133,9 @@ def soak(duration_s: float, *, out_dir: Path | None = None, domain_id: int | Non
         children = NodeProcesses(params, namespace='', env=env, log_dir=root / 'logs')
         # the loop runs (duty commands flow) before the recorder joins: its match then comes last
         seen: list[int] = []
-        probe = listener.create_subscription(Float64, 'valve_b/duty_cycle', lambda m: seen.append(1), rig_qos())
+        probe = listener.create_subscription(
+            Float64, 'valve_b/duty_cycle', lambda m: seen.append(1), rig_qos()
+        )
         executor = make_executor('events', context=context)
         executor.add_node(listener)
         deadline = time.monotonic() + 60.0
@@ -128,8 +147,12 @@ def soak(duration_s: float, *, out_dir: Path | None = None, domain_id: int | Non
         executor.remove_node(listener)
         executor.shutdown()
         listener.destroy_subscription(probe)
-        recorder = Recorder(listener, root / 'run', qos_depth=depth,
-                            custom_data={'pneumatic_rig.scenario': scenario, 'pneumatic_rig.mode': 'position'})
+        recorder = Recorder(
+            listener,
+            root / 'run',
+            qos_depth=depth,
+            custom_data={'pneumatic_rig.scenario': scenario, 'pneumatic_rig.mode': 'position'},
+        )
         take_all = recorder.take_all
         wanted = [tp.resolve(t, '') for t in tp.RIG_TOPICS]
         deadline = time.monotonic() + 30.0
@@ -170,7 +193,10 @@ def soak(duration_s: float, *, out_dir: Path | None = None, domain_id: int | Non
             if proc.poll() is None:
                 os.kill(proc.pid, signal.SIGINT)
         stop_deadline = time.monotonic() + 10.0
-        while any(p.poll() is None for p in children.procs.values()) and time.monotonic() < stop_deadline:
+        while (
+            any(p.poll() is None for p in children.procs.values())
+            and time.monotonic() < stop_deadline
+        ):
             if not take_all():
                 time.sleep(0.0005)
         drain = time.monotonic() + 1.0
@@ -195,19 +221,27 @@ def soak(duration_s: float, *, out_dir: Path | None = None, domain_id: int | Non
     for name, series in memory.items():
         after = [s for s in series if s[0] >= warmup_s] or series
         result['memory'][name] = {
-            'rss_start_mb': round(after[0][1] / MB, 2), 'rss_end_mb': round(after[-1][1] / MB, 2),
+            'rss_start_mb': round(after[0][1] / MB, 2),
+            'rss_end_mb': round(after[-1][1] / MB, 2),
             'rss_growth_mb': round((after[-1][1] - after[0][1]) / MB, 2),
             'uss_growth_mb': round((after[-1][2] - after[0][2]) / MB, 2),
-            'rss_slope_mb_per_min': None if (f := _fit_mb_per_min([(t, r) for t, r, _ in after])) is None else round(f, 3),
+            'rss_slope_mb_per_min': None
+            if (f := _fit_mb_per_min([(t, r) for t, r, _ in after])) is None
+            else round(f, 3),
         }
     by_node = {s['node'].strip('/'): s for s in stats}
     ctrl = by_node.get('controller', {})
     plant = by_node.get('plant_simulator', {})
     result['deadlines'] = {
-        'controller_samples': ctrl.get('window_samples'), 'controller_missed': ctrl.get('missed_deadlines'),
-        'controller_longest_miss': ctrl.get('longest_miss'), 'controller_late_samples': ctrl.get('late_samples'),
-        'plant_samples': plant.get('window_samples'), 'plant_late_ticks': plant.get('late_ticks'),
-        'plant_max_tick_gap_ms': None if plant.get('max_tick_gap_s') is None else round(plant['max_tick_gap_s'] * 1e3, 2),
+        'controller_samples': ctrl.get('window_samples'),
+        'controller_missed': ctrl.get('missed_deadlines'),
+        'controller_longest_miss': ctrl.get('longest_miss'),
+        'controller_late_samples': ctrl.get('late_samples'),
+        'plant_samples': plant.get('window_samples'),
+        'plant_late_ticks': plant.get('late_ticks'),
+        'plant_max_tick_gap_ms': None
+        if plant.get('max_tick_gap_s') is None
+        else round(plant['max_tick_gap_s'] * 1e3, 2),
         'failsafes': by_node.get('valve_driver', {}).get('window_failsafes'),
         'window_s': ctrl.get('window_s'),
     }

@@ -4,6 +4,7 @@ Topic names are relative, so a namespace (``__ns:=/rig1``) moves a whole rig;
 only ``/clock`` is absolute. This module never imports rclpy: the ROS-less
 tools (``simulate``, ``metrics``, ``plot``) use it as well as the nodes.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -62,8 +63,12 @@ TOPICS: tuple[Topic, ...] = (
     Topic('chamber_a/pressure', FLUID_PRESSURE, True, 'chamber a absolute pressure [Pa]'),
     Topic('chamber_b/pressure', FLUID_PRESSURE, True, 'chamber b absolute pressure [Pa]'),
     Topic('supply/pressure', FLUID_PRESSURE, True, 'supply absolute pressure [Pa]'),
-    Topic('piston/state', JOINT_STATE, True,
-          'ground truth position [m], velocity [m/s], effort = net pneumatic force [N]'),
+    Topic(
+        'piston/state',
+        JOINT_STATE,
+        True,
+        'ground truth position [m], velocity [m/s], effort = net pneumatic force [N]',
+    ),
     Topic('control_effort', FLOAT64, False, 'controller output u in [-1, 1]'),
     Topic('valve_a/duty_cycle', FLOAT64, False, 'PWM duty cycle of valve a in [0, 1]'),
     Topic('valve_b/duty_cycle', FLOAT64, False, 'PWM duty cycle of valve b in [0, 1]'),

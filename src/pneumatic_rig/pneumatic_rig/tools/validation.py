@@ -1,4 +1,5 @@
 """``pneumatic-rig validate``: every paper scenario, the paper's figures beside ours, in VALIDATION.md."""
+
 from __future__ import annotations
 
 import math
@@ -14,10 +15,16 @@ from .scenario import available_scenarios, load_scenario
 CHECKS = ('max', 'min', 'value')
 
 
-def check_metric(ours: float | None, spec: Mapping[str, Any], *, source: str, key: str) -> tuple[str, bool | None]:
+def check_metric(
+    ours: float | None, spec: Mapping[str, Any], *, source: str, key: str
+) -> tuple[str, bool | None]:
     """``(paper figure as text, whether ours meets it)``; None when we have no value."""
     if not isinstance(spec, Mapping) or not (set(spec) & set(CHECKS)):
-        raise ConfigError(source, f'scenario.paper.{key}', 'expected {max: v}, {min: v} or {value: v, tolerance_percent: p}')
+        raise ConfigError(
+            source,
+            f'scenario.paper.{key}',
+            'expected {max: v}, {min: v} or {value: v, tolerance_percent: p}',
+        )
     if 'value' in spec:
         value, tolerance = float(spec['value']), float(spec.get('tolerance_percent', 20.0))
         text = f'{value:.4g} (±{tolerance:g} %)'
@@ -31,36 +38,69 @@ def check_metric(ours: float | None, spec: Mapping[str, Any], *, source: str, ke
     return text, ok
 
 
-def validate(out_dir: Path, *, scenarios: Sequence[str] | None = None,
-             simulate: Callable[..., dict] | None = None, progress: bool = True) -> str:
+def validate(
+    out_dir: Path,
+    *,
+    scenarios: Sequence[str] | None = None,
+    simulate: Callable[..., dict] | None = None,
+    progress: bool = True,
+) -> str:
     """Simulate every scenario with a ``paper`` section; write and return ``out_dir/VALIDATION.md``'s path."""
     if simulate is None:
         from .cli import simulate_to as simulate
     out_dir.mkdir(parents=True, exist_ok=True)
-    names = list(scenarios) if scenarios else [n for n in available_scenarios() if 'source' in load_scenario(n).paper]
-    lines = ['# Validation against the papers', '',
-             'Each scenario simulated with `pneumatic-rig simulate`; the paper\'s figure beside ours.', '']
+    names = (
+        list(scenarios)
+        if scenarios
+        else [n for n in available_scenarios() if 'source' in load_scenario(n).paper]
+    )
+    lines = [
+        '# Validation against the papers',
+        '',
+        "Each scenario simulated with `pneumatic-rig simulate`; the paper's figure beside ours.",
+        '',
+    ]
     summary: list[tuple[str, int, int]] = []
     for name in names:
         scenario = load_scenario(name)
         metrics = simulate(name, out_dir / name, progress=progress)
         paper = dict(scenario.paper)
         source = str(paper.pop('source', ''))
-        lines += [f'## {name}', '', scenario.description + (f' — paper: {source}' if source else ''), '',
-                  '| metric | paper | ours | |', '|---|---|---|---|']
+        lines += [
+            f'## {name}',
+            '',
+            scenario.description + (f' — paper: {source}' if source else ''),
+            '',
+            '| metric | paper | ours | |',
+            '|---|---|---|---|',
+        ]
         passed = total = 0
         for key, spec in paper.items():
             ours = metrics.get(key)
             text, ok = check_metric(ours, spec, source=str(scenario.path), key=key)
             total += 1
             passed += bool(ok)
-            shown = 'n/a' if ours is None else (f'{ours:.4g}' if isinstance(ours, float) and math.isfinite(ours) else str(ours))
-            lines.append(f'| `{key}` | {text} | {shown} | {"ok" if ok else ("—" if ok is None else "**off**")} |')
+            shown = (
+                'n/a'
+                if ours is None
+                else (
+                    f'{ours:.4g}' if isinstance(ours, float) and math.isfinite(ours) else str(ours)
+                )
+            )
+            lines.append(
+                f'| `{key}` | {text} | {shown} | {"ok" if ok else ("—" if ok is None else "**off**")} |'
+            )
         if not total:
-            lines.append('| (the paper publishes no figures for this run: compare the plots) | | | |')
+            lines.append(
+                '| (the paper publishes no figures for this run: compare the plots) | | | |'
+            )
         lines += ['', f'![overview]({name}/overview.png)', '']
         summary.append((name, passed, total))
-    lines[4:4] = ['| scenario | paper figures met |', '|---|---|'] + [f'| {n} | {p} / {t} |' for n, p, t in summary] + ['']
+    lines[4:4] = (
+        ['| scenario | paper figures met |', '|---|---|']
+        + [f'| {n} | {p} / {t} |' for n, p, t in summary]
+        + ['']
+    )
     report = out_dir / 'VALIDATION.md'
     report.write_text('\n'.join(lines) + '\n', encoding='utf-8')
     return str(report)
