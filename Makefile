@@ -1,7 +1,8 @@
 # Top-level commands for a machine without ROS 2 (they also work beside a sourced ROS 2).
 #   make setup   .venv with everything pinned in requirements.txt (idempotent)
 #   make demo    the main job
-#   make test    the whole suite (what .ci/run calls)
+#   make lint    ruff check + ruff format --check (ruff.toml)
+#   make test    lint, then the whole suite (what .ci/run calls)
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -14,7 +15,7 @@ ifeq ($(ROS_DISTRO),humble)
 export ROS_LOCALHOST_ONLY ?= 1
 endif
 
-.PHONY: setup demo test bench soak clean clean-cache
+.PHONY: setup demo lint test bench soak clean clean-cache
 
 setup: $(STAMP)
 
@@ -28,9 +29,14 @@ $(STAMP): requirements.txt src/pneumatic_rig_model/setup.py src/pneumatic_rig/se
 demo: setup
 	$(VENV)/bin/pneumatic-rig demo
 
+# ruff.toml: pyflakes, pycodestyle (99 columns), import order, bugbear, annotations
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
 # The wall-clock tests (several processes each) run alone after the parallel part, so that the
 # other xdist worker's load cannot make them miss their deadlines.
-test: setup
+test: lint
 	$(VPY) -m pytest -m "not realtime"
 	$(VPY) -m pytest -m realtime -n 0
 
