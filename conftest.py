@@ -2,46 +2,30 @@
 
 * Discovery stays on this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``,
   and ``ROS_LOCALHOST_ONLY=1`` on Humble) unless the caller set them.
-* ``ros_domain_id``: a domain id of its own for each test, from the xdist worker, a
-  per-session salt and a per-worker counter, so tests on the two workers (and a second
-  pytest session beside this one) do not hear each other.
+* ``ros_domain_id``: a domain id of its own for each test
+  (:func:`pneumatic_rig.tools.domains.next_domain_id`, shared with the harness plugin), so
+  tests on the two workers (and a second pytest session beside this one) do not hear each other.
+* Every rig node is strict (``PNEUMATIC_RIG_STRICT_CALLBACKS=1``, inherited by the node
+  processes tests start): an exception in a callback fails the test that exercises it.
 * ``ros``: a factory of :class:`RosHarness` (private ``Context`` in that domain, an
   EventsExecutor, a probe node, ``/clock`` publishing for sim-time tests).
 """
 
 from __future__ import annotations
 
-import itertools
 import os
 import time
-import zlib
 from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
+from pneumatic_rig.nodes.callback_guard import STRICT_ENV
+from pneumatic_rig.tools.domains import next_domain_id
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault(STRICT_ENV, '1')
 if os.environ.get('ROS_DISTRO') == 'humble':  # Jazzy deprecates it (and warns at every node start)
     os.environ.setdefault('ROS_LOCALHOST_ONLY', '1')
-
-_COUNTER = itertools.count()
-_DOMAINS = 200  # ids 10..209 (Fast DDS ports stay valid up to 232)
-
-
-def _worker_index() -> int:
-    worker = os.environ.get('PYTEST_XDIST_WORKER', 'gw0')
-    digits = ''.join(ch for ch in worker if ch.isdigit())
-    return int(digits or 0)
-
-
-def _session_salt() -> int:
-    uid = os.environ.get('PYTEST_XDIST_TESTRUNUID') or str(os.getppid())
-    return zlib.crc32(uid.encode()) % _DOMAINS
-
-
-def next_domain_id() -> int:
-    """A fresh ROS domain id for this worker."""
-    return 10 + (_session_salt() + 97 * _worker_index() + next(_COUNTER)) % _DOMAINS
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -151,13 +151,10 @@ def counted_publisher(node: Any, msg_type: Any, topic: str, qos: Any) -> Any:
     holder: dict[str, str] = {}
 
     def on_matched(info: Any) -> None:
-        try:
-            name = holder['name']
-            node.matched_at.setdefault(name, []).append(
-                (int(info.current_count), node.published.get(name, 0))
-            )
-        except Exception:  # noqa: BLE001 - an event callback never raises
-            pass
+        name = holder['name']
+        node.matched_at.setdefault(name, []).append(
+            (int(info.current_count), node.published.get(name, 0))
+        )
 
     if os.environ.get('PNEUMATIC_RIG_STATS_DIR'):
         publisher = node.create_publisher(
@@ -178,8 +175,8 @@ def on_clock_reset(node: Any, callback: Any) -> Any:
 
     rcl re-arms every timer after a backward jump (``rcl_timer`` time-jump handler: the next
     call is one period after the new time); the nodes reset their own state likewise, as if
-    they had been created at the new time. The callback runs inside the ``/clock`` delivery;
-    an exception in it is logged, never raised. Returns the jump handle (keep it alive).
+    they had been created at the new time. The callback runs inside the ``/clock`` delivery
+    (guard it: :func:`~pneumatic_rig.nodes.callback_guard.guarded`). Returns the jump handle (keep it alive).
     """
     from rclpy.clock import JumpThreshold
     from rclpy.duration import Duration
@@ -187,11 +184,8 @@ def on_clock_reset(node: Any, callback: Any) -> Any:
     clock = node.get_clock()
 
     def post(jump: Any) -> None:
-        try:
-            if jump.delta.nanoseconds < 0:
-                callback(clock.now().nanoseconds)
-        except Exception as error:  # noqa: BLE001
-            node.get_logger().error(f'clock reset: {error}', throttle_duration_sec=1.0)
+        if jump.delta.nanoseconds < 0:
+            callback(clock.now().nanoseconds)
 
     threshold = JumpThreshold(
         min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=False
@@ -301,11 +295,15 @@ def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> 
     """The ``main()`` of every rig node: init, build, spin until SIGINT/SIGTERM, clean up.
 
     Exit status 2 with one FATAL line for an unusable parameter file or parameter
-    (:class:`~pneumatic_rig_model.errors.ConfigError`), 0 otherwise.
+    (:class:`~pneumatic_rig_model.errors.ConfigError`); 1 when a strict node's callback
+    raised (:mod:`~pneumatic_rig.nodes.callback_guard`: the traceback is logged, then the
+    node stops); 0 otherwise (a production node logs its callback errors and lives on).
     """
     from pneumatic_rig_model.errors import ConfigError
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
+
+    from .callback_guard import CallbackError
 
     reduce_timer_slack()  # before rclpy.init: the middleware's threads inherit it
     install_reset_handler()
@@ -325,16 +323,23 @@ def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> 
         logger.fatal(f'cannot start: {error}')
         rclpy.try_shutdown()
         return 2
+    status = 0
     try:
         spin_node(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except CallbackError as error:  # a strict node (tests): the run that started it fails
+        logger.fatal(f'stopped: {error}')
+        status = 1
     finally:
+        summary = node.callback_errors.summary()
+        if summary is not None:
+            logger.error(summary)
         write_stats(node)  # before the linger: the window ends with the spinning
         linger_if_counted()
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return status
 
 
 def linger_if_counted(seconds: float = 0.3) -> None:

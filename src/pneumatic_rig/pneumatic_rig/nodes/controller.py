@@ -52,6 +52,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64
 
 from . import parameters as P
+from .callback_guard import CallbackErrors, guarded
 from .common import (
     counted_publisher,
     fast_now_ns,
@@ -179,6 +180,7 @@ class Controller(Node):
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        self.callback_errors = CallbackErrors(self.get_fully_qualified_name(), self.get_logger())
         P.declare(self, SPECS)
         self._source = self.get_fully_qualified_name()
         self._flat = P.flat_values(self, SPECS)
@@ -293,6 +295,7 @@ class Controller(Node):
         )
 
     # -- inputs ----------------------------------------------------------------------
+    @guarded('setpoint')
     def _on_setpoint(self, msg: Float64) -> None:
         self.callback_count += 1
         value = msg.data
@@ -368,54 +371,42 @@ class Controller(Node):
         self._pb_ns = t
         return True
 
+    @guarded('encoder/position')
     def _on_encoder(self, msg: JointState) -> None:
         self.callback_count += 1
-        try:
-            self._encoder_value(msg)
-        except Exception as error:  # noqa: BLE001 - callbacks never raise
-            self.get_logger().error(f'encoder/position: {error}', throttle_duration_sec=1.0)
+        self._encoder_value(msg)
 
+    @guarded('chamber_a/pressure')
     def _on_pa(self, msg: FluidPressure) -> None:
         self.callback_count += 1
-        try:
-            self._pa_value(msg)
-        except Exception as error:  # noqa: BLE001
-            self.get_logger().error(f'chamber_a/pressure: {error}', throttle_duration_sec=1.0)
+        self._pa_value(msg)
 
+    @guarded('chamber_b/pressure')
     def _on_pb(self, msg: FluidPressure) -> None:
         self.callback_count += 1
-        try:
-            self._pb_value(msg)
-        except Exception as error:  # noqa: BLE001
-            self.get_logger().error(f'chamber_b/pressure: {error}', throttle_duration_sec=1.0)
+        self._pb_value(msg)
 
+    @guarded('encoder/position')
     def _on_encoder_trigger(self, msg: JointState) -> None:
         self.callback_count += 1
-        try:
-            if self._encoder_value(msg) and self._x_ns >= self._next_due_ns:
-                self._sample(self._x_ns)
-        except Exception as error:  # noqa: BLE001
-            self.get_logger().error(f'encoder/position: {error}', throttle_duration_sec=1.0)
+        if self._encoder_value(msg) and self._x_ns >= self._next_due_ns:
+            self._sample(self._x_ns)
 
+    @guarded('chamber_a/pressure')
     def _on_pa_trigger(self, msg: FluidPressure) -> None:
         self.callback_count += 1
-        try:
-            if self._pa_value(msg):
-                t = min(self._pa_ns, self._pb_ns)
-                if t >= self._next_due_ns:
-                    self._sample(t)
-        except Exception as error:  # noqa: BLE001
-            self.get_logger().error(f'chamber_a/pressure: {error}', throttle_duration_sec=1.0)
+        if self._pa_value(msg):
+            t = min(self._pa_ns, self._pb_ns)
+            if t >= self._next_due_ns:
+                self._sample(t)
 
+    @guarded('chamber_b/pressure')
     def _on_pb_trigger(self, msg: FluidPressure) -> None:
         self.callback_count += 1
-        try:
-            if self._pb_value(msg):
-                t = min(self._pa_ns, self._pb_ns)
-                if t >= self._next_due_ns:
-                    self._sample(t)
-        except Exception as error:  # noqa: BLE001
-            self.get_logger().error(f'chamber_b/pressure: {error}', throttle_duration_sec=1.0)
+        if self._pb_value(msg):
+            t = min(self._pa_ns, self._pb_ns)
+            if t >= self._next_due_ns:
+                self._sample(t)
 
     def _on_timer(self) -> None:
         self.callback_count += 1
@@ -428,6 +419,7 @@ class Controller(Node):
         self._last_sample_ns = None
         self._next_due_ns = 0
 
+    @guarded('clock reset')
     def _on_clock_reset(self, now_ns: int) -> None:
         """Sim time went back: restart as if created at ``now_ns`` (the setpoint is kept)."""
         self.resets += 1
@@ -440,76 +432,72 @@ class Controller(Node):
         )
 
     # -- the sample ------------------------------------------------------------------
+    @guarded('control sample')
     def _sample(self, t_ns: int) -> None:
-        try:
-            period = self._period_ns
-            last = self._last_sample_ns
-            if last is not None and t_ns - last > self._reading_timeout_ns:
-                self.restarts += 1
-                self.get_logger().warning(
-                    f'no reading for {(t_ns - last) * 1e-9:.3f} s: controller restarted',
-                    throttle_duration_sec=1.0,
-                )
-                self._restart()
-                last = None
-            if self._grid_origin_ns is None:
-                self._grid_origin_ns = t_ns - period // 2
-            origin = self._grid_origin_ns
-            if self._grid_samples < GRID_SETTLE_SAMPLES:
-                self._grid_samples += 1
-                phase = (t_ns - origin) % period
-                if (
-                    phase < period // 2
-                ):  # earlier in its slot than the first reading: that one came late
-                    origin = self._grid_origin_ns = origin - (period // 2 - phase)
-            slot = (t_ns - origin) // period
-            self._next_due_ns = origin + (slot + 1) * period
-            dt = self._period_s
-            if last is not None:
-                slots = round((t_ns - last) / period)
-                if slots > 1:
-                    self.missed_deadlines += slots - 1
-                    if slots - 1 > self.longest_miss:
-                        self.longest_miss = slots - 1
-                    dt = slots * self._period_s
-            self._last_sample_ns = t_ns
-            # the latest setpoint received strictly before the sample (never one of the same instant)
-            setpoint = self._sp if self._sp_ns < t_ns else self._sp_prev
-            if setpoint is None:
-                return  # nothing to track yet: no command (the valve driver stays de-energised)
-            if self.mode == 'open_loop':
-                u = -1.0 if setpoint < -1.0 else (1.0 if setpoint > 1.0 else float(setpoint))
-                duty_a, duty_b = self._law(u)
-            else:
-                u, duty_a, duty_b = self.core.update(setpoint, self._x, self._pa, self._pb, dt)
-                self.last_error = setpoint - (
-                    self._x
-                    if self.mode == 'position'
-                    else self.core.measured_value(self._x, self._pa, self._pb)
-                )
-            self.sample_count += 1
-            # the duty cycles first: they are on the loop's critical path, the effort is for the record
-            self._msg_a.data = duty_a
-            self._pub_a.publish(self._msg_a)
-            self._msg_b.data = duty_b
-            self._pub_b.publish(self._msg_b)
-            published, keys = self.published, self._keys
-            published[keys[1]] += 1
-            published[keys[2]] += 1
-            if self._only_subscribed and self.sample_count % self._lookup_every == 1:
-                self._effort_wanted = self._pub_u.get_subscription_count() > 0
-            if self._effort_wanted:
-                self._msg_u.data = u
-                self._pub_u.publish(self._msg_u)
-                published[keys[0]] += 1
-            if self._sensor_trigger:
-                lateness = self._now_ns() - t_ns
-                if lateness > period:
-                    self.late_samples += 1
-        except Exception as error:  # noqa: BLE001 - callbacks never raise; the valve driver fail-safes
-            self.get_logger().error(
-                f'control sample failed: {error}; no command sent', throttle_duration_sec=1.0
+        period = self._period_ns
+        last = self._last_sample_ns
+        if last is not None and t_ns - last > self._reading_timeout_ns:
+            self.restarts += 1
+            self.get_logger().warning(
+                f'no reading for {(t_ns - last) * 1e-9:.3f} s: controller restarted',
+                throttle_duration_sec=1.0,
             )
+            self._restart()
+            last = None
+        if self._grid_origin_ns is None:
+            self._grid_origin_ns = t_ns - period // 2
+        origin = self._grid_origin_ns
+        if self._grid_samples < GRID_SETTLE_SAMPLES:
+            self._grid_samples += 1
+            phase = (t_ns - origin) % period
+            if (
+                phase < period // 2
+            ):  # earlier in its slot than the first reading: that one came late
+                origin = self._grid_origin_ns = origin - (period // 2 - phase)
+        slot = (t_ns - origin) // period
+        self._next_due_ns = origin + (slot + 1) * period
+        dt = self._period_s
+        if last is not None:
+            slots = round((t_ns - last) / period)
+            if slots > 1:
+                self.missed_deadlines += slots - 1
+                if slots - 1 > self.longest_miss:
+                    self.longest_miss = slots - 1
+                dt = slots * self._period_s
+        self._last_sample_ns = t_ns
+        # the latest setpoint received strictly before the sample (never one of the same instant)
+        setpoint = self._sp if self._sp_ns < t_ns else self._sp_prev
+        if setpoint is None:
+            return  # nothing to track yet: no command (the valve driver stays de-energised)
+        if self.mode == 'open_loop':
+            u = -1.0 if setpoint < -1.0 else (1.0 if setpoint > 1.0 else float(setpoint))
+            duty_a, duty_b = self._law(u)
+        else:
+            u, duty_a, duty_b = self.core.update(setpoint, self._x, self._pa, self._pb, dt)
+            self.last_error = setpoint - (
+                self._x
+                if self.mode == 'position'
+                else self.core.measured_value(self._x, self._pa, self._pb)
+            )
+        self.sample_count += 1
+        # the duty cycles first: they are on the loop's critical path, the effort is for the record
+        self._msg_a.data = duty_a
+        self._pub_a.publish(self._msg_a)
+        self._msg_b.data = duty_b
+        self._pub_b.publish(self._msg_b)
+        published, keys = self.published, self._keys
+        published[keys[1]] += 1
+        published[keys[2]] += 1
+        if self._only_subscribed and self.sample_count % self._lookup_every == 1:
+            self._effort_wanted = self._pub_u.get_subscription_count() > 0
+        if self._effort_wanted:
+            self._msg_u.data = u
+            self._pub_u.publish(self._msg_u)
+            published[keys[0]] += 1
+        if self._sensor_trigger:
+            lateness = self._now_ns() - t_ns
+            if lateness > period:
+                self.late_samples += 1
 
     def reset_stats(self) -> None:
         """Start a measurement window: deadline counts from here (SIGUSR1, benchmarks)."""

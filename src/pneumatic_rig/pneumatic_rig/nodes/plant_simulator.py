@@ -82,6 +82,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
 
 from . import parameters as P
+from .callback_guard import CallbackErrors, guarded
 from .common import (
     counted_publisher,
     fast_now_ns,
@@ -468,6 +469,7 @@ class PlantSimulator(Node):
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        self.callback_errors = CallbackErrors(self.get_fully_qualified_name(), self.get_logger())
         P.declare(self, PLANT_SPECS + SENSOR_SPECS + NODE_SPECS + FAULT_SPECS)
         source = self._source = self.get_fully_qualified_name()
         count = self.get_parameter('cylinders').value
@@ -725,56 +727,51 @@ class PlantSimulator(Node):
             self._apply_faults(t_change)
         self._integrate(now_ns)
 
+    @guarded('valve gate of cylinder {0}')
     def _on_gate(self, index: int, valve: int, msg: Bool) -> None:
         self.callback_count += 1
-        try:
-            now_ns = self._now_ns()
-            if self._changes_ns and self._changes_ns[0] <= now_ns:
-                self._advance_to(now_ns)  # a fault instant on the way: every cylinder through it
-            elif len(self.cylinders) > 1:
-                self._integrate_cylinder(
-                    index, now_ns
-                )  # the other cylinders catch up at the next tick
-            else:
-                self._integrate(now_ns)
-            self._gates[index, valve] = bool(msg.data)
-        except Exception as error:  # noqa: BLE001 - callbacks never raise
-            self.get_logger().error(
-                f'valve gate of cylinder {index}: {error}', throttle_duration_sec=1.0
-            )
+        now_ns = self._now_ns()
+        if self._changes_ns and self._changes_ns[0] <= now_ns:
+            self._advance_to(now_ns)  # a fault instant on the way: every cylinder through it
+        elif len(self.cylinders) > 1:
+            self._integrate_cylinder(
+                index, now_ns
+            )  # the other cylinders catch up at the next tick
+        else:
+            self._integrate(now_ns)
+        self._gates[index, valve] = bool(msg.data)
 
+    @guarded('plant step')
     def _on_timer(self) -> None:
         self.callback_count += 1
-        try:
-            t0 = time.perf_counter_ns()
-            now_ns = self._now_ns()
-            if (
-                now_ns < self._last_ns
-            ):  # the clock went back without a jump callback (system time): go on from here
+        t0 = time.perf_counter_ns()
+        now_ns = self._now_ns()
+        if (
+            now_ns < self._last_ns
+        ):  # the clock went back without a jump callback (system time): go on from here
+            self._set_time(now_ns)
+        if not self._started:
+            # the plant runs from its creation; but a first step after a slow start-up
+            # (executor creation, discovery) starts the clock of the plant here instead
+            self._started = True
+            if now_ns - self._last_ns > 2 * self._period_ns:
                 self._set_time(now_ns)
-            if not self._started:
-                # the plant runs from its creation; but a first step after a slow start-up
-                # (executor creation, discovery) starts the clock of the plant here instead
-                self._started = True
-                if now_ns - self._last_ns > 2 * self._period_ns:
-                    self._set_time(now_ns)
-            last_tick = self._last_tick_ns
-            if last_tick is not None:
-                gap = now_ns - last_tick
-                if gap > self.max_tick_gap_ns:
-                    self.max_tick_gap_ns = gap
-                if gap * 2 > 3 * self._period_ns:
-                    self.late_ticks += 1
-            self._last_tick_ns = now_ns
-            self._advance_to(now_ns)
-            self._publish(now_ns)
-            spent = time.perf_counter_ns() - t0
-            self.tick_time_ns += spent
-            if spent > self.max_tick_time_ns:
-                self.max_tick_time_ns = spent
-        except Exception as error:  # noqa: BLE001
-            self.get_logger().error(f'plant step failed: {error}', throttle_duration_sec=1.0)
+        last_tick = self._last_tick_ns
+        if last_tick is not None:
+            gap = now_ns - last_tick
+            if gap > self.max_tick_gap_ns:
+                self.max_tick_gap_ns = gap
+            if gap * 2 > 3 * self._period_ns:
+                self.late_ticks += 1
+        self._last_tick_ns = now_ns
+        self._advance_to(now_ns)
+        self._publish(now_ns)
+        spent = time.perf_counter_ns() - t0
+        self.tick_time_ns += spent
+        if spent > self.max_tick_time_ns:
+            self.max_tick_time_ns = spent
 
+    @guarded('clock reset')
     def _on_clock_reset(self, now_ns: int) -> None:
         """Sim time went back: every cylinder restarts from its initial state at ``now_ns``."""
         self.resets += 1
@@ -881,6 +878,7 @@ class PlantSimulator(Node):
             self._advance_to(now_ns)  # up to now with the faults so far
             self._set_faults(faults, now_ns)
         except Exception as error:  # noqa: BLE001 - never half a change: the old faults stay
+            self.callback_errors.report('fault parameters', error)
             return SetParametersResult(successful=False, reason=f'faults: {error}')
         self._fault_flat = would_be
         self.get_logger().info(

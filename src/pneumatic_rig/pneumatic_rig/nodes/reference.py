@@ -25,6 +25,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64
 
 from . import parameters as P
+from .callback_guard import CallbackErrors, guarded
 from .common import (
     counted_publisher,
     fast_now_ns,
@@ -102,6 +103,7 @@ class Reference(Node):
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        self.callback_errors = CallbackErrors(self.get_fully_qualified_name(), self.get_logger())
         P.declare(self, SPECS)
         self._source = self.get_fully_qualified_name()
         self._flat = P.flat_values(self, REFERENCE_SPECS)
@@ -128,21 +130,20 @@ class Reference(Node):
         open_window(self)
         self.get_logger().info(f'reference: {self.profile!r}')
 
+    @guarded('reference')
     def _on_timer(self) -> None:
         self.callback_count += 1
-        try:
-            now_ns = self._clock_ns()
-            t_s = (now_ns - self._origin_ns) * 1e-9
-            value = self.profile.value(t_s if t_s > 0.0 else 0.0)
-            if value != self._last_value or now_ns - self._last_publish_ns >= self._repeat_ns:
-                self._msg.data = value
-                self._pub.publish(self._msg)
-                self.published[self._key] += 1
-                self._last_value = value
-                self._last_publish_ns = now_ns
-        except Exception as error:  # noqa: BLE001 - callbacks never raise
-            self.get_logger().error(f'reference: {error}', throttle_duration_sec=1.0)
+        now_ns = self._clock_ns()
+        t_s = (now_ns - self._origin_ns) * 1e-9
+        value = self.profile.value(t_s if t_s > 0.0 else 0.0)
+        if value != self._last_value or now_ns - self._last_publish_ns >= self._repeat_ns:
+            self._msg.data = value
+            self._pub.publish(self._msg)
+            self.published[self._key] += 1
+            self._last_value = value
+            self._last_publish_ns = now_ns
 
+    @guarded('clock reset')
     def _on_clock_reset(self, now_ns: int) -> None:
         """Sim time went back: the profile restarts at ``now_ns``."""
         self.resets += 1

@@ -42,6 +42,7 @@ from rclpy.node import Node
 from std_msgs.msg import Bool, Float64
 
 from . import parameters as P
+from .callback_guard import CallbackErrors, guarded
 from .common import (
     counted_publisher,
     fast_now_ns,
@@ -91,6 +92,7 @@ class ValveDriver(Node):
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        self.callback_errors = CallbackErrors(self.get_fully_qualified_name(), self.get_logger())
         P.declare(self, SPECS)
         source = self.get_fully_qualified_name()
         period = self.get_parameter('pwm.period_s').value
@@ -197,48 +199,41 @@ class ValveDriver(Node):
             return
         self._on_duty('b', duty)
 
+    @guarded('valve_{0}/duty_cycle')
     def _on_duty(self, valve: str, duty: float) -> None:
         self.callback_count += 1
-        try:
-            now_ns = self._clock_ns()
-            now_s = (now_ns - self._origin_ns) * 1e-9
-            self._advance(valve, now_s)
-            commands = self._commands[valve] = self._commands[valve] + 1
-            if commands % READER_LOOKUP_EVERY == 1:
-                self._look_up_gate_readers(valve)
-            self.pwm[valve].set_duty_cycle(duty)
-            self._commanded_ns[valve] = now_ns
-            self._commanded[valve] = True
-            if self.failsafe_active:
-                self.failsafe_active = False
-                for other in VALVES:  # the other valve's command is due within a timeout from here
-                    if not self._commanded[other]:
-                        self._commanded_ns[other] = now_ns
-                self._arm_watchdog(now_ns)
-                self.get_logger().info('duty commands again: valves re-armed')
-            self._schedule(valve, now_s)
-        except Exception as error:  # noqa: BLE001 - callbacks never raise
-            self.get_logger().error(
-                f'valve_{valve}/duty_cycle: {error}; command ignored', throttle_duration_sec=1.0
-            )
+        now_ns = self._clock_ns()
+        now_s = (now_ns - self._origin_ns) * 1e-9
+        self._advance(valve, now_s)
+        commands = self._commands[valve] = self._commands[valve] + 1
+        if commands % READER_LOOKUP_EVERY == 1:
+            self._look_up_gate_readers(valve)
+        self.pwm[valve].set_duty_cycle(duty)
+        self._commanded_ns[valve] = now_ns
+        self._commanded[valve] = True
+        if self.failsafe_active:
+            self.failsafe_active = False
+            for other in VALVES:  # the other valve's command is due within a timeout from here
+                if not self._commanded[other]:
+                    self._commanded_ns[other] = now_ns
+            self._arm_watchdog(now_ns)
+            self.get_logger().info('duty commands again: valves re-armed')
+        self._schedule(valve, now_s)
 
+    @guarded('valve_{0} PWM edge', on_error='_on_pwm_error')
     def _on_edge_timer(self, valve: str) -> None:
         self.callback_count += 1
-        try:
-            now_s = self._now_s()
-            scheduled = self._scheduled_s[valve]
-            # the timer fires at the ns-rounded edge; never advance short of the edge itself
-            target = (
-                now_s
-                if scheduled is None or now_s >= scheduled or scheduled - now_s > 1e-6
-                else scheduled
-            )
-            self._advance(valve, target)
-            self._scheduled_s[valve] = None
-            self._schedule(valve, now_s)
-        except Exception as error:  # noqa: BLE001
-            self.get_logger().error(f'valve_{valve} edge: {error}', throttle_duration_sec=1.0)
-            self._failsafe(f'PWM error on valve {valve}')
+        now_s = self._now_s()
+        scheduled = self._scheduled_s[valve]
+        # the timer fires at the ns-rounded edge; never advance short of the edge itself
+        target = (
+            now_s
+            if scheduled is None or now_s >= scheduled or scheduled - now_s > 1e-6
+            else scheduled
+        )
+        self._advance(valve, target)
+        self._scheduled_s[valve] = None
+        self._schedule(valve, now_s)
 
     def _look_up_gate_readers(self, valve: str) -> None:
         """Send an energised gate again if a subscriber joined since the last look-up.
@@ -262,43 +257,44 @@ class ValveDriver(Node):
         self._watchdog.timer_period_ns = max(1, deadline_ns - now_ns)
         self._watchdog.reset()
 
+    def _on_pwm_error(self, error: Exception, valve: str) -> None:
+        """A PWM edge failed: de-energise both valves (the hardware's driver would stop too)."""
+        self._failsafe(f'PWM error on valve {valve} ({type(error).__name__})')
+
+    @guarded('watchdog')
     def _on_watchdog(self) -> None:
         self.callback_count += 1
-        try:
-            if self.failsafe_active:
-                self._watchdog.cancel()  # the next command re-arms it
-                return
-            now_ns = self._clock_ns()
-            valve = min(VALVES, key=self._commanded_ns.__getitem__)
-            if now_ns - self._commanded_ns[valve] >= self._timeout_ns:
-                self._watchdog.cancel()
-                what = 'no new' if self._commanded[valve] else 'no'
-                self._failsafe(
-                    f'{what} duty command on valve_{valve}/duty_cycle within {self._timeout_s} s'
-                )
-            else:
-                self._arm_watchdog(now_ns)  # commands came meanwhile: the deadline moved
-        except Exception as error:  # noqa: BLE001 - callbacks never raise
-            self.get_logger().error(f'watchdog: {error}', throttle_duration_sec=1.0)
+        if self.failsafe_active:
+            self._watchdog.cancel()  # the next command re-arms it
+            return
+        now_ns = self._clock_ns()
+        valve = min(VALVES, key=self._commanded_ns.__getitem__)
+        if now_ns - self._commanded_ns[valve] >= self._timeout_ns:
+            self._watchdog.cancel()
+            what = 'no new' if self._commanded[valve] else 'no'
+            self._failsafe(
+                f'{what} duty command on valve_{valve}/duty_cycle within {self._timeout_s} s'
+            )
+        else:
+            self._arm_watchdog(now_ns)  # commands came meanwhile: the deadline moved
 
+    @guarded('fail-safe')
     def _failsafe(self, reason: str) -> None:
-        try:
-            now_s = self._now_s()
-            for valve in VALVES:
-                pwm = self.pwm[valve]
-                was_on = pwm.gate
-                pwm.reset(max(now_s, pwm.t_now_s))
-                self._edge_timer[valve].cancel()
-                self._scheduled_s[valve] = None
-                if was_on:
-                    self._publish_gate(valve, False)
-            self.failsafe_active = True
-            self.failsafe_count += 1
-            self._commanded = {v: False for v in VALVES}  # commands from before no longer count
-            self.get_logger().warning(f'fail-safe: {reason}; both valves de-energised')
-        except Exception as error:  # noqa: BLE001
-            self.get_logger().error(f'fail-safe failed: {error}', throttle_duration_sec=1.0)
+        now_s = self._now_s()
+        for valve in VALVES:
+            pwm = self.pwm[valve]
+            was_on = pwm.gate
+            pwm.reset(max(now_s, pwm.t_now_s))
+            self._edge_timer[valve].cancel()
+            self._scheduled_s[valve] = None
+            if was_on:
+                self._publish_gate(valve, False)
+        self.failsafe_active = True
+        self.failsafe_count += 1
+        self._commanded = {v: False for v in VALVES}  # commands from before no longer count
+        self.get_logger().warning(f'fail-safe: {reason}; both valves de-energised')
 
+    @guarded('clock reset')
     def _on_clock_reset(self, now_ns: int) -> None:
         """Sim time went back: restart as if created at ``now_ns`` (gates off, waiting for commands)."""
         self.resets += 1

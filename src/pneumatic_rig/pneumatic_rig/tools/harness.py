@@ -38,12 +38,10 @@ This module imports rclpy only when a run starts (the plugin loads in every pyte
 
 from __future__ import annotations
 
-import itertools
 import os
 import re
 import shutil
 import time
-import zlib
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,11 +50,12 @@ from typing import Any
 import numpy as np
 import pytest
 
+from .domains import next_domain_id
+
 __all__ = ['RigAssertionError', 'RigRun', 'run_rig']
 
 EXECUTIONS = ('lockstep', 'processes')
 _RUNS_KEY = pytest.StashKey[list]()
-_COUNTER = itertools.count()
 
 
 class RigAssertionError(AssertionError):
@@ -545,6 +544,7 @@ def _run_processes(
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
 
+    from ..nodes.callback_guard import STRICT_ENV
     from ..nodes.common import make_executor, reduce_timer_slack
     from . import topics as tp
     from .graph_runner import NodeProcesses, _custom_data, loopback_environment, write_params_file
@@ -555,6 +555,7 @@ def _run_processes(
     reduce_timer_slack()
     env = loopback_environment()
     env['ROS_DOMAIN_ID'] = str(domain_id)
+    env[STRICT_ENV] = '1'  # a callback error in one of our nodes fails the run (its traceback)
     ns = tp.normalize_namespace(namespace)
     names = ('plant_simulator', 'valve_driver') + (('controller',) if ours else ())
     executable = isinstance(controller, (list, tuple))
@@ -699,25 +700,13 @@ def pytest_configure(config: pytest.Config) -> None:
     )
 
 
-def _worker_index() -> int:
-    digits = ''.join(ch for ch in os.environ.get('PYTEST_XDIST_WORKER', 'gw0') if ch.isdigit())
-    return int(digits or 0)
-
-
-def _next_domain_id() -> int:
-    salt = (
-        zlib.crc32((os.environ.get('PYTEST_XDIST_TESTRUNUID') or str(os.getppid())).encode()) % 200
-    )
-    return 10 + (salt + 97 * _worker_index() + next(_COUNTER)) % 200
-
-
 @pytest.fixture
 def rig_domain_id(request: pytest.FixtureRequest) -> int:
     """This test's ROS domain: the project's ``ros_domain_id`` if defined, else a fresh one."""
     try:
         return int(request.getfixturevalue('ros_domain_id'))
     except pytest.FixtureLookupError:
-        return _next_domain_id()
+        return next_domain_id()
 
 
 @pytest.fixture

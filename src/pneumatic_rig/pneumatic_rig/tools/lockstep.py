@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import os
 import time
+import traceback
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,7 +55,14 @@ from ..nodes.valve_driver import ValveDriver
 from . import topics as tp
 from .recorder import Recorder
 
-__all__ = ['Lockstep', 'LockstepExecutor', 'LockstepStats', 'RigNodes', 'parameter_overrides']
+__all__ = [
+    'Lockstep',
+    'LockstepRunError',
+    'LockstepExecutor',
+    'LockstepStats',
+    'RigNodes',
+    'parameter_overrides',
+]
 
 EXECUTORS = ('lockstep', 'events', 'single')
 
@@ -287,6 +295,18 @@ class LockstepStats:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else float('inf')
 
 
+class LockstepRunError(RuntimeError):
+    """A callback raised during :meth:`Lockstep.run` (a rig node's strict guard, or a user's node).
+
+    The message carries the sim time and the original traceback (``__cause__``: the error).
+    """
+
+    def __init__(self, sim_time_s: float, error: BaseException) -> None:
+        trace = ''.join(traceback.format_exception(error)).rstrip()
+        super().__init__(f'the lockstep run failed at sim time {sim_time_s:.6f} s:\n{trace}')
+        self.sim_time_s = sim_time_s
+
+
 class Lockstep:
     """A lockstep run of one or more rigs (one namespace each) in one process.
 
@@ -360,6 +380,10 @@ class Lockstep:
                             ),
                         )
                     )
+                for node in made.values():
+                    errors = getattr(node, 'callback_errors', None)
+                    if errors is not None:
+                        errors.strict = True  # a bug fails the run (nodes/callback_guard.py)
                 self.rigs.append(RigNodes(namespace=tp.normalize_namespace(namespace), **made))
             if bag_path is not None:
                 for k, rig in enumerate(self.rigs):
@@ -594,28 +618,32 @@ class Lockstep:
         stats = LockstepStats(executor=self.executor_kind)
         wall0 = time.perf_counter()
         next_progress = 0.0
-        self.publish_clock(self._now_ns)
-        stats.spins += self.settle()
-        stalled = 0
-        while True:
-            due, timers = self._due()
-            if due is None or due > end_ns:
-                break
-            if due <= self._now_ns:  # a timer still due now (created or re-armed in a callback)
-                stalled += 1
-                if stalled > 100:  # it does not run: move on by 1 ns
-                    self.publish_clock(self._now_ns + 1)
+        try:
+            self.publish_clock(self._now_ns)
+            stats.spins += self.settle()
+            stalled = 0
+            while True:
+                due, timers = self._due()
+                if due is None or due > end_ns:
+                    break
+                # a timer still due now (created or re-armed in a callback)
+                if due <= self._now_ns:
+                    stalled += 1
+                    if stalled > 100:  # it does not run: move on by 1 ns
+                        self.publish_clock(self._now_ns + 1)
+                        stalled = 0
+                else:
                     stalled = 0
-            else:
-                stalled = 0
-                self.publish_clock(due)
-                stats.steps += 1
-            stats.spins += self.settle(timers)
-            if progress is not None:
-                wall = time.perf_counter() - wall0
-                if wall >= next_progress:
-                    progress(due * 1e-9)
-                    next_progress = wall + progress_interval_s
+                    self.publish_clock(due)
+                    stats.steps += 1
+                stats.spins += self.settle(timers)
+                if progress is not None:
+                    wall = time.perf_counter() - wall0
+                    if wall >= next_progress:
+                        progress(due * 1e-9)
+                        next_progress = wall + progress_interval_s
+        except Exception as error:
+            raise LockstepRunError(self._now_ns * 1e-9, error) from error
         if self._now_ns < end_ns:
             self.publish_clock(end_ns)
             stats.spins += self.settle()
