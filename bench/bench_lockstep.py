@@ -6,7 +6,8 @@ executor (our deterministic polling ``lockstep`` executor, rclpy's ``EventsExecu
 rclpy's ``SingleThreadedExecutor``), run the in-process lockstep graph with the recorder
 and report sim time / wall time. Every message crosses Fast DDS (publish -> rcl_take).
 
-    .venv/bin/python bench/bench_lockstep.py [--duration 4] [--executors lockstep,events,single] [--no-record] [--json out.json]
+    .venv/bin/python bench/bench_lockstep.py [--duration 4] [--executors lockstep,events,single]
+        [--no-record] [--json out.json]
 
 ``--no-record``: without the recorder (the graph's own cost; bench_message_floor.py prices both).
 
@@ -99,7 +100,8 @@ def main(argv: list[str] | None = None) -> int:
             )
     load = os.getloadavg()
     print(
-        f'load average during the benchmark: {load[0]:.2f} (2 cores: other processes share the CPU)'
+        f'load average during the benchmark: {load[0]:.2f} '
+        '(2 cores: other processes share the CPU)'
     )
     if args.json:
         args.json.write_text(

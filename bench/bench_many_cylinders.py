@@ -1,8 +1,8 @@
-"""Many cylinders in real time: for N = 1, 5, 10, 20, the highest sensor/control rate that holds, two ways.
+"""Many cylinders in real time: for N = 1, 5, 10, 20, the highest sensor/control rate that holds.
 
-The IPA paper's PASS seating system has 20 IPAs. Each trial runs N closed IPA loops (ipa_step's rig,
-P1's simulation gains; cylinder K steps from 0.05 m to 0.06 + 0.002 K m) in real time over Fast DDS,
-either way of :mod:`pneumatic_rig.tools.many_cylinders`:
+Two ways. The IPA paper's PASS seating system has 20 IPAs. Each trial runs N closed IPA loops
+(ipa_step's rig, P1's simulation gains; cylinder K steps from 0.05 m to 0.06 + 0.002 K m) in real
+time over Fast DDS, either way of :mod:`pneumatic_rig.tools.many_cylinders`:
 
 * ``namespaces``: N plant_simulator nodes (one per rig, each its own timer and kernel call);
 * ``vectorised``: one plant_simulator with ``cylinders: N`` (one timer, one kernel call for all).
@@ -11,27 +11,29 @@ The rest is the same both ways: N controllers, N valve drivers and N references,
 ``/rigK``. Processes (``python -m pneumatic_rig.tools.graph_runner NODE@NS ...``): the plant
 node(s) in one, every other node in another (``--layout rigs``, default: the duty cycles stay
 inside one process), or plants | controllers | valve drivers + references (``--layout roles``);
-on 2 cores, N x 4 one-node processes would spend the machine switching between them. Sensor rate = control
-rate = R (``publish_rate_hz``, ``sample_period_s = 1 / R``); the references evaluate their step at
-50 Hz (the step is all they publish); PWM as the rig file (20 ms).
+on 2 cores, N x 4 one-node processes would spend the machine switching between them. Sensor
+rate = control rate = R (``publish_rate_hz``, ``sample_period_s = 1 / R``); the references
+evaluate their step at 50 Hz (the step is all they publish); PWM as the rig file (20 ms).
 
-A trial: start, wait until every node is built, 2 s of warm-up, SIGUSR1 (every node starts its counts
-afresh), a window of ``--window`` seconds (the references step inside it), SIGINT; every node
-writes its counts at exit. R holds real time when, over the window:
+A trial: start, wait until every node is built, 2 s of warm-up, SIGUSR1 (every node starts its
+counts afresh), a window of ``--window`` seconds (the references step inside it), SIGINT; every
+node writes its counts at exit. R holds real time when, over the window:
 
 * the plant node(s) sampled >= 98 % of R x window, with <= 1 % late ticks (gap > 1.5 / R);
 * the controllers missed <= 1 % of their sample instants;
-* every loop closed: each cylinder within 1 mm of its own target at the end, its controller on that target;
+* every loop closed: each cylinder within 1 mm of its own target at the end, its controller on
+  that target;
 * no process died.
 
 Rates are tried upwards (``--rates``) until two in a row fail; the highest that held is reported.
-Below 100 Hz the PI gains of P1 (tuned at 1 kHz) no longer settle the step: not a real-time limit. Messages per second: published by all nodes
-in the window (``msgs_published_per_s``) and delivered to a subscriber (``msgs_delivered_per_s``:
-encoder, duty cycles, gates and setpoints have one; pressures, supply and piston/state have none
-here). CPU: % of one core per process over the window.
+Below 100 Hz the PI gains of P1 (tuned at 1 kHz) no longer settle the step: not a real-time
+limit. Messages per second: published by all nodes in the window (``msgs_published_per_s``) and
+delivered to a subscriber (``msgs_delivered_per_s``: encoder, duty cycles, gates and setpoints
+have one; pressures, supply and piston/state have none here). CPU: % of one core per process over
+the window.
 
-    .venv/bin/python bench/bench_many_cylinders.py [--counts 1 5 10 20] [--ways namespaces vectorised]
-        [--rates 100 200 ...] [--window 6] [--json out.json]
+    .venv/bin/python bench/bench_many_cylinders.py [--counts 1 5 10 20]
+        [--ways namespaces vectorised] [--rates 100 200 ...] [--window 6] [--json out.json]
 """
 
 from __future__ import annotations
@@ -230,7 +232,7 @@ def evaluate(
     )
     finals: dict[str, float] = {}
     for plant in plants:
-        for ns, x in zip(plant['namespaces'], plant['final_position_m']):
+        for ns, x in zip(plant['namespaces'], plant['final_position_m'], strict=True):
             key = '/' + '/'.join(p for p in (plant['node'].rsplit('/', 1)[0].strip('/'), ns) if p)
             finals[key] = x
     samples = [p['window_samples'] for p in plants]

@@ -27,7 +27,8 @@ come on top):
   the setpoint, the duty cycles and the clock; the real-time factor the messaging alone allows,
   and with the recorder's ``rosbags`` MCAP ``Writer.write`` of every message (``run`` records).
 
-    .venv/bin/python bench/bench_message_floor.py [--seconds 6] [--topics 20] [--rate 250] [--json out.json]
+    .venv/bin/python bench/bench_message_floor.py [--seconds 6] [--topics 20] [--rate 250]
+        [--json out.json]
 
 Prints figures; asserts nothing.
 """
@@ -35,12 +36,14 @@ Prints figures; asserts nothing.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 TYPES = ('Bool', 'Float64', 'JointState')
 
@@ -48,7 +51,8 @@ TYPES = ('Bool', 'Float64', 'JointState')
 # --------------------------------------------------------------------------- child processes
 
 
-def _message(kind: str):
+def _message(kind: str) -> tuple[Any, Any]:
+    """The message type ``kind`` and one sample message of it."""
     if kind == 'Bool':
         from std_msgs.msg import Bool
 
@@ -96,7 +100,7 @@ def child(role: str, kind: str, topics: int, rate_hz: float, seconds: float) -> 
         sub_node = rclpy.create_node('floor_sub')
         nodes.append(sub_node)
 
-        def on_message(_msg) -> None:
+        def on_message(_msg: Any) -> None:
             counts['taken'] += 1
 
         for k in range(topics):
@@ -173,7 +177,7 @@ def many_cylinders_floor(
     pwm_hz: float = 50.0,
     reference_hz: float = 50.0,
 ) -> dict[str, float]:
-    """CPU [% of one core] per process of the roles layout at the floor: messages and timers only."""
+    """CPU [% of one core] per process of the roles layout at the floor: messages, timers only."""
     enc, f64, gate = costs['JointState'], costs['Float64'], costs['Bool']
     timer = costs['timer']['callback_us']
     n = cylinders
@@ -204,10 +208,28 @@ def many_cylinders_floor(
 
 
 def highest_rate(costs: dict, cylinders: int, cores: int) -> float:
-    """The rate [Hz] at which the many-cylinder floor alone fills every core (an upper bound on what holds)."""
+    """The rate [Hz] at which the many-cylinder floor alone fills every core.
+
+    An upper bound on what holds.
+    """
     base = many_cylinders_floor(costs, cylinders, 0.0)['total']
     slope = many_cylinders_floor(costs, cylinders, 1.0)['total'] - base
     return (100.0 * cores - base) / slope
+
+
+def _publish_take_us(
+    pub: Any, msg: Any, msg_type: Any, messages: int, *handles: tuple[Any, bool]
+) -> float:
+    """CPU [us] per message of ``messages`` publishes, each followed by a take on ``handles``.
+
+    ``handles``: (subscription handle, raw) pairs.
+    """
+    start = time.process_time()
+    for _ in range(messages):
+        pub.publish(msg)
+        for handle, is_raw in handles:
+            handle.take_message(msg_type, is_raw)
+    return 1e6 * (time.process_time() - start) / messages
 
 
 #: One 1 kHz lockstep tick of laship_step_10mm: (type, topics of it, of which a node takes).
@@ -215,7 +237,7 @@ TICK = (('JointState', 2, 1), ('FluidPressure', 3, 0), ('Float64', 4, 3), ('Cloc
 
 
 def api_costs(domain_id: int, messages: int = 20000) -> dict[str, dict[str, float]]:
-    """CPU [us] of the bare rclpy calls in one process: publish, take (deserialized), take (raw)."""
+    """CPU [us] of the bare rclpy calls in one process: publish, take (deserialized), raw take."""
     import rclpy
     from pneumatic_rig.nodes.qos import rig_qos
     from rclpy.signals import SignalHandlerOptions
@@ -242,14 +264,7 @@ def api_costs(domain_id: int, messages: int = 20000) -> dict[str, dict[str, floa
                 msg_type, topic, lambda _m: None, rig_qos(), raw=True
             ).handle
 
-            def timed(*handles: tuple) -> float:
-                start = time.process_time()
-                for _ in range(messages):
-                    pub.publish(msg)
-                    for handle, is_raw in handles:
-                        handle.take_message(msg_type, is_raw)
-                return 1e6 * (time.process_time() - start) / messages
-
+            timed = functools.partial(_publish_take_us, pub, msg, msg_type, messages)
             timed((take, False), (raw, True))  # warm up
             both = timed((take, False), (raw, True))
             costs[kind] = {
@@ -264,7 +279,10 @@ def api_costs(domain_id: int, messages: int = 20000) -> dict[str, dict[str, floa
 
 
 def bag_write_us(messages: int = 20000) -> float:
-    """CPU [us] of one ``rosbags`` MCAP ``Writer.write`` of a serialized encoder message (the recorder's write)."""
+    """CPU [us] of one ``rosbags`` MCAP ``Writer.write`` of a serialized encoder message.
+
+    The recorder's write.
+    """
     import tempfile
 
     from rclpy.serialization import serialize_message
@@ -292,7 +310,10 @@ def bag_write_us(messages: int = 20000) -> float:
 def lockstep_floor(
     api: dict[str, dict[str, float]], write_us: float, tick_hz: float = 1000.0
 ) -> dict[str, float]:
-    """One lockstep tick's messaging (:data:`TICK`) at the bare calls' cost, without and with the recorder."""
+    """One lockstep tick's messaging (:data:`TICK`) at the bare calls' cost.
+
+    Without and with the recorder.
+    """
     graph_us = sum(
         count * api[kind]['publish_us'] + taken * api[kind]['take_us']
         for kind, count, taken in TICK
@@ -352,7 +373,8 @@ def main(argv: list[str] | None = None) -> int:
     cores = os.cpu_count() or 1
     floor = many_cylinders_floor(costs, args.cylinders, args.cylinder_rate)
     print(
-        f'\nmany cylinders, N = {args.cylinders} at {args.cylinder_rate:g} Hz, roles layout, floor '
+        f'\nmany cylinders, N = {args.cylinders} at {args.cylinder_rate:g} Hz, '
+        'roles layout, floor '
         f'({floor["messages_per_s"]:.0f} msg/s): '
         + ', '.join(f'{k} {v:.0f} %' for k, v in floor.items() if k != 'messages_per_s')
         + f' of {100 * cores} %'
@@ -370,11 +392,13 @@ def main(argv: list[str] | None = None) -> int:
     lockstep = lockstep_floor(api, bag_write_us())
     print(
         f'lockstep 1 kHz tick of laship_step_10mm ({sum(n for _, n, _ in TICK)} publishes, '
-        f'{sum(t for _, _, t in TICK)} taken by a node): {lockstep["graph_us_per_tick"]:.0f} us of bare messaging '
+        f'{sum(t for _, _, t in TICK)} taken by a node): '
+        f'{lockstep["graph_us_per_tick"]:.0f} us of bare messaging '
         f'per 1000 us tick -> real-time factor <= {lockstep["real_time_factor_bound"]:.2f}x'
     )
     print(
-        f'  recorded (each message also taken raw and written, {lockstep["bag_write_us"]:.1f} us per write): '
+        '  recorded (each message also taken raw and written, '
+        f'{lockstep["bag_write_us"]:.1f} us per write): '
         f'{lockstep["recorded_us_per_tick"]:.0f} us -> real-time factor <= '
         f'{lockstep["recorded_real_time_factor_bound"]:.2f}x'
     )

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from itertools import pairwise
 from pathlib import Path
 
 from pneumatic_rig.tools.rig_file import load_rig_file
@@ -37,7 +38,7 @@ def gating_run(parameters: PlantParameters) -> tuple[float, float, float, float]
     for k in range(round(15.0 / PERIOD)):
         duty_a, duty_b = PHASES[int(k * PERIOD) % len(PHASES)] if k * PERIOD < 14.0 else (1.0, 1.0)
         cuts = sorted({0.0, duty_a * PERIOD, duty_b * PERIOD, PERIOD})
-        for t0, t1 in zip(cuts[:-1], cuts[1:]):
+        for t0, t1 in pairwise(cuts):
             middle = 0.5 * (t0 + t1)
             plant.advance(t1 - t0, middle < duty_a * PERIOD, middle < duty_b * PERIOD)
         s = plant.state_vector
@@ -57,7 +58,8 @@ def main() -> None:
     print(f'plant alone, LASHIP, step {parameters.integration_step_s:g} s, {sim:.3f} s simulated:')
     print(f'  CPU time best of 5 {best * 1e3:.1f} ms, median {sorted(walls)[2] * 1e3:.1f} ms')
     print(
-        f'  real-time factor {sim / best:.0f}x (best), {sim / sorted(walls)[2]:.0f}x (median); target >= 200x'
+        f'  real-time factor {sim / best:.0f}x (best), {sim / sorted(walls)[2]:.0f}x (median); '
+        'target >= 200x'
     )
     print(
         f'  {best / (sim / parameters.integration_step_s) * 1e9:.0f} ns per integration step, '
@@ -67,11 +69,15 @@ def main() -> None:
     previous = None
     for step in (1e-4, 5e-5, 2.5e-5, 1.25e-5):
         _, x, pa, pb = gating_run(dataclasses.replace(parameters, integration_step_s=step))
-        line = f'  step {step:.3g} s: x_final {x * 1e3:.5f} mm, min p_a {pa:.1f} Pa, min p_b {pb:.1f} Pa'
+        line = (
+            f'  step {step:.3g} s: x_final {x * 1e3:.5f} mm, '
+            f'min p_a {pa:.1f} Pa, min p_b {pb:.1f} Pa'
+        )
         if previous is not None:
             line += (
                 f'  | vs step {2 * step:.3g}: dx {abs(x - previous[0]) * 1e6:.3f} um, '
-                f'dp_a {abs(pa - previous[1]) / previous[1] * 100:.4f} %, dp_b {abs(pb - previous[2]) / previous[2] * 100:.4f} %'
+                f'dp_a {abs(pa - previous[1]) / previous[1] * 100:.4f} %, '
+                f'dp_b {abs(pb - previous[2]) / previous[2] * 100:.4f} %'
             )
         print(line)
         previous = (x, pa, pb)

@@ -1,4 +1,4 @@
-"""Real time at 1 kHz, the four nodes as separate processes: loop latency, missed deadlines, CPU and memory.
+"""Real time at 1 kHz, the four nodes as separate processes: latency, missed deadlines, CPU, RAM.
 
 A probe node in this process (EventsExecutor) listens to ``encoder/position``,
 ``valve_b/duty_cycle`` and ``valve_b/gate`` while laship_step_10mm runs in real time.

@@ -1,4 +1,4 @@
-"""`pneumatic-rig simulate laship_step_10mm`: real-time factor of the loop alone and of the whole command.
+"""`pneumatic-rig simulate laship_step_10mm`: real-time factor of the loop and the whole command.
 
 Target (issue #3): >= 100x. Prints figures; asserts nothing.
 """
@@ -34,7 +34,8 @@ def main() -> None:
     print(f'simulate {SCENARIO} ({scenario.duration_s:g} s simulated):')
     print(
         f'  loop alone: CPU best {best * 1e3:.0f} ms, median {sorted(loops)[2] * 1e3:.0f} ms -> '
-        f'{scenario.duration_s / best:.0f}x (best), {scenario.duration_s / sorted(loops)[2]:.0f}x (median) real time; target >= 100x'
+        f'{scenario.duration_s / best:.0f}x (best), '
+        f'{scenario.duration_s / sorted(loops)[2]:.0f}x (median) real time; target >= 100x'
     )
     run = loop_record_to_run(record, scenario)
     with tempfile.TemporaryDirectory() as tmp:
@@ -47,7 +48,8 @@ def main() -> None:
         t3 = time.perf_counter()
         messages = sum(len(ts) for ts in run.series().values()) - 2 * len(run.piston_position)
         print(
-            f'  bag {t1 - t0:.2f} s ({messages} messages + /clock), metrics {(t2 - t1) * 1e3:.1f} ms, plots {t3 - t2:.2f} s'
+            f'  bag {t1 - t0:.2f} s ({messages} messages + /clock), '
+            f'metrics {(t2 - t1) * 1e3:.1f} ms, plots {t3 - t2:.2f} s'
         )
         commands = []
         for i in range(3):
@@ -70,7 +72,8 @@ def main() -> None:
             commands.append(time.perf_counter() - start)
         whole = min(commands)
         print(
-            f'  whole command (interpreter start, imports, loop, bag, metrics, plots): best {whole:.2f} s -> '
+            '  whole command (interpreter start, imports, loop, bag, metrics, plots): '
+            f'best {whole:.2f} s -> '
             f'{scenario.duration_s / whole:.1f}x real time'
         )
 

@@ -1,4 +1,6 @@
-"""Bad input over real DDS: every case refused or absorbed with a reason; no callback raises, no node dies.
+"""Bad input over real DDS: every case refused or absorbed with a reason.
+
+No callback raises, no node dies.
 
 Each node runs in this process against a probe node (the conftest ``ros`` harness, a ROS
 domain per test); warnings are read from ``/rosout``, parameters are set through the
@@ -12,6 +14,7 @@ import math
 import os
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -95,7 +98,7 @@ def driver(ros):  # noqa: ANN001, ANN201
 @pytest.mark.parametrize('value', BAD_NUMBERS + [-0.1, 1.5])
 @pytest.mark.parametrize('valve', ['a', 'b'])
 def test_bad_duty_cycles_are_rejected_with_one_throttled_warning_and_the_last_valid_one_kept(
-    driver, valve: str, value: float
+    driver: tuple[Any, ...], valve: str, value: float
 ) -> None:
     h, node, logs, duty, _ = driver
     duty[valve].publish(Float64(data=0.3))
@@ -116,7 +119,10 @@ def test_bad_duty_cycles_are_rejected_with_one_throttled_warning_and_the_last_va
 
 
 def test_rejected_commands_do_not_hold_off_the_fail_safe(ros) -> None:  # noqa: ANN001
-    """A controller that sends only garbage is a dead one: the valves are de-energised after the timeout."""
+    """A controller that sends only garbage is a dead one.
+
+    The valves are de-energised after the timeout.
+    """
     h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
     node = h.add(
         ValveDriver(
@@ -133,7 +139,7 @@ def test_rejected_commands_do_not_hold_off_the_fail_safe(ros) -> None:  # noqa: 
     assert node.failsafe_active and node.rejected['a'] == 30
 
 
-# --------------------------------------------------------------------------- setpoints and readings
+# -------------------------------------------------------------------------- setpoints and readings
 
 
 @pytest.fixture
@@ -172,7 +178,7 @@ def controller(ros):  # noqa: ANN001, ANN201
 
 @pytest.mark.parametrize('value', BAD_NUMBERS + [-0.01, 0.2])  # LASHIP stroke: [0, 0.16] m
 def test_bad_position_setpoints_are_rejected_and_the_last_valid_one_kept(
-    controller, value: float
+    controller: Callable[..., tuple[Any, ...]], value: float
 ) -> None:
     h, node, logs, out, setpoint, reading, _ = controller()
     setpoint.publish(Float64(data=0.0705))
@@ -215,7 +221,7 @@ def test_non_finite_readings_are_rejected(controller, value: float) -> None:  # 
 
 
 def test_late_and_bursty_readings(controller) -> None:  # noqa: ANN001
-    """A burst of readings: one sample per grid point, none missed; a late (older) reading is dropped."""
+    """A burst of readings: one sample per grid point, none missed; an older one is dropped."""
     h, node, logs, out, setpoint, reading, _ = controller()
     setpoint.publish(Float64(data=0.0705))
     h.spin_for(0.02)
@@ -234,7 +240,7 @@ def test_late_and_bursty_readings(controller) -> None:  # noqa: ANN001
     assert _errors(logs) == []
 
 
-# --------------------------------------------------------------------------- bursts into the plant and the driver
+# ------------------------------------------------------------ bursts into the plant and the driver
 
 
 def test_bursts_of_gates_and_duty_cycles_are_absorbed(ros) -> None:  # noqa: ANN001
@@ -268,7 +274,7 @@ def test_bursts_of_gates_and_duty_cycles_are_absorbed(ros) -> None:  # noqa: ANN
     assert _errors(logs) == []
 
 
-# --------------------------------------------------------------------------- the clock jumping back (sim time reset)
+# --------------------------------------------------------- the clock jumping back (sim time reset)
 
 
 def test_clock_jumping_back_restarts_the_plant_from_its_initial_state(ros) -> None:  # noqa: ANN001
@@ -363,11 +369,11 @@ def test_clock_jumping_back_restarts_the_driver_controller_and_reference(ros) ->
     assert _errors(logs) == []
 
 
-# --------------------------------------------------------------------------- parameters at run time
+# -------------------------------------------------------------------------- parameters at run time
 
 
 def _remote_set(
-    h, node_name: str, parameters: list[Parameter], *, atomically: bool = False
+    h: Any, node_name: str, parameters: list[Parameter], *, atomically: bool = False
 ) -> list[Any]:
     client = AsyncParameterClient(h.probe, node_name)
     assert h.spin_until(client.services_are_ready, 5.0)
@@ -415,7 +421,7 @@ REFUSED = [
     ids=[f'{n}-{p}-{v!r}' for n, p, v, _ in REFUSED],
 )
 def test_bad_parameters_are_refused_with_a_reason_and_the_node_keeps_running(
-    ros, node_name: str, name: str, value: Any, reason: str
+    ros: Callable[..., Any], node_name: str, name: str, value: Any, reason: str
 ) -> None:
     h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
     extra = REFERENCE if node_name == 'reference' else {}
@@ -479,7 +485,7 @@ def test_faults_change_at_run_time_atomically(ros) -> None:  # noqa: ANN001
     ]
 
 
-# --------------------------------------------------------------------------- malformed files: one clear error at start
+# ------------------------------------------------------- malformed files: one clear error at start
 
 
 def _start(command: list[str], ros_domain_id: int) -> subprocess.CompletedProcess[str]:
@@ -537,12 +543,20 @@ def test_a_malformed_parameter_file_is_one_fatal_line_and_exit_2(
     ('change', 'needle'),
     [
         (
-            'faults:\n      kind: [valve_stuck_sideways]\n      target: [a]\n      start_s: [1.0]\n      end_s: [2.0]\n'
+            'faults:\n'
+            '      kind: [valve_stuck_sideways]\n'
+            '      target: [a]\n'
+            '      start_s: [1.0]\n'
+            '      end_s: [2.0]\n'
             '      value: [0.0]\n',
             'valve_stuck_sideways',
         ),
         (
-            "faults:\n      kind: [supply_pressure]\n      target: ['']\n      start_s: [3.0]\n      end_s: [2.0]\n"
+            'faults:\n'
+            '      kind: [supply_pressure]\n'
+            "      target: ['']\n"
+            '      start_s: [3.0]\n'
+            '      end_s: [2.0]\n'
             '      value: [5.0e+5]\n',
             'end_s',
         ),
@@ -579,14 +593,23 @@ def test_bad_fault_or_cylinder_parameters_in_the_file_are_one_fatal_line(
     [
         ('scenario:\n  rig: laship\n  duration_s: [1.0\n', 'cannot read as YAML'),
         (
-            'scenario:\n  rig: laship\n  duration_s: 1.0\n  mode: position\n  reference: {kind: step, initial_value: 0.07, '
-            'final_value: 0.08, step_time_s: 0.5}\n  faults:\n    - {kind: valve_stuck_sideways, target: a, start_s: 0.1}\n',
+            'scenario:\n'
+            '  rig: laship\n'
+            '  duration_s: 1.0\n'
+            '  mode: position\n'
+            '  reference: {kind: step, initial_value: 0.07, final_value: 0.08, step_time_s: 0.5}\n'
+            '  faults:\n'
+            '    - {kind: valve_stuck_sideways, target: a, start_s: 0.1}\n',
             'valve_stuck_sideways',
         ),
         (
-            'scenario:\n  rig: laship\n  duration_s: 1.0\n  mode: position\n  reference: {kind: step, initial_value: 0.07, '
-            'final_value: 0.08, step_time_s: 0.5}\n  faults:\n    - {kind: sensor_dropout, target: position, start_s: 0.5, '
-            'end_s: 0.2}\n',
+            'scenario:\n'
+            '  rig: laship\n'
+            '  duration_s: 1.0\n'
+            '  mode: position\n'
+            '  reference: {kind: step, initial_value: 0.07, final_value: 0.08, step_time_s: 0.5}\n'
+            '  faults:\n'
+            '    - {kind: sensor_dropout, target: position, start_s: 0.5, end_s: 0.2}\n',
             'end_s',
         ),
     ],

@@ -44,8 +44,9 @@ def test_laship_sine_tracks_within_the_papers_simulated_0_4_mm(runs: dict) -> No
     assert m['overshoot_percent'] is None  # a sine has no step
 
 
-# Table II's settling time (5.8 s, 53 rise times) is not met (0.93 s): with the 35 % overshoot it would
-# take a response no plausible parameter set gives (see config/scenarios/ipa_step.yaml); not asserted.
+# Table II's settling time (5.8 s, 53 rise times) is not met (0.93 s): with the 35 % overshoot it
+# would take a response no plausible parameter set gives (see config/scenarios/ipa_step.yaml);
+# not asserted.
 @pytest.mark.parametrize(
     'key, paper', [('overshoot_percent', 35.3), ('peak_time_s', 0.2083), ('rise_time_s', 0.109)]
 )

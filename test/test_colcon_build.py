@@ -1,4 +1,7 @@
-"""The ROS path: the workspace builds with colcon, and a node starts from install/<pkg>/lib/<pkg> (what ros2 run runs)."""
+"""The ROS path: the workspace builds with colcon, and a node starts from the install space.
+
+From install/<pkg>/lib/<pkg>, what ros2 run runs.
+"""
 
 from __future__ import annotations
 

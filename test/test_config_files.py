@@ -1,4 +1,4 @@
-"""Every shipped rig and scenario file loads; every broken variant of one is refused, naming the key."""
+"""Every shipped rig and scenario file loads; a broken variant is refused, naming the key."""
 
 from __future__ import annotations
 

@@ -1,4 +1,7 @@
-"""Faults through the node graph (lockstep): the plant_simulator applies them, the bag shows them, simulate agrees."""
+"""Faults through the node graph (lockstep).
+
+The plant_simulator applies them, the bag shows them, simulate agrees.
+"""
 
 from __future__ import annotations
 
@@ -80,7 +83,10 @@ def _within(t: np.ndarray, start: float, end: float) -> np.ndarray:
 
 
 def test_run_agrees_with_simulate_under_a_valve_fault(tmp_path: Path, ros_domain_id: int) -> None:
-    """laship_step_10mm_valve_b_stuck_closed, shortened: the graph's piston follows simulate's within 0.1 mm."""
+    """laship_step_10mm_valve_b_stuck_closed, shortened.
+
+    The graph's piston follows simulate's within 0.1 mm.
+    """
     from pneumatic_rig.tools.simulation import simulate_scenario
 
     fault = Fault('valve_stuck_closed', 2.0, 3.0, 'b')
@@ -97,27 +103,26 @@ def test_run_agrees_with_simulate_under_a_valve_fault(tmp_path: Path, ros_domain
     assert np.max(np.abs(xg - xm)) < 1e-4
     during = (t > 2.3) & (t < 3.0)
     before = (t > 1.6) & (t < 2.0)
-    assert (
-        np.mean(xg[during]) - np.mean(xg[before]) > 5e-4
-    )  # chamber b exhausts: the piston is pushed off by > 0.5 mm
+    # chamber b exhausts: the piston is pushed off by > 0.5 mm
+    assert np.mean(xg[during]) - np.mean(xg[before]) > 5e-4
     events = json.loads(_custom(bag)['pneumatic_rig.fault_events'])
     assert [(e['event'], e['t_s']) for e in events] == [('start', 2.0), ('end', 3.0)]
     assert json.loads(_custom(bag)['pneumatic_rig.faults']) == [
         {'kind': 'valve_stuck_closed', 'target': 'b', 'start_s': 2.0, 'end_s': 3.0, 'value': 0.0}
     ]
-    # the stuck valve itself, in piston/state: spool b closed throughout, though its gate still switches
+    # the stuck valve itself, in piston/state: spool b closed throughout, though its gate still
+    # switches
     state = _joint_states(bag)
     assert state['names'] == ['piston', 'valve_a', 'valve_b']
-    stuck = _within(
-        state['t'], 2.0005, 3.0
-    )  # the sample at 2.0 s holds the state before the fault acts
+    # the sample at 2.0 s holds the state before the fault acts
+    stuck = _within(state['t'], 2.0005, 3.0)
     assert np.all(state['position'][stuck, 2] == 0.0)
     assert np.any(state['position'][_within(state['t'], 1.0, 2.0), 2] > 0.5)
     assert np.max(graph.gate_b.hold(state['t'][stuck])) == 1.0
 
 
-# one short IPA step (encoder, ideal valves, noisy pressure transducers) carries every fault with a direct
-# observable, each in its own window
+# one short IPA step (encoder, ideal valves, noisy pressure transducers) carries every fault with
+# a direct observable, each in its own window
 DIRECT_FAULTS = [
     Fault('valve_stuck_open', 0.30, 0.40, 'a'),
     Fault('valve_stuck_closed', 0.45, 0.55, 'b'),
@@ -143,15 +148,11 @@ def test_every_fault_with_a_direct_observable_shows_in_the_bag(
     bag = _run(scenario, tmp_path, ros_domain_id)
     run = read_bag(bag)
     state = _joint_states(bag)
-    ts, xs, opening_a, opening_b = (
-        state['t'],
-        state['position'][:, 0],
-        state['position'][:, 1],
-        state['position'][:, 2],
-    )
+    ts, opening_a, opening_b = state['t'], state['position'][:, 1], state['position'][:, 2]
     truth = run.piston_position
-    # valves: held open / closed whatever the gate says; slow: a spool between its ends for ~10 ms per edge
-    # (the sample at a fault's start holds the state before the fault acts: windows from the next one)
+    # valves: held open / closed whatever the gate says; slow: a spool between its ends for ~10 ms
+    # per edge (the sample at a fault's start holds the state before the fault acts: windows from
+    # the next one)
     assert np.all(opening_a[_within(ts, 0.3005, 0.40)] == 1.0)
     assert np.min(run.gate_a.hold(ts[_within(ts, 0.30, 0.40)])) == 0.0  # de-energised at times
     assert np.all(opening_b[_within(ts, 0.4505, 0.55)] == 0.0)
@@ -217,9 +218,12 @@ def step_baseline(
     ids=lambda f: f'{f.kind}_{f.target}'.rstrip('_'),
 )
 def test_plant_faults_change_the_ground_truth_from_their_start(
-    tmp_path: Path, ros_domain_id: int, step_baseline, fault: Fault
+    tmp_path: Path, ros_domain_id: int, step_baseline: tuple[dict[str, Any], Any], fault: Fault
 ) -> None:
-    """Against the fault-free run (lockstep is deterministic): piston/state identical before the start, not after."""
+    """Against the fault-free run (lockstep is deterministic).
+
+    piston/state is identical before the fault's start, not after.
+    """
     base, base_run = step_baseline
     scenario = _scenario(
         'ipa_step',

@@ -1,8 +1,13 @@
-"""The whole loop in lockstep: deterministic, identical across executors, rigs in namespaces independent, close to simulate."""
+"""The whole loop in lockstep.
+
+Deterministic, identical across executors, rigs in namespaces independent, close to simulate.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -30,7 +35,12 @@ def _messages(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
 
 
 def _run(
-    tmp: Path, name: str, rigs, duration: float, domain: int, executor: str = 'lockstep'
+    tmp: Path,
+    name: str,
+    rigs: Sequence[tuple[str, Mapping[str, Mapping[str, Any]]]],
+    duration: float,
+    domain: int,
+    executor: str = 'lockstep',
 ) -> Path:
     bag = tmp / name
     with Lockstep(rigs, bag_path=bag, domain_id=domain, executor=executor) as lockstep:
@@ -111,7 +121,10 @@ def test_harness_with_our_controller_reproduces_simulate(rig_run) -> None:  # no
 
 @pytest.mark.slow
 def test_run_agrees_with_simulate(tmp_path: Path, ros_domain_id: int) -> None:
-    """laship_sine_8mm through `run --in-process`: steady-state error within 0.05 mm, max tracking error within 10 %."""
+    """laship_sine_8mm through `run --in-process`.
+
+    Steady-state error within 0.05 mm, max tracking error within 10 %.
+    """
     from pneumatic_rig.tools.bag import read_bag
     from pneumatic_rig.tools.metrics import compute_metrics
     from pneumatic_rig.tools.simulation import simulate_scenario

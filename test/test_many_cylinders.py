@@ -1,9 +1,13 @@
-"""Many cylinders: one plant_simulator simulating three, each with its own valve driver, controller and reference (lockstep).
+"""Many cylinders: one plant_simulator simulating three (lockstep).
 
-(Two whole rigs under two namespaces not interfering: test_lockstep.py::test_rigs_in_namespaces_do_not_interfere.)
+Each cylinder has its own valve driver, controller and reference. (Two whole rigs under two
+namespaces not interfering: test_lockstep.py::test_rigs_in_namespaces_do_not_interfere.)
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
 import pytest
@@ -24,7 +28,7 @@ def _graph(way: str, count: int, targets=TARGETS):  # noqa: ANN001, ANN202
 
 
 @pytest.fixture(scope='module')
-def three_in_one_plant(domain_ids):  # noqa: ANN201
+def three_in_one_plant(domain_ids: Callable[[], int]) -> Iterator[tuple[Any, ...]]:
     specs = _graph('vectorised', 3)
     with GraphLockstep(specs, domain_id=domain_ids()) as graph:
         names = {name for name, _ in graph.clock_node.get_topic_names_and_types()}
@@ -70,9 +74,12 @@ def test_each_cylinder_has_the_design_topics_under_its_namespace(three_in_one_pl
 
 
 def test_a_cylinder_of_the_vectorised_plant_moves_as_a_plant_of_its_own(
-    three_in_one_plant, ros_domain_id: int
+    three_in_one_plant: tuple[Any, ...], ros_domain_id: int
 ) -> None:
-    """Cylinder 2 of three (seed + 1) against a lone rig with that seed and target (the 'namespaces' way)."""
+    """Cylinder 2 of three (seed + 1) against a lone rig with that seed and target.
+
+    The lone rig is built the 'namespaces' way.
+    """
     _, _, _, trace = three_in_one_plant
     specs = [s for s in _graph('namespaces', 2) if s.namespace == '/rig2']
     with GraphLockstep(specs, domain_id=ros_domain_id) as graph:
@@ -81,8 +88,8 @@ def test_a_cylinder_of_the_vectorised_plant_moves_as_a_plant_of_its_own(
         for _ in range(int(DURATION_S / 0.05)):
             graph.run(graph.now_ns * 1e-9 + 0.05)
             alone.append(float(plant._states[0, 0]))
-    # the same physics; only where the integration is split differs (the vectorised plant also stops at
-    # the other cylinders' gate edges): measured 2 nm
+    # the same physics; only where the integration is split differs (the vectorised plant also
+    # stops at the other cylinders' gate edges): measured 2 nm
     assert np.max(np.abs(np.array(alone) - trace[1])) < 1e-7, np.max(
         np.abs(np.array(alone) - trace[1])
     )

@@ -228,18 +228,21 @@ def test_mcap_library_decodes_every_message(tmp_path: Path) -> None:
 
     # Values, stamps, joint names, variance, frame ids.
     enc = got['/rig1/encoder/position']
-    for (log_time, msg), t, y in zip(enc, run.encoder_position.t, run.encoder_position.y):
+    for (log_time, msg), t, y in zip(
+        enc, run.encoder_position.t, run.encoder_position.y, strict=True
+    ):
         assert log_time == round(t * 1e9)
         assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == log_time
         assert msg.header.frame_id == ''
         assert list(msg.name) == ['piston']
         assert list(msg.position) == [y]
         assert list(msg.velocity) == [] and list(msg.effort) == []
-    for (log_time, msg), i in zip(got['/rig1/piston/state'], range(len(run.piston_position))):
+    states = got['/rig1/piston/state']
+    for (_, msg), i in zip(states, range(len(run.piston_position)), strict=True):
         assert list(msg.position) == [run.piston_position.y[i]]
         assert list(msg.velocity) == [run.piston_velocity.y[i]]
         assert list(msg.effort) == [run.piston_effort.y[i]]
-    for (log_time, msg), y in zip(got['/rig1/chamber_b/pressure'], run.pressure_b.y):
+    for (log_time, msg), y in zip(got['/rig1/chamber_b/pressure'], run.pressure_b.y, strict=True):
         assert msg.fluid_pressure == y
         assert msg.variance == 0.0
         assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == log_time
@@ -279,7 +282,7 @@ def test_sqlite3_bag_opens_with_sqlite(tmp_path: Path) -> None:
         ).fetchall()
     finally:
         con.close()
-    for (stamp, data), t, y in zip(raw, run.pressure_a.t, run.pressure_a.y):
+    for (stamp, data), t, y in zip(raw, run.pressure_a.t, run.pressure_a.y, strict=True):
         msg = TYPESTORE.deserialize_cdr(data, 'sensor_msgs/msg/FluidPressure')
         assert stamp == round(t * 1e9)
         assert msg.fluid_pressure == y
@@ -429,13 +432,13 @@ def test_foreign_bag_autodetects_namespace_and_uses_stamps(
     assert run.scenario == 'rig_recording'
     assert run.mode == 'position'
     assert run.air_consumption_kg is None
-    stamps, pos = zip(*truth['enc'])
+    stamps, pos = zip(*truth['enc'], strict=True)
     np.testing.assert_allclose(run.encoder_position.t, np.array(stamps) / 1e9, rtol=0, atol=1e-6)
     np.testing.assert_array_equal(run.encoder_position.y, pos)
-    stamps, pa = zip(*truth['pa'])
+    stamps, pa = zip(*truth['pa'], strict=True)
     np.testing.assert_allclose(run.pressure_a.t, np.array(stamps) / 1e9, rtol=0, atol=1e-6)
     np.testing.assert_array_equal(run.pressure_a.y, pa)
-    log, sp = zip(*truth['sp'])
+    log, sp = zip(*truth['sp'], strict=True)
     np.testing.assert_allclose(run.setpoint.t, np.array(log) / 1e9, rtol=0, atol=1e-6)
     np.testing.assert_array_equal(run.setpoint.y, sp)
     assert run.gate_a.y.tolist() == [g for _, g in truth['gate']]

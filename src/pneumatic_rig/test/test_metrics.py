@@ -1,4 +1,4 @@
-"""Metrics against independent oracles: analytic second-order step response, sines, switch counts."""
+"""Metrics against independent oracles: analytic second-order step response, sines, switchings."""
 
 from __future__ import annotations
 

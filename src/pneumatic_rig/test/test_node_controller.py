@@ -1,4 +1,7 @@
-"""controller alone against a probe node: the PID's output, sensor-triggered sampling, gains at run time, startup errors."""
+"""controller alone against a probe node.
+
+The PID's output, sensor-triggered sampling, gains at run time, startup errors.
+"""
 
 from __future__ import annotations
 
@@ -124,8 +127,11 @@ def test_a_bad_parameter_file_value_exits_with_code_2_and_one_clear_line(
 
 
 def test_a_late_first_reading_does_not_leave_the_sample_grid_on_the_slot_boundaries(loop) -> None:  # noqa: ANN001
-    """1 kHz readings jittering by +-0.1 ms after a first one 0.45 ms late: every reading is a sample,
-    none is dropped as 'same slot' and no deadline is counted as missed."""
+    """1 kHz readings jittering by +-0.1 ms after a first one 0.45 ms late.
+
+    Every reading is a sample, none is dropped as 'same slot' and no deadline is counted as
+    missed.
+    """
     h, node, out, setpoint, reading = loop
     h.publish_clock(500_000)
     setpoint.publish(Float64(data=0.0705))

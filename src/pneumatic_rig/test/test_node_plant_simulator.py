@@ -1,4 +1,7 @@
-"""plant_simulator alone against a probe node, over Fast DDS on loopback (sim time, --params-file)."""
+"""plant_simulator alone against a probe node, over Fast DDS on loopback.
+
+Sim time, ``--params-file``.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""reference alone against a probe node: the profile on setpoint (sim time), changes at run time."""
+"""reference alone against a probe node: the profile on setpoint (sim time), run-time changes."""
 
 from __future__ import annotations
 

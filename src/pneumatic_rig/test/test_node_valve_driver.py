@@ -1,4 +1,7 @@
-"""valve_driver alone against a probe node: PWM edge timing (sim time), fail-safe timing (real time), parameters."""
+"""valve_driver alone against a probe node.
+
+PWM edge timing (sim time), fail-safe timing (real time), parameters.
+"""
 
 from __future__ import annotations
 
@@ -57,7 +60,10 @@ def test_parameters_from_the_params_file_and_validated_changes(ros) -> None:  # 
 
 
 def test_edges_at_the_pwm_timing_in_sim_time(ros) -> None:  # noqa: ANN001
-    """Period 10 ms, duty 0.3: on at each period start, off 3 ms later, exactly (clock stepped to the edges)."""
+    """Period 10 ms, duty 0.3: on at each period start, off 3 ms later, exactly.
+
+    The clock is stepped to the edges.
+    """
     h, node, gates, duty = _setup(ros, sim=True, pwm__period_s=0.01)
     h.sim_now = 1_000_000
     h.publish_clock(1_000_000)
@@ -91,7 +97,9 @@ def test_edges_at_the_pwm_timing_in_sim_time(ros) -> None:  # noqa: ANN001
         (43_000_000, False),
     ]
     assert [(round(ts, -3), state) for ts, state in edges] == expected
-    assert all(0 <= ts - exp < 2 for (ts, _), (exp, _) in zip(edges, expected))  # ns-rounded up
+    assert all(
+        0 <= ts - exp < 2 for (ts, _), (exp, _) in zip(edges, expected, strict=True)
+    )  # ns-rounded up
     assert gates['b'] == []
 
 
@@ -120,8 +128,11 @@ def test_fail_safe_de_energises_both_valves_after_the_timeout(ros) -> None:  # n
 
 
 def test_fail_safe_deadline_in_sim_time(ros) -> None:  # noqa: ANN001
-    """Commands every 5 ms keep both valves armed for many timeouts; the fail-safe comes at the
-    older valve's last command + command_timeout_s (a valve never commanded counts from re-arming)."""
+    """Commands every 5 ms keep both valves armed for many timeouts.
+
+    The fail-safe comes at the older valve's last command + command_timeout_s (a valve never
+    commanded counts from re-arming).
+    """
     h, node, gates, duty = _setup(ros, sim=True, command_timeout_s=0.05, pwm__period_s=0.01)
 
     def clock(t_ns: int) -> None:

@@ -1,4 +1,4 @@
-"""Plots: files exist and are real, non-blank PNGs; decimation keeps envelopes and every gate edge."""
+"""Plots: files exist and are real, non-blank PNGs; decimation keeps envelopes, every gate edge."""
 
 from __future__ import annotations
 

@@ -1,4 +1,6 @@
-"""The whole loop in the core alone, no middleware: reference -> controller -> PWM -> plant -> sensors.
+"""The whole loop in the core alone, no middleware.
+
+Reference -> controller -> PWM -> plant -> sensors.
 
 It samples and publishes exactly what the node graph does: sensors at the sensor rate,
 controller outputs at its sample period, gate edges when they happen (the plant is integrated
@@ -66,7 +68,10 @@ def _gate_segments(
     edges_a: list[tuple[float, bool]],
     edges_b: list[tuple[float, bool]],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, bool]:
-    """Piecewise-constant gates on [t_start, t_end] from the edges: ends, gates a, gates b, final gates."""
+    """Piecewise-constant gates on [t_start, t_end] from the edges.
+
+    Returns ends, gates a, gates b, final gates.
+    """
     events = sorted([(t, 0, g) for t, g in edges_a] + [(t, 1, g) for t, g in edges_b])
     ends: list[float] = []
     gates_a: list[bool] = []
@@ -87,7 +92,10 @@ def _gate_segments(
 
 
 class ClosedLoop:
-    """Run a rig: ``controller=None`` is open loop (``u`` = the reference's value, clipped to [-1, 1])."""
+    """Run a rig.
+
+    ``controller=None`` is open loop (``u`` = the reference's value, clipped to [-1, 1]).
+    """
 
     def __init__(
         self,
@@ -119,7 +127,10 @@ class ClosedLoop:
     def run(
         self, duration_s: float, *, progress: Callable[[float], None] | None = None
     ) -> LoopRecord:
-        """Simulate ``duration_s`` [s] from the plant's initial state; ``progress(t_s)`` once per PWM period."""
+        """Simulate ``duration_s`` [s] from the plant's initial state.
+
+        ``progress(t_s)`` is called once per PWM period.
+        """
         plant, sensors = self.plant, self.sensors
         nominal = plant.parameters
         fault_times = [t for t in change_times(self.faults) if t < duration_s]
@@ -162,7 +173,8 @@ class ClosedLoop:
                 fault_times.pop(0)
                 plant.set_parameters(apply_plant_faults(nominal, self.faults, t_plant))
             window_end = min(horizon, duration_s, fault_times[0] if fault_times else math.inf)
-            # the rig was at rest under control before t = 0: the samples at t = 0 precede the first latch
+            # the rig was at rest under control before t = 0: the samples at t = 0 precede the
+            # first latch
             include_end = first_window and window_end <= t_plant
             first_window = False
             # edges strictly before the horizon: the latch at the horizon waits for the controller
@@ -176,7 +188,8 @@ class ClosedLoop:
                 t_plant, window_end, gate_a, gate_b, new_a, new_b
             )
             # apply edges exactly at t_plant (period-start edges) before integrating
-            # a sample within SIMULTANEOUS_S of the period start belongs to it (float times of k * period)
+            # a sample within SIMULTANEOUS_S of the period start belongs to it
+            # (float times of k * period)
             edge = window_end + SIMULTANEOUS_S if include_end else window_end - SIMULTANEOUS_S
             j_end = int(np.searchsorted(sensor_t, edge, side='left'))
             if window_end >= duration_s:
@@ -209,15 +222,15 @@ class ClosedLoop:
                         channel, times_block, values
                     )
                 readings[i_sensor:j_end, column] = values
-            # controller samples in [t_start, window_end): each sees the latest reading at or before it
+            # controller samples in [t_start, window_end): each sees the latest reading at or
+            # before it
             k_end = int(np.searchsorted(control_t, edge, side='left'))
             if window_end >= duration_s:
                 k_end = control_t.size
             if k_end > i_control:
                 times = control_t[i_control:k_end]
-                if (
-                    self.sensor_faults.faults
-                ):  # the controller keeps the last reading that was published
+                if self.sensor_faults.faults:
+                    # the controller keeps the last reading that was published
                     values = []
                     for t_c in times.tolist():
                         j_last = (
@@ -231,7 +244,9 @@ class ClosedLoop:
                     latest = np.searchsorted(sensor_t, times + SIMULTANEOUS_S, side='right') - 1
                     values = readings[latest].tolist()
                 dt = self.control_period_s
-                for t_c, (position, pressure_a, pressure_b) in zip(times.tolist(), values):
+                for t_c, (position, pressure_a, pressure_b) in zip(
+                    times.tolist(), values, strict=True
+                ):
                     r = reference_value(t_c)
                     if controller_update is not None:
                         u, duty_a, duty_b = controller_update(

@@ -26,7 +26,10 @@ def pneumatic_force_estimate(
     area_b_m2: float,
     ambient_pressure_pa: float,
 ) -> float:
-    """Net pneumatic force [N] in +x from absolute chamber pressures (Faudzi eq. 1 with gauge pressures)."""
+    """Net pneumatic force [N] in +x from absolute chamber pressures.
+
+    Faudzi eq. 1 with gauge pressures.
+    """
     return (pressure_a_pa - ambient_pressure_pa) * area_a_m2 - (
         pressure_b_pa - ambient_pressure_pa
     ) * area_b_m2

@@ -1,26 +1,28 @@
-"""Fault injection: timed changes of the plant and the sensors, for testing controllers on rigs that misbehave.
+"""Fault injection: timed changes of the plant and the sensors.
+
+For testing controllers on rigs that misbehave.
 
 A :class:`Fault` holds from ``start_s`` to ``end_s`` (inf: to the end) [s]. Plant faults change
 :class:`~pneumatic_rig_model.plant_parameters.PlantParameters` at run time and are undone at the
 end; sensor faults change what a sensor reports. Kinds, with ``target`` and ``value``:
 
-========================  ==============================  ==========================================
-kind                      target                          value
-========================  ==============================  ==========================================
-valve_stuck_open          valve a or b                    --   (spool held energised)
-valve_stuck_closed        valve a or b                    --   (spool held de-energised)
-valve_slow                valve a or b                    switching time [s]
-leak_between_chambers     --                              ISO 6358 conductance [m^3/(s*Pa)]
-leak_to_atmosphere        chamber a or b                  ISO 6358 conductance [m^3/(s*Pa)]
-supply_pressure           --                              supply pressure [Pa abs] (ambient: loss)
-load_force                --                              external load force [N]
-friction_increase         --                              friction scale factor [-]
-sensor_dropout            position, pressure_a, pressure_b  -- (no messages)
-sensor_frozen             position, pressure_a, pressure_b  -- (the last reading repeats)
-sensor_bias               position, pressure_a, pressure_b  bias [m or Pa]
-sensor_noise_burst        position, pressure_a, pressure_b  extra noise std [m or Pa]
-encoder_missed_counts     position                        counts lost at the start (stay lost)
-========================  ==============================  ==========================================
+=====================  ================================  ========================================
+kind                   target                            value
+=====================  ================================  ========================================
+valve_stuck_open       valve a or b                      --   (spool held energised)
+valve_stuck_closed     valve a or b                      --   (spool held de-energised)
+valve_slow             valve a or b                      switching time [s]
+leak_between_chambers  --                                ISO 6358 conductance [m^3/(s*Pa)]
+leak_to_atmosphere     chamber a or b                    ISO 6358 conductance [m^3/(s*Pa)]
+supply_pressure        --                                supply pressure [Pa abs] (ambient: loss)
+load_force             --                                external load force [N]
+friction_increase      --                                friction scale factor [-]
+sensor_dropout         position, pressure_a, pressure_b  -- (no messages)
+sensor_frozen          position, pressure_a, pressure_b  -- (the last reading repeats)
+sensor_bias            position, pressure_a, pressure_b  bias [m or Pa]
+sensor_noise_burst     position, pressure_a, pressure_b  extra noise std [m or Pa]
+encoder_missed_counts  position                          counts lost at the start (stay lost)
+=====================  ================================  ========================================
 """
 
 from __future__ import annotations
@@ -137,7 +139,7 @@ FAULT_PARAMETER_KEYS = (
 
 
 def faults_to_parameters(faults: Sequence[Fault]) -> dict[str, list[Any]]:
-    """Faults as flat parallel-array parameters (``faults.kind``, ...) for the plant_simulator node.
+    """Faults as flat parallel-array parameters (``faults.kind``, ...) for plant_simulator.
 
     Empty arrays when there are none (ROS 2 parameter files cannot type an empty list, so the
     node declares these with defaults and a scenario without faults leaves them out).
@@ -152,14 +154,15 @@ def faults_to_parameters(faults: Sequence[Fault]) -> dict[str, list[Any]]:
 
 
 def faults_from_arrays(params: Mapping[str, Any], *, source: str) -> list[Fault]:
-    """The inverse of :func:`faults_to_parameters`, validated like a scenario's ``faults:`` list."""
+    """The inverse of :func:`faults_to_parameters`, validated as a scenario's ``faults:`` list."""
     columns = {key: list(params.get(key, [])) for key in FAULT_PARAMETER_KEYS}
     lengths = {len(v) for v in columns.values()}
     if len(lengths) > 1:
         raise ConfigError(
             source,
             'faults',
-            f'faults.kind, .target, .start_s, .end_s, .value must have equal lengths, got {sorted(lengths)}',
+            'faults.kind, .target, .start_s, .end_s, .value must have equal lengths, '
+            f'got {sorted(lengths)}',
         )
     entries = []
     for i in range(lengths.pop() if lengths else 0):
@@ -231,7 +234,10 @@ class SensorFaults:
     def apply(
         self, channel: str, times: np.ndarray, readings: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """``(readings, valid)`` for ``channel`` at ``times``: faults applied, ``valid`` False where dropped."""
+        """``(readings, valid)`` for ``channel`` at ``times``, faults applied.
+
+        ``valid`` is False where a reading is dropped.
+        """
         valid = np.ones(times.shape, dtype=bool)
         out = np.array(readings, dtype=float)
         for fault in self.faults:

@@ -67,7 +67,10 @@ def orifice_coefficients(
     gas_constant_j_per_kg_k: float,
     laminar_ratio: float,
 ) -> np.ndarray:
-    """``(choked gain, Pcr, subsonic gain, k, laminar_ratio, laminar_slope)`` of an orifice (Faudzi eq. 8-10)."""
+    """The coefficients of an orifice (Faudzi eq. 8-10).
+
+    ``(choked gain, Pcr, subsonic gain, k, laminar_ratio, laminar_slope)``.
+    """
     k, r_gas = heat_capacity_ratio, gas_constant_j_per_kg_k
     scale = effective_area_m2 / math.sqrt(upstream_temperature_k)
     c1 = math.sqrt(k / r_gas * (2.0 / (k + 1.0)) ** ((k + 1.0) / (k - 1.0)))

@@ -57,7 +57,7 @@ class ParameterReader:
         positive: bool = False,
         unit: str = '',
     ) -> float:
-        """A finite float; ``positive`` refuses zero and negatives, ``minimum``/``maximum`` are inclusive."""
+        """A finite float; ``positive`` refuses <= 0, ``minimum``/``maximum`` are inclusive."""
         full, value = self._raw(key, default)
         if isinstance(value, int) and not isinstance(value, bool):
             # rclpy refuses an integer for a declared double: catch it here too, without ROS
@@ -127,7 +127,7 @@ class ParameterReader:
         return tuple(float(item) for item in value)
 
     def refuse_unknown(self, prefixes: Iterable[str] | None = None) -> None:
-        """Raise for any key under ``prefixes`` (default: this reader's prefix) that nothing read."""
+        """Raise for any key under ``prefixes`` (default: this reader's prefix) not read."""
         heads = tuple(prefixes) if prefixes is not None else (self.prefix,)
         for key in sorted(self._params):
             if key.startswith(heads) and key not in self.used:

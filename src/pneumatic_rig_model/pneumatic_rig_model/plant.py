@@ -14,11 +14,11 @@ Equations (SI, absolute pressures):
 
 Integration: fixed step ``h`` (the papers' 5e-5 s), compiled with numba. Stick is a
 set-valued constraint (the piston stays at rest while the force is within static friction), and
-the instants of stopping, reversing and breaking away are located inside the step, position follows the new velocity
-(symplectic Euler), and the pressures are explicit Heun (2nd order) on sub-steps chosen once, from the
-largest flow slope into the smallest volume, so that ``lambda * h_sub <= 1``: stable for the
-stiff 9e-6 m^3 pipes whatever the step. End stops are inelastic: the piston never leaves
-[0, L] and a stop never adds energy.
+the instants of stopping, reversing and breaking away are located inside the step, position
+follows the new velocity (symplectic Euler), and the pressures are explicit Heun (2nd order) on
+sub-steps chosen once, from the largest flow slope into the smallest volume, so that
+``lambda * h_sub <= 1``: stable for the stiff 9e-6 m^3 pipes whatever the step. End stops are
+inelastic: the piston never leaves [0, L] and a stop never adds energy.
 """
 
 from __future__ import annotations
@@ -222,7 +222,10 @@ def pack_parameters(p: PlantParameters) -> np.ndarray:
 
 
 def pressure_substeps(p: PlantParameters) -> int:
-    """Explicit pressure sub-steps per integration step so that ``lambda_max * h_sub <= 1`` (Heun is stable to 2 and free of sign flips to 1)."""
+    """Explicit pressure sub-steps per integration step so that ``lambda_max * h_sub <= 1``.
+
+    Heun is stable up to 2 and free of sign flips up to 1.
+    """
     g = p.gas
     law = LAW_ISO6358 if p.flow_law == 'iso6358' else LAW_ORIFICE
 
@@ -314,7 +317,7 @@ def _from_rest(applied_force: float, h: float, pr: np.ndarray) -> tuple[float, f
 def _motion_update(
     v: float, applied_force: float, h: float, pr: np.ndarray
 ) -> tuple[float, float]:
-    """Velocity after ``h`` [s] of ``applied_force`` [N] against stick-slip friction, and the distance moved.
+    """Velocity after ``h`` [s] of ``applied_force`` [N] against stick-slip friction, and distance.
 
     Stick is set-valued: a piston at rest stays there while the applied force is within the
     static friction. A sliding piston whose speed reaches zero inside the step stops at that
@@ -370,7 +373,8 @@ def _side_rates(
     n = pr[P_N]
     wiring = int(pr[P_WIRING])
     if wiring == WIRING_INLET_OUTLET and side == 1:
-        # chamber b held at the supply pressure by the regulator: it supplies what the volume change needs
+        # chamber b held at the supply pressure by the regulator: it supplies what the volume
+        # change needs
         return 0.0, 0.0, chamber / rt * dv_dt
     fcv = P_FCV_A + FCV_SIZE * side
     has_fcv = pr[fcv] > 0.0
@@ -438,7 +442,10 @@ def _pressure_step(
     inverse_va: float,
     inverse_vb: float,
 ) -> None:
-    """Heun (explicit trapezoidal, 2nd order) step of the pipe and chamber pressures over ``h`` (in place)."""
+    """Heun (explicit trapezoidal, 2nd order) step of the pipe and chamber pressures over ``h``.
+
+    In place.
+    """
     oa, ob = s[S_OPENING_A], s[S_OPENING_B]
     pa, pb, ppa, ppb = s[S_PRESSURE_A], s[S_PRESSURE_B], s[S_PIPE_A], s[S_PIPE_B]
     da1, dpa1, qa1 = _side_rates(0, pa, ppa, oa, ob, inverse_va, dva_dt, pr)
@@ -502,7 +509,8 @@ def advance(
         v = s[S_VELOCITY]
         duration = h
         if v == 0.0:
-            # breakaway within the last step: slide from the instant the force crossed static friction
+            # breakaway within the last step: slide from the instant the force crossed static
+            # friction
             direction = 1.0 if applied >= 0.0 else -1.0
             static = _static_friction(direction, pr)
             before = (s[S_FORCE] - pr[P_LOAD]) * direction
@@ -540,8 +548,10 @@ def advance_many(
     durations_s: np.ndarray,
     step_s: float,
 ) -> None:
-    """Integrate N cylinders (rows of ``states`` / ``parameters``, ``gates`` (N, 2) bool), cylinder i
-    for ``durations_s[i]`` [s] (shape (N,))."""
+    """Integrate N cylinders, cylinder i for ``durations_s[i]`` [s] (shape (N,)).
+
+    The cylinders are the rows of ``states`` / ``parameters``; ``gates``: (N, 2) bool.
+    """
     for i in range(states.shape[0]):
         if durations_s[i] > 0.0:
             advance(states[i], parameters[i], gates[i, 0], gates[i, 1], durations_s[i], step_s)
@@ -686,10 +696,11 @@ class Plant:
 
 
 class PlantArray:
-    """N cylinders integrated together in one kernel call (the IPA paper's 20-actuator seating system).
+    """N cylinders integrated together in one kernel call.
 
-    Each cylinder has its own parameters (one integration step for all); ``gates`` is an
-    (N, 2) bool array of valve a / valve b solenoid commands.
+    For the IPA paper's 20-actuator seating system. Each cylinder has its own parameters (one
+    integration step for all); ``gates`` is an (N, 2) bool array of valve a / valve b solenoid
+    commands.
     """
 
     def __init__(self, parameters: list[PlantParameters]) -> None:
@@ -718,8 +729,10 @@ class PlantArray:
             plant.reset()
 
     def advance(self, duration_s: float | np.ndarray) -> None:
-        """Integrate every cylinder for ``duration_s`` [s] (a float, or one per cylinder, shape (N,))
-        with the current ``gates``."""
+        """Integrate every cylinder for ``duration_s`` [s] with the current ``gates``.
+
+        ``duration_s``: a float, or one per cylinder (shape (N,)).
+        """
         if np.ndim(duration_s) == 0:
             durations = self._durations
             durations.fill(duration_s)
@@ -727,7 +740,8 @@ class PlantArray:
             durations = np.ascontiguousarray(duration_s, dtype=np.float64)
             if durations.shape != (len(self.plants),):
                 raise ValueError(
-                    f'one duration per cylinder ({len(self.plants)}) expected, got shape {durations.shape}'
+                    f'one duration per cylinder ({len(self.plants)}) expected, '
+                    f'got shape {durations.shape}'
                 )
         advance_many(self.states, self.packed, self.gates, durations, self.step_s)
 

@@ -21,7 +21,10 @@ FLOW_LAWS = ('iso6358', 'orifice')
 
 @dataclass(frozen=True)
 class CylinderParameters:
-    """Double-acting cylinder. Chamber a grows with x: ``V_a = V_a0 + A_a x``, ``V_b = V_b0 + A_b (L - x)``."""
+    """Double-acting cylinder.
+
+    Chamber a grows with x: ``V_a = V_a0 + A_a x``, ``V_b = V_b0 + A_b (L - x)``.
+    """
 
     stroke_m: float
     piston_area_a_m2: float
@@ -32,7 +35,11 @@ class CylinderParameters:
 
 @dataclass(frozen=True)
 class GasParameters:
-    """Air. ``polytropic_index`` is k for adiabatic chambers, 1 for isothermal (Faudzi eq. 4, Locateli eq. 3)."""
+    """Air.
+
+    ``polytropic_index`` is k for adiabatic chambers, 1 for isothermal (Faudzi eq. 4, Locateli
+    eq. 3).
+    """
 
     gas_constant_j_per_kg_k: float
     heat_capacity_ratio: float
@@ -59,7 +66,7 @@ class Restriction:
 
 @dataclass(frozen=True)
 class ValveParameters:
-    """On/off solenoid valve: supply path (ISO port 1-2), exhaust path (2-3) and switching dynamics.
+    """On/off solenoid valve: supply path (ISO port 1-2), exhaust path (2-3), switching dynamics.
 
     The spool starts to move ``opening_delay_s`` / ``closing_delay_s`` after the gate edge and
     then travels linearly for ``switching_time_s`` (all zero: an ideal valve).
@@ -75,7 +82,7 @@ class ValveParameters:
 
 @dataclass(frozen=True)
 class FlowControlParameters:
-    """Flow-control valve with check-valve bypass and the pipe volume before it (Locateli eq. 4)."""
+    """Flow-control valve with check-valve bypass; the pipe volume before it (Locateli eq. 4)."""
 
     enabled: bool
     path: Restriction  # port 1 = pipe side, port 2 = chamber side
@@ -123,7 +130,8 @@ class PlantParameters:
     initial_position_m: float
     initial_pressure_a_pa: float
     initial_pressure_b_pa: float
-    # faults (zero / one: none): leak orifices (ISO 6358 conductance, critical ratio) and friction scale
+    # faults (zero / one: none): leak orifices (ISO 6358 conductance, critical ratio) and
+    # friction scale
     leak_ab_conductance_m3_per_s_pa: float = 0.0
     leak_a_conductance_m3_per_s_pa: float = 0.0  # chamber a to atmosphere
     leak_b_conductance_m3_per_s_pa: float = 0.0  # chamber b to atmosphere
@@ -132,7 +140,10 @@ class PlantParameters:
 
     @classmethod
     def from_parameters(cls, params: Mapping[str, Any], *, source: str) -> PlantParameters:
-        """Build from flat keys (see ``config/laship.yaml``); raise :class:`ConfigError` naming the key."""
+        """Build from flat keys (see ``config/laship.yaml``).
+
+        Raises :class:`ConfigError` naming the key.
+        """
         reader = ParameterReader(params, source=source)
         plant = _read_plant(reader)
         reader.refuse_unknown(

@@ -120,7 +120,7 @@ class Pwm:
 
     @property
     def next_period_start_s(self) -> float:
-        """Start of the next period not yet latched [s]: the duty set before it is latched there."""
+        """Start of the next period not yet latched [s]: a duty set before it is latched there."""
         return self._next_start
 
     @property
@@ -272,8 +272,11 @@ def _latch(
     start: float,
     next_start: float,
 ) -> tuple[bool, float]:
-    """The gate at the start of period ``k`` (``start``, up to ``next_start``) with ``duty`` latched,
-    and the time it switches off within that period (inf: it does not)."""
+    """The gate at the start of period ``k`` and the time it switches off within that period.
+
+    Period ``k`` runs from ``start`` up to ``next_start`` with ``duty`` latched; the time is inf
+    if the gate does not switch off in it.
+    """
     on_time = duty * period
     if duty <= 0.0 or on_time < min_pulse:
         return False, _INF

@@ -275,7 +275,9 @@ class MultiSine(Profile):
         object.__setattr__(self, 'phases_rad', phases)
         object.__setattr__(self, 'start_time_s', _number('start_time_s', start_time_s))
         object.__setattr__(
-            self, '_components', tuple((a, _TWO_PI * f, p) for a, f, p in zip(amps, freqs, phases))
+            self,
+            '_components',
+            tuple((a, _TWO_PI * f, p) for a, f, p in zip(amps, freqs, phases, strict=True)),
         )
 
     def value(self, t_s: float) -> float:

@@ -174,7 +174,10 @@ class SensorParameters:
 
 
 class SensorSuite:
-    """Position sensor and the two chamber pressure transducers of one rig (supply: noise-free regulator)."""
+    """Position sensor and the two chamber pressure transducers of one rig.
+
+    The supply pressure is the regulator's, noise-free.
+    """
 
     def __init__(self, parameters: SensorParameters, *, sample_rate_hz: float, seed: int) -> None:
         self.parameters = parameters

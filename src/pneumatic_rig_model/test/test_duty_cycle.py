@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -85,7 +86,7 @@ def test_monotonic(name: str) -> None:
     # more u never means less duty on valve a nor more on valve b
     law = duty_cycle_law(name)
     results = [law(u) for u in U_GRID]
-    for (a0, b0), (a1, b1) in zip(results, results[1:]):
+    for (a0, b0), (a1, b1) in pairwise(results):
         assert a1 >= a0
         assert b1 <= b0
 

@@ -49,8 +49,9 @@ def test_a_leak_between_closed_chambers_equalises_their_pressures(
         wiring='three_way_per_chamber', initial_position_m=0.0, external_force_n=1.0e4
     )
     leaky = apply_plant_faults(nominal, [Fault('leak_between_chambers', 0.0, value=2e-9)], 0.0)
-    # close both chambers: stuck de-energised 2/2-like behaviour via zero-size valves is not available, so keep
-    # the piston at its stop and compare the pressure difference with and without the leak after the same time
+    # close both chambers: stuck de-energised 2/2-like behaviour via zero-size valves is not
+    # available, so keep the piston at its stop and compare the pressure difference with and
+    # without the leak after the same time
     tight, leaking = Plant(nominal), Plant(leaky)
     for plant in (tight, leaking):
         plant.state_vector[2], plant.state_vector[3] = 6.0e5, 3.0e5

@@ -64,7 +64,8 @@ def test_orifice_critical_ratio_is_0528_for_air_and_flow_is_continuous_there() -
 def test_orifice_choked_flow_ignores_downstream_pressure_and_matches_saint_venant() -> None:
     area, p_up, t = 1e-6, 6e5, 294.5
     flows = [orifice_mass_flow(p_up, r * p_up, area, t, 1.4, 287.0) for r in (0.0, 0.2, 0.5)]
-    # Saint-Venant/Wantzel choked mass flux for air: 0.0404 * p / sqrt(T) per m^2 (Richer-Hurmuzlu C1 = 0.0404)
+    # Saint-Venant/Wantzel choked mass flux for air: 0.0404 * p / sqrt(T) per m^2
+    # (Richer-Hurmuzlu C1 = 0.0404)
     assert flows == pytest.approx([0.040418 * p_up / math.sqrt(t) * area] * 3, rel=1e-4)
 
 

@@ -1,10 +1,14 @@
-"""Physical properties of the plant (Faudzi eq. 3-4, Locateli eq. 3-5): conservation, balance, stick, stops."""
+"""Physical properties of the plant (Faudzi eq. 3-4, Locateli eq. 3-5).
+
+Conservation, balance, stick, stops.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import math
 from collections.abc import Callable
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -24,7 +28,8 @@ def test_closed_chamber_follows_the_polytropic_law_while_the_piston_moves(
     differential_cylinder: Callable[..., PlantParameters],
     polytropic_index: float,
 ) -> None:
-    # chamber a closed (both 2/2 valves off), chamber b at supply pushes the piston: p V^n must stay constant
+    # chamber a closed (both 2/2 valves off), chamber b at supply pushes the piston: p V^n must
+    # stay constant
     p = differential_cylinder()
     p = dataclasses.replace(p, gas=dataclasses.replace(p.gas, polytropic_index=polytropic_index))
     plant = Plant(p)
@@ -89,7 +94,8 @@ def test_below_static_friction_the_piston_stays_stuck(
         dataclasses.replace(p, initial_pressure_b_pa=p.initial_pressure_a_pa - just_below)
     )
     plant.state_vector[2:6] = [7.0e5, 7.0e5 - just_below, 7.0e5, 7.0e5 - just_below]
-    # both valves energised: both chambers at supply... keep B below by holding its pressure: advance in tiny steps
+    # both valves energised: both chambers at supply... keep B below by holding its pressure:
+    # advance in tiny steps
     x0 = plant.state().position_m
     for _ in range(100):
         plant.state_vector[3] = plant.state_vector[5] = 7.0e5 - just_below
@@ -153,7 +159,7 @@ def fixed_gating_run(parameters: PlantParameters) -> tuple[float, float, float]:
     for k in range(455):
         duty_a, duty_b = phases[int(k * period) % len(phases)] if k * period < 14.0 else (1.0, 1.0)
         cuts = sorted({0.0, duty_a * period, duty_b * period, period})
-        for start, end in zip(cuts[:-1], cuts[1:]):
+        for start, end in pairwise(cuts):
             middle = 0.5 * (start + end)
             plant.advance(end - start, middle < duty_a * period, middle < duty_b * period)
             s = plant.state()
@@ -225,8 +231,11 @@ def test_an_array_of_cylinders_integrates_each_as_a_single_plant_would(
 def test_cylinders_of_an_array_advanced_alone_then_together_match_single_plants(
     laship_like: Callable[..., PlantParameters],
 ) -> None:
-    """A gate change on one cylinder integrates that cylinder alone to the change; the array then
-    brings every cylinder to a common time with per-cylinder durations: the same states as single plants."""
+    """A gate change on one cylinder integrates that cylinder alone to the change.
+
+    The array then brings every cylinder to a common time with per-cylinder durations: the same
+    states as single plants.
+    """
     from pneumatic_rig_model.plant import PlantArray
 
     parameters = [laship_like(initial_position_m=0.03 + 0.01 * i) for i in range(3)]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from itertools import pairwise
 
 import pytest
 from pneumatic_rig_model.pwm import Pwm
@@ -60,7 +61,7 @@ def test_timeline_matches_analytic_over_100_periods(
     edges = advance_in_steps(pwm, t_end, step_s)
     expected = analytic_edges(period_s, duty, phase_s, periods)
     assert [state for _, state in edges] == [state for _, state in expected]
-    worst = max(abs(t - t_ref) for (t, _), (t_ref, _) in zip(edges, expected))
+    worst = max(abs(t - t_ref) for (t, _), (t_ref, _) in zip(edges, expected, strict=True))
     assert worst < 0.005 * period_s
     assert worst < 1e-12  # computed from the period index: exact to float precision
 
@@ -84,7 +85,7 @@ def test_edges_are_in_the_advance_interval_and_ordered() -> None:
         assert all(t_prev < x <= t for x in times)
         assert times == sorted(times)
         states = [gate_before] + [e[1] for e in edges]
-        assert all(s0 != s1 for s0, s1 in zip(states, states[1:]))  # only real changes
+        assert all(s0 != s1 for s0, s1 in pairwise(states))  # only real changes
         assert pwm.gate == states[-1]
         assert pwm.t_now_s == t
         t_prev = t
@@ -187,7 +188,7 @@ def test_period_change_takes_effect_at_next_start() -> None:
     edges = pwm.advance(0.04 + 100 * 0.02 - 1e-9)
     expected = analytic_edges(0.02, 0.5, 0.04, 100)[2:]
     assert len(edges) == len(expected)
-    assert max(abs(t - t_ref) for (t, _), (t_ref, _) in zip(edges, expected)) < 1e-12
+    assert max(abs(t - t_ref) for (t, _), (t_ref, _) in zip(edges, expected, strict=True)) < 1e-12
 
 
 def test_reset_arms_the_generator_at_its_time() -> None:
@@ -296,8 +297,11 @@ def test_edge_types() -> None:
 
 @pytest.mark.parametrize('min_pulse_s', [0.0, 0.002])
 def test_next_edge_is_the_first_edge_advance_reports(min_pulse_s: float) -> None:
-    """Random duties (0 and 1 included), times and period changes: ``next_edge_s`` is the first edge of
-    advancing a copy far enough (or inf if there is none), and it leaves the generator unchanged."""
+    """Random duties (0 and 1 included), times and period changes.
+
+    ``next_edge_s`` is the first edge of advancing a copy far enough (or inf if there is none),
+    and it leaves the generator unchanged.
+    """
     import copy
     import random
 

@@ -82,7 +82,9 @@ def test_values_matches_value(profile: Profile) -> None:
 def test_multi_sine_is_the_sum_of_sines() -> None:
     amplitudes, frequencies, phases = [0.01, 0.003, 0.001], [0.05, 0.7, 3.1], [0.0, 0.4, -2.0]
     multi = MultiSine(0.1, amplitudes, frequencies, phases, start_time_s=0.25)
-    sines = [Sine(0.0, a, f, p, 0.25) for a, f, p in zip(amplitudes, frequencies, phases)]
+    sines = [
+        Sine(0.0, a, f, p, 0.25) for a, f, p in zip(amplitudes, frequencies, phases, strict=True)
+    ]
     for t in np.linspace(-1.0, 30.0, 311):
         expected = 0.1 + sum(s.value(float(t)) for s in sines)
         assert multi.value(float(t)) == pytest.approx(expected, rel=1e-12)

@@ -1,4 +1,4 @@
-"""Sensors as the hardware reports them: the encoder counts pitches, transducers filter like scipy."""
+"""Sensors as the hardware reports them: the encoder counts pitches, transducers filter (scipy)."""
 
 from __future__ import annotations
 
@@ -53,7 +53,8 @@ def test_low_pass_passes_dc_and_attenuates_the_noise() -> None:
     )
     readings = sensor.read_block(np.full(20000, 0.1))
     assert np.mean(readings) == pytest.approx(0.1, abs=2e-6)
-    # white noise through a 70 Hz low-pass at 1 kHz keeps about sqrt(2 * 70 * 1.11 / 1000) of its rms
+    # white noise through a 70 Hz low-pass at 1 kHz keeps about sqrt(2 * 70 * 1.11 / 1000) of
+    # its rms
     assert 0.2e-4 < np.std(readings) < 0.6e-4
 
 

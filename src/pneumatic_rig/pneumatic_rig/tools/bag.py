@@ -151,7 +151,7 @@ def _scalar_batch(topic: str, msgtype: str, ts: TimeSeries) -> _Batch:
     slots = _Slots(msgtype, msg, len(values))
     serialize, view, store = slots.serialize, slots.view, _TYPESTORE
     end = 0
-    for pos, value in zip(slots.positions, values):
+    for pos, value in zip(slots.positions, values, strict=True):
         msg.data = value
         end = serialize(view, pos, msg, store) - pos
     return slots.batch(topic, _to_ns(ts.t), end)
@@ -174,7 +174,9 @@ def _pressure_batch(topic: str, ts: TimeSeries) -> _Batch:
     slots = _Slots(tp.FLUID_PRESSURE, msg, stamps.size)
     serialize, view, store = slots.serialize, slots.view, _TYPESTORE
     end = 0
-    for pos, s, ns, value in zip(slots.positions, sec, nsec, ts.y.astype(np.float64).tolist()):
+    for pos, s, ns, value in zip(
+        slots.positions, sec, nsec, ts.y.astype(np.float64).tolist(), strict=True
+    ):
         stamp.sec = s
         stamp.nanosec = ns
         msg.fluid_pressure = value
@@ -206,22 +208,28 @@ def _joint_batch(topic: str, t: NDArray[np.float64], columns: list[NDArray[np.fl
     serialize, view, store = slots.serialize, slots.view, _TYPESTORE
     end = 0
     filled = [
-        (arr, col.astype(np.float64).tolist()) for arr, col in zip(arrays, columns) if col.size
+        (arr, col.astype(np.float64).tolist())
+        for arr, col in zip(arrays, columns, strict=True)
+        if col.size
     ]
     if len(filled) == 1:
         ((arr, values),) = filled
-        for pos, s, ns, value in zip(slots.positions, sec, nsec, values):
+        for pos, s, ns, value in zip(slots.positions, sec, nsec, values, strict=True):
             stamp.sec = s
             stamp.nanosec = ns
             arr[0] = value
             end = serialize(view, pos, msg, store) - pos
     else:
-        rows = zip(*(values for _, values in filled)) if filled else iter(() for _ in sec)
+        rows = (
+            zip(*(values for _, values in filled), strict=True)
+            if filled
+            else iter(() for _ in sec)
+        )
         targets = [arr for arr, _ in filled]
-        for pos, s, ns, row in zip(slots.positions, sec, nsec, rows):
+        for pos, s, ns, row in zip(slots.positions, sec, nsec, rows, strict=True):
             stamp.sec = s
             stamp.nanosec = ns
-            for arr, value in zip(targets, row):
+            for arr, value in zip(targets, row, strict=True):
                 arr[0] = value
             end = serialize(view, pos, msg, store) - pos
     return slots.batch(topic, stamps, end)
@@ -235,7 +243,7 @@ def _clock_batch(stamps: NDArray[np.int64]) -> _Batch:
     slots = _Slots(tp.CLOCK, msg, stamps.size)
     serialize, view, store = slots.serialize, slots.view, _TYPESTORE
     end = 0
-    for pos, s, ns in zip(slots.positions, sec, nsec):
+    for pos, s, ns in zip(slots.positions, sec, nsec, strict=True):
         stamp.sec = s
         stamp.nanosec = ns
         end = serialize(view, pos, msg, store) - pos
@@ -385,7 +393,11 @@ def write_bag(
         ]
         write = writer.write
         for k, t_ns, start, end in zip(
-            which[order].tolist(), stamps[order].tolist(), starts.tolist(), ends.tolist()
+            which[order].tolist(),
+            stamps[order].tolist(),
+            starts.tolist(),
+            ends.tolist(),
+            strict=True,
         ):
             write(conns[k], t_ns, blob[start:end])
         writer.close()
@@ -482,7 +494,7 @@ def _joint_columns(
         else:
             continue
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        for (t_col, y_col), field_ in zip(out, fields_):
+        for (t_col, y_col), field_ in zip(out, fields_, strict=True):
             arr = getattr(msg, field_)
             if len(arr) > idx:
                 t_col.append(stamp)
@@ -564,7 +576,7 @@ def _read(reader: Reader, path: Path, namespace: str | None) -> RunData:
             elif rel == 'piston/state':
                 cols = _joint_columns(msgs, ('position', 'velocity', 'effort'))
                 for name, (t_col, y_col) in zip(
-                    ('piston_position', 'piston_velocity', 'piston_effort'), cols
+                    ('piston_position', 'piston_velocity', 'piston_effort'), cols, strict=True
                 ):
                     series[name] = _series(t_col, y_col)
             elif tp.TOPIC_TYPES[rel] == tp.FLUID_PRESSURE:

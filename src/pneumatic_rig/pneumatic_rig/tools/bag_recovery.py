@@ -191,7 +191,10 @@ def _partial_chunk(body: memoryview, scan: McapScan) -> None:
 
 
 def scan_mcap(path: Path) -> McapScan:
-    """Read the MCAP file ``path`` as a stream, keeping everything complete (see the module docstring)."""
+    """Read the MCAP file ``path`` as a stream, keeping everything complete.
+
+    See the module docstring.
+    """
     path = Path(path)
     data = path.read_bytes()
     scan = McapScan(path=path, file_bytes=len(data))
@@ -207,13 +210,14 @@ def find_storage_file(bag: Path) -> Path:
     files = sorted(p for p in Path(bag).iterdir() if p.suffix in ('.mcap', '.db3'))
     if len(files) != 1:
         raise RecoveryError(
-            f'{bag}: expected one .mcap or .db3 storage file, found {[p.name for p in files] or "none"}'
+            f'{bag}: expected one .mcap or .db3 storage file, '
+            f'found {[p.name for p in files] or "none"}'
         )
     return files[0]
 
 
 def is_unfinished(bag: Path) -> bool:
-    """A bag directory with a storage file and no ``metadata.yaml`` (a recording that did not close)."""
+    """A bag directory with a storage file, no ``metadata.yaml``: a recording not closed."""
     bag = Path(bag)
     if not bag.is_dir() or (bag / 'metadata.yaml').exists():
         return False
@@ -241,7 +245,8 @@ class RecoveryReport:
         if self.time_range_ns:
             span = f', {(self.time_range_ns[1] - self.time_range_ns[0]) * 1e-9:.3f} s of log time'
         lines = [
-            f'{self.bag}: recovered {self.message_count} messages on {len(self.counts)} topics{span} ({self.storage})'
+            f'{self.bag}: recovered {self.message_count} messages on {len(self.counts)} topics'
+            f'{span} ({self.storage})'
         ]
         if self.lost_bytes > 0:
             lines.append(
@@ -424,8 +429,11 @@ def describe_unfinished(bag: Path) -> str:
         if scan.lost_bytes:
             text += f'; the last {scan.lost_bytes} bytes are a record cut short'
     else:
-        text = f'{bag} is an unfinished recording (no metadata.yaml; sqlite3 keeps what was committed)'
+        text = (
+            f'{bag} is an unfinished recording '
+            '(no metadata.yaml; sqlite3 keeps what was committed)'
+        )
     return (
-        text
-        + f'. Recover it with: pneumatic-rig record --recover {bag}   (ROS 2: ros2 bag reindex {bag})'
+        text + f'. Recover it with: pneumatic-rig record --recover {bag}   '
+        f'(ROS 2: ros2 bag reindex {bag})'
     )

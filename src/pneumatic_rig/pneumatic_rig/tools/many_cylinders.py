@@ -53,7 +53,9 @@ def cylinder_graph(
     references: Sequence[Mapping[str, Any]] | None = None,
     overrides: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> list[NodeSpec]:
-    """The nodes of ``count`` closed loops of the rig ``nodes`` (a scenario's node sections), ``way`` of :data:`WAYS`.
+    """The nodes of ``count`` closed loops of the rig ``nodes``, ``way`` of :data:`WAYS`.
+
+    ``nodes``: a scenario's node sections.
 
     ``references``: per cylinder, ``reference.*`` values (without the prefix) replacing the
     scenario's; ``overrides``: per node name, parameters for every node of that name.
@@ -182,7 +184,8 @@ class GraphLockstep:
             while self._unmatched():
                 if time.monotonic() > deadline:
                     raise RuntimeError(
-                        f'graph lockstep: not matched within {timeout_s} s: {self._unmatched()[:5]}'
+                        f'graph lockstep: not matched within {timeout_s} s: '
+                        f'{self._unmatched()[:5]}'
                     )
                 executor.spin_once(timeout_sec=0.01)
         finally:

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import json
 import math
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -184,7 +185,7 @@ def find_first_step(
     ramp).
     """
     segs = constant_segments(reference, end_s)
-    for prev, seg in zip(segs, segs[1:]):
+    for prev, seg in pairwise(segs):
         if seg.length_s >= min_hold_s - 1e-9:
             return Step(seg.start_s, prev.value, seg.value, seg.end_s, closed=seg is segs[-1])
     return None

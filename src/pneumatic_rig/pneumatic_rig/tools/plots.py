@@ -299,7 +299,7 @@ def plot_run(run: RunData, out_dir: Path, *, title: str = '') -> list[Path]:
         _legend(ax)
         paths.append(_save(fig, out / f'{name}.png'))
     fig, axes = _new_figure(len(PANELS), title)
-    for name, ax in zip(PANELS, axes):
+    for name, ax in zip(PANELS, axes, strict=True):
         draw[name](ax)
         _legend(ax)
     axes[0].set_xlim(0.0, max(t1 - t0, 1e-9))
@@ -391,7 +391,7 @@ def plot_compare(
         _legend(ax)
         paths.append(_save(fig, out / f'compare_{name}.png'))
     fig, axes = _new_figure(len(panels), title)
-    for draw, ax in zip(panels.values(), axes):
+    for draw, ax in zip(panels.values(), axes, strict=True):
         draw(ax)
         _legend(ax)
     axes[0].set_xlim(0.0, t_max)

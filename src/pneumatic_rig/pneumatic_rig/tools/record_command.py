@@ -80,7 +80,10 @@ def add_record_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=1000,
         metavar='N',
-        help='keep-last depth of each subscription: messages buffered while the recorder is busy (default 1000)',
+        help=(
+            'keep-last depth of each subscription: messages buffered while the recorder is busy '
+            '(default 1000)'
+        ),
     )
     parser.add_argument(
         '--flush-interval',
@@ -194,7 +197,8 @@ def record(args: argparse.Namespace) -> int:
             node, bag, selection=selection, storage=args.storage, depth=args.depth, log=log
         )
         log(
-            f'recording into {bag} ({args.storage}, ROS domain {domain}); Ctrl-C or SIGTERM stops and closes the bag. '
+            f'recording into {bag} ({args.storage}, ROS domain {domain}); '
+            'Ctrl-C or SIGTERM stops and closes the bag. '
             f'If this process is killed, the bag is readable up to its last flush '
             f'(every {args.flush_interval:g} s): pneumatic-rig record --recover {bag}'
         )
@@ -226,7 +230,8 @@ def record(args: argparse.Namespace) -> int:
             signal.signal(sig, handler)
     reason = f'signal {signal.Signals(stop[0]).name}' if stop else 'duration reached'
     print(
-        f'{bag}: {recorder.message_count} messages on {len(recorder.topics)} topics ({reason}); bag closed'
+        f'{bag}: {recorder.message_count} messages on {len(recorder.topics)} topics '
+        f'({reason}); bag closed'
     )
     for name in sorted(recorder.topics):
         print(f'  {name:32s} {recorder.counts[name]:8d}')

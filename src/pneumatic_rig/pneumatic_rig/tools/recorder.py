@@ -111,7 +111,7 @@ def _msg_field(rcl_type: str) -> tuple[str, list[str]]:
 
 
 def _register(typestore: Any, msgtype: str) -> None:
-    """Make ``msgtype`` known to ``typestore``, built from its rclpy class (and its nested types)."""
+    """Make ``msgtype`` known to ``typestore``, built from its rclpy class and nested types."""
     if msgtype in typestore.fielddefs:
         return
     cls = message_class(msgtype)
@@ -343,10 +343,11 @@ class Recorder:
         self._writer.set_custom_data(key, str(value))
 
     def flush(self) -> None:
-        """Put what was written so far on disk: MCAP closes the chunk being filled, sqlite3 commits.
+        """Put what was written so far on disk.
 
-        rosbags keeps an MCAP chunk in memory until it exceeds 1 MiB, and a sqlite3 bag in
-        one transaction until close; after a flush a SIGKILL loses only what came later.
+        MCAP closes the chunk being filled, sqlite3 commits. rosbags keeps an MCAP chunk in
+        memory until it exceeds 1 MiB, and a sqlite3 bag in one transaction until close; after
+        a flush a SIGKILL loses only what came later.
         """
         storage = getattr(self._writer, 'storage', None)
         if storage is None or self._closed:

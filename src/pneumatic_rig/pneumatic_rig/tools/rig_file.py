@@ -23,7 +23,10 @@ STANDARD_PARAMETERS = frozenset(
 
 
 def config_directory() -> Path:
-    """Where the shipped rig files live: ``$PNEUMATIC_RIG_CONFIG_DIR``, the source tree, or the install share."""
+    """Where the shipped rig files live.
+
+    ``$PNEUMATIC_RIG_CONFIG_DIR``, the source tree, or the install share.
+    """
     override = os.environ.get('PNEUMATIC_RIG_CONFIG_DIR')
     if override:
         return Path(override)
@@ -59,7 +62,7 @@ def flatten(tree: Mapping[str, Any], *, source: str, prefix: str = '') -> dict[s
 
 
 def parse_parameter_tree(document: Any, *, source: str) -> dict[str, dict[str, Any]]:
-    """A loaded parameter file -> ``{node_name: flat parameters}`` with ``/**`` merged into each node."""
+    """A loaded parameter file -> ``{node_name: flat parameters}``, ``/**`` merged into each."""
     if not isinstance(document, Mapping):
         raise ConfigError(
             source, '<top level>', 'expected a mapping of node names to {ros__parameters: ...}'
@@ -99,7 +102,7 @@ def read_yaml_file(path: Path) -> Any:
 
 
 def parse_yaml(text: str, *, source: str) -> Any:
-    """YAML text -> data; a syntax error is one :class:`ConfigError` with the line and the problem."""
+    """YAML text -> data; a syntax error is one :class:`ConfigError` with its line and problem."""
     try:
         return yaml.load(text, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
     except yaml.YAMLError as error:
@@ -111,7 +114,7 @@ def parse_yaml(text: str, *, source: str) -> Any:
 
 
 def find_config_file(name_or_path: str, directory: Path) -> Path | None:
-    """An existing path as it is, else ``name`` or ``name.yaml`` in ``directory``; None if neither exists."""
+    """An existing path as it is, else ``name`` or ``name.yaml`` in ``directory``; else None."""
     candidate = Path(name_or_path)
     if candidate.is_file():
         return candidate

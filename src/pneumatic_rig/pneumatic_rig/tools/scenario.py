@@ -96,7 +96,7 @@ def resolve_scenario(name_or_path: str) -> Path:
 
 
 def load_scenario(name_or_path: str) -> Scenario:
-    """Load and validate a scenario; every problem is one :class:`ConfigError` naming file and key."""
+    """Load and validate a scenario; a problem is one :class:`ConfigError` naming file and key."""
     path = resolve_scenario(name_or_path)
     source = str(path)
     document = read_yaml_file(path)

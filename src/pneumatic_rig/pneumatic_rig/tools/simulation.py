@@ -58,7 +58,7 @@ def _edges(edges: list[tuple[float, bool]]) -> TimeSeries:
 
 
 def _supply_pressure(times: np.ndarray, nominal_pa: float, faults: list[Fault]) -> np.ndarray:
-    """The supply pressure [Pa] at ``times``, supply faults included (it is what the regulator delivers)."""
+    """The supply pressure [Pa] at ``times`` with supply faults: what the regulator delivers."""
     supply = np.full(times.size, nominal_pa)
     for fault in faults:
         if fault.kind == 'supply_pressure':

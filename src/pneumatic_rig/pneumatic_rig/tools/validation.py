@@ -1,4 +1,7 @@
-"""``pneumatic-rig validate``: every paper scenario, the paper's figures beside ours, in VALIDATION.md."""
+"""``pneumatic-rig validate``: every paper scenario, the paper's figures beside ours.
+
+Written to VALIDATION.md.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +14,8 @@ from pneumatic_rig_model.errors import ConfigError
 
 from .scenario import available_scenarios, load_scenario
 
-#: How a paper figure is compared: ``{max: v}``, ``{min: v}`` or ``{value: v, tolerance_percent: p}``.
+#: How a paper figure is compared:
+#: ``{max: v}``, ``{min: v}`` or ``{value: v, tolerance_percent: p}``.
 CHECKS = ('max', 'min', 'value')
 
 
@@ -45,7 +49,10 @@ def validate(
     simulate: Callable[..., dict] | None = None,
     progress: bool = True,
 ) -> str:
-    """Simulate every scenario with a ``paper`` section; write and return ``out_dir/VALIDATION.md``'s path."""
+    """Simulate every scenario with a ``paper`` section; write ``out_dir/VALIDATION.md``.
+
+    Returns its path.
+    """
     if simulate is None:
         from .cli import simulate_to as simulate
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -87,9 +94,8 @@ def validate(
                     f'{ours:.4g}' if isinstance(ours, float) and math.isfinite(ours) else str(ours)
                 )
             )
-            lines.append(
-                f'| `{key}` | {text} | {shown} | {"ok" if ok else ("—" if ok is None else "**off**")} |'
-            )
+            verdict = 'ok' if ok else ('—' if ok is None else '**off**')
+            lines.append(f'| `{key}` | {text} | {shown} | {verdict} |')
         if not total:
             lines.append(
                 '| (the paper publishes no figures for this run: compare the plots) | | | |'
