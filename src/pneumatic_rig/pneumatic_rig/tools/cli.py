@@ -10,38 +10,23 @@ import argparse
 import json
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pneumatic_rig_model.errors import ConfigError
+
+from .progress import progress_bar
+
+if TYPE_CHECKING:
+    from .run_data import RunData
 
 EXIT_CONFIG = 2
 
 
-def _progress_bar(
-    total_s: float, label: str, *, enabled: bool
-) -> tuple[Callable[[float], None] | None, Callable[[], None]]:
-    """A tqdm bar over simulated seconds for runs longer than a second (``update(t_s)``, ``close()``)."""
-    if not enabled or total_s <= 1.0:
-        return None, lambda: None
-    from tqdm import tqdm
-
-    bar = tqdm(
-        total=round(total_s, 3),
-        unit='sim s',
-        desc=label,
-        leave=False,
-        file=sys.stderr,
-        bar_format='{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]',
-    )
-
-    def update(t_s: float) -> None:
-        bar.update(round(min(t_s, total_s), 3) - bar.n)
-
-    return update, bar.close
-
-
-def _finish_outputs(run, out_dir: Path, *, wall_time_s: float | None, plots: bool) -> dict:  # noqa: ANN001
+def _finish_outputs(
+    run: RunData, out_dir: Path, *, wall_time_s: float | None, plots: bool
+) -> dict:
     from .metrics import compute_metrics, write_metrics
     from .plots import plot_run
 
@@ -86,7 +71,10 @@ def _print_summary(metrics: dict, out_dir: Path) -> None:
 
 
 def _replace_bag_dir(bag_dir: Path) -> None:
-    """Make room for a new bag at ``bag_dir``: an earlier run's bag is replaced, anything else refused."""
+    """Make room for a new bag at ``bag_dir``.
+
+    An earlier run's bag is replaced, anything else refused.
+    """
     import shutil
 
     if not bag_dir.exists():
@@ -111,12 +99,11 @@ def simulate_to(
 
     scenario = load_scenario(scenario_name)
     out_dir.mkdir(parents=True, exist_ok=True)
-    update, close = _progress_bar(scenario.duration_s, scenario.name, enabled=progress)
+    # no progress for runs of a second or less (they are over before it says anything)
+    enabled = progress and scenario.duration_s > 1.0
     start = time.perf_counter()
-    try:
-        run = simulate_scenario(scenario, progress=update)
-    finally:
-        close()
+    with progress_bar(scenario.duration_s, scenario.name, enabled=enabled) as bar:
+        run = simulate_scenario(scenario, progress=bar.update if bar.enabled else None)
     wall = time.perf_counter() - start
     _replace_bag_dir(out_dir / 'run')
     write_bag(out_dir / 'run', run)
@@ -141,7 +128,7 @@ def run_to(
     progress: bool = True,
     **graph_options: object,
 ) -> dict:
-    """``run``: the scenario through the node graph, recorded; metrics.json + plots in ``out_dir``."""
+    """``run``: the scenario through the node graph, recorded; metrics.json + plots in out_dir."""
     from .bag import read_bag
     from .graph_runner import run_scenario_graph
     from .scenario import load_scenario
@@ -206,7 +193,10 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def compare_bags(bag_a: Path, bag_b: Path, out_dir: Path, *, labels: tuple[str, str]) -> dict:
-    """Overlay plots and metric differences (``b - a``) of two bags; writes ``out_dir/compare.json``."""
+    """Overlay plots and metric differences (``b - a``) of two bags.
+
+    Writes ``out_dir/compare.json``.
+    """
     from .bag import read_bag
     from .metrics import compute_metrics
     from .plots import plot_compare
@@ -254,14 +244,16 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     out = args.out
     print(
         'pneumatic-rig demo: LASHIP 10 mm step (Locateli Fig. 6-10) through the four ROS 2 nodes '
-        '(plant_simulator, valve_driver, controller, reference), lockstep sim time, recorded as a rosbag2 bag'
+        '(plant_simulator, valve_driver, controller, reference), lockstep sim time, '
+        'recorded as a rosbag2 bag'
     )
     metrics = run_to(
         'laship_step_10mm', out, realtime=False, in_process=True, progress=not args.quiet
     )
     _print_summary(metrics, out)
     print(
-        f'same scenario without middleware: pneumatic-rig simulate laship_step_10mm --out {out}-simulate'
+        'same scenario without middleware: '
+        f'pneumatic-rig simulate laship_step_10mm --out {out}-simulate'
     )
     return 0
 
@@ -307,7 +299,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         '--in-process',
         action='store_true',
-        help='all nodes in one process, lockstep sim time (default: separate processes, real time)',
+        help=(
+            'all nodes in one process, lockstep sim time (default: separate processes, real time)'
+        ),
     )
     from .graph_runner import add_run_arguments
 
@@ -337,7 +331,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         'compare',
         help='overlay two bags and difference their metrics (e.g. real rig vs simulation)',
-        description="overlay two bags and difference their metrics: the papers' experimental vs simulation figures",
+        description=(
+            'overlay two bags and difference their metrics: '
+            "the papers' experimental vs simulation figures"
+        ),
     )
     p.add_argument('bag_a', type=Path, metavar='BAG_A')
     p.add_argument('bag_b', type=Path, metavar='BAG_B')
