@@ -29,7 +29,10 @@ Method = TypeVar('Method', bound=Callable[..., Any])
 
 
 class CallbackError(RuntimeError):
-    """An exception raised in a rig node's callback, re-raised by a strict guard (``__cause__``: it)."""
+    """An exception raised in a rig node's callback, re-raised by a strict guard.
+
+    Its ``__cause__`` is the original exception.
+    """
 
 
 def strict_from_environment() -> bool:
@@ -59,7 +62,10 @@ class CallbackErrors:
         return sum(self.per_site.values())
 
     def report(self, site: str, error: BaseException) -> None:
-        """Count ``error`` raised at ``site``; log its traceback if it is the site's first; re-raise if strict."""
+        """Count ``error`` raised at ``site``; log its traceback if it is the site's first.
+
+        A strict guard then re-raises it as :class:`CallbackError`.
+        """
         seen = self.per_site.get(site, 0)
         self.per_site[site] = seen + 1
         if not seen:

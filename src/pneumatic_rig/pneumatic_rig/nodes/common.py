@@ -28,8 +28,9 @@ def reduce_timer_slack() -> None:
 
 
 def make_executor(kind: str | None = None, *, context: Any = None) -> Any:
-    """``'events'`` (rclpy.experimental.EventsExecutor, default) or ``'single'`` (SingleThreadedExecutor).
+    """A new executor of ``kind``: ``'events'`` (the default) or ``'single'``.
 
+    ``'events'``: rclpy.experimental.EventsExecutor; ``'single'``: SingleThreadedExecutor.
     The default comes from ``$PNEUMATIC_RIG_EXECUTOR``.
     """
     kind = kind or os.environ.get('PNEUMATIC_RIG_EXECUTOR', 'events')
@@ -56,7 +57,7 @@ def fast_now_ns(clock: Any) -> Any:
     if get_now is None:  # pragma: no cover - other rclpy
         return lambda: clock.now().nanoseconds
     try:
-        get_now().nanoseconds
+        _ = get_now().nanoseconds
     except Exception:  # noqa: BLE001  pragma: no cover
         return lambda: clock.now().nanoseconds
     return lambda: get_now().nanoseconds
@@ -78,7 +79,10 @@ _RESET_REQUESTS: list[int] = []
 
 
 def install_reset_handler() -> None:
-    """Note SIGUSR1 from now on (its default action would end the process) for :func:`spin_nodes`."""
+    """Note SIGUSR1 from now on for :func:`spin_nodes`.
+
+    Its default action would end the process.
+    """
     try:
         signal.signal(signal.SIGUSR1, lambda signum, frame: _RESET_REQUESTS.append(signum))
     except (ValueError, AttributeError):  # pragma: no cover - not the main thread, or no SIGUSR1
@@ -91,11 +95,12 @@ def spin_node(node: Any) -> None:
 
 
 def spin_nodes(nodes: list[Any]) -> None:
-    """Spin ``nodes`` (one context) until shutdown (SIGINT/SIGTERM) on one executor, with reduced timer slack.
+    """Spin ``nodes`` (one context) until shutdown (SIGINT/SIGTERM) on one executor.
 
-    ``spin_once`` with a timeout in a Python loop: ``rclpy.spin`` calls ``spin_once()``
-    without one, which busy-waits on the EventsExecutor, and ``EventsExecutor.spin()`` never
-    returns to Python, so SIGINT/SIGTERM would not stop it. SIGINT and SIGTERM set a flag that ends the loop between
+    The timer slack is reduced first. ``spin_once`` with a timeout in a Python loop:
+    ``rclpy.spin`` calls ``spin_once()`` without one, which busy-waits on the
+    EventsExecutor, and ``EventsExecutor.spin()`` never returns to Python, so
+    SIGINT/SIGTERM would not stop it. SIGINT and SIGTERM set a flag that ends the loop between
     callbacks (``main()`` calls ``rclpy.init`` without rclpy's signal handlers, which would
     shut the context down in the middle of a callback). SIGUSR1 (benchmarks) calls every
     node's ``reset_stats()`` between callbacks: deadline counts and timings start again
@@ -135,7 +140,7 @@ def spin_nodes(nodes: list[Any]) -> None:
 
 
 def counted_publisher(node: Any, msg_type: Any, topic: str, qos: Any) -> Any:
-    """``node.create_publisher`` that keeps a message count and the count at each subscription match.
+    """``node.create_publisher`` that keeps a message count, and the count at each match.
 
     ``node.published[full topic name]`` is incremented by the node at each publish (the node
     does it: a wrapper around ``publish`` would cost a Python call per message).
@@ -176,7 +181,8 @@ def on_clock_reset(node: Any, callback: Any) -> Any:
     rcl re-arms every timer after a backward jump (``rcl_timer`` time-jump handler: the next
     call is one period after the new time); the nodes reset their own state likewise, as if
     they had been created at the new time. The callback runs inside the ``/clock`` delivery
-    (guard it: :func:`~pneumatic_rig.nodes.callback_guard.guarded`). Returns the jump handle (keep it alive).
+    (guard it: :func:`~pneumatic_rig.nodes.callback_guard.guarded`). Returns the jump handle
+    (keep it alive).
     """
     from rclpy.clock import JumpThreshold
     from rclpy.duration import Duration
@@ -239,12 +245,18 @@ def params_file_error(args: list[str] | None) -> str | None:
             if not isinstance(section, dict) or not isinstance(
                 section.get('ros__parameters'), dict
             ):
-                return f'{path}: {key}: expected a mapping with ros__parameters (a mapping of parameters)'
+                return (
+                    f'{path}: {key}: expected a mapping with ros__parameters '
+                    '(a mapping of parameters)'
+                )
     return None
 
 
 def open_window(node: Any) -> None:
-    """Start a statistics window on ``node``: its counts from here (monotonic wall time; see :func:`window_stats`)."""
+    """Start a statistics window on ``node``: its counts from here.
+
+    The window is timed on the monotonic wall clock; see :func:`window_stats`.
+    """
     import time
 
     node._window_t0 = time.monotonic()
@@ -252,7 +264,11 @@ def open_window(node: Any) -> None:
 
 
 def window_stats(node: Any) -> dict[str, Any]:
-    """``window_s`` (wall time since :func:`open_window`) and ``window_published`` (messages per topic in it)."""
+    """The statistics window of ``node``: ``window_s`` and ``window_published``.
+
+    ``window_s``: wall time since :func:`open_window`; ``window_published``: messages per
+    topic in it.
+    """
     import time
 
     t0 = getattr(node, '_window_t0', None)
@@ -265,7 +281,10 @@ def window_stats(node: Any) -> dict[str, Any]:
 
 
 def stats_path(node: Any) -> Any:
-    """Where ``main()`` writes the node's statistics at exit: ``$PNEUMATIC_RIG_STATS_DIR/<fqn>.json`` (None: unset)."""
+    """Where ``main()`` writes the node's statistics at exit.
+
+    ``$PNEUMATIC_RIG_STATS_DIR/<fqn>.json``; None when that variable is unset.
+    """
     from pathlib import Path
 
     directory = os.environ.get('PNEUMATIC_RIG_STATS_DIR')
@@ -276,7 +295,10 @@ def stats_path(node: Any) -> Any:
 
 
 def write_stats(node: Any) -> None:
-    """Write ``node.stats()`` (counts per topic, deadlines, ...) as JSON where :func:`stats_path` says."""
+    """Write ``node.stats()`` (counts per topic, deadlines, ...) as JSON.
+
+    It goes where :func:`stats_path` says.
+    """
     import json
 
     path = stats_path(node)
@@ -343,8 +365,11 @@ def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> 
 
 
 def linger_if_counted(seconds: float = 0.3) -> None:
-    """When statistics are asked for, wait before the publishers go: the middleware's threads deliver
-    (and have acknowledged) what was published last, so a recorder's count can equal ours."""
+    """When statistics are asked for, wait before the publishers go.
+
+    The middleware's threads then deliver (and have acknowledged) what was published last,
+    so a recorder's count can equal ours.
+    """
     import time
 
     if os.environ.get('PNEUMATIC_RIG_STATS_DIR'):

@@ -10,12 +10,13 @@ Sampling (``trigger``):
   samples lie on a grid of period ``sample_period_s`` (placed half a period before the
   first reading, and during the first ``GRID_SETTLE_SAMPLES`` samples moved earlier to a
   reading that comes earlier in its slot: a late first reading would otherwise leave the
-  readings near the slot boundaries, where latency jitter drops them), and sample k is computed as soon as the readings it needs carry a
-  stamp at or after grid point k (position and open-loop mode: ``encoder/position``;
-  force mode: both chamber pressures). The loop latency is then the transport and
-  compute time only, and under sim time the result does not depend on the order in
-  which callbacks run (deterministic lockstep). A grid point without a reading counts
-  as a missed deadline, and the PID's dt covers the gap.
+  readings near the slot boundaries, where latency jitter drops them), and sample k is
+  computed as soon as the readings it needs carry a stamp at or after grid point k
+  (position and open-loop mode: ``encoder/position``; force mode: both chamber
+  pressures). The loop latency is then the transport and compute time only, and under
+  sim time the result does not depend on the order in which callbacks run
+  (deterministic lockstep). A grid point without a reading counts as a missed deadline,
+  and the PID's dt covers the gap.
 * ``timer``: a timer at ``sample_period_s`` uses the latest readings.
 
 The setpoint used is the latest one received strictly before the sample's time (ROS
@@ -235,9 +236,8 @@ class Controller(Node):
         self._msg_u = Float64()
         self._only_subscribed = self.get_parameter('publish_only_subscribed').value
         self._effort_wanted = True
-        self._lookup_every = max(
-            1, round(0.1 / self._period_s)
-        )  # samples between subscription look-ups
+        # samples between subscription look-ups
+        self._lookup_every = max(1, round(0.1 / self._period_s))
         self._msg_a = Float64()
         self._msg_b = Float64()
         self.create_subscription(Float64, 'setpoint', self._on_setpoint, qos)
@@ -275,7 +275,10 @@ class Controller(Node):
 
     @staticmethod
     def _range(flat: dict[str, Any]) -> tuple[float, float, str]:
-        """The valid setpoints ``(low, high, unit)`` of the mode (open loop: any finite value, clipped)."""
+        """The valid setpoints ``(low, high, unit)`` of the mode.
+
+        Open loop: any finite value (clipped).
+        """
         mode = flat['mode']
         if mode == 'position' and 'cylinder.stroke_m' in flat:
             return 0.0, float(flat['cylinder.stroke_m']), 'm'
@@ -303,7 +306,8 @@ class Controller(Node):
         if not (low <= value <= high) or not math.isfinite(value):  # NaN fails the comparisons
             self.rejected['setpoint'] += 1
             self.get_logger().warning(
-                f'setpoint: {value!r} rejected (valid: [{low:g}, {high:g}] {unit}, finite); keeping {self._sp!r}',
+                f'setpoint: {value!r} rejected (valid: [{low:g}, {high:g}] {unit}, finite); '
+                f'keeping {self._sp!r}',
                 throttle_duration_sec=1.0,
             )
             return
@@ -312,7 +316,10 @@ class Controller(Node):
         self._sp_ns = self._now_ns()
 
     def _encoder_value(self, msg: JointState) -> bool:
-        """Take the reading of joint ``piston`` (or the only joint); False if there is none to use."""
+        """Take the reading of joint ``piston`` (or the only joint).
+
+        False if there is none to use.
+        """
         names = msg.name
         index = 0
         if names and names[0] != 'piston':
@@ -450,9 +457,8 @@ class Controller(Node):
         if self._grid_samples < GRID_SETTLE_SAMPLES:
             self._grid_samples += 1
             phase = (t_ns - origin) % period
-            if (
-                phase < period // 2
-            ):  # earlier in its slot than the first reading: that one came late
+            # earlier in its slot than the first reading: that one came late
+            if phase < period // 2:
                 origin = self._grid_origin_ns = origin - (period // 2 - phase)
         slot = (t_ns - origin) // period
         self._next_due_ns = origin + (slot + 1) * period
@@ -509,7 +515,10 @@ class Controller(Node):
         open_window(self)
 
     def stats(self) -> dict[str, Any]:
-        """Counts for benchmarks (written at exit by ``main()``; deadlines since :meth:`reset_stats`)."""
+        """Counts for benchmarks, written at exit by ``main()``.
+
+        The deadline counts are since :meth:`reset_stats`.
+        """
         return {
             **window_stats(self),
             'window_samples': self.sample_count - self._window_samples,

@@ -342,7 +342,8 @@ NODE_SPECS: tuple[P.Spec, ...] = (
     P.b(
         'publish_only_subscribed',
         'Skip a sensor or state topic nobody subscribes to (subscriptions looked up '
-        'every 0.1 s): for many cylinders; false (default): every topic at publish_rate_hz, as the rig',
+        'every 0.1 s): for many cylinders; false (default): every topic at '
+        'publish_rate_hz, as the rig',
         False,
     ),
     P.QOS_DEPTH,
@@ -353,8 +354,8 @@ FAULT_SPECS: tuple[P.Spec, ...] = (
     P.sa(
         'faults.kind',
         'Fault kinds (valve_stuck_open, valve_stuck_closed, valve_slow, leak_between_chambers, '
-        'leak_to_atmosphere, supply_pressure, load_force, friction_increase, sensor_dropout, sensor_frozen, '
-        'sensor_bias, sensor_noise_burst, encoder_missed_counts)',
+        'leak_to_atmosphere, supply_pressure, load_force, friction_increase, sensor_dropout, '
+        'sensor_frozen, sensor_bias, sensor_noise_burst, encoder_missed_counts)',
         [],
         read_only=False,
     ),
@@ -405,7 +406,10 @@ def _check_namespaces(namespaces: list[str], count: int, source: str) -> list[st
 
 
 def _publish_pressure(publisher: Any, msg: FluidPressure, t_ns: int, pressure_pa: float) -> None:
-    """Stamp ``msg`` with ``t_ns`` [ns], set its pressure [Pa] and publish it (the message object is reused)."""
+    """Stamp ``msg`` with ``t_ns`` [ns], set its pressure [Pa] and publish it.
+
+    The message object is reused.
+    """
     stamp(msg.header.stamp, t_ns)
     msg.fluid_pressure = pressure_pa
     publisher.publish(msg)
@@ -459,9 +463,8 @@ class _Cylinder:
         self.msg_pa = FluidPressure(variance=0.0)
         self.msg_pb = FluidPressure(variance=0.0)
         self.msg_supply = FluidPressure(variance=0.0)
-        self.wanted = (
-            [True] * 5
-        )  # encoder, pressure a, pressure b, supply, state: publish (see publish_only_subscribed)
+        # encoder, pressure a, pressure b, supply, state: publish (see publish_only_subscribed)
+        self.wanted = [True] * 5
 
 
 class PlantSimulator(Node):
@@ -512,9 +515,8 @@ class PlantSimulator(Node):
                 )
                 for k, ns in enumerate(namespaces)
             ]
-        except (
-            ValueError
-        ) as error:  # e.g. a filter cut-off at or above the Nyquist frequency of publish_rate_hz
+        except ValueError as error:
+            # e.g. a filter cut-off at or above the Nyquist frequency of publish_rate_hz
             raise ConfigError(source, 'sensors', f'{error} (publish_rate_hz = {rate})') from None
         self.sensors = self.cylinders[0].sensors
         self._max_advance_ns = int(self.get_parameter('max_advance_s').value * 1e9)
@@ -522,9 +524,8 @@ class PlantSimulator(Node):
         self._now_ns = fast_now_ns(self.get_clock())
         self._origin_ns = self._now_ns()
         self._last_ns = self._origin_ns  # every cylinder has been integrated to here
-        self._cylinder_ns = np.full(
-            count, self._origin_ns, dtype=np.int64
-        )  # each cylinder's own time (>= _last_ns)
+        # each cylinder's own time (>= _last_ns)
+        self._cylinder_ns = np.full(count, self._origin_ns, dtype=np.int64)
         self._cylinders_apart = False  # True: some cylinder is ahead of _last_ns
         self._started = False
         self.callback_count = 0
@@ -585,20 +586,25 @@ class PlantSimulator(Node):
         self._window_samples = 0
         open_window(self)
         self._set_faults(faults, self._origin_ns)
-        self.array.reset()  # the initial state under the faults active at t = 0 (as the core's closed loop)
+        # the initial state under the faults active at t = 0 (as the core's closed loop)
+        self.array.reset()
         self._failed = False
         self.timer = self.create_timer(self.publish_period_s, self._on_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
         where = f'{count} cylinders ({", ".join(namespaces)})' if count > 1 else 'one cylinder'
         self.get_logger().info(
-            f'plant ready: {where}, {self.plant_parameters.wiring}, x0 = {self.plant_parameters.initial_position_m} m, '
+            f'plant ready: {where}, {self.plant_parameters.wiring}, '
+            f'x0 = {self.plant_parameters.initial_position_m} m, '
             f'publishing at {rate} Hz' + (f', {len(self.faults)} faults' if self.faults else '')
         )
 
     # -- faults ----------------------------------------------------------------------
     def _set_faults(self, faults: list[Fault], now_ns: int) -> None:
-        """Install ``faults`` (times relative to the node's origin) and apply those active at ``now_ns``."""
+        """Install ``faults`` and apply those active at ``now_ns``.
+
+        The fault times are relative to the node's origin.
+        """
         origin = self._origin_ns
         for k in self._active:  # the faults replaced while active end here
             fault = self.faults[k]
@@ -640,7 +646,10 @@ class PlantSimulator(Node):
         self._apply_faults(now_ns, force=True)
 
     def _apply_faults(self, t_ns: int, *, force: bool = False) -> None:
-        """Plant parameters with the faults active at ``t_ns`` (start <= t < end), for every cylinder."""
+        """Plant parameters with the faults active at ``t_ns``, for every cylinder.
+
+        A fault is active from its start (included) to its end (excluded).
+        """
         active = tuple(
             k
             for k, (start, end) in enumerate(self._fault_ns)
@@ -678,7 +687,10 @@ class PlantSimulator(Node):
 
     # -- integration -----------------------------------------------------------------
     def _set_time(self, t_ns: int) -> None:
-        """Every cylinder is at ``t_ns`` (integrated there; or start-up, clock going back: go on from there)."""
+        """Every cylinder is at ``t_ns``.
+
+        Integrated there; or start-up, clock going back: go on from there.
+        """
         self._last_ns = t_ns
         self._cylinder_ns[:] = t_ns
         self._cylinders_apart = False
@@ -710,7 +722,10 @@ class PlantSimulator(Node):
         self._set_time(t_ns)
 
     def _integrate_cylinder(self, index: int, t_ns: int) -> None:
-        """Cylinder ``index`` alone from its own time to ``t_ns`` (a gate change of that cylinder)."""
+        """Cylinder ``index`` alone from its own time to ``t_ns``.
+
+        For a gate change of that cylinder.
+        """
         elapsed = t_ns - int(self._cylinder_ns[index])
         if elapsed <= 0:
             return
@@ -719,7 +734,10 @@ class PlantSimulator(Node):
         self._cylinders_apart = True
 
     def _advance_to(self, now_ns: int) -> None:
-        """Integrate to ``now_ns``, switching the fault parameters exactly at their instants on the way."""
+        """Integrate to ``now_ns``.
+
+        The fault parameters are switched exactly at their instants on the way.
+        """
         changes = self._changes_ns
         while changes and changes[0] <= now_ns:
             t_change = changes.pop(0)
@@ -734,9 +752,8 @@ class PlantSimulator(Node):
         if self._changes_ns and self._changes_ns[0] <= now_ns:
             self._advance_to(now_ns)  # a fault instant on the way: every cylinder through it
         elif len(self.cylinders) > 1:
-            self._integrate_cylinder(
-                index, now_ns
-            )  # the other cylinders catch up at the next tick
+            # the other cylinders catch up at the next tick
+            self._integrate_cylinder(index, now_ns)
         else:
             self._integrate(now_ns)
         self._gates[index, valve] = bool(msg.data)
@@ -746,9 +763,8 @@ class PlantSimulator(Node):
         self.callback_count += 1
         t0 = time.perf_counter_ns()
         now_ns = self._now_ns()
-        if (
-            now_ns < self._last_ns
-        ):  # the clock went back without a jump callback (system time): go on from here
+        # the clock went back without a jump callback (system time): go on from here
+        if now_ns < self._last_ns:
             self._set_time(now_ns)
         if not self._started:
             # the plant runs from its creation; but a first step after a slow start-up
@@ -897,7 +913,10 @@ class PlantSimulator(Node):
         return float(self._states[index, S_SUPPLY_MASS])
 
     def reset_stats(self) -> None:
-        """Start a measurement window: late ticks and tick timings from here (SIGUSR1, benchmarks)."""
+        """Start a measurement window: late ticks and tick timings from here.
+
+        Called on SIGUSR1 (benchmarks).
+        """
         self.late_ticks = 0
         self.max_tick_gap_ns = 0
         self.tick_time_ns = 0
@@ -906,7 +925,10 @@ class PlantSimulator(Node):
         open_window(self)
 
     def stats(self) -> dict[str, Any]:
-        """Counts and timings for benchmarks (written at exit by ``main()``; timings since :meth:`reset_stats`)."""
+        """Counts and timings for benchmarks, written at exit by ``main()``.
+
+        The timings are since :meth:`reset_stats`.
+        """
         return {
             **window_stats(self),
             'window_samples': self.samples - self._window_samples,

@@ -8,10 +8,11 @@ register latched at each period start; LASHIP period 0.033 s):
   latched before), then writes the duty register. So a command received at a period
   start never changes that period, whichever callback runs first: deterministic.
 * ``valve_a/gate``, ``valve_b/gate`` (std_msgs/Bool) are published at the PWM edges: one
-  re-armed timer per valve fires at the next edge (:meth:`Pwm.next_edge_s`). Under sim time the clock owner steps ``/clock`` to those instants, so in
-  lockstep an edge is published at its exact time (ns-rounded up); in real time the
-  error is the timer's wake-up latency. A subscriber that joins while a gate is on is sent
-  the state again (looked up every ``READER_LOOKUP_EVERY`` commands).
+  re-armed timer per valve fires at the next edge (:meth:`Pwm.next_edge_s`). Under sim
+  time the clock owner steps ``/clock`` to those instants, so in lockstep an edge is
+  published at its exact time (ns-rounded up); in real time the error is the timer's
+  wake-up latency. A subscriber that joins while a gate is on is sent the state again
+  (looked up every ``READER_LOOKUP_EVERY`` commands).
 * Fail-safe: if a valve's duty command is older than ``command_timeout_s``, both valves
   are de-energised at once (PWMs reset, gates off) with a warning; the next command
   re-arms them from the next period start. A command only notes its time: one watchdog
@@ -83,7 +84,8 @@ SPECS: tuple[P.Spec, ...] = (
 )
 
 VALVES = ('a', 'b')
-#: Duty commands between two look-ups of a gate topic's subscriptions (see ``_look_up_gate_readers``).
+#: Duty commands between two look-ups of a gate topic's subscriptions
+#: (see ``_look_up_gate_readers``).
 READER_LOOKUP_EVERY = 100
 
 
@@ -120,9 +122,8 @@ class ValveDriver(Node):
         self._gate_msg = Bool()
         qos = rig_qos(self.get_parameter('qos_depth').value)
         self._pub = {v: counted_publisher(self, Bool, f'valve_{v}/gate', qos) for v in VALVES}
-        self._gate_readers: dict[str, int | None] = {
-            v: None for v in VALVES
-        }  # subscriptions last looked up
+        # subscriptions last looked up
+        self._gate_readers: dict[str, int | None] = {v: None for v in VALVES}
         self._commands = {v: 0 for v in VALVES}
         self._pub_key = {v: self._pub[v].topic_name for v in VALVES}
         self.create_subscription(Float64, 'valve_a/duty_cycle', self._on_duty_a, qos)
@@ -252,7 +253,10 @@ class ValveDriver(Node):
         self._gate_readers[valve] = count
 
     def _arm_watchdog(self, now_ns: int) -> None:
-        """Arm the watchdog at the fail-safe deadline: the older valve's last command + the timeout."""
+        """Arm the watchdog at the fail-safe deadline.
+
+        The deadline is the older valve's last command + the timeout.
+        """
         deadline_ns = min(self._commanded_ns.values()) + self._timeout_ns
         self._watchdog.timer_period_ns = max(1, deadline_ns - now_ns)
         self._watchdog.reset()
@@ -296,7 +300,10 @@ class ValveDriver(Node):
 
     @guarded('clock reset')
     def _on_clock_reset(self, now_ns: int) -> None:
-        """Sim time went back: restart as if created at ``now_ns`` (gates off, waiting for commands)."""
+        """Sim time went back: restart as if created at ``now_ns``.
+
+        The gates go off, and the driver waits for commands.
+        """
         self.resets += 1
         self._origin_ns = now_ns
         for valve in VALVES:
@@ -321,7 +328,10 @@ class ValveDriver(Node):
         open_window(self)
 
     def stats(self) -> dict[str, Any]:
-        """Counts for benchmarks (written at exit by ``main()``; ``window_*`` since :meth:`reset_stats`)."""
+        """Counts for benchmarks, written at exit by ``main()``.
+
+        The ``window_*`` counts are since :meth:`reset_stats`.
+        """
         return {
             **window_stats(self),
             'node': self.get_fully_qualified_name(),

@@ -41,6 +41,7 @@ from typing import Any
 import yaml
 
 from . import topics as tp
+from .progress import progress_bar
 from .scenario import Scenario
 
 __all__ = [
@@ -109,7 +110,10 @@ def write_params_file(
     namespace: str = '',
     use_sim_time: bool = False,
 ) -> Path:
-    """A ROS 2 parameter file for the nodes under ``namespace`` (keys = fully qualified node names)."""
+    """A ROS 2 parameter file for the nodes under ``namespace``.
+
+    Its keys are the fully qualified node names.
+    """
     ns = tp.normalize_namespace(namespace)
     document = {}
     for name, flat in nodes.items():
@@ -127,7 +131,10 @@ def _finite(value: float) -> float | None:
 def write_node_params_file(
     path: Path, nodes: Mapping[str, Mapping[str, Any]], *, use_sim_time: bool = False
 ) -> Path:
-    """A ROS 2 parameter file for nodes in several namespaces: ``{fully qualified name: flat parameters}``."""
+    """A ROS 2 parameter file for nodes in several namespaces.
+
+    ``nodes``: ``{fully qualified name: flat parameters}``.
+    """
     document = {}
     for name, flat in nodes.items():
         values = {k: v for k, v in flat.items() if k != 'use_sim_time'}
@@ -160,32 +167,22 @@ def _custom_data(scenario: Scenario) -> dict[str, str]:
 
 
 def fault_events_json(events: list[dict[str, Any]]) -> str:
-    """The plant's applied fault starts and ends as the bag's ``pneumatic_rig.fault_events`` value."""
+    """The plant's applied fault starts and ends, as a JSON text.
+
+    It is the bag's ``pneumatic_rig.fault_events`` value.
+    """
     return json.dumps(events)
 
 
 def _progress(
     enabled: bool, total_s: float, label: str
 ) -> tuple[Callable[[float], None] | None, Callable[[], None]]:
-    if not enabled:
-        return None, lambda: None
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover
-        return None, lambda: None
-    bar = tqdm(
-        total=round(total_s, 3),
-        unit='s',
-        desc=label,
-        leave=False,
-        bar_format='{desc}: {n:.1f}/{total:.1f} s {bar} [{elapsed}<{remaining}]',
-    )
+    """``(update(t_s), close())`` of a run's progress output (:func:`.progress.progress_bar`).
 
-    def update(t_s: float) -> None:
-        bar.n = min(round(t_s, 3), bar.total)
-        bar.refresh()
-
-    return update, bar.close
+    A tqdm bar on a terminal, a few plain lines elsewhere; ``update`` is None when disabled.
+    """
+    bar = progress_bar(total_s, label, enabled=enabled)
+    return (bar.update if bar.enabled else None), bar.close
 
 
 def add_run_arguments(parser: argparse.ArgumentParser) -> None:
@@ -229,10 +226,11 @@ def run_scenario_graph(
     domain_id: int | None = None,
     startup_timeout_s: float = 30.0,
 ) -> Path:
-    """Run ``scenario`` through the node graph, record every DESIGN topic; return the bag ``out_dir/run``.
+    """Run ``scenario`` through the node graph and record every DESIGN topic.
 
-    ``out_dir/run`` must not exist. See the module docstring for the three modes.
-    ``executor``: ``'auto'``, ``'events'``, ``'single'`` or ``'lockstep'`` (in-process runs).
+    Returns the bag, ``out_dir/run``, which must not exist. See the module docstring for
+    the three modes. ``executor``: ``'auto'``, ``'events'``, ``'single'`` or ``'lockstep'``
+    (in-process runs).
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -254,7 +252,7 @@ def run_scenario_graph(
             ) as lockstep:
                 stats = lockstep.run(scenario.duration_s, progress=update)
                 air = next(iter(stats.per_rig.values()))['air_consumption_kg']
-                for recorder, rig in zip(lockstep.recorders, lockstep.rigs):
+                for recorder, rig in zip(lockstep.recorders, lockstep.rigs, strict=True):
                     recorder.set_custom_data(CUSTOM_AIR, repr(float(air)))
                     if rig.plant_simulator is not None and rig.plant_simulator.fault_events:
                         recorder.set_custom_data(
@@ -288,7 +286,7 @@ def run_scenario_graph(
     return bag
 
 
-# --------------------------------------------------------------------------- real time, one process
+# ---------------------------------------------------------------------- real time, one process
 
 
 def _run_in_process_realtime(
@@ -365,7 +363,7 @@ def _domain(domain_id: int | None) -> int:
     return int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
 
 
-# --------------------------------------------------------------------------- separate processes
+# ---------------------------------------------------------------------- separate processes
 
 
 def node_command(name: str) -> list[str]:
@@ -544,7 +542,8 @@ def _run_processes(
                 children.check_alive()
                 if time.monotonic() > deadline:
                     raise RuntimeError(
-                        f'the nodes did not come up within {startup_timeout_s} s (logs in {log_dir})'
+                        f'the nodes did not come up within {startup_timeout_s} s '
+                        f'(logs in {log_dir})'
                     )
                 ex.spin_once(timeout_sec=0.05)
             update, close = _progress(progress, scenario.duration_s, scenario.name)
@@ -588,7 +587,7 @@ def read_stats(directory: Path) -> list[dict[str, Any]]:
     return out
 
 
-# --------------------------------------------------------------------------- several nodes, one process
+# ---------------------------------------------------------------------- several nodes, one process
 
 
 def compose_main(argv: list[str] | None = None) -> int:
@@ -614,7 +613,8 @@ def compose_main(argv: list[str] | None = None) -> int:
         write_stats,
     )
 
-    install_reset_handler()  # before the slow imports: a benchmark's SIGUSR1 must not end the process
+    # before the slow imports: a benchmark's SIGUSR1 must not end the process
+    install_reset_handler()
     from ..nodes.controller import Controller
     from ..nodes.plant_simulator import PlantSimulator
     from ..nodes.reference import Reference

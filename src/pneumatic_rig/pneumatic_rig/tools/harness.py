@@ -128,13 +128,16 @@ class RigRun:
             value = m.get(key)
             return 'n/a' if value is None else f'{value / 1e5:.2f}'
 
+        clock = 'simulated' if self.execution == 'lockstep' else 'on the wall clock'
         lines = [
-            f'rig run {self.scenario!r}: controller {self.controller}, {self.execution}, ROS domain {self.domain_id}; '
-            f'{self.sim_time_s:.2f} s {"simulated" if self.execution == "lockstep" else "on the wall clock"} '
-            f'in {self.wall_time_s:.2f} s',
-            f'  steady-state error {length("steady_state_error_" + unit)}, max |error| {length("max_abs_error_" + unit)}, '
+            f'rig run {self.scenario!r}: controller {self.controller}, {self.execution}, '
+            f'ROS domain {self.domain_id}; '
+            f'{self.sim_time_s:.2f} s {clock} in {self.wall_time_s:.2f} s',
+            f'  steady-state error {length("steady_state_error_" + unit)}, '
+            f'max |error| {length("max_abs_error_" + unit)}, '
             f'rms {length("rms_error_" + unit)}',
-            f'  first step: overshoot {number("overshoot_percent", ".2f", " %")}, rise {number("rise_time_s", ".3f", " s")}, '
+            f'  first step: overshoot {number("overshoot_percent", ".2f", " %")}, '
+            f'rise {number("rise_time_s", ".3f", " s")}, '
             f'settling (2 %) {number("settling_time_s", ".3f", " s")}',
             f'  pressures a {bar("pressure_a_min_pa")}..{bar("pressure_a_max_pa")} bar, '
             f'b {bar("pressure_b_min_pa")}..{bar("pressure_b_max_pa")} bar; '
@@ -170,11 +173,12 @@ class RigRun:
         return (1.0, 'N') if self.mode == 'force' else (1e3, 'mm')
 
     def assert_settles(self, within_s: float, tolerance: float, *, steps: str = 'all') -> RigRun:
-        """After every setpoint change (``steps='first'``: the first), the error stays within
-        ``tolerance`` [m, or N in force mode] from ``within_s`` [s] after the change to the next one.
+        """After every setpoint change, the error stays within ``tolerance`` from ``within_s`` on.
 
-        Segments shorter than ``within_s`` are not checked; a run without a setpoint change
-        is checked from ``within_s`` after its start.
+        After every setpoint change (``steps='first'``: the first), the error stays within
+        ``tolerance`` [m, or N in force mode] from ``within_s`` [s] after the change to the
+        next one. Segments shorter than ``within_s`` are not checked; a run without a
+        setpoint change is checked from ``within_s`` after its start.
         """
         from .metrics import constant_segments, tracking_error
 
@@ -203,13 +207,16 @@ class RigRun:
             worst = int(np.argmax(np.where(late, np.abs(e), -1.0)))
             outside = np.flatnonzero(bad)
             settled = (
-                f'entered the band for good {t[outside[-1] + 1] - seg.start_s:.3f} s after the change'
+                f'entered the band for good {t[outside[-1] + 1] - seg.start_s:.3f} s '
+                'after the change'
                 if outside[-1] + 1 < t.size
                 else 'never entered the band for good'
             )
             problems.append(
-                f'setpoint {seg.value * (1e3 if unit == "mm" else 1):.4g} {unit} from {seg.start_s - self.t0:.3f} s: '
-                f'|error| {abs(e[worst]) * scale:.3f} {unit} at {t[worst] - self.t0:.3f} s; {settled}'
+                f'setpoint {seg.value * (1e3 if unit == "mm" else 1):.4g} {unit} '
+                f'from {seg.start_s - self.t0:.3f} s: '
+                f'|error| {abs(e[worst]) * scale:.3f} {unit} '
+                f'at {t[worst] - self.t0:.3f} s; {settled}'
             )
         if not checked:
             self._fail(
@@ -235,7 +242,10 @@ class RigRun:
         return self
 
     def switch_rates(self, window_s: float = 1.0) -> dict[str, tuple[float, float]]:
-        """Valve -> (highest gate-switch rate over any ``window_s`` window [1/s], its start [s])."""
+        """Valve -> (highest gate-switch rate [1/s], its start [s]).
+
+        The rate is the highest over any ``window_s`` window.
+        """
         out = {}
         for valve in ('a', 'b'):
             gate = getattr(self.run, f'gate_{valve}')
@@ -253,8 +263,11 @@ class RigRun:
         return out
 
     def assert_no_chatter(self, max_switches_per_s: float, *, window_s: float = 1.0) -> RigRun:
-        """No valve gate switches more than ``max_switches_per_s`` times per second in any
-        ``window_s`` window (a PWM at period T with a duty strictly inside (0, 1) switches 2/T per second)."""
+        """No valve gate switches more than ``max_switches_per_s`` times per second.
+
+        Checked in any ``window_s`` window (a PWM at period T with a duty strictly inside
+        (0, 1) switches 2/T per second).
+        """
         check = (
             f'no valve chatter above {max_switches_per_s:g} switches/s (windows of {window_s:g} s)'
         )
@@ -270,7 +283,10 @@ class RigRun:
     def assert_pressures_within(
         self, min_pa: float | None = None, max_pa: float | None = None
     ) -> RigRun:
-        """Both reported chamber pressures within [``min_pa``, ``max_pa``] [Pa absolute] all run long."""
+        """Both reported chamber pressures within [``min_pa``, ``max_pa``] all run long.
+
+        The bounds are absolute pressures [Pa].
+        """
         check = (
             f'chamber pressures within [{"-inf" if min_pa is None else f"{min_pa / 1e5:g}"}, '
             f'{"inf" if max_pa is None else f"{max_pa / 1e5:g}"}] bar'
@@ -396,9 +412,12 @@ def run_rig(
             rig file's controller section, which every controller is given (a node ignores
             the parameters it does not declare).
         duration_s: Instead of the scenario's.
-        reference: Reference parameters replacing the scenario's (``final_value``, ``step_time_s``, ...).
-        overrides: ``{node_name: {parameter: value}}`` on top of the rig file (e.g. the plant's ``seed``).
-        execution: ``'lockstep'`` or ``'processes'`` (default: lockstep, processes for an executable).
+        reference: Reference parameters replacing the scenario's (``final_value``,
+            ``step_time_s``, ...).
+        overrides: ``{node_name: {parameter: value}}`` on top of the rig file (e.g. the
+            plant's ``seed``).
+        execution: ``'lockstep'`` or ``'processes'`` (default: lockstep, processes for an
+            executable).
         namespace: Namespace of the rig (``'/rig1'``).
         out_dir: Directory for the bag (``out_dir/run``) and, on failure, plots.
         domain_id: ROS domain (default ``$ROS_DOMAIN_ID``).
@@ -428,9 +447,8 @@ def run_rig(
             "use execution='processes' (or pass its node class to run it in lockstep)"
         )
     ours = controller is None or controller == 'ours'
-    if (
-        controller_parameters
-    ):  # on top of the rig file's controller section (a node ignores what it does not declare)
+    # on top of the rig file's controller section (a node ignores what it does not declare)
+    if controller_parameters:
         nodes['controller'].update(_prefixed(controller_parameters, ''))
     if domain_id is None:
         domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
@@ -535,7 +553,10 @@ def _run_processes(
     domain_id: int,
     startup_timeout_s: float,
 ) -> tuple[float, float]:
-    """Our nodes as processes (wall clock), the recorder (and a node class) here; return (setup, run) [s]."""
+    """Our nodes as processes (wall clock), the recorder (and a node class) here.
+
+    Returns the (setup, run) times [s].
+    """
     import subprocess
     import tempfile
 
@@ -595,7 +616,8 @@ def _run_processes(
             for node in made:
                 executor.add_node(node)
             children = NodeProcesses(params, namespace=ns, env=env, log_dir=log_dir, names=names)
-            if executable:  # as ros2 run starts it: the rig's params file (keyed /<ns>/controller), the namespace
+            # as ros2 run starts it: the rig's params file (keyed /<ns>/controller), the namespace
+            if executable:
                 args = [str(a) for a in controller] + ['--ros-args', '--params-file', str(params)]
                 if ns:
                     args += ['-r', f'__ns:={ns}']
@@ -637,7 +659,8 @@ def _run_processes(
                     ),
                 )
 
-            # the reference starts last, when the loop can close: its profile's times count from then
+            # the reference starts last, when the loop can close: its profile's times count
+            # from then
             wait_for(('encoder/position', 'valve_a/gate', 'valve_a/duty_cycle'))
             settle = time.monotonic() + 0.3  # let the controller's subscriptions match
             while time.monotonic() < settle:
@@ -713,7 +736,10 @@ def rig_domain_id(request: pytest.FixtureRequest) -> int:
 def rig_run(
     request: pytest.FixtureRequest, tmp_path: Path, rig_domain_id: int
 ) -> Iterator[Callable[..., RigRun]]:
-    """``rig_run(scenario, **options) -> RigRun`` (options: :func:`run_rig`); bags under ``tmp_path/rig``."""
+    """``rig_run(scenario, **options) -> RigRun``; bags under ``tmp_path/rig``.
+
+    The options are those of :func:`run_rig`.
+    """
     runs: list[RigRun] = request.node.stash.setdefault(_RUNS_KEY, [])
     names: set[str] = set()
 

@@ -244,7 +244,10 @@ class LockstepExecutor:
 
 
 def destroy_nodes(nodes: list[Node], context: Any) -> None:
-    """Destroy ``nodes`` (best effort: teardown goes on past a failing one), then shut ``context`` down."""
+    """Destroy ``nodes``, then shut ``context`` down.
+
+    Best effort: the teardown goes on past a failing node.
+    """
     for node in nodes:
         try:
             node.destroy_node()
@@ -439,7 +442,10 @@ class Lockstep:
     # -- setup -----------------------------------------------------------------------
     @staticmethod
     def _record_topics(rig: RigNodes) -> list[tuple[str, str]]:
-        """The DESIGN topics of ``rig``, then every other topic its nodes publish in its namespace."""
+        """The DESIGN topics of ``rig``, then every other topic its nodes publish.
+
+        Only the topics in the rig's namespace are added.
+        """
         from .recorder import msgtype_of
 
         wanted = [(t.name, t.msgtype) for t in tp.TOPICS]
@@ -478,7 +484,10 @@ class Lockstep:
         return 1 + per_rig_nodes + len(self.recorders)
 
     def _unmatched(self) -> list[str]:
-        """Publishers of this process with fewer matched subscriptions than this process has on their topic."""
+        """Publishers of this process with too few matched subscriptions.
+
+        Too few: fewer than this process has on their topic.
+        """
         subscribers: dict[str, int] = {}
         for node in self._all_nodes:
             for subscription in node.subscriptions:
@@ -497,7 +506,10 @@ class Lockstep:
         return out
 
     def _wait_for_matching(self, timeout_s: float = 10.0) -> None:
-        """Discovery inside the process: every publisher matched with the subscriptions of its topic."""
+        """Discovery inside the process.
+
+        Waits until every publisher is matched with the subscriptions of its topic.
+        """
         deadline = time.monotonic() + timeout_s
         expected = self._expected_clock_subscribers()
         while time.monotonic() < deadline:
@@ -516,8 +528,8 @@ class Lockstep:
         )
         raise RuntimeError(
             'lockstep: the nodes did not discover each other within '
-            f'{timeout_s} s (is ROS_AUTOMATIC_DISCOVERY_RANGE/ROS_LOCALHOST_ONLY blocking loopback?)'
-            + detail
+            f'{timeout_s} s (is ROS_AUTOMATIC_DISCOVERY_RANGE/ROS_LOCALHOST_ONLY '
+            'blocking loopback?)' + detail
         )
 
     # -- stepping --------------------------------------------------------------------
