@@ -1,0 +1,1 @@
+"""Rig files, scenarios and the node parameter tables, and their checks (ROS-free: no rclpy)."""
