@@ -12,11 +12,17 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from .duty_cycle import DutyCycleLaw, duty_cycle_law
+from .duty_cycle import DUTY_CYCLE_LAWS, DutyCycleLaw, duty_cycle_law
 from .parameter_reader import ParameterReader
 from .pid import Pid, PidGains
 
+#: Controlled variables of :class:`RigController`.
 MODES = ('position', 'force')
+#: Modes of the rig's controller node: :data:`MODES`, or ``open_loop`` (u = the setpoint
+#: through the duty-cycle law, no PID: :class:`ControllerParameters` read as ``position``).
+CONTROLLER_MODES = (*MODES, 'open_loop')
+#: When the controller node samples: on the sensor reading (``sensor``) or on a timer.
+SAMPLE_TRIGGERS = ('sensor', 'timer')
 
 
 def pneumatic_force_estimate(
@@ -53,8 +59,12 @@ class ControllerParameters:
         parameters = cls(
             gains=PidGains.from_parameters(params, source=source, prefix='pid.'),
             mode=reader.choice('mode', MODES),
-            duty_cycle_law=reader.choice('duty_cycle_law', ('laship', 'ipa', 'symmetric')),
-            sample_period_s=reader.number('sample_period_s', positive=True, maximum=0.1, unit='s'),
+            duty_cycle_law=reader.choice('duty_cycle_law', tuple(DUTY_CYCLE_LAWS)),
+            # 1e-5 s (100 kHz) as the controller node declares: no loop of the modelled rigs
+            # comes near it (dSPACE: 5e-5 s, the PSoC: 1e-3 s); below, a ROS node cannot keep up
+            sample_period_s=reader.number(
+                'sample_period_s', positive=True, minimum=1.0e-5, maximum=0.1, unit='s'
+            ),
             area_a_m2=reader.number('cylinder.piston_area_a_m2', positive=True, unit='m^2'),
             area_b_m2=reader.number('cylinder.piston_area_b_m2', positive=True, unit='m^2'),
             ambient_pressure_pa=reader.number('ambient_pressure_pa', positive=True, unit='Pa'),

@@ -247,6 +247,9 @@ def _read_plant(reader: ParameterReader) -> PlantParameters:
         dead_volume_b_m3=cyl.number('dead_volume_b_m3', positive=True, unit='m^3'),
     )
     g = reader.child('gas.')
+    # k = cp / cv > 1 for every gas, and the flow laws divide by k - 1: 1.0001 is the inclusive
+    # stand-in for that strict bound; 1.7 lies just above 5/3 (monatomic), the largest k. The
+    # node's table (configuration/node_parameters.py) declares the same range.
     k = g.number('heat_capacity_ratio', minimum=1.0001, maximum=1.7)
     gas = GasParameters(
         gas_constant_j_per_kg_k=g.number(

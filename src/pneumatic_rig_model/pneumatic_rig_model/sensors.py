@@ -25,6 +25,8 @@ from scipy import signal
 from .parameter_reader import ParameterReader
 
 _NOISE_BLOCK = 4096
+#: ``sensors.position.kind``: a quantising encoder or a filtered analog transducer.
+POSITION_SENSOR_KINDS = ('encoder', 'analog')
 
 
 class QuantisingEncoder:
@@ -149,7 +151,7 @@ class SensorParameters:
     def from_parameters(cls, params: Mapping[str, Any], *, source: str) -> SensorParameters:
         reader = ParameterReader(params, source=source, prefix='sensors.')
         pos = reader.child('position.')
-        kind = pos.choice('kind', ('encoder', 'analog'))
+        kind = pos.choice('kind', POSITION_SENSOR_KINDS)
         if kind == 'encoder':
             pitch = pos.number('encoder_pitch_m', positive=True, unit='m')
             noise, order, cutoff = 0.0, 0, 0.0

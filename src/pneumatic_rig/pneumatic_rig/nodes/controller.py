@@ -46,12 +46,13 @@ from typing import Any
 from pneumatic_rig_model.controller import ControllerParameters, RigController
 from pneumatic_rig_model.duty_cycle import duty_cycle_law
 from pneumatic_rig_model.errors import ConfigError
-from pneumatic_rig_model.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_SOURCES
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64
 
+from ..configuration.node_parameters import CONTROLLER_PARAMETERS as SPECS
+from ..configuration.node_parameters import PID_SPECS
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
 from .common import (
@@ -68,96 +69,6 @@ from .qos import rig_qos
 NODE_NAME = 'controller'
 #: Samples after a (re)start during which the sample grid may still move earlier (see ``trigger``).
 GRID_SETTLE_SAMPLES = 20
-MODES = ('position', 'force', 'open_loop')
-
-PID_SPECS: tuple[P.Spec, ...] = (
-    P.d(
-        'pid.p',
-        'Proportional gain [u/m in position mode, u/N in force mode]',
-        read_only=False,
-        minimum=0.0,
-    ),
-    P.d('pid.i', 'Integral gain [u/(m*s) or u/(N*s)]', read_only=False, minimum=0.0),
-    P.d('pid.d', 'Derivative gain [u*s/m or u*s/N]', read_only=False, minimum=0.0),
-    P.d('pid.u_min', 'Lower output clamp [u]', read_only=False),
-    P.d('pid.u_max', 'Upper output clamp [u]', read_only=False),
-    P.d('pid.i_min', 'Lower clamp of the integral contribution [u]', read_only=False),
-    P.d('pid.i_max', 'Upper clamp of the integral contribution [u]', read_only=False),
-    P.s('pid.antiwindup', 'Anti-windup strategy', choices=ANTIWINDUP_STRATEGIES, read_only=False),
-    P.d(
-        'pid.tracking_time_constant_s',
-        'Back-calculation tracking time constant Tt [s] (0: default)',
-        read_only=False,
-        minimum=0.0,
-    ),
-    P.d(
-        'pid.derivative_filter_time_constant_s',
-        'Derivative low-pass time constant Tf [s] (0: none)',
-        read_only=False,
-        minimum=0.0,
-    ),
-    P.s(
-        'pid.derivative_on',
-        'Derivative of the measurement (no kick) or of the error',
-        choices=DERIVATIVE_SOURCES,
-        read_only=False,
-    ),
-)
-
-SPECS: tuple[P.Spec, ...] = (
-    P.d('sample_period_s', 'Controller sample period [s]', 0.001, minimum=1.0e-5, maximum=0.1),
-    P.s(
-        'mode',
-        'Controlled variable: position [m], force [N], or open_loop (u = setpoint)',
-        'position',
-        choices=MODES,
-    ),
-    P.s(
-        'duty_cycle_law',
-        'Law from u to the two duty cycles',
-        choices=('laship', 'ipa', 'symmetric'),
-    ),
-    P.s(
-        'trigger',
-        'sensor: sample on the reading (low latency, deterministic); timer: on a timer',
-        'sensor',
-        choices=('sensor', 'timer'),
-    ),
-    P.d('cylinder.piston_area_a_m2', 'Piston area a, for the force estimate [m^2]', minimum=0.0),
-    P.d('cylinder.piston_area_b_m2', 'Piston area b, for the force estimate [m^2]', minimum=0.0),
-    P.d(
-        'ambient_pressure_pa',
-        'Ambient pressure, absolute, for the force estimate [Pa]',
-        minimum=0.0,
-    ),
-    P.d(
-        'cylinder.stroke_m',
-        'Cylinder stroke [m]: position setpoints outside [0, stroke] are rejected (unset: '
-        'no bound)',
-        minimum=0.0,
-    ),
-    P.d(
-        'supply_pressure_pa',
-        'Supply pressure, absolute [Pa]: force setpoints beyond what it can push are '
-        'rejected (unset: no bound)',
-        minimum=0.0,
-    ),
-    P.d(
-        'reading_timeout_s',
-        'A reading after a longer gap restarts the PID instead of integrating the gap [s]',
-        0.5,
-        minimum=1.0e-4,
-        maximum=3600.0,
-    ),
-    P.b(
-        'publish_only_subscribed',
-        'Skip control_effort while nobody subscribes to it (looked up every 0.1 s; '
-        'the duty cycles are always sent): for many cylinders',
-        False,
-    ),
-    P.QOS_DEPTH,
-) + PID_SPECS
-
 _CORE_KEYS = P.names(PID_SPECS) | {
     'sample_period_s',
     'mode',

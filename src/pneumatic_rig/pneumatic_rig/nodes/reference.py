@@ -24,6 +24,8 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
+from ..configuration.node_parameters import REFERENCE_PARAMETERS as SPECS
+from ..configuration.node_parameters import REFERENCE_SPECS
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
 from .common import (
@@ -38,50 +40,6 @@ from .qos import rig_qos
 
 NODE_NAME = 'reference'
 PREFIX = 'reference.'
-
-REFERENCE_SPECS: tuple[P.Spec, ...] = (
-    P.s('reference.kind', 'Profile kind', choices=tuple(PROFILE_KINDS), read_only=False),
-    P.d(
-        'reference.initial_value',
-        'step, multi_step, ramp: value before the first change [m or N]',
-        read_only=False,
-    ),
-    P.d('reference.final_value', 'step, ramp: value after the change [m or N]', read_only=False),
-    P.d('reference.step_time_s', 'step: time of the step [s]', read_only=False),
-    P.da('reference.times_s', 'multi_step: times of the steps [s], increasing', read_only=False),
-    P.da('reference.values', 'multi_step: value from each step time on [m or N]', read_only=False),
-    P.d('reference.offset', 'sine, multi_sine: offset [m or N]', read_only=False),
-    P.d('reference.amplitude', 'sine: amplitude [m or N]', read_only=False),
-    P.d('reference.frequency_hz', 'sine: frequency [Hz]', read_only=False),
-    P.d('reference.phase_rad', 'sine: phase [rad]', read_only=False),
-    P.d(
-        'reference.start_time_s',
-        'sine, multi_sine, ramp: start of the wave or ramp [s]',
-        read_only=False,
-    ),
-    P.da('reference.amplitudes', 'multi_sine: amplitudes [m or N]', read_only=False),
-    P.da('reference.frequencies_hz', 'multi_sine: frequencies [Hz]', read_only=False),
-    P.da('reference.phases_rad', 'multi_sine: phases [rad]', read_only=False),
-    P.d('reference.end_time_s', 'ramp: end of the ramp [s]', read_only=False),
-)
-
-SPECS: tuple[P.Spec, ...] = REFERENCE_SPECS + (
-    P.d(
-        'publish_rate_hz',
-        'Rate at which the profile is evaluated [Hz]',
-        1000.0,
-        minimum=0.1,
-        maximum=20000.0,
-    ),
-    P.d(
-        'repeat_period_s',
-        'An unchanged value is republished at least this often [s]',
-        0.1,
-        minimum=1.0e-4,
-        maximum=3600.0,
-    ),
-    P.QOS_DEPTH,
-)
 
 
 def _kind_fields(kind: str) -> set[str]:

@@ -42,6 +42,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Bool, Float64
 
+from ..configuration.node_parameters import VALVE_DRIVER_PARAMETERS as SPECS
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
 from .common import (
@@ -55,33 +56,6 @@ from .common import (
 from .qos import rig_qos
 
 NODE_NAME = 'valve_driver'
-
-SPECS: tuple[P.Spec, ...] = (
-    P.d(
-        'pwm.period_s',
-        'PWM period [s]; a change takes effect at the next period start',
-        0.033,
-        read_only=False,
-        minimum=1.0e-5,
-        maximum=10.0,
-    ),
-    P.d(
-        'pwm.min_pulse_width_s',
-        'Shortest on-pulse or off-gap produced [s]; shorter ones are dropped',
-        0.0,
-        minimum=0.0,
-        maximum=10.0,
-    ),
-    P.d(
-        'command_timeout_s',
-        'Fail-safe: both valves de-energised if a duty command is older than this [s]',
-        0.5,
-        read_only=False,
-        minimum=1.0e-4,
-        maximum=3600.0,
-    ),
-    P.QOS_DEPTH,
-)
 
 VALVES = ('a', 'b')
 #: Duty commands between two look-ups of a gate topic's subscriptions

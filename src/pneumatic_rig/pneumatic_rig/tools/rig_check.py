@@ -1,8 +1,16 @@
-"""Check a whole rig file without ROS: every node section through the core's readers.
+"""Check a whole rig file without ROS: every node section against its table and the core's readers.
 
-The nodes declare the same keys as ROS parameters; this is the check the ROS-less tools run
+The nodes declare their parameters from the tables of
+:mod:`pneumatic_rig.configuration.node_parameters`; this is the check the ROS-less tools run
 before they use a rig, so a misspelt, missing, mistyped or implausible value is one
-:class:`ConfigError` naming the file and the key.
+:class:`ConfigError` naming the file and the key:
+
+1. every key of a node's section (with ``/**`` merged in) is a parameter the node declares,
+   a shared ``/**`` key, a standard ROS parameter or under ``qos_overrides.``;
+2. the core's readers build the node's objects, as the node does after declaring (their
+   messages name the key);
+3. every given value passes its row as the node's declare would take it (type, range,
+   choices): the refusal names ``node.key``.
 """
 
 from __future__ import annotations
@@ -18,53 +26,41 @@ from pneumatic_rig_model.plant_parameters import PlantParameters
 from pneumatic_rig_model.reference import reference_from_parameters
 from pneumatic_rig_model.sensors import SensorParameters
 
+from ..configuration.node_parameters import NODE_PARAMETERS, SHARED_PARAMETERS, names, node_spec
 from .rig_file import STANDARD_PARAMETERS
 
 #: Keys every rig's ``/**`` section may hold (geometry and pressures the nodes share).
-SHARED_PREFIXES = ('cylinder.', 'supply_pressure_pa', 'ambient_pressure_pa')
-#: Node-level keys that no core reader consumes (rates, seeds, QoS).
-NODE_KEYS = {
-    'plant_simulator': ('publish_rate_hz', 'publish_only_subscribed', 'seed', 'qos_depth'),
-    'valve_driver': ('command_timeout_s', 'qos_depth'),
-    'controller': ('publish_only_subscribed', 'qos_depth'),
-    'reference': ('publish_rate_hz', 'qos_depth'),
-}
-#: Key prefixes each node's core objects read (and refuse unknown keys under).
-NODE_PREFIXES = {
-    'plant_simulator': (
-        'integration_step_s',
-        'gas.',
-        'load.',
-        'pneumatics.',
-        'valve_a.',
-        'valve_b.',
-        'flow_control_a.',
-        'flow_control_b.',
-        'friction.',
-        'initial.',
-        'sensors.',
-        'faults.',
-    ),
-    'valve_driver': ('pwm.',),
-    'controller': ('pid.', 'sample_period_s', 'mode', 'duty_cycle_law'),
-    'reference': ('reference.',),
-}
+SHARED_KEYS = names(SHARED_PARAMETERS)
+#: The keys each node accepts: the parameters it declares and the shared ones.
+NODE_KEYS = {node: names(specs) | SHARED_KEYS for node, specs in NODE_PARAMETERS.items()}
+
+
+def _is_standard(key: str) -> bool:
+    return key in STANDARD_PARAMETERS or key.startswith('qos_overrides.')
 
 
 def _check_node_keys(node: str, params: Mapping[str, Any], source: str) -> None:
-    allowed = NODE_KEYS[node] + NODE_PREFIXES[node] + SHARED_PREFIXES
+    allowed = NODE_KEYS[node]
     for key in sorted(params):
-        if key in STANDARD_PARAMETERS or key.startswith('qos_overrides.'):
-            continue
-        if not key.startswith(allowed):
+        if not _is_standard(key) and key not in allowed:
             raise ConfigError(source, f'{node}.{key}', f'unknown key for node {node}')
+
+
+def _check_node_values(node: str, params: Mapping[str, Any], source: str) -> None:
+    for key in sorted(params):
+        spec = node_spec(node, key)
+        if spec is None:
+            continue  # a standard ROS parameter
+        refusal = spec.refusal(params[key])
+        if refusal is not None:
+            raise ConfigError(source, f'{node}.{key}', refusal)
 
 
 def check_rig(
     nodes: Mapping[str, Mapping[str, Any]], *, source: str, with_reference: bool = False
 ) -> None:
     """Raise :class:`ConfigError` for the first problem in a rig's node sections."""
-    for node in NODE_KEYS:
+    for node in NODE_PARAMETERS:
         _check_node_keys(node, nodes.get(node, {}), source)
     plant = nodes['plant_simulator']
     PlantParameters.from_parameters(plant, source=source)
@@ -84,6 +80,11 @@ def check_rig(
         )
     driver.number('command_timeout_s', positive=True, unit='s')
     driver.refuse_unknown(('pwm.',))
-    ControllerParameters.from_parameters(nodes['controller'], source=source)
+    controller = dict(nodes['controller'])
+    if controller.get('mode') == 'open_loop':  # the node reads open loop's law in position mode
+        controller['mode'] = 'position'
+    ControllerParameters.from_parameters(controller, source=source)
     if with_reference:
         reference_from_parameters(nodes['reference'], source=source, prefix='reference.')
+    for node in NODE_PARAMETERS:
+        _check_node_values(node, nodes.get(node, {}), source)
