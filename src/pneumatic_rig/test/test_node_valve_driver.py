@@ -104,27 +104,33 @@ def test_edges_at_the_pwm_timing_in_sim_time(ros) -> None:  # noqa: ANN001
 
 
 def test_fail_safe_de_energises_both_valves_after_the_timeout(ros) -> None:  # noqa: ANN001
-    h, node, gates, duty = _setup(ros, sim=False, command_timeout_s=0.2, pwm__period_s=0.01)
+    """On the wall clock: both valves go off once commands stop, never before the timeout.
+
+    How soon after the timeout is a matter of scheduling (the sim-time test below pins the
+    deadline exactly); the timeout is long against any stall of this loop on a loaded machine.
+    """
+    h, node, gates, duty = _setup(ros, sim=False, command_timeout_s=1.0, pwm__period_s=0.01)
     start = time.monotonic()
     while time.monotonic() - start < 0.3:  # commands at ~100 Hz: both valves on
         duty['a'].publish(Float64(data=1.0))
         duty['b'].publish(Float64(data=1.0))
         h.spin_for(0.01)
     last_command = h.probe.get_clock().now().nanoseconds
-    assert gates['a'] and gates['a'][-1][1] and gates['b'][-1][1]
     assert not node.failsafe_active
+    assert gates['a'] and gates['a'][-1][1] and gates['b'][-1][1]
     assert h.spin_until(
-        lambda: node.failsafe_active and not gates['a'][-1][1] and not gates['b'][-1][1], 2.0
+        lambda: node.failsafe_active and not gates['a'][-1][1] and not gates['b'][-1][1], 30.0
     )
     off_a = gates['a'][-1][0] - last_command
-    assert 0.2e9 - 0.02e9 <= off_a <= 0.2e9 + 0.1e9, off_a * 1e-9
+    assert off_a >= 1.0e9 - 0.02e9, (
+        off_a * 1e-9
+    )  # not before the timeout (the probe hears it later)
     # commands again: re-armed from the next period start
     for _ in range(5):
         duty['a'].publish(Float64(data=1.0))
         duty['b'].publish(Float64(data=1.0))
         h.spin_for(0.01)
-    assert not node.failsafe_active
-    assert h.spin_until(lambda: gates['a'][-1][1], 1.0)
+    assert h.spin_until(lambda: not node.failsafe_active and gates['a'][-1][1], 30.0)
 
 
 def test_fail_safe_deadline_in_sim_time(ros) -> None:  # noqa: ANN001
@@ -178,7 +184,8 @@ def test_fail_safe_deadline_in_sim_time(ros) -> None:  # noqa: ANN001
 def test_a_late_subscriber_hears_an_energised_gate(ros) -> None:  # noqa: ANN001
     """Gates are sent at their edges only; a subscriber that joins while a valve is on (duty 1:
     no more edges) is sent the state, e.g. a restarted plant or a recorder started late."""
-    h, node, gates, duty = _setup(ros, sim=False, pwm__period_s=0.01)
+    # a timeout long against any stall of this loop on a loaded machine: no fail-safe edge
+    h, node, gates, duty = _setup(ros, sim=False, command_timeout_s=5.0, pwm__period_s=0.01)
     end = time.monotonic() + 0.2
     while time.monotonic() < end:
         duty['a'].publish(Float64(data=1.0))
@@ -193,5 +200,5 @@ def test_a_late_subscriber_hears_an_energised_gate(ros) -> None:  # noqa: ANN001
         duty['b'].publish(Float64(data=0.0))
         return bool(late)
 
-    assert h.spin_until(keep_commanding, 3.0), 'the late subscriber heard nothing'
+    assert h.spin_until(keep_commanding, 30.0), 'the late subscriber heard nothing'
     assert late == [True]
