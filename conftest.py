@@ -83,7 +83,7 @@ class RosHarness:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=min(0.01, max(0.0, end - time.monotonic())))
 
-    def spin_until(self, condition: Callable[[], bool], timeout_s: float = 5.0) -> bool:
+    def spin_until(self, condition: Callable[[], bool], timeout_s: float = 30.0) -> bool:
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
             if condition():

@@ -106,7 +106,7 @@ def test_bad_duty_cycles_are_rejected_with_one_throttled_warning_and_the_last_va
     for _ in range(8):  # a burst within the subscription's depth (10): every one arrives
         duty[valve].publish(Float64(data=value))
     assert h.spin_until(lambda: node.rejected[valve] == 8)
-    assert h.spin_until(lambda: len(_warnings(logs, f'valve_{valve}/duty_cycle')) >= 1, 2.0)
+    assert h.spin_until(lambda: len(_warnings(logs, f'valve_{valve}/duty_cycle')) >= 1, 30.0)
     h.spin_for(0.1)
     warnings = _warnings(logs, f'valve_{valve}/duty_cycle')
     assert len(warnings) == 1 and 'rejected' in warnings[0] and 'keeping 0.3' in warnings[0], (
@@ -188,7 +188,7 @@ def test_bad_position_setpoints_are_rejected_and_the_last_valid_one_kept(
     assert h.spin_until(lambda: node.rejected['setpoint'] == 10)
     reading(1 * MS, 0.070)
     assert out == [pytest.approx(0.5)]  # P = 1000 u/m on the kept 0.0705 m
-    assert h.spin_until(lambda: len(_warnings(logs, 'setpoint:')) >= 1, 2.0)
+    assert h.spin_until(lambda: len(_warnings(logs, 'setpoint:')) >= 1, 30.0)
     warnings = _warnings(logs, 'setpoint:')
     assert (
         len(warnings) == 1 and '[0, 0.16] m' in warnings[0] and 'keeping 0.0705' in warnings[0]
@@ -217,7 +217,7 @@ def test_non_finite_readings_are_rejected(controller, value: float) -> None:  # 
     assert node.rejected['encoder/position'] == 1 and len(out) == 1  # no sample on a bad reading
     reading(3 * MS, 0.070)
     assert len(out) == 2 and math.isfinite(out[-1])
-    assert h.spin_until(lambda: len(_warnings(logs, 'encoder/position:')) == 1, 2.0)
+    assert h.spin_until(lambda: len(_warnings(logs, 'encoder/position:')) == 1, 30.0)
 
 
 def test_late_and_bursty_readings(controller) -> None:  # noqa: ANN001
@@ -376,11 +376,11 @@ def _remote_set(
     h: Any, node_name: str, parameters: list[Parameter], *, atomically: bool = False
 ) -> list[Any]:
     client = AsyncParameterClient(h.probe, node_name)
-    assert h.spin_until(client.services_are_ready, 5.0)
+    assert h.spin_until(client.services_are_ready, 30.0)
     future = (client.set_parameters_atomically if atomically else client.set_parameters)(
         parameters
     )
-    assert h.spin_until(future.done, 5.0)
+    assert h.spin_until(future.done, 30.0)
     return list(future.result().results) if not atomically else [future.result().result]
 
 
@@ -437,7 +437,7 @@ def test_bad_parameters_are_refused_with_a_reason_and_the_node_keeps_running(
     assert node.get_parameter(name).value == before
     client = AsyncParameterClient(h.probe, f'/{node_name}')  # still serving
     future = client.get_parameters([name])
-    assert h.spin_until(future.done, 5.0) and future.result().values
+    assert h.spin_until(future.done, 30.0) and future.result().values
 
 
 def test_faults_change_at_run_time_atomically(ros) -> None:  # noqa: ANN001

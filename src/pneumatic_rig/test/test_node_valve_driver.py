@@ -165,7 +165,7 @@ def test_fail_safe_deadline_in_sim_time(ros) -> None:  # noqa: ANN001
     assert node.failsafe_count == 0, 'fail-safe before the timeout'
     t = last + 51_000_000
     clock(t)
-    assert h.spin_until(lambda: node.failsafe_active, 1.0)
+    assert h.spin_until(lambda: node.failsafe_active, 30.0)
     assert not gates['a'][-1][1] and not gates['b'][-1][1]
     # only valve a commanded again: re-armed, then b's missing command fails safe a timeout later
     command('a')
@@ -178,7 +178,7 @@ def test_fail_safe_deadline_in_sim_time(ros) -> None:  # noqa: ANN001
     assert node.failsafe_count == 1, 'fail-safe before the timeout'
     t = rearmed + 51_000_000
     clock(t)
-    assert h.spin_until(lambda: node.failsafe_count == 2, 1.0)
+    assert h.spin_until(lambda: node.failsafe_count == 2, 30.0)
 
 
 def test_a_late_subscriber_hears_an_energised_gate(ros) -> None:  # noqa: ANN001

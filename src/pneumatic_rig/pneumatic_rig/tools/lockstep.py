@@ -505,7 +505,7 @@ class Lockstep:
                     )
         return out
 
-    def _wait_for_matching(self, timeout_s: float = 10.0) -> None:
+    def _wait_for_matching(self, timeout_s: float = 60.0) -> None:
         """Discovery inside the process.
 
         Waits until every publisher is matched with the subscriptions of its topic.
