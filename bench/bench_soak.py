@@ -1,4 +1,6 @@
-"""Soak: 10 minutes of the full loop in real time at 1 kHz with the recorder on (:mod:`pneumatic_rig.tools.soak`).
+"""Soak: 10 minutes of the full loop in real time at 1 kHz with the recorder on.
+
+:mod:`pneumatic_rig.tools.soak` does the run.
 
 The four nodes as separate processes (laship_sine_8mm: the setpoint changes every sample, the
 valves switch all along), the recorder in this process writing every DESIGN topic. Figures:
@@ -7,15 +9,20 @@ valves switch all along), the recorder in this process writing every DESIGN topi
 * memory per node process (and the recorder's): RSS growth after the warm-up and the fitted
   slope (target: < 10 MB per node over the 10 minutes);
 * missed controller deadlines and their longest run, the plant's late ticks and longest gap,
-  fail-safes (target: no burst, i.e. no run of more than 10 missed 1 ms samples);
+  fail-safes (targets: no burst, i.e. no run of more than 10 missed 1 ms samples; no fail-safe);
+* messages recorded in all, and the rate each node published each topic at in the window;
 * CPU per process, load average before and after (the machine is shared: a busy neighbour
   shows as missed deadlines).
+
+The wall-clock figures are reported here only: test/test_soak.py (the same run for 30 s)
+asserts what holds on any machine (no message lost, clean exits, memory growth with a wide
+margin); ``--duration 30`` gives its deadline figures.
 
 ``--qos-depth`` (default 1000): the nodes' and the recorder's history depth. With the rig files'
 10, a recorder stall of 10 ms loses messages (keep-last); ``ros2 bag record`` uses deep queues
 for the same reason.
 
-    .venv/bin/python bench/bench_soak.py [--duration 600] [--qos-depth 1000] [--out DIR] [--json out.json]
+    .venv/bin/python bench/bench_soak.py [--duration 600] [--qos-depth 1000] [--out DIR] [--json F]
 """
 
 from __future__ import annotations

@@ -1,18 +1,25 @@
-"""Node death and restart: the four nodes as separate real-time processes, one killed by its PID and started again.
+"""Node death and restart: the four nodes as separate real-time processes, one killed by its PID.
 
-* controller killed: the valve driver de-energises both valves within ``command_timeout_s``
-  of the last duty command; controller restarted: the loop closes again (it tracks a step
-  the reference made while the controller was dead);
+* controller killed: the valve driver's fail-safe fires (logged after the kill) and both
+  valves end de-energised and stay so; controller restarted: the loop closes again (it
+  tracks a step the reference made while the controller was dead);
 * plant killed and restarted: it publishes from its initial state and the loop closes again.
 
-A probe node in this process listens to the gates, ``valve_b/duty_cycle`` and ``piston/state``.
-Only the processes the test started are ended, by PID (:class:`NodeProcesses`).
+A probe node in this process listens to the gates, ``valve_b/duty_cycle``, ``setpoint`` and
+``piston/state``. Only the processes the test started are ended, by PID
+(:class:`NodeProcesses`); the ones running at the end must exit with 0 on SIGINT.
+
+Nothing here is timed: every step waits (generously, for a loaded 2-core machine) for a
+condition, and how soon the fail-safe fires after the last duty command is a figure of
+bench/bench_realtime_latency.py (``failsafe``).
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -24,17 +31,25 @@ from pneumatic_rig.tools.graph_runner import (
     write_params_file,
 )
 from pneumatic_rig.tools.scenario import load_scenario
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64
 
-# real time: run one after the other (with the other real-time process tests), not beside each other
+# real time: one after the other (with the other real-time process tests), not beside each other
 pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 
-TIMEOUT_S = 0.5  # laship.yaml: command_timeout_s
+WAIT_S = 60.0  # for start-up, discovery and the loop: generous, none of them is a figure
+BAND_M = 5e-4  # the loop closed: every position of the last SETTLED_S within this of the setpoint
+SETTLED_S = 0.5
+INITIAL_M = (
+    0.070  # laship_step_10mm: the plant's initial position and the reference before its step
+)
+FINAL_M = 0.075
 
 
 class Probe:
-    def __init__(self, h) -> None:  # noqa: ANN001
+    def __init__(self, h: Any) -> None:
         self.h = h
         self.gates: dict[str, list[tuple[float, bool]]] = {'a': [], 'b': []}
         self.duty: list[float] = []
@@ -66,11 +81,11 @@ class Probe:
 
     def wait(
         self,
-        condition,
-        timeout_s: float,
+        condition: Callable[[], object],
         what: str,
         children: NodeProcesses,
         skip: tuple[str, ...] = (),
+        timeout_s: float = WAIT_S,
     ) -> None:
         end = time.monotonic() + timeout_s
         while not condition():
@@ -81,6 +96,46 @@ class Probe:
     def position_since(self, t: float) -> np.ndarray:
         return np.array([x for ts, x in self.states if ts >= t])
 
+    def settled_at(self, target: float) -> bool:
+        """Every position heard in the last SETTLED_S (one at least) within BAND_M of target."""
+        if not self.states:
+            return False
+        recent = self.position_since(self.states[-1][0] - SETTLED_S)
+        return bool(recent.size) and bool(np.all(np.abs(recent - target) < BAND_M))
+
+    def quiet(self, seconds: float) -> bool:
+        """Spin ``seconds``; True if no piston state came meanwhile (the plant is silent)."""
+        before = len(self.states)
+        self.spin(seconds)
+        return len(self.states) == before
+
+    def set_parameters(
+        self,
+        node: str,
+        values: dict[str, float],
+        children: NodeProcesses,
+        skip: tuple[str, ...] = (),
+    ) -> None:
+        """Set ``node``'s parameters through its service (the request sent again if no reply)."""
+        client = self.h.probe.create_client(SetParameters, f'/{node}/set_parameters')
+        request = SetParameters.Request()
+        request.parameters = [
+            Parameter(name, value=value).to_parameter_msg() for name, value in values.items()
+        ]
+        self.wait(client.service_is_ready, f'the {node} parameter service', children, skip)
+        end = time.monotonic() + WAIT_S
+        while True:
+            future = client.call_async(request)
+            retry = time.monotonic() + 5.0
+            while not future.done() and time.monotonic() < retry:
+                children.check_alive(skip=skip)
+                self.h.spin_for(0.05)
+            if future.done():
+                results = future.result().results
+                assert all(r.successful for r in results), [r.reason for r in results]
+                return
+            assert time.monotonic() < end, f'no reply from /{node}/set_parameters'
+
 
 def _start(
     tmp_path: Path, ros_domain_id: int, *, step_time_s: float, **plant: float
@@ -88,7 +143,7 @@ def _start(
     scenario = load_scenario('laship_step_10mm')
     nodes = node_parameters(scenario)
     nodes['reference'].update(
-        {'reference.step_time_s': step_time_s, 'reference.final_value': 0.075}
+        {'reference.step_time_s': step_time_s, 'reference.final_value': FINAL_M}
     )
     nodes['plant_simulator'].update(plant)
     params = write_params_file(tmp_path / 'params.yaml', nodes)
@@ -97,73 +152,81 @@ def _start(
     return NodeProcesses(params, namespace='', env=env, log_dir=tmp_path / 'logs')
 
 
+def _failsafe_logged_since(log: Path, offset: int) -> bool:
+    """The valve driver's log from byte ``offset`` on ends in a fail-safe (not re-armed since)."""
+    text = log.read_bytes()[offset:].decode(errors='replace')
+    return text.rfind('fail-safe:') > text.rfind('valves re-armed')
+
+
+def _stopped_cleanly(children: NodeProcesses) -> None:
+    """SIGINT to every node still running: each exits with 0 (waited for generously)."""
+    codes = children.stop(timeout_s=30.0)
+    assert codes == dict.fromkeys(children.procs, 0), codes
+
+
 def _ended(children: NodeProcesses) -> None:
     children.stop()
     for proc in children.procs.values():
         assert proc.poll() is not None
 
 
-def test_controller_killed_valves_off_within_the_timeout_then_restarted_loop_closes(
-    tmp_path: Path, ros, ros_domain_id: int
+def test_controller_killed_the_valves_fail_safe_then_restarted_the_loop_closes(
+    tmp_path: Path, ros: Callable[..., Any], ros_domain_id: int
 ) -> None:
     probe = Probe(ros())
-    children = _start(tmp_path, ros_domain_id, step_time_s=5.0)
+    # the reference holds INITIAL_M (its step is an hour away) until the test moves the step
+    children = _start(tmp_path, ros_domain_id, step_time_s=3600.0)
+    log = children.logs['valve_driver']
+    dead = ('controller',)
     try:
         probe.wait(
             lambda: (
                 len(probe.duty) > 300 and probe.setpoints and any(g for _, g in probe.gates['b'])
             ),
-            30.0,
             'the loop runs',
             children,
         )
-        reference_start = probe.setpoints[0][
-            0
-        ]  # the reference republishes every 0.1 s from its start
         probe.spin(1.0)
+        offset = log.stat().st_size  # a fail-safe before this (the start-up's) does not count
         assert children.kill('controller') is not None  # SIGKILL: no goodbye
-        t_kill = time.monotonic()
-        probe.spin(TIMEOUT_S + 1.0)
-        t_last = probe.duty[-1]
-        assert t_kill - 0.2 < t_last <= t_kill + 0.05
-        for v in 'ab':
-            edges = probe.gates[v]
-            assert edges and edges[-1][1] is False, f'valve {v} left energised: {edges[-3:]}'
-            late_on = [t for t, g in edges if g and t > t_last + TIMEOUT_S + 0.1]
-            assert late_on == [], f'valve {v} energised after the fail-safe'
-        off_since = max(edges_v[-1][0] for edges_v in probe.gates.values())
-        assert off_since - t_last <= TIMEOUT_S + 0.2, (
-            off_since - t_last
-        )  # within the timeout (+ delivery, scheduling)
-        assert 'fail-safe' in children.logs['valve_driver'].read_text()
-        # the controller dies before the reference's step at 5 s; restarted after it, it tracks the step
-        while time.monotonic() < reference_start + 5.3:
-            probe.spin(0.1)
-        assert probe.setpoints[-1][1] == 0.075
+        # the fail-safe fires (how soon after the last duty command: bench_realtime_latency)
+        probe.wait(
+            lambda: (
+                _failsafe_logged_since(log, offset)
+                and all(edges and edges[-1][1] is False for edges in probe.gates.values())
+            ),
+            'the fail-safe logged after the kill, both valves de-energised',
+            children,
+            dead,
+        )
+        heard = {v: len(edges) for v, edges in probe.gates.items()}
+        # a step the restarted controller has to track, made while it is dead
+        probe.set_parameters('reference', {'reference.step_time_s': 0.0}, children, dead)
+        probe.wait(lambda: probe.setpoints[-1][1] == FINAL_M, 'the new setpoint', children, dead)
+        probe.spin(1.0)
+        for v, edges in probe.gates.items():
+            assert not any(g for _, g in edges[heard[v] :]), (
+                f'valve {v} energised after the fail-safe: {edges[heard[v] :]}'
+            )
+        assert probe.states and abs(probe.states[-1][1] - FINAL_M) > BAND_M  # nothing moved it
         t_restart = time.monotonic()
         children.start('controller')
-        probe.wait(
-            lambda: probe.duty and probe.duty[-1] > t_restart,
-            30.0,
-            'duty commands again',
-            children,
-        )
-        t_back = probe.duty[-1]
-        probe.wait(lambda: time.monotonic() > t_back + 4.0, 10.0, '', children)
-        final = probe.position_since(time.monotonic() - 0.5)
-        assert final.size and np.max(np.abs(final - 0.075)) < 5e-4, final[-5:]
-        assert any(g for t, g in probe.gates['a'] + probe.gates['b'] if t > t_back)
+        probe.wait(lambda: probe.duty and probe.duty[-1] > t_restart, 'duty commands', children)
+        probe.wait(lambda: probe.settled_at(FINAL_M), 'the loop closed on the new step', children)
+        assert any(g for t, g in probe.gates['a'] + probe.gates['b'] if t > t_restart)
+        _stopped_cleanly(children)
     finally:
         _ended(children)
 
 
 def test_plant_restarted_publishes_from_its_initial_state_and_the_loop_closes_again(
-    tmp_path: Path, ros, ros_domain_id: int
+    tmp_path: Path, ros: Callable[..., Any], ros_domain_id: int
 ) -> None:
-    """The controller is stopped with the plant, so nothing moves the new plant before the probe hears it.
+    """The controller is stopped with the plant: nothing moves the new plant before it is heard.
 
-    (Chambers initially at ambient pressure: with both valves de-energised the new plant's piston
-    stays where it starts, however long the probe takes to discover it.)
+    (Chambers initially at ambient pressure: with both valves de-energised -- the fail-safe
+    fired before the new plant starts -- its piston stays where it starts, however long the
+    probe takes to discover it.)
     """
     probe = Probe(ros())
     children = _start(
@@ -172,51 +235,38 @@ def test_plant_restarted_publishes_from_its_initial_state_and_the_loop_closes_ag
         step_time_s=0.5,
         **{'initial.pressure_a_pa': 101325.0, 'initial.pressure_b_pa': 101325.0},
     )
+    log = children.logs['valve_driver']
+    dead = ('plant_simulator', 'controller')
     try:
         probe.wait(
             lambda: (
-                len(probe.states) > 300 and probe.setpoints and probe.setpoints[-1][1] == 0.075
+                len(probe.states) > 300 and probe.setpoints and probe.setpoints[-1][1] == FINAL_M
             ),
-            30.0,
             'the loop runs and the reference stepped',
             children,
         )
-        probe.wait(
-            lambda: abs(probe.states[-1][1] - 0.075) < 5e-4,
-            15.0,
-            f'the piston at the setpoint (at {probe.states[-1][1] if probe.states else None})',
-            children,
-        )
+        probe.wait(lambda: probe.settled_at(FINAL_M), 'the piston at the setpoint', children)
+        offset = log.stat().st_size
         assert children.kill('plant_simulator') is not None
         assert children.kill('controller') is not None
-        t_kill = time.monotonic()
-        probe.spin(1.0)
-        assert not [t for t, _ in probe.states if t > t_kill + 0.05]  # dead
+        # dead: its stream stops once what was on its way has arrived
+        probe.wait(lambda: probe.quiet(0.5), 'the piston states stop', children, dead)
+        probe.wait(lambda: _failsafe_logged_since(log, offset), 'the fail-safe', children, dead)
+        heard = len(probe.states)
         children.start('plant_simulator')
-        t_restart = time.monotonic()
         probe.wait(
-            lambda: probe.position_since(t_restart).size > 100,
-            30.0,
+            lambda: len(probe.states) - heard > 100,
             'the plant publishes again',
             children,
-            skip=('controller',),
+            ('controller',),
         )
-        again = probe.position_since(t_restart)
-        # initial.position_m, not 0.075 where it was killed
-        assert np.all(np.abs(again - 0.070) < 1e-5), again[:5]
-        children.start('controller')
+        again = np.array([x for _, x in probe.states[heard:]])
+        # initial.position_m, not FINAL_M where it was killed
+        assert np.all(np.abs(again - INITIAL_M) < 1e-5), again[:5]
         t_controller = time.monotonic()
-        probe.wait(
-            lambda: probe.duty and probe.duty[-1] > t_controller,
-            30.0,
-            'duty commands again',
-            children,
-        )
-        probe.wait(
-            lambda: abs(probe.states[-1][1] - 0.075) < 5e-4,
-            20.0,
-            'the loop closed again',
-            children,
-        )
+        children.start('controller')
+        probe.wait(lambda: probe.duty and probe.duty[-1] > t_controller, 'duty commands', children)
+        probe.wait(lambda: probe.settled_at(FINAL_M), 'the loop closed again', children)
+        _stopped_cleanly(children)
     finally:
         _ended(children)

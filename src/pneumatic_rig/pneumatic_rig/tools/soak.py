@@ -1,4 +1,6 @@
-"""Soak: the full loop in real time for a long time, recorded; lost messages, memory growth, missed deadlines.
+"""Soak: the full loop in real time for a long time, recorded.
+
+Lost messages, memory growth, missed deadlines, message rates.
 
 :func:`soak` runs a scenario's four nodes as separate processes (their console scripts, as
 ``ros2 run`` starts them) at the rig file's rates (1 kHz sensors and control) on the wall clock,
@@ -11,13 +13,20 @@ setpoint changes at every sample and the valves switch all along.
   the loop runs, so the count at its match is where its share starts. Lost = published after
   the recorder's match - recorded (<= 0: nothing lost; a few more recorded than counted is the
   latency of the match event). The nodes stop first (SIGINT; they wait 0.3 s before their
-  publishers go), the recorder drains, then the bag is closed.
+  publishers go), the recorder drains until nothing has come for ``quiet_s``, then the bag
+  is closed.
 * Memory: RSS and USS of every node process and of this one (the recorder) every
   ``sample_every_s``; growth = last - first sample after ``warmup_s``, and the slope of a
   straight-line fit [MB/min].
 * Deadlines: the controller's missed sample instants (a sample period without an encoder
   reading) and the longest run of them, the plant's late ticks (a gap > 1.5 periods) and its
   longest gap, from the window opened at the recorder's start (SIGUSR1).
+* Rates: messages per second each node published on each topic in that window.
+
+Every wait (the loop running, the recorder hearing every topic, the nodes exiting) is bounded
+by ``startup_timeout_s`` (default 60 s: generous for a loaded 2-core machine); none of them is
+a figure. The deadline and memory figures are reported, not judged: bench/bench_soak.py
+compares them with its targets.
 """
 
 from __future__ import annotations
@@ -46,7 +55,10 @@ MB = 2**20
 
 
 def _last_join(events: list[list[int]] | list[tuple[int, int]]) -> tuple[int, int] | None:
-    """``(subscriptions, published)`` at the last match that added a subscription (the recorder's)."""
+    """``(subscriptions, published)`` at the last match that added a subscription.
+
+    That is the recorder's match: it joins last.
+    """
     joined, previous = None, 0
     for count, published in events:
         if count > previous:
@@ -58,7 +70,10 @@ def _last_join(events: list[list[int]] | list[tuple[int, int]]) -> tuple[int, in
 def lost_messages(
     stats: list[dict[str, Any]], recorded: dict[str, int]
 ) -> dict[str, dict[str, int]]:
-    """Per topic: published after the recorder's match, recorded, and lost (= published - recorded)."""
+    """Per topic: published after the recorder's match, recorded, and lost.
+
+    lost = published - recorded.
+    """
     out: dict[str, dict[str, int]] = {}
     for node in stats:
         for topic, total in node.get('published', {}).items():
@@ -89,12 +104,15 @@ def soak(
     warmup_s: float = 5.0,
     qos_depth: int | None = None,
     progress: Any = None,
+    startup_timeout_s: float = 60.0,
+    quiet_s: float = 0.5,
 ) -> dict[str, Any]:
-    """Run the soak for ``duration_s`` [s] of recording; return the figures (see the module docstring).
+    """Run the soak for ``duration_s`` [s] of recording; return the figures (module docstring).
 
     ``out_dir`` keeps the bag, the logs and the node statistics (default: a temporary
     directory, removed). ``qos_depth``: the nodes' and the recorder's history depth (default:
-    the rig file's, 10).
+    the rig file's, 10). ``startup_timeout_s`` bounds each wait (start-up, every topic heard,
+    the nodes' exit); ``quiet_s``: the recorder drains until nothing came for that long.
     """
     import psutil
     import rclpy
@@ -138,11 +156,14 @@ def soak(
         )
         executor = make_executor('events', context=context)
         executor.add_node(listener)
-        deadline = time.monotonic() + 60.0
+        deadline = time.monotonic() + startup_timeout_s
         while len(seen) < 500:
             children.check_alive()
             if time.monotonic() > deadline:
-                raise RuntimeError(f'the loop did not run within 60 s (logs in {root / "logs"})')
+                raise RuntimeError(
+                    f'the loop did not run within {startup_timeout_s:g} s '
+                    f'(logs in {root / "logs"})'
+                )
             executor.spin_once(timeout_sec=0.05)
         executor.remove_node(listener)
         executor.shutdown()
@@ -155,13 +176,15 @@ def soak(
         )
         take_all = recorder.take_all
         wanted = [tp.resolve(t, '') for t in tp.RIG_TOPICS]
-        deadline = time.monotonic() + 30.0
+        deadline = time.monotonic() + startup_timeout_s
         while any(recorder.counts.get(t, 0) == 0 for t in wanted):
             if not take_all():
                 time.sleep(0.0005)
             if time.monotonic() > deadline:
                 missing = [t for t in wanted if recorder.counts.get(t, 0) == 0]
-                raise RuntimeError(f'the recorder got nothing on {missing} within 30 s')
+                raise RuntimeError(
+                    f'the recorder got nothing on {missing} within {startup_timeout_s:g} s'
+                )
         for proc in children.procs.values():
             os.kill(proc.pid, signal.SIGUSR1)  # deadline and tick counts from here
         procs = {name: psutil.Process(p.pid) for name, p in children.procs.items()}
@@ -192,16 +215,20 @@ def soak(
         for proc in children.procs.values():
             if proc.poll() is None:
                 os.kill(proc.pid, signal.SIGINT)
-        stop_deadline = time.monotonic() + 10.0
+        stop_deadline = time.monotonic() + startup_timeout_s
         while (
             any(p.poll() is None for p in children.procs.values())
             and time.monotonic() < stop_deadline
         ):
             if not take_all():
                 time.sleep(0.0005)
-        drain = time.monotonic() + 1.0
-        while time.monotonic() < drain:
-            if not take_all():
+        # what is still on its way: until nothing has come for quiet_s (bounded)
+        last_taken = time.monotonic()
+        drain_deadline = last_taken + startup_timeout_s
+        while (now := time.monotonic()) - last_taken < quiet_s and now < drain_deadline:
+            if take_all():
+                last_taken = now
+            else:
                 time.sleep(0.001)
         result['exit_codes'] = {name: p.poll() for name, p in children.procs.items()}
     finally:
@@ -244,6 +271,12 @@ def soak(
         else round(plant['max_tick_gap_s'] * 1e3, 2),
         'failsafes': by_node.get('valve_driver', {}).get('window_failsafes'),
         'window_s': ctrl.get('window_s'),
+    }
+    result['rates_hz'] = {
+        topic: round(count / node['window_s'], 1)
+        for node in stats
+        if node.get('window_s')
+        for topic, count in node.get('window_published', {}).items()
     }
     if keep:
         (root / 'soak.json').write_text(json.dumps(result, indent=2), encoding='utf-8')
