@@ -358,19 +358,29 @@ def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> 
         if summary is not None:
             logger.error(summary)
         write_stats(node)  # before the linger: the window ends with the spinning
-        linger_if_counted()
+        linger_if_counted([node])
         node.destroy_node()
         rclpy.try_shutdown()
     return status
 
 
-def linger_if_counted(seconds: float = 0.3) -> None:
-    """When statistics are asked for, wait before the publishers go.
+def linger_if_counted(nodes: list[Any], timeout_s: float = 5.0) -> None:
+    """When statistics are asked for, wait until what ``nodes`` published is acknowledged.
 
-    The middleware's threads then deliver (and have acknowledged) what was published last,
-    so a recorder's count can equal ours.
+    Every reliable subscriber (a recorder) then has the last messages before the publishers
+    go, so its count can equal ours; at most ``timeout_s`` [s] in all (a subscriber that
+    died never acknowledges).
     """
     import time
 
-    if os.environ.get('PNEUMATIC_RIG_STATS_DIR'):
-        time.sleep(seconds)
+    from rclpy.duration import Duration
+
+    if not os.environ.get('PNEUMATIC_RIG_STATS_DIR'):
+        return
+    end = time.monotonic() + timeout_s
+    for node in nodes:
+        for publisher in node.publishers:
+            left = end - time.monotonic()
+            if left <= 0.0:
+                return
+            publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))

@@ -467,7 +467,7 @@ class NodeProcesses:
                 tail = self.logs[name].read_text(errors='replace')[-2000:]
                 raise RuntimeError(f'{name} exited with code {code}:\n{tail}')
 
-    def stop(self, timeout_s: float = 5.0) -> dict[str, int | None]:
+    def stop(self, timeout_s: float = 30.0) -> dict[str, int | None]:
         """SIGINT every child, wait; SIGTERM the stragglers, wait; SIGKILL what is left."""
         for sig, wait_s in (
             (signal.SIGINT, timeout_s),
@@ -666,7 +666,7 @@ def compose_main(argv: list[str] | None = None) -> int:
     finally:
         for node in made:  # before the linger: the statistics windows end with the spinning
             write_stats(node)
-        linger_if_counted()
+        linger_if_counted(made)
         for node in made:
             node.destroy_node()
         rclpy.try_shutdown()
