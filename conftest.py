@@ -3,7 +3,7 @@
 * Discovery stays on this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``,
   and ``ROS_LOCALHOST_ONLY=1`` on Humble) unless the caller set them.
 * ``ros_domain_id``: a domain id of its own for each test
-  (:func:`pneumatic_rig.tools.domains.next_domain_id`, shared with the harness plugin), so
+  (:func:`pneumatic_rig.testing.domains.next_domain_id`, shared with the harness plugin), so
   tests on the two workers (and a second pytest session beside this one) do not hear each other.
 * Every rig node is strict (``PNEUMATIC_RIG_STRICT_CALLBACKS=1``, inherited by the node
   processes tests start): an exception in a callback fails the test that exercises it.
@@ -20,7 +20,7 @@ from typing import Any
 
 import pytest
 from pneumatic_rig.nodes.callback_guard import STRICT_ENV
-from pneumatic_rig.tools.domains import next_domain_id
+from pneumatic_rig.testing.domains import next_domain_id
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault(STRICT_ENV, '1')

@@ -26,9 +26,9 @@ from pathlib import Path
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-from pneumatic_rig.tools.graph_runner import node_parameters
-from pneumatic_rig.tools.lockstep import Lockstep
-from pneumatic_rig.tools.scenario import load_scenario
+from pneumatic_rig.configuration.scenario import load_scenario
+from pneumatic_rig.runtime.graph_runner import node_parameters
+from pneumatic_rig.runtime.lockstep import Lockstep
 
 
 def measure(

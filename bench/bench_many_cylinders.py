@@ -2,13 +2,13 @@
 
 Two ways. The IPA paper's PASS seating system has 20 IPAs. Each trial runs N closed IPA loops
 (ipa_step's rig, P1's simulation gains; cylinder K steps from 0.05 m to 0.06 + 0.002 K m) in real
-time over Fast DDS, either way of :mod:`pneumatic_rig.tools.many_cylinders`:
+time over Fast DDS, either way of :mod:`pneumatic_rig.runtime.many_cylinders`:
 
 * ``namespaces``: N plant_simulator nodes (one per rig, each its own timer and kernel call);
 * ``vectorised``: one plant_simulator with ``cylinders: N`` (one timer, one kernel call for all).
 
 The rest is the same both ways: N controllers, N valve drivers and N references, each under
-``/rigK``. Processes (``python -m pneumatic_rig.tools.graph_runner NODE@NS ...``): the plant
+``/rigK``. Processes (``python -m pneumatic_rig.runtime.graph_runner NODE@NS ...``): the plant
 node(s) in one, every other node in another (``--layout rigs``, default: the duty cycles stay
 inside one process), or plants | controllers | valve drivers + references (``--layout roles``);
 on 2 cores, N x 4 one-node processes would spend the machine switching between them. Sensor
@@ -52,15 +52,15 @@ import psutil
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-from pneumatic_rig.tools.graph_runner import (
+from pneumatic_rig.configuration.scenario import load_scenario
+from pneumatic_rig.runtime.graph_runner import (
     NodeProcesses,
     loopback_environment,
     node_parameters,
     read_stats,
     write_node_params_file,
 )
-from pneumatic_rig.tools.many_cylinders import WAYS, cylinder_graph
-from pneumatic_rig.tools.scenario import load_scenario
+from pneumatic_rig.runtime.many_cylinders import WAYS, cylinder_graph
 
 DELIVERED = (
     'encoder/position',

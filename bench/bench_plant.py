@@ -12,7 +12,7 @@ import time
 from itertools import pairwise
 from pathlib import Path
 
-from pneumatic_rig.tools.rig_file import load_rig_file
+from pneumatic_rig.configuration.rig_file import load_rig_file
 from pneumatic_rig_model.plant import Plant
 from pneumatic_rig_model.plant_parameters import PlantParameters
 

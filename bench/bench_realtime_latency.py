@@ -58,15 +58,15 @@ import psutil
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 import rclpy
+from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.nodes.common import fast_now_ns, make_executor, reduce_timer_slack
 from pneumatic_rig.nodes.qos import rig_qos
-from pneumatic_rig.tools.graph_runner import (
+from pneumatic_rig.runtime.graph_runner import (
     NodeProcesses,
     loopback_environment,
     node_parameters,
     write_params_file,
 )
-from pneumatic_rig.tools.scenario import load_scenario
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -137,8 +137,8 @@ class _RecordLoad:
     """Every rig topic (reliable, depth ``depth``) and one best-effort topic, from this process."""
 
     def __init__(self, domain: int, depth: int) -> None:
-        from pneumatic_rig.tools import topics as tp
-        from pneumatic_rig.tools.recorder import message_class
+        from pneumatic_rig.analysis import topics as tp
+        from pneumatic_rig.runtime.recorder import message_class
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
         self.context = Context()
@@ -193,7 +193,7 @@ def _record_once(load: _RecordLoad, bag: Path, domain: int, seconds: float, kill
     cmd = [
         sys.executable,
         '-m',
-        'pneumatic_rig.tools.cli',
+        'pneumatic_rig.cli.main',
         'record',
         str(bag),
         '--domain-id',
@@ -215,7 +215,7 @@ def _record_once(load: _RecordLoad, bag: Path, domain: int, seconds: float, kill
         if kill:
             proc.send_signal(signal.SIGKILL)  # while the messages still flow
             proc.communicate(timeout=WAIT_S)
-            from pneumatic_rig.tools.bag_recovery import scan_mcap
+            from pneumatic_rig.analysis.bag_recovery import scan_mcap
 
             return n, True, scan_mcap(bag / f'{bag.name}.mcap').counts()
         acked = load.wait_acked()

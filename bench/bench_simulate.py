@@ -12,11 +12,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from pneumatic_rig.tools.bag import write_bag
-from pneumatic_rig.tools.metrics import compute_metrics
-from pneumatic_rig.tools.plots import plot_run
-from pneumatic_rig.tools.scenario import load_scenario
-from pneumatic_rig.tools.simulation import build_closed_loop, loop_record_to_run
+from pneumatic_rig.analysis.bag import write_bag
+from pneumatic_rig.analysis.metrics import compute_metrics
+from pneumatic_rig.analysis.plots import plot_run
+from pneumatic_rig.configuration.scenario import load_scenario
+from pneumatic_rig.runtime.simulation import build_closed_loop, loop_record_to_run
 
 SCENARIO = 'laship_step_10mm'
 
@@ -58,7 +58,7 @@ def main() -> None:
                 [
                     sys.executable,
                     '-m',
-                    'pneumatic_rig.tools.cli',
+                    'pneumatic_rig.cli.main',
                     'simulate',
                     SCENARIO,
                     '--out',

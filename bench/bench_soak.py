@@ -1,6 +1,6 @@
 """Soak: 10 minutes of the full loop in real time at 1 kHz with the recorder on.
 
-:mod:`pneumatic_rig.tools.soak` does the run.
+:mod:`pneumatic_rig.runtime.soak` does the run.
 
 The four nodes as separate processes (laship_sine_8mm: the setpoint changes every sample, the
 valves switch all along), the recorder in this process writing every DESIGN topic. Figures:
@@ -36,7 +36,7 @@ from pathlib import Path
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-from pneumatic_rig.tools.soak import soak
+from pneumatic_rig.runtime.soak import soak
 
 MEMORY_TARGET_MB = 10.0
 BURST_TARGET = 10  # samples (1 ms each)

@@ -617,7 +617,7 @@ def test_bad_fault_or_cylinder_parameters_in_the_file_are_one_fatal_line(
 def test_a_malformed_scenario_is_one_error_line_and_exit_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, needle: str
 ) -> None:
-    from pneumatic_rig.tools.cli import main
+    from pneumatic_rig.cli.main import main
 
     path = tmp_path / 'bad_scenario.yaml'
     path.write_text(text)

@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pneumatic_rig.tools.bag import read_bag
-from pneumatic_rig.tools.metrics import METRIC_KEYS, compute_metrics
-from pneumatic_rig.tools.scenario import load_scenario
-from pneumatic_rig.tools.simulation import simulate_scenario
+from pneumatic_rig.analysis.bag import read_bag
+from pneumatic_rig.analysis.metrics import METRIC_KEYS, compute_metrics
+from pneumatic_rig.configuration.scenario import load_scenario
+from pneumatic_rig.runtime.simulation import simulate_scenario
 
 BAR = 1.0e5
 
@@ -90,7 +90,7 @@ def test_simulate_writes_bag_metrics_and_plots_and_the_same_seed_gives_the_same_
             [
                 sys.executable,
                 '-m',
-                'pneumatic_rig.tools.cli',
+                'pneumatic_rig.cli.main',
                 'simulate',
                 'laship_step_2mm',
                 '--out',
@@ -120,7 +120,7 @@ def test_simulate_writes_bag_metrics_and_plots_and_the_same_seed_gives_the_same_
     assert len(first.encoder_position) == 15001  # 1 kHz sensors over 15 s
     # `pneumatic-rig metrics BAG` reproduces metrics.json (all but the wall time)
     result = subprocess.run(
-        [sys.executable, '-m', 'pneumatic_rig.tools.cli', 'metrics', str(outputs[0] / 'run')],
+        [sys.executable, '-m', 'pneumatic_rig.cli.main', 'metrics', str(outputs[0] / 'run')],
         capture_output=True,
         text=True,
         timeout=300,
@@ -145,8 +145,8 @@ def test_a_different_seed_changes_the_noise_only(tmp_path: Path) -> None:
 
 
 def test_compare_overlays_two_bags_and_differences_their_metrics(tmp_path: Path) -> None:
-    from pneumatic_rig.tools.bag import write_bag
-    from pneumatic_rig.tools.cli import compare_bags
+    from pneumatic_rig.analysis.bag import write_bag
+    from pneumatic_rig.cli.main import compare_bags
 
     nominal = load_scenario('laship_step_2mm')
     faulty = load_scenario('laship_step_2mm')

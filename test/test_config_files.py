@@ -12,9 +12,9 @@ from typing import Any
 
 import pytest
 import yaml
-from pneumatic_rig.tools.rig_check import check_rig
-from pneumatic_rig.tools.rig_file import config_directory, load_rig_file
-from pneumatic_rig.tools.scenario import available_scenarios, load_scenario
+from pneumatic_rig.configuration.rig_check import check_rig
+from pneumatic_rig.configuration.rig_file import config_directory, load_rig_file
+from pneumatic_rig.configuration.scenario import available_scenarios, load_scenario
 from pneumatic_rig_model.errors import ConfigError
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
@@ -179,7 +179,7 @@ def test_a_broken_scenario_is_one_line_and_exit_status_2(tmp_path: Path) -> None
         [
             sys.executable,
             '-m',
-            'pneumatic_rig.tools.cli',
+            'pneumatic_rig.cli.main',
             'simulate',
             str(scenario),
             '--out',

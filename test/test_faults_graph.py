@@ -14,9 +14,9 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from pneumatic_rig.tools.bag import read_bag
-from pneumatic_rig.tools.graph_runner import run_scenario_graph
-from pneumatic_rig.tools.scenario import Scenario, load_scenario
+from pneumatic_rig.analysis.bag import read_bag
+from pneumatic_rig.configuration.scenario import Scenario, load_scenario
+from pneumatic_rig.runtime.graph_runner import run_scenario_graph
 from pneumatic_rig_model.faults import Fault, faults_to_parameters
 from pneumatic_rig_model.reference import reference_from_parameters
 from rosbags.rosbag2 import Reader
@@ -87,7 +87,7 @@ def test_run_agrees_with_simulate_under_a_valve_fault(tmp_path: Path, ros_domain
 
     The graph's piston follows simulate's within 0.1 mm.
     """
-    from pneumatic_rig.tools.simulation import simulate_scenario
+    from pneumatic_rig.runtime.simulation import simulate_scenario
 
     fault = Fault('valve_stuck_closed', 2.0, 3.0, 'b')
     scenario = _scenario(

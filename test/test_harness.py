@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pneumatic_rig.tools.harness import RigAssertionError
+from pneumatic_rig.testing.harness import RigAssertionError
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / 'examples' / 'test_my_controller.py'

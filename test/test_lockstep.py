@@ -11,9 +11,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-from pneumatic_rig.tools.graph_runner import node_parameters, run_scenario_graph
-from pneumatic_rig.tools.lockstep import Lockstep
-from pneumatic_rig.tools.scenario import load_scenario
+from pneumatic_rig.configuration.scenario import load_scenario
+from pneumatic_rig.runtime.graph_runner import node_parameters, run_scenario_graph
+from pneumatic_rig.runtime.lockstep import Lockstep
 from rosbags.rosbag2 import Reader
 
 
@@ -103,8 +103,8 @@ def test_rigs_in_namespaces_do_not_interfere(tmp_path: Path, ros_domain_id: int)
 def test_harness_with_our_controller_reproduces_simulate(rig_run) -> None:  # noqa: ANN001
     """laship_step_10mm through the pytest harness (lockstep): steady-state error within 0.05 mm,
     max tracking error within 10 % of simulate's."""
-    from pneumatic_rig.tools.metrics import compute_metrics
-    from pneumatic_rig.tools.simulation import simulate_scenario
+    from pneumatic_rig.analysis.metrics import compute_metrics
+    from pneumatic_rig.runtime.simulation import simulate_scenario
 
     run = rig_run('laship_step_10mm')
     model = compute_metrics(simulate_scenario(load_scenario('laship_step_10mm')))
@@ -125,9 +125,9 @@ def test_run_agrees_with_simulate(tmp_path: Path, ros_domain_id: int) -> None:
 
     Steady-state error within 0.05 mm, max tracking error within 10 %.
     """
-    from pneumatic_rig.tools.bag import read_bag
-    from pneumatic_rig.tools.metrics import compute_metrics
-    from pneumatic_rig.tools.simulation import simulate_scenario
+    from pneumatic_rig.analysis.bag import read_bag
+    from pneumatic_rig.analysis.metrics import compute_metrics
+    from pneumatic_rig.runtime.simulation import simulate_scenario
 
     scenario = load_scenario('laship_sine_8mm')
     bag = run_scenario_graph(

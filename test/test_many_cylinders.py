@@ -11,9 +11,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-from pneumatic_rig.tools.graph_runner import node_parameters
-from pneumatic_rig.tools.many_cylinders import GraphLockstep, cylinder_graph
-from pneumatic_rig.tools.scenario import load_scenario
+from pneumatic_rig.configuration.scenario import load_scenario
+from pneumatic_rig.runtime.graph_runner import node_parameters
+from pneumatic_rig.runtime.many_cylinders import GraphLockstep, cylinder_graph
 
 pytestmark = pytest.mark.xdist_group('many_cylinders')  # one module fixture, built once
 

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pneumatic_rig.tools import graph_runner
-from pneumatic_rig.tools.bag import read_bag
-from pneumatic_rig.tools.scenario import load_scenario
+from pneumatic_rig.analysis.bag import read_bag
+from pneumatic_rig.configuration.scenario import load_scenario
+from pneumatic_rig.runtime import graph_runner
 
 #: wall-clock runs of several processes: `make test` runs them alone, after the parallel part
 pytestmark = pytest.mark.realtime

@@ -21,8 +21,13 @@ import time
 from pathlib import Path
 
 import pytest
-from pneumatic_rig.tools import topics as tp
-from pneumatic_rig.tools.bag_recovery import RecoveryError, is_unfinished, recover_bag, scan_mcap
+from pneumatic_rig.analysis import topics as tp
+from pneumatic_rig.analysis.bag_recovery import (
+    RecoveryError,
+    is_unfinished,
+    recover_bag,
+    scan_mcap,
+)
 from rosbags.rosbag2 import Reader
 
 RIG_TOPICS = [t for t in tp.TOPICS if t.name != tp.CLOCK_TOPIC]
@@ -37,7 +42,7 @@ def _record(bag: Path, domain: int, *args: str) -> subprocess.Popen[bytes]:
     cmd = [
         sys.executable,
         '-m',
-        'pneumatic_rig.tools.cli',
+        'pneumatic_rig.cli.main',
         'record',
         str(bag),
         '--domain-id',
@@ -66,7 +71,7 @@ class _Publisher:
     ) -> None:
         import rclpy
         from pneumatic_rig.nodes.qos import rig_qos
-        from pneumatic_rig.tools.recorder import message_class
+        from pneumatic_rig.runtime.recorder import message_class
         from rclpy.context import Context
         from rclpy.node import Node
         from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -219,7 +224,7 @@ def test_every_message_at_1khz_on_every_rig_topic_is_in_the_bag(
                 for _, channel, _, msg in reader.iter_decoded_messages()
             ]
         assert sum(1 for topic, _ in decoded if topic == '/rig/encoder/position') == n
-    from pneumatic_rig.tools.bag import read_bag
+    from pneumatic_rig.analysis.bag import read_bag
 
     run = read_bag(bag, namespace='/rig')
     assert len(run.setpoint) == n and len(run.pressure_a) == n
@@ -269,14 +274,14 @@ def test_a_killed_recording_is_readable_up_to_its_last_flush_and_recovers(
 
     # the command says what is readable and how to recover; --recover makes a complete bag
     refused = subprocess.run(
-        [sys.executable, '-m', 'pneumatic_rig.tools.cli', 'record', str(bag)],
+        [sys.executable, '-m', 'pneumatic_rig.cli.main', 'record', str(bag)],
         capture_output=True,
         text=True,
         timeout=60,
     )
     assert refused.returncode == 2 and f'pneumatic-rig record --recover {bag}' in refused.stderr
     recovered = subprocess.run(
-        [sys.executable, '-m', 'pneumatic_rig.tools.cli', 'record', '--recover', str(bag)],
+        [sys.executable, '-m', 'pneumatic_rig.cli.main', 'record', '--recover', str(bag)],
         capture_output=True,
         text=True,
         timeout=60,
@@ -300,9 +305,9 @@ def test_a_cut_mcap_keeps_every_complete_message_and_recovers(
     tmp_path: Path, fraction: float
 ) -> None:
     """Without DDS: a written bag cut mid-chunk (as a kill leaves it) -> scan, recover, read."""
-    from pneumatic_rig.tools.bag import write_bag
-    from pneumatic_rig.tools.scenario import load_scenario
-    from pneumatic_rig.tools.simulation import simulate_scenario
+    from pneumatic_rig.analysis.bag import write_bag
+    from pneumatic_rig.configuration.scenario import load_scenario
+    from pneumatic_rig.runtime.simulation import simulate_scenario
 
     scenario = load_scenario('laship_step_2mm')
     scenario.duration_s = 3.0
@@ -323,9 +328,9 @@ def test_a_cut_mcap_keeps_every_complete_message_and_recovers(
 
 
 def test_a_sqlite3_bag_without_metadata_gets_it_back(tmp_path: Path) -> None:
-    from pneumatic_rig.tools.bag import read_bag, write_bag
-    from pneumatic_rig.tools.scenario import load_scenario
-    from pneumatic_rig.tools.simulation import simulate_scenario
+    from pneumatic_rig.analysis.bag import read_bag, write_bag
+    from pneumatic_rig.configuration.scenario import load_scenario
+    from pneumatic_rig.runtime.simulation import simulate_scenario
 
     scenario = load_scenario('laship_step_2mm')
     scenario.duration_s = 1.0
@@ -351,7 +356,7 @@ def test_a_sqlite3_bag_without_metadata_gets_it_back(tmp_path: Path) -> None:
 )
 def test_definitions_built_from_rclpy_classes_hash_like_the_jazzy_ones(msgtype: str) -> None:
     """For types rosbags does not know, the recorder builds the definition from the rclpy class."""
-    from pneumatic_rig.tools.recorder import _register
+    from pneumatic_rig.runtime.recorder import _register
     from rosbags.typesys import Stores, get_typestore
 
     empty = get_typestore(Stores.EMPTY)

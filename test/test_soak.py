@@ -12,8 +12,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from pneumatic_rig.tools import topics as tp
-from pneumatic_rig.tools.soak import lost_messages, soak
+from pneumatic_rig.analysis import topics as tp
+from pneumatic_rig.runtime.soak import lost_messages, soak
 
 #: RSS growth per node process over the 25 s after the warm-up [MB], a wide margin: measured
 #: 0.1 MB on a quiet machine; history queues (depth 1000 per topic) filling up behind a slow

@@ -23,12 +23,12 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'pneumatic-rig = pneumatic_rig.tools.cli:main',
+            'pneumatic-rig = pneumatic_rig.cli.main:main',
             'plant_simulator = pneumatic_rig.nodes.plant_simulator:main',
             'valve_driver = pneumatic_rig.nodes.valve_driver:main',
             'controller = pneumatic_rig.nodes.controller:main',
             'reference = pneumatic_rig.nodes.reference:main',
         ],
-        'pytest11': ['pneumatic_rig = pneumatic_rig.tools.harness'],
+        'pytest11': ['pneumatic_rig = pneumatic_rig.testing.harness'],
     },
 )

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pneumatic_rig.tools.metrics import (
+from pneumatic_rig.analysis.metrics import (
     METRIC_KEYS,
     compute_metrics,
     constant_segments,
@@ -16,7 +16,7 @@ from pneumatic_rig.tools.metrics import (
     tracking_error,
     write_metrics,
 )
-from pneumatic_rig.tools.run_data import RunData, TimeSeries
+from pneumatic_rig.analysis.run_data import RunData, TimeSeries
 from scipy.optimize import brentq
 
 DESIGN_KEYS = [

@@ -9,8 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from matplotlib.image import imread
-from pneumatic_rig.tools.plots import PANELS, decimate_minmax, plot_compare, plot_run, step_points
-from pneumatic_rig.tools.run_data import RunData, TimeSeries
+from pneumatic_rig.analysis.plots import (
+    PANELS,
+    decimate_minmax,
+    plot_compare,
+    plot_run,
+    step_points,
+)
+from pneumatic_rig.analysis.run_data import RunData, TimeSeries
 
 PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
 

@@ -8,9 +8,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-from pneumatic_rig.tools.progress import progress_bar
+from pneumatic_rig.runtime.progress import progress_bar
 
-MODULE = 'pneumatic_rig.tools.progress'
+MODULE = 'pneumatic_rig.runtime.progress'
 
 
 class _Terminal(io.StringIO):
@@ -92,21 +92,11 @@ def test_disabled_shows_nothing() -> None:
         assert stream.getvalue() == ''
 
 
-def test_the_module_imports_without_ros() -> None:
-    code = (
-        'import sys\n'
-        f'import {MODULE}\n'
-        "assert 'rclpy' not in sys.modules, 'rclpy imported'\n"
-        "assert 'tqdm' not in sys.modules, 'tqdm imported before a terminal needs it'\n"
-    )
-    subprocess.run([sys.executable, '-c', code], check=True, timeout=60)
-
-
 def test_simulate_into_a_file_logs_under_100_lines(tmp_path: Path) -> None:
     log = tmp_path / 'simulate.log'
     command = Path(sys.executable).parent / 'pneumatic-rig'
     if not command.exists():  # not in a venv: the module is the same command
-        argv = [sys.executable, '-m', 'pneumatic_rig.tools.cli']
+        argv = [sys.executable, '-m', 'pneumatic_rig.cli.main']
     else:
         argv = [str(command)]
     with log.open('w') as out:

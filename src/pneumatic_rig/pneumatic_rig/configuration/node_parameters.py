@@ -6,7 +6,7 @@ the rig files (``cylinder.stroke_m``, ``pid.p``, ...). From these tables:
 * the nodes declare their ROS 2 parameters (:mod:`pneumatic_rig.nodes.parameters` turns a
   row into a ``ParameterDescriptor``: description with the unit, an inclusive
   ``FloatingPointRange``/``IntegerRange``, ``read_only`` for structural values);
-* the ROS-less rig check (:mod:`pneumatic_rig.tools.rig_check`) takes the keys each node
+* the ROS-less rig check (:mod:`pneumatic_rig.configuration.rig_check`) takes the keys each node
   accepts and refuses a value as the node's declare does (:meth:`ParameterSpec.refusal`);
 * ``docs/PARAMETERS.md`` is generated (:mod:`pneumatic_rig.configuration.parameter_docs`).
 

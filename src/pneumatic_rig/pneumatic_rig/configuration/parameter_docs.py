@@ -10,7 +10,12 @@ import sys
 from collections.abc import Iterable
 from typing import Any
 
-from .node_parameters import NODE_PARAMETERS, SHARED_PARAMETERS, ParameterSpec, names
+from pneumatic_rig.configuration.node_parameters import (
+    NODE_PARAMETERS,
+    SHARED_PARAMETERS,
+    ParameterSpec,
+    names,
+)
 
 COMMAND = 'python -m pneumatic_rig.configuration.parameter_docs > docs/PARAMETERS.md'
 

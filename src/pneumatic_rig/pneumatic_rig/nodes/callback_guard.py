@@ -6,7 +6,7 @@ alive (the valve driver's watchdog then fail-safes a loop that stopped commandin
 lockstep, in the harness and in the tests (``strict``) the same error is re-raised after it
 is counted, so a bug fails the run or the test that exercises it, with its traceback:
 
-* :class:`~pneumatic_rig.tools.lockstep.Lockstep` makes the guards of its nodes strict;
+* :class:`~pneumatic_rig.runtime.lockstep.Lockstep` makes the guards of its nodes strict;
 * ``PNEUMATIC_RIG_STRICT_CALLBACKS=1`` in the environment makes every node strict from its
   start (the test suite sets it; a strict node process ends with the traceback and exit
   status 1, so the run that started it fails).

@@ -12,7 +12,7 @@ from typing import Any
 
 from pneumatic_rig_model.errors import ConfigError
 
-from .scenario import available_scenarios, load_scenario
+from pneumatic_rig.configuration.scenario import available_scenarios, load_scenario
 
 #: How a paper figure is compared:
 #: ``{max: v}``, ``{min: v}`` or ``{value: v, tolerance_percent: p}``.
@@ -54,7 +54,7 @@ def validate(
     Returns its path.
     """
     if simulate is None:
-        from .cli import simulate_to as simulate
+        from pneumatic_rig.cli.main import simulate_to as simulate
     out_dir.mkdir(parents=True, exist_ok=True)
     names = (
         list(scenarios)

@@ -3,7 +3,7 @@
 Three ways, all over real rclpy/Fast DDS on this host:
 
 * ``in_process=True, realtime=False``: lockstep sim time in one process
-  (:mod:`pneumatic_rig.tools.lockstep`): deterministic, faster than real time.
+  (:mod:`pneumatic_rig.runtime.lockstep`): deterministic, faster than real time.
 * ``in_process=True, realtime=True``: the four nodes and the recorder on one executor in
   one process, on the wall clock.
 * ``in_process=False`` (default of the CLI): the four console scripts as separate
@@ -17,7 +17,7 @@ ends the plant actually applied (``pneumatic_rig.fault_events``, JSON, plant tim
 
 The bag is ``out_dir/run`` (rosbag2, MCAP); metrics and plots are the caller's.
 
-``python -m pneumatic_rig.tools.graph_runner NODE@NAMESPACE ... --ros-args --params-file F``
+``python -m pneumatic_rig.runtime.graph_runner NODE@NAMESPACE ... --ros-args --params-file F``
 runs several rig nodes in one process on one executor (:func:`compose_main`; a params file
 keyed by the fully qualified node names, as :func:`write_params_file` writes).
 """
@@ -40,9 +40,9 @@ from typing import Any
 
 import yaml
 
-from . import topics as tp
-from .progress import progress_bar
-from .scenario import Scenario
+from pneumatic_rig.analysis import topics as tp
+from pneumatic_rig.configuration.scenario import Scenario
+from pneumatic_rig.runtime.progress import progress_bar
 
 __all__ = [
     'NodeProcesses',
@@ -238,7 +238,7 @@ def run_scenario_graph(
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     nodes = node_parameters(scenario)
     if in_process and not realtime:
-        from .lockstep import Lockstep
+        from pneumatic_rig.runtime.lockstep import Lockstep
 
         update, close = _progress(progress, scenario.duration_s, scenario.name)
         kind = 'lockstep' if executor == 'auto' else executor
@@ -304,9 +304,9 @@ def _run_in_process_realtime(
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
 
-    from ..nodes.common import make_executor, reduce_timer_slack
-    from .lockstep import NODE_CLASSES, parameter_overrides
-    from .recorder import Recorder
+    from pneumatic_rig.nodes.common import make_executor, reduce_timer_slack
+    from pneumatic_rig.runtime.lockstep import NODE_CLASSES, parameter_overrides
+    from pneumatic_rig.runtime.recorder import Recorder
 
     reduce_timer_slack()
     context = Context()
@@ -406,7 +406,7 @@ class NodeProcesses:
         if groups is not None:
             for label, members in groups.items():
                 self.commands[label] = (
-                    [sys.executable, '-m', 'pneumatic_rig.tools.graph_runner', *members]
+                    [sys.executable, '-m', 'pneumatic_rig.runtime.graph_runner', *members]
                     + ros_args
                     + list(extra_args or [])
                 )
@@ -507,8 +507,8 @@ def _run_processes(
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
 
-    from ..nodes.common import make_executor, reduce_timer_slack
-    from .recorder import Recorder
+    from pneumatic_rig.nodes.common import make_executor, reduce_timer_slack
+    from pneumatic_rig.runtime.recorder import Recorder
 
     reduce_timer_slack()
     env = loopback_environment()
@@ -604,7 +604,7 @@ def compose_main(argv: list[str] | None = None) -> int:
     from pneumatic_rig_model.errors import ConfigError
     from rclpy.signals import SignalHandlerOptions
 
-    from ..nodes.common import (
+    from pneumatic_rig.nodes.common import (
         install_reset_handler,
         linger_if_counted,
         params_file_error,
@@ -615,10 +615,10 @@ def compose_main(argv: list[str] | None = None) -> int:
 
     # before the slow imports: a benchmark's SIGUSR1 must not end the process
     install_reset_handler()
-    from ..nodes.controller import Controller
-    from ..nodes.plant_simulator import PlantSimulator
-    from ..nodes.reference import Reference
-    from ..nodes.valve_driver import ValveDriver
+    from pneumatic_rig.nodes.controller import Controller
+    from pneumatic_rig.nodes.plant_simulator import PlantSimulator
+    from pneumatic_rig.nodes.reference import Reference
+    from pneumatic_rig.nodes.valve_driver import ValveDriver
 
     classes = {
         'plant_simulator': PlantSimulator,

@@ -33,8 +33,8 @@ from pneumatic_rig_model.faults import Fault, faults_from_parameters, faults_to_
 from pneumatic_rig_model.parameter_reader import ParameterReader
 from pneumatic_rig_model.reference import Profile, reference_from_parameters
 
-from .rig_check import check_rig
-from .rig_file import (
+from pneumatic_rig.configuration.rig_check import check_rig
+from pneumatic_rig.configuration.rig_file import (
     NODE_NAMES,
     config_directory,
     find_config_file,

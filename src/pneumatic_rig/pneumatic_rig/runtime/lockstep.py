@@ -46,14 +46,14 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
-from ..nodes.common import make_executor, reduce_timer_slack
-from ..nodes.controller import Controller
-from ..nodes.plant_simulator import PlantSimulator
-from ..nodes.qos import clock_qos
-from ..nodes.reference import Reference
-from ..nodes.valve_driver import ValveDriver
-from . import topics as tp
-from .recorder import Recorder
+from pneumatic_rig.analysis import topics as tp
+from pneumatic_rig.nodes.common import make_executor, reduce_timer_slack
+from pneumatic_rig.nodes.controller import Controller
+from pneumatic_rig.nodes.plant_simulator import PlantSimulator
+from pneumatic_rig.nodes.qos import clock_qos
+from pneumatic_rig.nodes.reference import Reference
+from pneumatic_rig.nodes.valve_driver import ValveDriver
+from pneumatic_rig.runtime.recorder import Recorder
 
 __all__ = [
     'Lockstep',
@@ -446,7 +446,7 @@ class Lockstep:
 
         Only the topics in the rig's namespace are added.
         """
-        from .recorder import msgtype_of
+        from pneumatic_rig.runtime.recorder import msgtype_of
 
         wanted = [(t.name, t.msgtype) for t in tp.TOPICS]
         known = {tp.resolve(name, rig.namespace) for name, _ in wanted}

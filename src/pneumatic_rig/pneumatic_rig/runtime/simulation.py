@@ -15,8 +15,8 @@ from pneumatic_rig_model.plant_parameters import PlantParameters
 from pneumatic_rig_model.pwm import Pwm
 from pneumatic_rig_model.sensors import SensorParameters, SensorSuite
 
-from .run_data import RunData, TimeSeries
-from .scenario import Scenario
+from pneumatic_rig.analysis.run_data import RunData, TimeSeries
+from pneumatic_rig.configuration.scenario import Scenario
 
 
 def build_closed_loop(scenario: Scenario) -> ClosedLoop:

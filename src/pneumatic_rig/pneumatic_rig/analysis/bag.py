@@ -38,8 +38,8 @@ from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer, WriterEr
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
-from . import topics as tp
-from .run_data import SIGNAL_TOPICS, RunData, TimeSeries
+from pneumatic_rig.analysis import topics as tp
+from pneumatic_rig.analysis.run_data import SIGNAL_TOPICS, RunData, TimeSeries
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray

@@ -4,7 +4,7 @@ Lost messages, memory growth, missed deadlines, message rates.
 
 :func:`soak` runs a scenario's four nodes as separate processes (their console scripts, as
 ``ros2 run`` starts them) at the rig file's rates (1 kHz sensors and control) on the wall clock,
-with the recorder (:class:`~pneumatic_rig.tools.recorder.Recorder`, ``take_all`` loop) in this
+with the recorder (:class:`~pneumatic_rig.runtime.recorder.Recorder`, ``take_all`` loop) in this
 process writing every DESIGN topic into a bag. The reference is laship_sine_8mm's sine, so the
 setpoint changes at every sample and the valves switch all along.
 
@@ -39,15 +39,15 @@ import time
 from pathlib import Path
 from typing import Any
 
-from . import topics as tp
-from .graph_runner import (
+from pneumatic_rig.analysis import topics as tp
+from pneumatic_rig.configuration.scenario import load_scenario
+from pneumatic_rig.runtime.graph_runner import (
     NodeProcesses,
     loopback_environment,
     node_parameters,
     read_stats,
     write_params_file,
 )
-from .scenario import load_scenario
 
 __all__ = ['soak', 'lost_messages']
 
@@ -121,9 +121,9 @@ def soak(
     from rclpy.signals import SignalHandlerOptions
     from std_msgs.msg import Float64
 
-    from ..nodes.common import make_executor, reduce_timer_slack
-    from ..nodes.qos import DEFAULT_QOS_DEPTH, rig_qos
-    from .recorder import Recorder
+    from pneumatic_rig.nodes.common import make_executor, reduce_timer_slack
+    from pneumatic_rig.nodes.qos import DEFAULT_QOS_DEPTH, rig_qos
+    from pneumatic_rig.runtime.recorder import Recorder
 
     reduce_timer_slack()
     keep = out_dir is not None

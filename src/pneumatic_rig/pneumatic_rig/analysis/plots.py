@@ -21,8 +21,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .metrics import tracking_error
-from .run_data import RunData, TimeSeries
+from pneumatic_rig.analysis.metrics import tracking_error
+from pneumatic_rig.analysis.run_data import RunData, TimeSeries
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

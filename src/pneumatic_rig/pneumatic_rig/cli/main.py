@@ -16,10 +16,10 @@ from typing import TYPE_CHECKING
 
 from pneumatic_rig_model.errors import ConfigError
 
-from .progress import progress_bar
+from pneumatic_rig.runtime.progress import progress_bar
 
 if TYPE_CHECKING:
-    from .run_data import RunData
+    from pneumatic_rig.analysis.run_data import RunData
 
 EXIT_CONFIG = 2
 
@@ -27,8 +27,8 @@ EXIT_CONFIG = 2
 def _finish_outputs(
     run: RunData, out_dir: Path, *, wall_time_s: float | None, plots: bool
 ) -> dict:
-    from .metrics import compute_metrics, write_metrics
-    from .plots import plot_run
+    from pneumatic_rig.analysis.metrics import compute_metrics, write_metrics
+    from pneumatic_rig.analysis.plots import plot_run
 
     metrics = compute_metrics(run, wall_time_s=wall_time_s)
     write_metrics(out_dir / 'metrics.json', metrics)
@@ -93,9 +93,9 @@ def simulate_to(
     scenario_name: str, out_dir: Path, *, plots: bool = True, progress: bool = True
 ) -> dict:
     """``simulate``: closed loop in the core, bag + metrics.json + plots in ``out_dir``."""
-    from .bag import write_bag
-    from .scenario import load_scenario
-    from .simulation import simulate_scenario
+    from pneumatic_rig.analysis.bag import write_bag
+    from pneumatic_rig.configuration.scenario import load_scenario
+    from pneumatic_rig.runtime.simulation import simulate_scenario
 
     scenario = load_scenario(scenario_name)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -129,9 +129,9 @@ def run_to(
     **graph_options: object,
 ) -> dict:
     """``run``: the scenario through the node graph, recorded; metrics.json + plots in out_dir."""
-    from .bag import read_bag
-    from .graph_runner import run_scenario_graph
-    from .scenario import load_scenario
+    from pneumatic_rig.analysis.bag import read_bag
+    from pneumatic_rig.configuration.scenario import load_scenario
+    from pneumatic_rig.runtime.graph_runner import run_scenario_graph
 
     scenario = load_scenario(scenario_name)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -153,7 +153,7 @@ def run_to(
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .graph_runner import graph_options
+    from pneumatic_rig.runtime.graph_runner import graph_options
 
     metrics = run_to(
         args.scenario,
@@ -169,8 +169,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_metrics(args: argparse.Namespace) -> int:
-    from .bag import read_bag
-    from .metrics import compute_metrics
+    from pneumatic_rig.analysis.bag import read_bag
+    from pneumatic_rig.analysis.metrics import compute_metrics
 
     run = read_bag(args.bag)
     if args.mode:
@@ -180,8 +180,8 @@ def _cmd_metrics(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from .bag import read_bag
-    from .plots import plot_run
+    from pneumatic_rig.analysis.bag import read_bag
+    from pneumatic_rig.analysis.plots import plot_run
 
     run = read_bag(args.bag)
     if args.mode:
@@ -197,9 +197,9 @@ def compare_bags(bag_a: Path, bag_b: Path, out_dir: Path, *, labels: tuple[str, 
 
     Writes ``out_dir/compare.json``.
     """
-    from .bag import read_bag
-    from .metrics import compute_metrics
-    from .plots import plot_compare
+    from pneumatic_rig.analysis.bag import read_bag
+    from pneumatic_rig.analysis.metrics import compute_metrics
+    from pneumatic_rig.analysis.plots import plot_compare
 
     run_a, run_b = read_bag(bag_a), read_bag(bag_b)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -233,7 +233,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from .validation import validate
+    from pneumatic_rig.cli.validate import validate
 
     report = validate(args.out, scenarios=args.scenarios or None, progress=not args.quiet)
     print(report)
@@ -259,7 +259,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_record(args: argparse.Namespace) -> int:
-    from .record_command import record
+    from pneumatic_rig.cli.record import record
 
     return record(args)
 
@@ -303,7 +303,7 @@ def build_parser() -> argparse.ArgumentParser:
             'all nodes in one process, lockstep sim time (default: separate processes, real time)'
         ),
     )
-    from .graph_runner import add_run_arguments
+    from pneumatic_rig.runtime.graph_runner import add_run_arguments
 
     add_run_arguments(p)
     p.set_defaults(func=_cmd_run)
@@ -368,7 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
         help='record the live topics of a rig into a rosbag2 bag',
         description='record the live topics of a rig into a rosbag2 bag',
     )
-    from .record_command import add_record_arguments
+    from pneumatic_rig.cli.record import add_record_arguments
 
     add_record_arguments(p)
     p.set_defaults(func=_cmd_record, parser=p)
@@ -376,7 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from .bag import BagError
+    from pneumatic_rig.analysis.bag import BagError
 
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -26,8 +26,13 @@ from pneumatic_rig_model.plant_parameters import PlantParameters
 from pneumatic_rig_model.reference import reference_from_parameters
 from pneumatic_rig_model.sensors import SensorParameters
 
-from ..configuration.node_parameters import NODE_PARAMETERS, SHARED_PARAMETERS, names, node_spec
-from .rig_file import STANDARD_PARAMETERS
+from pneumatic_rig.configuration.node_parameters import (
+    NODE_PARAMETERS,
+    SHARED_PARAMETERS,
+    names,
+    node_spec,
+)
+from pneumatic_rig.configuration.rig_file import STANDARD_PARAMETERS
 
 #: Keys every rig's ``/**`` section may hold (geometry and pressures the nodes share).
 SHARED_KEYS = names(SHARED_PARAMETERS)

@@ -1,13 +1,13 @@
 """``pneumatic-rig record DIR``: record live topics into a rosbag2 bag, without ROS installed.
 
-An rclpy node with raw subscriptions (:class:`~pneumatic_rig.tools.recorder.GraphRecorder`)
+An rclpy node with raw subscriptions (:class:`~pneumatic_rig.runtime.recorder.GraphRecorder`)
 writing through rosbags: MCAP by default, sqlite3 (Humble's default) with ``--storage
 sqlite3``. Topics are found by graph discovery every ``--discovery-interval`` seconds, so
 topics that appear while recording are picked up; each subscription's QoS is matched to its
 publishers. The loop takes messages itself (no executor), flushes the bag every
 ``--flush-interval`` seconds, and closes it cleanly on SIGINT, SIGTERM or ``--duration``.
 A SIGKILLed recording is readable up to its last flush; ``--recover DIR`` makes it a
-complete bag again (:mod:`pneumatic_rig.tools.bag_recovery`).
+complete bag again (:mod:`pneumatic_rig.analysis.bag_recovery`).
 
 This module imports rclpy only inside :func:`record` (the CLI imports it lazily).
 """
@@ -110,7 +110,7 @@ def add_record_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _recover(bag: Path) -> int:
-    from .bag_recovery import RecoveryError, recover_bag
+    from pneumatic_rig.analysis.bag_recovery import RecoveryError, recover_bag
 
     try:
         report = recover_bag(bag)
@@ -122,7 +122,7 @@ def _recover(bag: Path) -> int:
 
 
 def _refuse_existing(bag: Path) -> int:
-    from .bag_recovery import describe_unfinished, is_unfinished
+    from pneumatic_rig.analysis.bag_recovery import describe_unfinished, is_unfinished
 
     if is_unfinished(bag):
         print(f'error: {describe_unfinished(bag)}', file=sys.stderr)
@@ -153,9 +153,9 @@ def record(args: argparse.Namespace) -> int:
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
-    from ..nodes.common import reduce_timer_slack
-    from . import topics as tp
-    from .recorder import GraphRecorder, TopicSelection
+    from pneumatic_rig.analysis import topics as tp
+    from pneumatic_rig.nodes.common import reduce_timer_slack
+    from pneumatic_rig.runtime.recorder import GraphRecorder, TopicSelection
 
     stop: list[int] = []
     previous = {}

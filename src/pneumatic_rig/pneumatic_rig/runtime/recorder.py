@@ -6,7 +6,7 @@ CDR bytes, as they came off the middleware, straight into a :class:`rosbags.rosb
 (rosbag2 metadata version 8 = ROS 2 Jazzy, MCAP storage by default, sqlite3 on request).
 Connections are registered with their message definitions (rosbags' Jazzy typestore, or
 built from the rclpy message class for types it does not know), so ``ros2 bag``, rosbags,
-the mcap library and our :func:`~pneumatic_rig.tools.bag.read_bag` decode the bag. Log
+the mcap library and our :func:`~pneumatic_rig.analysis.bag.read_bag` decode the bag. Log
 time = the receive time in the recording node's ROS time (sim time in lockstep). Nothing
 is deserialised.
 
@@ -22,7 +22,7 @@ appeared, with a QoS matched to their publishers (reliable unless a publisher is
 effort; transient local if every publisher is), and :meth:`Recorder.flush` bounds what a
 killed recording loses: it closes the MCAP chunk being filled and hands it to the OS
 (sqlite3: commits), so a SIGKILLed bag is readable up to its last flush
-(:mod:`pneumatic_rig.tools.bag_recovery` makes it a complete bag again).
+(:mod:`pneumatic_rig.analysis.bag_recovery` makes it a complete bag again).
 """
 
 from __future__ import annotations
@@ -47,9 +47,9 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from ..nodes.common import fast_now_ns
-from ..nodes.qos import DEFAULT_QOS_DEPTH, rig_qos
-from . import topics as tp
+from pneumatic_rig.analysis import topics as tp
+from pneumatic_rig.nodes.common import fast_now_ns
+from pneumatic_rig.nodes.qos import DEFAULT_QOS_DEPTH, rig_qos
 
 __all__ = ['GraphRecorder', 'Recorder', 'TopicSelection', 'message_class', 'msgtype_of']
 

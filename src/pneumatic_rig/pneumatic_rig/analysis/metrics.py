@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .run_data import RunData, TimeSeries
+from pneumatic_rig.analysis.run_data import RunData, TimeSeries
 
 __all__ = [
     'METRIC_KEYS',

@@ -8,7 +8,7 @@
 Either way every cylinder has the DESIGN topics under its own namespace, so the controller
 side cannot tell the two apart. :func:`cylinder_graph` lists the nodes of either way;
 :class:`GraphLockstep` runs any such list of nodes in lockstep sim time in this process (the
-:class:`~pneumatic_rig.tools.lockstep.LockstepExecutor` of the single-rig harness, which
+:class:`~pneumatic_rig.runtime.lockstep.LockstepExecutor` of the single-rig harness, which
 builds four nodes per rig); the benchmark ``bench/bench_many_cylinders.py`` runs them as
 processes in real time.
 """
@@ -96,10 +96,10 @@ def cylinder_graph(
 
 
 def node_classes() -> dict[str, Any]:
-    from ..nodes.controller import Controller
-    from ..nodes.plant_simulator import PlantSimulator
-    from ..nodes.reference import Reference
-    from ..nodes.valve_driver import ValveDriver
+    from pneumatic_rig.nodes.controller import Controller
+    from pneumatic_rig.nodes.plant_simulator import PlantSimulator
+    from pneumatic_rig.nodes.reference import Reference
+    from pneumatic_rig.nodes.valve_driver import ValveDriver
 
     return {
         'plant_simulator': PlantSimulator,
@@ -113,7 +113,7 @@ class GraphLockstep:
     """Any list of rig nodes in one process, lockstep sim time (see the module docstring).
 
     Each step ``/clock`` jumps to the earliest due timer of any node and the
-    :class:`~pneumatic_rig.tools.lockstep.LockstepExecutor` runs what is due until idle:
+    :class:`~pneumatic_rig.runtime.lockstep.LockstepExecutor` runs what is due until idle:
     deterministic, messages over Fast DDS. ``nodes`` maps each spec's fully qualified name
     to its node. No recording (the tests look at the nodes and at probes of their own).
     """
@@ -125,9 +125,9 @@ class GraphLockstep:
         from rclpy.signals import SignalHandlerOptions
         from rosgraph_msgs.msg import Clock
 
-        from ..nodes.common import make_executor, reduce_timer_slack
-        from ..nodes.qos import clock_qos
-        from .lockstep import LockstepExecutor, parameter_overrides
+        from pneumatic_rig.nodes.common import make_executor, reduce_timer_slack
+        from pneumatic_rig.nodes.qos import clock_qos
+        from pneumatic_rig.runtime.lockstep import LockstepExecutor, parameter_overrides
 
         reduce_timer_slack()
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -237,7 +237,7 @@ class GraphLockstep:
         if self._closed:
             return
         self._closed = True
-        from .lockstep import destroy_nodes
+        from pneumatic_rig.runtime.lockstep import destroy_nodes
 
         destroy_nodes(self._all, self.context)
 

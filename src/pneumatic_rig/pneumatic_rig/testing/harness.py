@@ -16,7 +16,7 @@ session in this environment has the fixtures:
 Execution (``execution=``):
 
 * ``'lockstep'`` (default; nodes and node classes): every node in this process on one
-  deterministic executor in simulated time (:mod:`pneumatic_rig.tools.lockstep`): the same
+  deterministic executor in simulated time (:mod:`pneumatic_rig.runtime.lockstep`): the same
   call gives the same bag, message for message; about 1.2x real time at 1 kHz.
 * ``'processes'`` (default for an executable): our nodes as separate processes, as
   ``ros2 run`` starts them, on the wall clock; an executable controller is started the
@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from .domains import next_domain_id
+from pneumatic_rig.testing.domains import next_domain_id
 
 __all__ = ['RigAssertionError', 'RigRun', 'run_rig']
 
@@ -76,7 +76,7 @@ class RigRun:
     ``error`` (setpoint - position; setpoint - force in force mode), ``pressure_a``,
     ``pressure_b``, ``supply_pressure`` [Pa], ``gate_a``, ``gate_b`` (bool),
     ``duty_a``, ``duty_b`` [0..1], ``control_effort`` [-1..1]. ``run`` holds every
-    series at its own times (:class:`~pneumatic_rig.tools.run_data.RunData`), ``metrics``
+    series at its own times (:class:`~pneumatic_rig.analysis.run_data.RunData`), ``metrics``
     the ``metrics.json`` keys, ``bag`` the rosbag2 bag, ``out_dir`` where plots go.
     """
 
@@ -151,7 +151,7 @@ class RigRun:
     def save_plots(self) -> list[Path]:
         """Draw the papers' panels of this run into :attr:`out_dir` (once); return the files."""
         if not self.plots:
-            from .plots import plot_run
+            from pneumatic_rig.analysis.plots import plot_run
 
             self.plots = list(
                 plot_run(self.run, self.out_dir, title=f'{self.scenario} ({self.controller})')
@@ -180,7 +180,7 @@ class RigRun:
         next one. Segments shorter than ``within_s`` are not checked; a run without a
         setpoint change is checked from ``within_s`` after its start.
         """
-        from .metrics import constant_segments, tracking_error
+        from pneumatic_rig.analysis.metrics import constant_segments, tracking_error
 
         scale, unit = self._units()
         error = tracking_error(self.run.setpoint, self._measured())
@@ -326,7 +326,7 @@ class RigRun:
 
     def assert_tracking_error_below(self, max_abs: float, *, after_s: float = 1.0) -> RigRun:
         """|setpoint - measured| below ``max_abs`` from ``after_s`` [s] after the start on."""
-        from .metrics import tracking_error
+        from pneumatic_rig.analysis.metrics import tracking_error
 
         scale, unit = self._units()
         error = tracking_error(self.run.setpoint, self._measured())
@@ -356,7 +356,7 @@ def _describe(controller: Any) -> str:
 
 
 def _load(scenario: str | os.PathLike[str] | Mapping[str, Any], work: Path) -> Any:
-    from .scenario import load_scenario
+    from pneumatic_rig.configuration.scenario import load_scenario
 
     if isinstance(scenario, Mapping):
         import yaml
@@ -372,7 +372,7 @@ def _load(scenario: str | os.PathLike[str] | Mapping[str, Any], work: Path) -> A
 
 
 def _prefixed(values: Mapping[str, Any], prefix: str) -> dict[str, Any]:
-    from .rig_file import flatten
+    from pneumatic_rig.configuration.rig_file import flatten
 
     flat = flatten(dict(values), source='<rig_run>')
     return {(k if k.startswith(prefix) else prefix + k): v for k, v in flat.items()}
@@ -422,7 +422,7 @@ def run_rig(
         out_dir: Directory for the bag (``out_dir/run``) and, on failure, plots.
         domain_id: ROS domain (default ``$ROS_DOMAIN_ID``).
     """
-    from .graph_runner import CUSTOM_AIR, _custom_data, node_parameters
+    from pneumatic_rig.runtime.graph_runner import CUSTOM_AIR, _custom_data, node_parameters
 
     wall0 = time.perf_counter()
     out_dir = Path(out_dir)
@@ -458,7 +458,7 @@ def run_rig(
     custom = _custom_data(sc)
     stats = None
     if execution == 'lockstep':
-        from .lockstep import Lockstep
+        from pneumatic_rig.runtime.lockstep import Lockstep
 
         factories = None if ours else {'controller': _node_factory(controller)}
         with Lockstep(
@@ -486,8 +486,8 @@ def run_rig(
             domain_id=domain_id,
             startup_timeout_s=startup_timeout_s,
         )
-    from .bag import read_bag
-    from .metrics import compute_metrics
+    from pneumatic_rig.analysis.bag import read_bag
+    from pneumatic_rig.analysis.metrics import compute_metrics
 
     data = read_bag(bag, namespace=namespace)
     data.scenario = sc.name
@@ -565,12 +565,17 @@ def _run_processes(
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
 
-    from ..nodes.callback_guard import STRICT_ENV
-    from ..nodes.common import make_executor, reduce_timer_slack
-    from . import topics as tp
-    from .graph_runner import NodeProcesses, _custom_data, loopback_environment, write_params_file
-    from .lockstep import parameter_overrides
-    from .recorder import Recorder
+    from pneumatic_rig.analysis import topics as tp
+    from pneumatic_rig.nodes.callback_guard import STRICT_ENV
+    from pneumatic_rig.nodes.common import make_executor, reduce_timer_slack
+    from pneumatic_rig.runtime.graph_runner import (
+        NodeProcesses,
+        _custom_data,
+        loopback_environment,
+        write_params_file,
+    )
+    from pneumatic_rig.runtime.lockstep import parameter_overrides
+    from pneumatic_rig.runtime.recorder import Recorder
 
     start = time.perf_counter()
     reduce_timer_slack()

@@ -1,0 +1,1 @@
+"""The ``pneumatic-rig`` command line: one verb per module."""

@@ -1,0 +1,1 @@
+"""The pytest plugin and the RigRun assertions: a controller against the emulated rig."""

@@ -1,1 +1,0 @@
-"""Command line, recorder, metrics, plots and test harness."""
