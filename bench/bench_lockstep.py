@@ -26,8 +26,8 @@ from pathlib import Path
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+from pneumatic_rig.configuration.params_file import node_parameters
 from pneumatic_rig.configuration.scenario import load_scenario
-from pneumatic_rig.runtime.graph_runner import node_parameters
 from pneumatic_rig.runtime.lockstep import Lockstep
 
 

@@ -8,7 +8,7 @@ time over Fast DDS, either way of :mod:`pneumatic_rig.runtime.many_cylinders`:
 * ``vectorised``: one plant_simulator with ``cylinders: N`` (one timer, one kernel call for all).
 
 The rest is the same both ways: N controllers, N valve drivers and N references, each under
-``/rigK``. Processes (``python -m pneumatic_rig.runtime.graph_runner NODE@NS ...``): the plant
+``/rigK``. Processes (``python -m pneumatic_rig.runtime.processes NODE@NS ...``): the plant
 node(s) in one, every other node in another (``--layout rigs``, default: the duty cycles stay
 inside one process), or plants | controllers | valve drivers + references (``--layout roles``);
 on 2 cores, N x 4 one-node processes would spend the machine switching between them. Sensor
@@ -52,15 +52,11 @@ import psutil
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+from pneumatic_rig.configuration.params_file import node_parameters, write_node_params_file
 from pneumatic_rig.configuration.scenario import load_scenario
-from pneumatic_rig.runtime.graph_runner import (
-    NodeProcesses,
-    loopback_environment,
-    node_parameters,
-    read_stats,
-    write_node_params_file,
-)
+from pneumatic_rig.runtime.environment import loopback_environment
 from pneumatic_rig.runtime.many_cylinders import WAYS, cylinder_graph
+from pneumatic_rig.runtime.processes import NodeProcesses, read_stats
 
 DELIVERED = (
     'encoder/position',

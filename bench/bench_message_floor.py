@@ -149,7 +149,7 @@ def _result(proc: subprocess.Popen) -> dict:
 
 
 def measure(args: argparse.Namespace) -> dict:
-    from pneumatic_rig.runtime.graph_runner import loopback_environment
+    from pneumatic_rig.runtime.environment import loopback_environment
 
     env = loopback_environment()
     env['ROS_DOMAIN_ID'] = str(args.domain_id)

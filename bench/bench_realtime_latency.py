@@ -58,15 +58,12 @@ import psutil
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 import rclpy
+from pneumatic_rig.configuration.params_file import node_parameters, write_params_file
 from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.nodes.common import fast_now_ns, make_executor, reduce_timer_slack
 from pneumatic_rig.nodes.qos import rig_qos
-from pneumatic_rig.runtime.graph_runner import (
-    NodeProcesses,
-    loopback_environment,
-    node_parameters,
-    write_params_file,
-)
+from pneumatic_rig.runtime.environment import loopback_environment
+from pneumatic_rig.runtime.processes import NodeProcesses
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions

@@ -18,15 +18,12 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from pneumatic_rig.configuration.params_file import node_parameters, write_params_file
 from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.nodes.callback_guard import STRICT_ENV, CallbackError, CallbackErrors
 from pneumatic_rig.nodes.controller import Controller
 from pneumatic_rig.nodes.qos import rig_qos
-from pneumatic_rig.runtime.graph_runner import (
-    loopback_environment,
-    node_parameters,
-    write_params_file,
-)
+from pneumatic_rig.runtime.environment import loopback_environment
 from pneumatic_rig.runtime.lockstep import Lockstep, LockstepRunError
 from pneumatic_rig.testing.harness import run_rig
 from rclpy.node import Node

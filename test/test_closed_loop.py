@@ -146,7 +146,7 @@ def test_a_different_seed_changes_the_noise_only(tmp_path: Path) -> None:
 
 def test_compare_overlays_two_bags_and_differences_their_metrics(tmp_path: Path) -> None:
     from pneumatic_rig.analysis.bag import write_bag
-    from pneumatic_rig.cli.main import compare_bags
+    from pneumatic_rig.cli.compare import compare_bags
 
     nominal = load_scenario('laship_step_2mm')
     faulty = load_scenario('laship_step_2mm')

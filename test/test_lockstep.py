@@ -11,8 +11,9 @@ from typing import Any
 
 import numpy as np
 import pytest
+from pneumatic_rig.configuration.params_file import node_parameters
 from pneumatic_rig.configuration.scenario import load_scenario
-from pneumatic_rig.runtime.graph_runner import node_parameters, run_scenario_graph
+from pneumatic_rig.runtime.graph_runner import run_scenario_graph
 from pneumatic_rig.runtime.lockstep import Lockstep
 from rosbags.rosbag2 import Reader
 

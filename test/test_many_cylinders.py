@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from pneumatic_rig.configuration.params_file import node_parameters
 from pneumatic_rig.configuration.scenario import load_scenario
-from pneumatic_rig.runtime.graph_runner import node_parameters
 from pneumatic_rig.runtime.many_cylinders import GraphLockstep, cylinder_graph
 
 pytestmark = pytest.mark.xdist_group('many_cylinders')  # one module fixture, built once

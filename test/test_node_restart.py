@@ -23,14 +23,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from pneumatic_rig.configuration.params_file import node_parameters, write_params_file
 from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.nodes.qos import rig_qos
-from pneumatic_rig.runtime.graph_runner import (
-    NodeProcesses,
-    loopback_environment,
-    node_parameters,
-    write_params_file,
-)
+from pneumatic_rig.runtime.environment import loopback_environment
+from pneumatic_rig.runtime.processes import NodeProcesses
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState

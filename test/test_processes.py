@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from pneumatic_rig.analysis.bag import read_bag
 from pneumatic_rig.configuration.scenario import load_scenario
-from pneumatic_rig.runtime import graph_runner
+from pneumatic_rig.runtime import graph_runner, processes
 
 #: wall-clock runs of several processes: `make test` runs them alone, after the parallel part
 pytestmark = pytest.mark.realtime
@@ -31,14 +31,14 @@ def test_separate_processes_close_the_loop_in_real_time(
     scenario.nodes['reference'].update(
         {'reference.step_time_s': 0.5, 'reference.final_value': 0.075}
     )
-    started: list[graph_runner.NodeProcesses] = []
-    original = graph_runner.NodeProcesses.__init__
+    started: list[processes.NodeProcesses] = []
+    original = processes.NodeProcesses.__init__
 
     def spy(self, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
         started.append(self)
         original(self, *args, **kwargs)
 
-    monkeypatch.setattr(graph_runner.NodeProcesses, '__init__', spy)
+    monkeypatch.setattr(processes.NodeProcesses, '__init__', spy)
     bag = graph_runner.run_scenario_graph(
         scenario,
         tmp_path,
@@ -51,13 +51,10 @@ def test_separate_processes_close_the_loop_in_real_time(
     )
     run = read_bag(bag, namespace='/rt')
     # every node ran as its own process and none is left behind
-    assert len(started) == 1 and set(started[0].procs) == {
-        'plant_simulator',
-        'valve_driver',
-        'controller',
-        'reference',
-    }
-    for name, proc in started[0].procs.items():
+    procs = {name: proc for group in started for name, proc in group.procs.items()}
+    assert sum(len(group.procs) for group in started) == 4  # one process each
+    assert set(procs) == {'plant_simulator', 'valve_driver', 'controller', 'reference'}
+    for name, proc in procs.items():
         assert proc.poll() == 0, (name, proc.poll())  # SIGINT: a clean exit
         with pytest.raises(ProcessLookupError):
             os.kill(proc.pid, 0)

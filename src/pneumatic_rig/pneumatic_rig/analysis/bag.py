@@ -53,6 +53,10 @@ BAG_VERSION = 8
 CUSTOM_SCENARIO = 'pneumatic_rig.scenario'
 CUSTOM_MODE = 'pneumatic_rig.mode'
 CUSTOM_AIR = 'pneumatic_rig.air_consumption_kg'
+#: the scenario's faults (JSON list of kind, target, start_s, end_s, value)
+CUSTOM_FAULTS = 'pneumatic_rig.faults'
+#: the fault starts and ends the plant applied (JSON list, plant time [s])
+CUSTOM_FAULT_EVENTS = 'pneumatic_rig.fault_events'
 
 _STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 

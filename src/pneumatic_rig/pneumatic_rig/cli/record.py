@@ -9,7 +9,7 @@ publishers. The loop takes messages itself (no executor), flushes the bag every
 A SIGKILLed recording is readable up to its last flush; ``--recover DIR`` makes it a
 complete bag again (:mod:`pneumatic_rig.analysis.bag_recovery`).
 
-This module imports rclpy only inside :func:`record` (the CLI imports it lazily).
+This module imports rclpy only inside :func:`main`.
 """
 
 from __future__ import annotations
@@ -22,12 +22,14 @@ import threading
 import time
 from pathlib import Path
 
-__all__ = ['add_record_arguments', 'record']
+__all__ = ['add_arguments', 'main']
+
+HELP = 'record the live topics of a rig into a rosbag2 bag'
 
 EXIT_ERROR = 2
 
 
-def add_record_arguments(parser: argparse.ArgumentParser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``pneumatic-rig record``."""
     parser.add_argument(
         'out',
@@ -131,7 +133,7 @@ def _refuse_existing(bag: Path) -> int:
     return EXIT_ERROR
 
 
-def record(args: argparse.Namespace) -> int:
+def main(args: argparse.Namespace) -> int:
     """Run ``pneumatic-rig record`` with the parsed ``args`` (:func:`add_record_arguments`)."""
     bag = Path(args.out)
     if args.recover:
@@ -155,6 +157,7 @@ def record(args: argparse.Namespace) -> int:
 
     from pneumatic_rig.analysis import topics as tp
     from pneumatic_rig.nodes.common import reduce_timer_slack
+    from pneumatic_rig.runtime.environment import domain_id_or_default
     from pneumatic_rig.runtime.recorder import GraphRecorder, TopicSelection
 
     stop: list[int] = []
@@ -169,11 +172,7 @@ def record(args: argparse.Namespace) -> int:
             print(line, flush=True)
 
     reduce_timer_slack()
-    domain = (
-        args.domain_id
-        if args.domain_id is not None
-        else int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
-    )
+    domain = domain_id_or_default(args.domain_id)
     context = Context()
     rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     node = None

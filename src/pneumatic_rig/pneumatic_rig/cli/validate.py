@@ -5,6 +5,7 @@ Written to VALIDATION.md.
 
 from __future__ import annotations
 
+import argparse
 import math
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -13,6 +14,9 @@ from typing import Any
 from pneumatic_rig_model.errors import ConfigError
 
 from pneumatic_rig.configuration.scenario import available_scenarios, load_scenario
+
+HELP = 'run every paper scenario and write DIR/VALIDATION.md'
+DESCRIPTION = "run every paper scenario and compare with the papers' figures"
 
 #: How a paper figure is compared:
 #: ``{max: v}``, ``{min: v}`` or ``{value: v, tolerance_percent: p}``.
@@ -54,7 +58,7 @@ def validate(
     Returns its path.
     """
     if simulate is None:
-        from pneumatic_rig.cli.main import simulate_to as simulate
+        from pneumatic_rig.cli.simulate import simulate_to as simulate
     out_dir.mkdir(parents=True, exist_ok=True)
     names = (
         list(scenarios)
@@ -110,3 +114,14 @@ def validate(
     report = out_dir / 'VALIDATION.md'
     report.write_text('\n'.join(lines) + '\n', encoding='utf-8')
     return str(report)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--out', type=Path, required=True, metavar='DIR')
+    parser.add_argument('--scenarios', nargs='*', metavar='SCENARIO', help='only these')
+    parser.add_argument('--quiet', action='store_true')
+
+
+def main(args: argparse.Namespace) -> int:
+    print(validate(args.out, scenarios=args.scenarios or None, progress=not args.quiet))
+    return 0

@@ -40,14 +40,10 @@ from pathlib import Path
 from typing import Any
 
 from pneumatic_rig.analysis import topics as tp
+from pneumatic_rig.configuration.params_file import node_parameters, write_params_file
 from pneumatic_rig.configuration.scenario import load_scenario
-from pneumatic_rig.runtime.graph_runner import (
-    NodeProcesses,
-    loopback_environment,
-    node_parameters,
-    read_stats,
-    write_params_file,
-)
+from pneumatic_rig.runtime.environment import loopback_environment
+from pneumatic_rig.runtime.processes import NodeProcesses, read_stats
 
 __all__ = ['soak', 'lost_messages']
 

@@ -422,7 +422,10 @@ def run_rig(
         out_dir: Directory for the bag (``out_dir/run``) and, on failure, plots.
         domain_id: ROS domain (default ``$ROS_DOMAIN_ID``).
     """
-    from pneumatic_rig.runtime.graph_runner import CUSTOM_AIR, _custom_data, node_parameters
+    from pneumatic_rig.analysis.bag import CUSTOM_AIR
+    from pneumatic_rig.configuration.params_file import node_parameters
+    from pneumatic_rig.runtime.environment import domain_id_or_default
+    from pneumatic_rig.runtime.graph_runner import bag_custom_data
 
     wall0 = time.perf_counter()
     out_dir = Path(out_dir)
@@ -450,12 +453,11 @@ def run_rig(
     # on top of the rig file's controller section (a node ignores what it does not declare)
     if controller_parameters:
         nodes['controller'].update(_prefixed(controller_parameters, ''))
-    if domain_id is None:
-        domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
+    domain_id = domain_id_or_default(domain_id)
     bag = out_dir / 'run'
     if bag.exists():
         shutil.rmtree(bag)
-    custom = _custom_data(sc)
+    custom = bag_custom_data(sc)
     stats = None
     if execution == 'lockstep':
         from pneumatic_rig.runtime.lockstep import Lockstep
@@ -475,17 +477,22 @@ def run_rig(
                 recorder.set_custom_data(CUSTOM_AIR, repr(float(air)))
         run_wall = stats.wall_time_s
     else:
-        setup, run_wall = _run_processes(
-            sc,
+        from pneumatic_rig.runtime.processes import run_processes
+
+        timing = run_processes(
             nodes,
             bag,
-            out_dir,
-            controller=controller,
-            ours=ours,
-            namespace=namespace,
+            duration_s=sc.duration_s,
+            log_dir=out_dir / 'logs',
             domain_id=domain_id,
+            namespace=namespace,
+            controller=None if ours else controller if executable else _node_factory(controller),
+            custom_data=custom,
+            strict=True,  # a callback error in one of our nodes fails the run
+            label=sc.name,
             startup_timeout_s=startup_timeout_s,
         )
+        setup, run_wall = timing.setup_s, timing.run_s
     from pneumatic_rig.analysis.bag import read_bag
     from pneumatic_rig.analysis.metrics import compute_metrics
 
@@ -539,174 +546,6 @@ def _arrays(data: Any, t0: float) -> dict[str, Any]:
         'duty_b': data.duty_b.hold(t),
         'control_effort': data.control_effort.hold(t),
     }
-
-
-def _run_processes(
-    sc: Any,
-    nodes: dict[str, dict[str, Any]],
-    bag: Path,
-    out_dir: Path,
-    *,
-    controller: Any,
-    ours: bool,
-    namespace: str,
-    domain_id: int,
-    startup_timeout_s: float,
-) -> tuple[float, float]:
-    """Our nodes as processes (wall clock), the recorder (and a node class) here.
-
-    Returns the (setup, run) times [s].
-    """
-    import subprocess
-    import tempfile
-
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.node import Node
-    from rclpy.signals import SignalHandlerOptions
-
-    from pneumatic_rig.analysis import topics as tp
-    from pneumatic_rig.nodes.callback_guard import STRICT_ENV
-    from pneumatic_rig.nodes.common import make_executor, reduce_timer_slack
-    from pneumatic_rig.runtime.graph_runner import (
-        NodeProcesses,
-        _custom_data,
-        loopback_environment,
-        write_params_file,
-    )
-    from pneumatic_rig.runtime.lockstep import parameter_overrides
-    from pneumatic_rig.runtime.recorder import Recorder
-
-    start = time.perf_counter()
-    reduce_timer_slack()
-    env = loopback_environment()
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env[STRICT_ENV] = '1'  # a callback error in one of our nodes fails the run (its traceback)
-    ns = tp.normalize_namespace(namespace)
-    names = ('plant_simulator', 'valve_driver') + (('controller',) if ours else ())
-    executable = isinstance(controller, (list, tuple))
-    context = Context()
-    rclpy.init(
-        context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO
-    )
-    made: list[Any] = []
-    recorder = children = reference = external = None
-    log_dir = out_dir / 'logs'
-    try:
-        with tempfile.TemporaryDirectory(prefix='pneumatic_rig_') as tmp:
-            params = write_params_file(
-                Path(tmp) / 'params.yaml',
-                {
-                    n: nodes[n]
-                    for n in names + ('reference',) + (('controller',) if executable else ())
-                },
-                namespace=ns,
-            )
-            listener = Node('rig_harness_recorder', context=context)
-            made.append(listener)
-            recorder = Recorder(
-                listener, bag, namespace=ns, custom_data=_custom_data(sc), qos_depth=1000
-            )
-            if not ours and not executable:
-                made.append(
-                    _node_factory(controller)(
-                        context=context,
-                        namespace=ns or '/',
-                        parameter_overrides=parameter_overrides(
-                            nodes['controller'], use_sim_time=False
-                        ),
-                    )
-                )
-            executor = make_executor('events', context=context)
-            for node in made:
-                executor.add_node(node)
-            children = NodeProcesses(params, namespace=ns, env=env, log_dir=log_dir, names=names)
-            # as ros2 run starts it: the rig's params file (keyed /<ns>/controller), the namespace
-            if executable:
-                args = [str(a) for a in controller] + ['--ros-args', '--params-file', str(params)]
-                if ns:
-                    args += ['-r', f'__ns:={ns}']
-                log_dir.mkdir(parents=True, exist_ok=True)
-                with (log_dir / 'controller.log').open('wb') as handle:
-                    external = subprocess.Popen(
-                        args,
-                        stdout=handle,
-                        stderr=subprocess.STDOUT,
-                        env=env,
-                        stdin=subprocess.DEVNULL,
-                    )
-            deadline = time.monotonic() + startup_timeout_s
-
-            def wait_until(ready: Callable[[], bool], missing: Callable[[], str]) -> None:
-                while not ready():
-                    children.check_alive()
-                    if reference is not None:
-                        reference.check_alive()
-                    if external is not None and external.poll() is not None:
-                        raise RuntimeError(
-                            f'the controller exited with code {external.returncode} '
-                            f'(log: {log_dir / "controller.log"})'
-                        )
-                    if time.monotonic() > deadline:
-                        raise RuntimeError(
-                            f'the rig did not come up within {startup_timeout_s} s: {missing()} '
-                            f'(logs in {log_dir})'
-                        )
-                    executor.spin_once(timeout_sec=0.05)
-
-            def wait_for(topics: tuple[str, ...]) -> None:
-                wanted = [tp.resolve(t, ns) for t in topics]
-                wait_until(
-                    lambda: all(listener.count_publishers(topic) >= 1 for topic in wanted),
-                    lambda: (
-                        'nobody publishes '
-                        + ', '.join(t for t in wanted if not listener.count_publishers(t))
-                    ),
-                )
-
-            # the reference starts last, when the loop can close: its profile's times count
-            # from then
-            wait_for(('encoder/position', 'valve_a/gate', 'valve_a/duty_cycle'))
-            settle = time.monotonic() + 0.3  # let the controller's subscriptions match
-            while time.monotonic() < settle:
-                executor.spin_once(timeout_sec=0.05)
-            reference = NodeProcesses(
-                params, namespace=ns, env=env, log_dir=log_dir, names=('reference',)
-            )
-            wait_for(('setpoint',))
-            # graph discovery is not data: the run starts when setpoints arrive (here, and at our
-            # controller: ours sends no command before it has one); a participant that misses
-            # the others' first announcements is only found at the next one, 3 s later
-            first = [tp.resolve(t, ns) for t in ('setpoint', 'valve_a/duty_cycle')]
-            wait_until(
-                lambda: all(recorder.counts.get(topic, 0) for topic in first),
-                lambda: (
-                    'no message on ' + ', '.join(t for t in first if not recorder.counts.get(t, 0))
-                ),
-            )
-            setup = time.perf_counter() - start
-            t_run = time.monotonic()
-            while time.monotonic() - t_run < sc.duration_s:
-                executor.spin_once(timeout_sec=0.05)
-            run_wall = time.monotonic() - t_run
-            executor.shutdown()
-    finally:
-        if external is not None and external.poll() is None:
-            external.terminate()
-            try:
-                external.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                external.kill()
-                external.wait()
-        for group in (reference, children):
-            if group is not None:
-                group.stop()
-        if recorder is not None:
-            recorder.close()
-        for node in made:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    return setup, run_wall
 
 
 # --------------------------------------------------------------------------- pytest plugin

@@ -1,0 +1,92 @@
+"""What ``simulate``, ``run`` and ``demo`` leave in ``--out``: the bag, metrics.json, plots."""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+from pathlib import Path
+
+from pneumatic_rig_model.errors import ConfigError
+
+from pneumatic_rig.analysis.run_data import RunData
+
+__all__ = ['SUMMARY_KEYS', 'add_scenario_arguments', 'finish_outputs', 'print_summary']
+
+#: the metrics printed after a run, in this order (metrics.json holds them all)
+SUMMARY_KEYS = (
+    'steady_state_error_m',
+    'steady_state_error_n',
+    'max_abs_error_m',
+    'max_abs_error_n',
+    'rms_error_m',
+    'overshoot_percent',
+    'rise_time_s',
+    'settling_time_s',
+    'pressure_a_min_pa',
+    'pressure_a_max_pa',
+    'pressure_b_min_pa',
+    'pressure_b_max_pa',
+    'valve_a_switches',
+    'valve_b_switches',
+    'air_consumption_kg',
+    'sim_time_s',
+    'wall_time_s',
+    'real_time_factor',
+)
+
+
+def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
+    """``SCENARIO --out DIR [--no-plots] [--quiet]`` (``simulate``, ``run``)."""
+    parser.add_argument(
+        'scenario',
+        metavar='SCENARIO',
+        help='a name from config/scenarios/ (e.g. laship_step_10mm) or a path',
+    )
+    parser.add_argument(
+        '--out',
+        type=Path,
+        required=True,
+        metavar='DIR',
+        help='output directory (bag in DIR/run, metrics.json, PNG plots)',
+    )
+    parser.add_argument('--no-plots', action='store_true', help='skip the PNG plots')
+    parser.add_argument('--quiet', action='store_true', help='no progress output')
+
+
+def replace_bag_dir(bag_dir: Path) -> None:
+    """Make room for a new bag at ``bag_dir``: an earlier run's bag is replaced, else refused."""
+    if not bag_dir.exists():
+        return
+    if bag_dir.is_dir() and (bag_dir / 'metadata.yaml').is_file():
+        shutil.rmtree(bag_dir)
+        return
+    raise ConfigError(
+        str(bag_dir),
+        '<output>',
+        'exists and is not a rosbag2 bag of an earlier run; choose another --out',
+    )
+
+
+def finish_outputs(run: RunData, out_dir: Path, *, wall_time_s: float | None, plots: bool) -> dict:
+    """Write ``out_dir/metrics.json`` (and the plots) of ``run``; return the metrics."""
+    from pneumatic_rig.analysis.metrics import compute_metrics, write_metrics
+    from pneumatic_rig.analysis.plots import plot_run
+
+    metrics = compute_metrics(run, wall_time_s=wall_time_s)
+    write_metrics(out_dir / 'metrics.json', metrics)
+    if plots:
+        plot_run(run, out_dir, title=run.scenario)
+    return metrics
+
+
+def print_summary(metrics: dict, out_dir: Path) -> None:
+    """The summary metrics and where the bag, metrics.json and plots are."""
+    print(f'scenario {metrics.get("scenario")}')
+    for key in SUMMARY_KEYS:
+        value = metrics.get(key)
+        if value is not None:
+            text = f'{value:.6g}' if isinstance(value, float) else f'{value}'
+            print(f'  {key:28s} {text}')
+    print(f'bag:     {out_dir / "run"}')
+    print(f'metrics: {out_dir / "metrics.json"}')
+    print(f'plots:   {out_dir}/*.png')

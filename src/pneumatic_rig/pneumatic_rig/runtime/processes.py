@@ -1,0 +1,461 @@
+"""Rig nodes as separate processes, as ``ros2 run`` starts them, and one run of them.
+
+:class:`NodeProcesses` starts and stops node processes by PID; :func:`run_processes` runs a
+scenario with them on the wall clock and records it (``pneumatic-rig run`` without
+``--in-process``, and the harness's ``execution='processes'``). ``python -m
+pneumatic_rig.runtime.processes NODE@NAMESPACE ... --ros-args --params-file F`` runs several
+rig nodes in one process on one executor (:func:`compose_main`; a params file keyed by the
+fully qualified node names, as
+:func:`~pneumatic_rig.configuration.params_file.write_node_params_file` writes).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pneumatic_rig.analysis import topics as tp
+from pneumatic_rig.analysis.bag import CUSTOM_FAULT_EVENTS
+from pneumatic_rig.configuration.rig_file import NODE_NAMES
+from pneumatic_rig.runtime.environment import loopback_environment
+
+__all__ = [
+    'NodeProcesses',
+    'ProcessRun',
+    'compose_main',
+    'node_command',
+    'read_stats',
+    'run_processes',
+]
+
+
+def node_command(name: str) -> list[str]:
+    """How to start node ``name`` as ``ros2 run`` would: its console script, else ``python -m``."""
+    script = Path(sys.executable).parent / name
+    if script.is_file() and os.access(script, os.X_OK):
+        return [str(script)]
+    return [sys.executable, '-m', f'pneumatic_rig.nodes.{name}']
+
+
+class NodeProcesses:
+    """Rig nodes as child processes; stopped by PID (SIGINT, then SIGTERM, then SIGKILL).
+
+    One process per node of ``names`` (its console script, as ``ros2 run`` starts it, with
+    ``-r __ns:=<namespace>``), or, with ``groups`` (``{label: ['controller@/rig1', ...]}``),
+    one process per group running those nodes on one executor (:func:`compose_main`; the
+    params file keyed by fully qualified node names). ``procs``, ``logs`` and
+    ``commands`` are keyed by node name or group label; :meth:`kill` and :meth:`start`
+    end and restart one of them (restart tests).
+    """
+
+    def __init__(
+        self,
+        params_file: Path,
+        *,
+        namespace: str,
+        env: dict[str, str],
+        log_dir: Path,
+        names: tuple[str, ...] = NODE_NAMES,
+        extra_args: list[str] | None = None,
+        groups: Mapping[str, list[str]] | None = None,
+    ) -> None:
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self.logs: dict[str, Path] = {}
+        self.commands: dict[str, list[str]] = {}
+        self.env = env
+        log_dir.mkdir(parents=True, exist_ok=True)
+        ns = tp.normalize_namespace(namespace)
+        ros_args = ['--ros-args', '--params-file', str(params_file)]
+        if groups is not None:
+            for label, members in groups.items():
+                self.commands[label] = (
+                    [sys.executable, '-m', 'pneumatic_rig.runtime.processes', *members]
+                    + ros_args
+                    + list(extra_args or [])
+                )
+        else:
+            for name in names:
+                self.commands[name] = (
+                    node_command(name)
+                    + ros_args
+                    + (['-r', f'__ns:={ns}'] if ns else [])
+                    + list(extra_args or [])
+                )
+        for label in self.commands:
+            self.logs[label] = log_dir / f'{label}.log'
+        try:
+            for label in self.commands:
+                self.start(label)
+        except BaseException:
+            self.stop()
+            raise
+
+    def start(self, label: str) -> subprocess.Popen[bytes]:
+        """(Re)start the process ``label`` (its log is appended to)."""
+        old = self.procs.get(label)
+        if old is not None and old.poll() is None:
+            raise RuntimeError(f'{label} is still running (pid {old.pid})')
+        with self.logs[label].open('ab') as handle:
+            proc = subprocess.Popen(
+                self.commands[label],
+                stdout=handle,
+                stderr=subprocess.STDOUT,
+                env=self.env,
+                stdin=subprocess.DEVNULL,
+            )
+        self.procs[label] = proc
+        return proc
+
+    def kill(self, label: str, sig: int = signal.SIGKILL, timeout_s: float = 5.0) -> int | None:
+        """Send ``sig`` to the process ``label`` (by its PID) and wait for it; its exit code."""
+        proc = self.procs[label]
+        if proc.poll() is None:
+            try:
+                os.kill(proc.pid, sig)
+            except ProcessLookupError:
+                pass
+            try:
+                proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                pass
+        return proc.poll()
+
+    def check_alive(self, *, skip: tuple[str, ...] = ()) -> None:
+        """Raise with the log's tail if a child (other than those in ``skip``) has exited."""
+        for name, proc in self.procs.items():
+            if name in skip:
+                continue
+            code = proc.poll()
+            if code is not None:
+                tail = self.logs[name].read_text(errors='replace')[-2000:]
+                raise RuntimeError(f'{name} exited with code {code}:\n{tail}')
+
+    def stop(self, timeout_s: float = 30.0) -> dict[str, int | None]:
+        """SIGINT every child, wait; SIGTERM the stragglers, wait; SIGKILL what is left."""
+        for sig, wait_s in (
+            (signal.SIGINT, timeout_s),
+            (signal.SIGTERM, 2.0),
+            (signal.SIGKILL, 2.0),
+        ):
+            alive = [p for p in self.procs.values() if p.poll() is None]
+            if not alive:
+                break
+            for proc in alive:
+                try:
+                    os.kill(proc.pid, sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + wait_s
+            for proc in alive:
+                try:
+                    proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+        return {name: proc.poll() for name, proc in self.procs.items()}
+
+
+@dataclass
+class ProcessRun:
+    """What :func:`run_processes` measured: wall times [s] and the plant's applied faults."""
+
+    setup_s: float
+    run_s: float
+    fault_events: list[dict[str, Any]] = field(default_factory=list)
+
+
+def run_processes(
+    nodes: Mapping[str, Mapping[str, Any]],
+    bag: Path,
+    *,
+    duration_s: float,
+    log_dir: Path,
+    domain_id: int,
+    namespace: str = '',
+    controller: Any = None,
+    custom_data: Mapping[str, str] | None = None,
+    strict: bool = False,
+    progress: bool = False,
+    label: str = 'run',
+    startup_timeout_s: float = 60.0,
+) -> ProcessRun:
+    """Run the rig's nodes as processes for ``duration_s`` [s] of wall clock, recorded in ``bag``.
+
+    ``nodes``: the flat parameters of the four nodes. ``controller``: None (ours, as a
+    process), an executable as an argument list (started as ``ros2 run`` would start it,
+    with the rig's params file and namespace), or an rclpy node factory (called with
+    ``context``, ``namespace``, ``parameter_overrides``; it runs in this process beside the
+    recorder). ``strict``: a callback error in one of our nodes ends its process, so the
+    run fails with its traceback (:mod:`pneumatic_rig.nodes.callback_guard`).
+
+    The start is staged so that the loop exists before the run starts: the plant, the valve
+    driver and the controller first; the reference (whose profile's times count from its
+    start) once the recorder hears the sensors, gates and duty cycles; the run's
+    ``duration_s`` counts from the first setpoint and duty command the recorder receives.
+    Node logs go to ``log_dir/<node>.log``.
+    """
+    import tempfile
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+
+    from pneumatic_rig.configuration.params_file import write_params_file
+    from pneumatic_rig.nodes.callback_guard import STRICT_ENV
+    from pneumatic_rig.nodes.common import make_executor, reduce_timer_slack
+    from pneumatic_rig.runtime.lockstep import parameter_overrides
+    from pneumatic_rig.runtime.progress import progress_bar
+    from pneumatic_rig.runtime.recorder import Recorder
+
+    start = time.perf_counter()
+    reduce_timer_slack()
+    env = loopback_environment()
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    if strict:
+        env[STRICT_ENV] = '1'
+    ns = tp.normalize_namespace(namespace)
+    executable = isinstance(controller, (list, tuple))
+    ours = controller is None
+    names = ('plant_simulator', 'valve_driver') + (('controller',) if ours else ())
+    context = Context()
+    rclpy.init(
+        context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO
+    )
+    made: list[Any] = []
+    recorder = children = reference = external = None
+    result = ProcessRun(setup_s=0.0, run_s=0.0)
+    try:
+        with tempfile.TemporaryDirectory(prefix='pneumatic_rig_') as tmp:
+            stats_dir = Path(tmp) / 'stats'
+            env['PNEUMATIC_RIG_STATS_DIR'] = str(stats_dir)  # the plant's applied faults
+            params = write_params_file(
+                Path(tmp) / 'params.yaml',
+                {
+                    n: nodes[n]
+                    for n in (*names, 'reference', *(('controller',) if executable else ()))
+                },
+                namespace=ns,
+            )
+            listener = Node('pneumatic_rig_recorder', context=context)
+            made.append(listener)
+            recorder = Recorder(
+                listener, bag, namespace=ns, custom_data=dict(custom_data or {}), qos_depth=1000
+            )
+            if not ours and not executable:
+                made.append(
+                    controller(
+                        context=context,
+                        namespace=ns or '/',
+                        parameter_overrides=parameter_overrides(
+                            nodes['controller'], use_sim_time=False
+                        ),
+                    )
+                )
+            executor = make_executor('events', context=context)
+            for node in made:
+                executor.add_node(node)
+            children = NodeProcesses(params, namespace=ns, env=env, log_dir=log_dir, names=names)
+            if executable:
+                args = [str(a) for a in controller] + ['--ros-args', '--params-file', str(params)]
+                if ns:
+                    args += ['-r', f'__ns:={ns}']
+                with (log_dir / 'controller.log').open('wb') as handle:
+                    external = subprocess.Popen(
+                        args,
+                        stdout=handle,
+                        stderr=subprocess.STDOUT,
+                        env=env,
+                        stdin=subprocess.DEVNULL,
+                    )
+            deadline = time.monotonic() + startup_timeout_s
+
+            def check_alive() -> None:
+                children.check_alive()
+                if reference is not None:
+                    reference.check_alive()
+                if external is not None and external.poll() is not None:
+                    raise RuntimeError(
+                        f'the controller exited with code {external.returncode} '
+                        f'(log: {log_dir / "controller.log"})'
+                    )
+
+            def wait_until(ready: Callable[[], bool], missing: Callable[[], str]) -> None:
+                while not ready():
+                    check_alive()
+                    if time.monotonic() > deadline:
+                        raise RuntimeError(
+                            f'the rig did not come up within {startup_timeout_s} s: {missing()} '
+                            f'(logs in {log_dir})'
+                        )
+                    executor.spin_once(timeout_sec=0.05)
+
+            def wait_for(topics: tuple[str, ...]) -> None:
+                wanted = [tp.resolve(t, ns) for t in topics]
+                wait_until(
+                    lambda: all(listener.count_publishers(topic) >= 1 for topic in wanted),
+                    lambda: (
+                        'nobody publishes '
+                        + ', '.join(t for t in wanted if not listener.count_publishers(t))
+                    ),
+                )
+
+            wait_for(('encoder/position', 'valve_a/gate', 'valve_a/duty_cycle'))
+            settle = time.monotonic() + 0.3  # let the controller's subscriptions match
+            while time.monotonic() < settle:
+                executor.spin_once(timeout_sec=0.05)
+            reference = NodeProcesses(
+                params, namespace=ns, env=env, log_dir=log_dir, names=('reference',)
+            )
+            wait_for(('setpoint',))
+            # graph discovery is not data: the run starts when setpoints and duty commands
+            # arrive (a participant that misses the others' first announcements is only found
+            # at the next one, 3 s later)
+            first = [tp.resolve(t, ns) for t in ('setpoint', 'valve_a/duty_cycle')]
+            wait_until(
+                lambda: all(recorder.counts.get(topic, 0) for topic in first),
+                lambda: (
+                    'no message on ' + ', '.join(t for t in first if not recorder.counts.get(t, 0))
+                ),
+            )
+            result.setup_s = time.perf_counter() - start
+            with progress_bar(duration_s, label, enabled=progress) as bar:
+                t_run = time.monotonic()
+                while (elapsed := time.monotonic() - t_run) < duration_s:
+                    executor.spin_once(timeout_sec=0.05)
+                    bar.update(elapsed)
+                    if int(elapsed * 4) != int((elapsed - 0.05) * 4):
+                        check_alive()
+            result.run_s = time.monotonic() - t_run
+            executor.shutdown()
+            if external is not None and external.poll() is None:
+                external.send_signal(signal.SIGINT)
+            for group in (reference, children):
+                group.stop()
+            result.fault_events = [
+                event for stats in read_stats(stats_dir) for event in stats.get('fault_events', [])
+            ]
+    finally:
+        if external is not None and external.poll() is None:
+            external.terminate()
+            try:
+                external.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                external.kill()
+                external.wait()
+        for group in (reference, children):
+            if group is not None:
+                group.stop()
+        if recorder is not None:
+            if result.fault_events:
+                recorder.set_custom_data(CUSTOM_FAULT_EVENTS, json.dumps(result.fault_events))
+            recorder.close()
+        for node in made:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return result
+
+
+def read_stats(directory: Path) -> list[dict[str, Any]]:
+    """The statistics the nodes wrote at exit into ``directory`` (``$PNEUMATIC_RIG_STATS_DIR``)."""
+    out = []
+    for path in sorted(Path(directory).glob('*.json')) if Path(directory).is_dir() else []:
+        try:
+            out.append(json.loads(path.read_text(encoding='utf-8')))
+        except (OSError, ValueError):
+            continue
+    return out
+
+
+def compose_main(argv: list[str] | None = None) -> int:
+    """``NODE@NAMESPACE ... --ros-args ...``: several rig nodes in one process on one executor.
+
+    As ``ros2 run`` starts one node, but several (the many-rig benchmarks put every
+    controller in one process): each ``NODE`` (plant_simulator, valve_driver, controller,
+    reference) under its ``NAMESPACE``; the ``--ros-args`` (a ``--params-file`` keyed by
+    fully qualified node names) apply to all. Exit status 2 with one FATAL line for an
+    unusable parameter file or parameter; statistics of every node at exit as the single
+    nodes write them (``$PNEUMATIC_RIG_STATS_DIR``).
+    """
+    import rclpy
+    from pneumatic_rig_model.errors import ConfigError
+    from rclpy.signals import SignalHandlerOptions
+
+    from pneumatic_rig.nodes.common import (
+        install_reset_handler,
+        linger_if_counted,
+        params_file_error,
+        reduce_timer_slack,
+        spin_nodes,
+        write_stats,
+    )
+
+    # before the slow imports: a benchmark's SIGUSR1 must not end the process
+    install_reset_handler()
+    from pneumatic_rig.nodes.controller import Controller
+    from pneumatic_rig.nodes.plant_simulator import PlantSimulator
+    from pneumatic_rig.nodes.reference import Reference
+    from pneumatic_rig.nodes.valve_driver import ValveDriver
+
+    classes = {
+        'plant_simulator': PlantSimulator,
+        'valve_driver': ValveDriver,
+        'controller': Controller,
+        'reference': Reference,
+    }
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    split = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
+    members, ros_args = argv[:split], argv[split:]
+    logger = rclpy.logging.get_logger('graph_runner')
+    specs = []
+    for member in members:
+        name, _, namespace = member.partition('@')
+        if name not in classes:
+            logger.fatal(f'cannot start: {member}: unknown node (known: {", ".join(classes)})')
+            return 2
+        specs.append((name, tp.normalize_namespace(namespace) or '/'))
+    if not specs:
+        logger.fatal('cannot start: no NODE@NAMESPACE given')
+        return 2
+    reduce_timer_slack()
+    problem = params_file_error(['prog', *ros_args])
+    if problem is not None:
+        logger.fatal(f'cannot start: {problem}')
+        return 2
+    try:
+        rclpy.init(
+            args=['graph_runner', *ros_args], signal_handler_options=SignalHandlerOptions.NO
+        )
+    except Exception as error:  # noqa: BLE001 - rclpy's RCLError
+        logger.fatal(f'cannot start: {str(error).splitlines()[0]}')
+        return 2
+    made: list[Any] = []
+    try:
+        for name, namespace in specs:
+            made.append(classes[name](namespace=namespace))
+        spin_nodes(made)
+    except ConfigError as error:
+        logger.fatal(f'cannot start: {error}')
+        return 2
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for node in made:  # before the linger: the statistics windows end with the spinning
+            write_stats(node)
+        linger_if_counted(made)
+        for node in made:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(compose_main())
