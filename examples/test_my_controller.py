@@ -13,7 +13,7 @@ names the directory where the bag and the plots of the run were left.
 
 Your node is any ``rclpy.node.Node`` subclass that passes ``**kwargs`` on to
 ``Node.__init__`` (the harness gives it its context, namespace and ``use_sim_time``).
-It talks to the rig through the DESIGN topics, relative names, reliable QoS: it
+It talks to the rig through the rig topics, relative names, reliable QoS: it
 subscribes to ``encoder/position`` (sensor_msgs/JointState, joint ``piston``, [m]) and
 ``setpoint`` (std_msgs/Float64, [m]) and publishes ``valve_a/duty_cycle`` and
 ``valve_b/duty_cycle`` (std_msgs/Float64 in [0, 1]); ``control_effort`` is optional.

@@ -170,7 +170,7 @@ def test_topics_types_and_counts_are_exact(tmp_path: Path, storage: str) -> None
 
 
 def test_empty_signals_give_topics_without_messages(tmp_path: Path) -> None:
-    """A run with only setpoint and encoder still has every DESIGN topic; reading tolerates it."""
+    """A run with only setpoint and encoder still has every rig topic; reading tolerates it."""
     full = make_run()
     run = RunData(setpoint=full.setpoint, encoder_position=full.encoder_position)
     write_bag(tmp_path / 'bag', run)

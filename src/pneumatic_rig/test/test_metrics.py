@@ -19,7 +19,7 @@ from pneumatic_rig.analysis.metrics import (
 from pneumatic_rig.analysis.run_data import RunData, TimeSeries
 from scipy.optimize import brentq
 
-DESIGN_KEYS = [
+CONTRACT_KEYS = [
     'scenario',
     'sim_time_s',
     'wall_time_s',
@@ -268,7 +268,7 @@ def test_keys_pressures_air_and_nulls() -> None:
         scenario='pressures_only',
     )
     m = compute_metrics(run)
-    assert list(m) == DESIGN_KEYS == list(METRIC_KEYS)
+    assert list(m) == CONTRACT_KEYS == list(METRIC_KEYS)
     assert m['pressure_a_min_pa'] == pytest.approx(2e5)
     assert m['pressure_a_max_pa'] == pytest.approx(3e5, rel=1e-7)  # sin peaks at pi/2 s
     assert (m['pressure_b_min_pa'], m['pressure_b_max_pa']) == (1.5e5, 6e5)
@@ -287,9 +287,9 @@ def test_keys_pressures_air_and_nulls() -> None:
 
 def test_empty_run_has_every_key() -> None:
     m = compute_metrics(RunData())
-    assert list(m) == DESIGN_KEYS
+    assert list(m) == CONTRACT_KEYS
     assert m['sim_time_s'] == 0.0
-    assert all(m[k] is None for k in DESIGN_KEYS if k not in ('scenario', 'sim_time_s'))
+    assert all(m[k] is None for k in CONTRACT_KEYS if k not in ('scenario', 'sim_time_s'))
 
 
 def test_sim_time_override() -> None:
@@ -315,7 +315,7 @@ def test_write_metrics_never_writes_nan(tmp_path: Path) -> None:
         raise AssertionError(f'non-JSON constant {token} written')
 
     data = json.loads(text, parse_constant=refuse)
-    assert list(data) == DESIGN_KEYS
+    assert list(data) == CONTRACT_KEYS
     assert data['rms_error_m'] is None and data['max_abs_error_m'] is None
     assert data['valve_a_switches'] == 7 and data['overshoot_percent'] == 12.5
     assert data['air_consumption_kg'] is None

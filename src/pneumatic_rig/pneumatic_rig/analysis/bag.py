@@ -71,7 +71,7 @@ class BagError(RuntimeError):
 
 
 def _qos(depth: int) -> Qos:
-    """Reliable, volatile, keep-last ``depth`` (DESIGN QoS)."""
+    """Reliable, volatile, keep-last ``depth`` (the rig QoS)."""
     return Qos(
         history=QosHistory.KEEP_LAST,
         depth=depth,
@@ -266,7 +266,7 @@ def _check_times(name: str, ts: TimeSeries) -> None:
 
 
 def _batches(run: RunData) -> list[_Batch]:
-    """One batch per DESIGN topic, in the order of :data:`topics.TOPICS`."""
+    """One batch per rig topic, in the order of :data:`topics.TOPICS`."""
     for name, series in run.series().items():
         _check_times(name, series)
     state_t = run.piston_position.t
@@ -333,7 +333,7 @@ def write_bag(
 ) -> None:
     """Write ``run`` as a rosbag2 bag directory at ``path`` (which must not exist).
 
-    The bag has exactly the DESIGN topics (under ``namespace``; ``/clock``
+    The bag has exactly the rig topics (under ``namespace``; ``/clock``
     absolute) with their types, each topic's messages in time order, and all
     messages in global log-time order (ties: ``/clock`` first, then the
     causal order of :data:`topics.TOPICS`). Log time = sample time [ns]; stamped messages
@@ -507,7 +507,7 @@ def _joint_columns(
 
 
 def read_bag(path: Path, *, namespace: str | None = None) -> RunData:
-    """Read a bag with the DESIGN topics into a :class:`RunData`.
+    """Read a bag with the rig topics into a :class:`RunData`.
 
     Reads our bags and ones recorded from a real rig or the live node graph,
     MCAP or sqlite3 storage (a rosbag2 directory, or a bare ``.mcap`` /

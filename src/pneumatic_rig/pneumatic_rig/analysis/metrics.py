@@ -1,4 +1,4 @@
-"""Metrics of one run: the ``metrics.json`` of the product contract (DESIGN.md).
+"""Metrics of one run: the ``metrics.json`` of the product contract (docs/ARCHITECTURE.md).
 
 Definitions (SI units; times relative to the start of the run, the earliest
 sample of any signal):
@@ -61,7 +61,7 @@ __all__ = [
     'write_metrics',
 ]
 
-#: metrics.json keys, in the order of DESIGN.md.
+#: metrics.json keys, in the order of the contract (docs/ARCHITECTURE.md, "Metrics").
 METRIC_KEYS: tuple[str, ...] = (
     'scenario',
     'sim_time_s',
@@ -326,7 +326,7 @@ def compute_metrics(
     sim_time_s: float | None = None,
     measured: TimeSeries | None = None,
 ) -> dict[str, Any]:
-    """Compute the DESIGN ``metrics.json`` object of ``run``.
+    """Compute the ``metrics.json`` object of ``run``.
 
     Args:
         run: The run (SI units, times [s]).
@@ -383,7 +383,7 @@ def write_metrics(path: Path, metrics: dict[str, Any]) -> None:
     """Write ``metrics`` as JSON (indent 2, trailing newline) to ``path``.
 
     NaN and infinities become ``null``; numpy scalars become Python numbers.
-    Missing DESIGN keys are added as ``null``; the DESIGN keys come first.
+    Missing contract keys are added as ``null``; the contract keys come first.
     """
     ordered = {k: _clean(metrics.get(k)) for k in METRIC_KEYS}
     ordered.update({k: _clean(v) for k, v in metrics.items() if k not in ordered})

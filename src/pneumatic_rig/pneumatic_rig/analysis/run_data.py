@@ -22,7 +22,7 @@ __all__ = ['MODES', 'SIGNAL_TOPICS', 'RunBuilder', 'RunData', 'TimeSeries']
 #: Control modes: the setpoint is a position [m] or a force [N].
 MODES: tuple[str, ...] = ('position', 'force')
 
-#: RunData signal → relative topic it is published on (DESIGN topic table).
+#: RunData signal → relative topic it is published on (rig topic table).
 SIGNAL_TOPICS: dict[str, str] = {
     'setpoint': 'setpoint',
     'control_effort': 'control_effort',
@@ -123,7 +123,7 @@ def _bool_series() -> TimeSeries:
 
 @dataclass(eq=False)
 class RunData:
-    """One run: every signal of the DESIGN topic table, any of them possibly empty.
+    """One run: every signal of the rig topic table, any of them possibly empty.
 
     Attributes:
         setpoint: Reference, position [m] or force [N] (``mode``).

@@ -1,4 +1,4 @@
-"""The topic table of the product contract (``/work/shared/DESIGN.md``) as data.
+"""The topic table of the product contract (docs/ARCHITECTURE.md, "Topics") as data.
 
 Topic names are relative, so a namespace (``__ns:=/rig1``) moves a whole rig;
 only ``/clock`` is absolute. This module never imports rclpy: the ROS-less
@@ -23,6 +23,7 @@ __all__ = [
     'Topic',
     'normalize_namespace',
     'resolve',
+    'topics_markdown',
 ]
 
 FLOAT64 = 'std_msgs/msg/Float64'
@@ -39,7 +40,7 @@ CLOCK_TOPIC = '/clock'
 
 @dataclass(frozen=True)
 class Topic:
-    """One row of the DESIGN topic table.
+    """One row of the topic table.
 
     Attributes:
         name: Topic name, relative (``'setpoint'``) or absolute (``'/clock'``).
@@ -109,3 +110,12 @@ def resolve(name: str, namespace: str | None = '') -> str:
     if name.startswith('/'):
         return name
     return f'{normalize_namespace(namespace)}/{name}'
+
+
+def topics_markdown() -> str:
+    """The topic table as Markdown (docs/ARCHITECTURE.md holds it; a test keeps them equal)."""
+    rows = ['| topic | type | stamped | meaning |', '|---|---|---|---|']
+    for topic in TOPICS:
+        stamped = 'yes' if topic.stamped else 'no (bag time)'
+        rows.append(f'| `{topic.name}` | `{topic.msgtype}` | {stamped} | {topic.meaning} |')
+    return '\n'.join(rows) + '\n'

@@ -43,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         nargs='+',
         metavar='TOPIC',
         help='record these topics (relative names are resolved in --namespace); '
-        'default: the rig topics of the DESIGN table and /clock',
+        'default: the rig topics of the topic table and /clock',
     )
     which.add_argument(
         '-a',

@@ -98,7 +98,7 @@ def run_scenario_graph(
     domain_id: int | None = None,
     startup_timeout_s: float = 30.0,
 ) -> Path:
-    """Run ``scenario`` through the node graph and record every DESIGN topic.
+    """Run ``scenario`` through the node graph and record every rig topic.
 
     Returns the bag, ``out_dir/run``, which must not exist. See the module docstring for
     the three modes. ``executor``: ``'auto'``, ``'events'``, ``'single'`` or ``'lockstep'``

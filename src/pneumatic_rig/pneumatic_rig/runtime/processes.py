@@ -399,17 +399,7 @@ def compose_main(argv: list[str] | None = None) -> int:
 
     # before the slow imports: a benchmark's SIGUSR1 must not end the process
     install_reset_handler()
-    from pneumatic_rig.nodes.controller import Controller
-    from pneumatic_rig.nodes.plant_simulator import PlantSimulator
-    from pneumatic_rig.nodes.reference import Reference
-    from pneumatic_rig.nodes.valve_driver import ValveDriver
-
-    classes = {
-        'plant_simulator': PlantSimulator,
-        'valve_driver': ValveDriver,
-        'controller': Controller,
-        'reference': Reference,
-    }
+    from pneumatic_rig.nodes.registry import NODE_CLASSES as classes
 
     argv = list(sys.argv[1:] if argv is None else argv)
     split = argv.index('--ros-args') if '--ros-args' in argv else len(argv)

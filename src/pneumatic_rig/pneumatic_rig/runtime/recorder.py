@@ -1,6 +1,6 @@
 """Record live rig topics into a rosbag2 bag: rclpy raw subscriptions -> rosbags writer.
 
-:class:`Recorder` subscribes with ``raw=True`` to every topic of the DESIGN table under a
+:class:`Recorder` subscribes with ``raw=True`` to every topic of the topic table under a
 namespace (``/clock`` absolute), or to the topics it is given, and writes the serialized
 CDR bytes, as they came off the middleware, straight into a :class:`rosbags.rosbag2.Writer`
 (rosbag2 metadata version 8 = ROS 2 Jazzy, MCAP storage by default, sqlite3 on request).
@@ -192,7 +192,7 @@ class _Topic:
 
 
 class Recorder:
-    """Record ``topics`` (default: the DESIGN table) seen by ``node`` into the bag ``path``.
+    """Record ``topics`` (default: the topic table) seen by ``node`` into the bag ``path``.
 
     Args:
         node: The node that subscribes; its clock gives the log times.
@@ -389,7 +389,7 @@ class TopicSelection:
     """Which topics a :class:`GraphRecorder` records.
 
     ``names`` (absolute, resolved by the caller) if given; else every topic if ``all``
-    (hidden ``_``-prefixed ones only with ``include_hidden``); else the DESIGN table under
+    (hidden ``_``-prefixed ones only with ``include_hidden``); else the topic table under
     ``namespace``. ``exclude``: a regular expression of absolute names never recorded.
     """
 
