@@ -52,7 +52,7 @@ def plant(ros):  # noqa: ANN001, ANN201
     gate_b = h.probe.create_publisher(Bool, 'valve_b/gate', rig_qos())
     assert h.spin_until(
         lambda: (
-            node._pub_encoder.get_subscription_count() >= 1
+            node.cylinders[0].pub_encoder.get_subscription_count() >= 1
             and gate_a.get_subscription_count() >= 1
             and gate_b.get_subscription_count() >= 1
         )

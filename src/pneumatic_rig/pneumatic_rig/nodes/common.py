@@ -1,4 +1,9 @@
-"""Small helpers shared by the rig nodes: the executor of ``main()``, stamps, timer slack."""
+"""Small helpers shared by the rig nodes: the executor of ``main()``, stamps, timer slack.
+
+The statistics for benchmarks are :mod:`~pneumatic_rig.nodes.node_statistics`'s; its
+:func:`install_reset_handler`, :func:`write_stats` and :func:`linger_if_counted` are
+importable from here too.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +15,30 @@ from typing import Any
 
 import rclpy
 from builtin_interfaces.msg import Time
+
+from .node_statistics import (
+    install_reset_handler,
+    linger_if_counted,
+    reset_if_requested,
+    write_and_linger,
+    write_stats,
+)
+
+__all__ = [
+    'fast_now_ns',
+    'install_reset_handler',
+    'linger_if_counted',
+    'make_executor',
+    'on_clock_reset',
+    'params_file_error',
+    'reduce_timer_slack',
+    'run_node',
+    'spin_node',
+    'spin_nodes',
+    'stamp',
+    'stamp_ns',
+    'write_stats',
+]
 
 _PR_SET_TIMERSLACK = 29
 
@@ -74,21 +103,6 @@ def stamp_ns(t: Time) -> int:
     return t.sec * 1_000_000_000 + t.nanosec
 
 
-#: SIGUSR1 requests not yet handled (see :func:`spin_nodes`).
-_RESET_REQUESTS: list[int] = []
-
-
-def install_reset_handler() -> None:
-    """Note SIGUSR1 from now on for :func:`spin_nodes`.
-
-    Its default action would end the process.
-    """
-    try:
-        signal.signal(signal.SIGUSR1, lambda signum, frame: _RESET_REQUESTS.append(signum))
-    except (ValueError, AttributeError):  # pragma: no cover - not the main thread, or no SIGUSR1
-        pass
-
-
 def spin_node(node: Any) -> None:
     """Spin ``node`` until shutdown (SIGINT/SIGTERM); see :func:`spin_nodes`."""
     spin_nodes([node])
@@ -102,21 +116,19 @@ def spin_nodes(nodes: list[Any]) -> None:
     EventsExecutor, and ``EventsExecutor.spin()`` never returns to Python, so
     SIGINT/SIGTERM would not stop it. SIGINT and SIGTERM set a flag that ends the loop between
     callbacks (``main()`` calls ``rclpy.init`` without rclpy's signal handlers, which would
-    shut the context down in the middle of a callback). SIGUSR1 (benchmarks) calls every
-    node's ``reset_stats()`` between callbacks: deadline counts and timings start again
-    there (the startup left out of a measurement window).
+    shut the context down in the middle of a callback). SIGUSR1 (benchmarks) opens a new
+    window in every node's statistics between callbacks
+    (:func:`~pneumatic_rig.nodes.node_statistics.reset_if_requested`: the start-up left out of
+    a measurement window).
     """
     reduce_timer_slack()
+    install_reset_handler()  # done already by main(); once per process
     stop: list[int] = []
-    reset = _RESET_REQUESTS
 
     def on_signal(signum: int, frame: Any) -> None:
         stop.append(signum)
 
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    previous[signal.SIGUSR1] = signal.signal(
-        signal.SIGUSR1, lambda signum, frame: reset.append(signum)
-    )
     context = nodes[0].context
     executor = make_executor(context=context)
     for node in nodes:
@@ -124,52 +136,12 @@ def spin_nodes(nodes: list[Any]) -> None:
     try:
         while not stop and context.ok():
             executor.spin_once(timeout_sec=0.1)
-            if reset:
-                reset.clear()
-                for node in nodes:
-                    if hasattr(node, 'reset_stats'):
-                        node.reset_stats()
+            reset_if_requested(nodes)
     finally:
         for node in nodes:
             executor.remove_node(node)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-
-
-# --------------------------------------------------------------------------- counted publishers
-
-
-def counted_publisher(node: Any, msg_type: Any, topic: str, qos: Any) -> Any:
-    """``node.create_publisher`` that keeps a message count, and the count at each match.
-
-    ``node.published[full topic name]`` is incremented by the node at each publish (the node
-    does it: a wrapper around ``publish`` would cost a Python call per message).
-    ``node.matched_at[full topic name]`` lists ``(subscriptions now matched, messages published
-    so far)`` at every match or unmatch, so that a recorder that joins later can tell which
-    messages were published while it listened (soak benchmark: no message lost). The match
-    events are watched only when statistics are asked for (``$PNEUMATIC_RIG_STATS_DIR``, see
-    :func:`write_stats`): in an in-process lockstep run on the rclpy EventsExecutor their
-    events delay the first timers (the harness' settle sees them as uncounted work).
-    """
-    from rclpy.event_handler import PublisherEventCallbacks
-
-    holder: dict[str, str] = {}
-
-    def on_matched(info: Any) -> None:
-        name = holder['name']
-        node.matched_at.setdefault(name, []).append(
-            (int(info.current_count), node.published.get(name, 0))
-        )
-
-    if os.environ.get('PNEUMATIC_RIG_STATS_DIR'):
-        publisher = node.create_publisher(
-            msg_type, topic, qos, event_callbacks=PublisherEventCallbacks(matched=on_matched)
-        )
-    else:
-        publisher = node.create_publisher(msg_type, topic, qos)
-    holder['name'] = publisher.topic_name
-    node.published.setdefault(publisher.topic_name, 0)
-    return publisher
 
 
 # --------------------------------------------------------------------------- sim time reset
@@ -252,67 +224,6 @@ def params_file_error(args: list[str] | None) -> str | None:
     return None
 
 
-def open_window(node: Any) -> None:
-    """Start a statistics window on ``node``: its counts from here.
-
-    The window is timed on the monotonic wall clock; see :func:`window_stats`.
-    """
-    import time
-
-    node._window_t0 = time.monotonic()
-    node._window_published = dict(getattr(node, 'published', {}))
-
-
-def window_stats(node: Any) -> dict[str, Any]:
-    """The statistics window of ``node``: ``window_s`` and ``window_published``.
-
-    ``window_s``: wall time since :func:`open_window`; ``window_published``: messages per
-    topic in it.
-    """
-    import time
-
-    t0 = getattr(node, '_window_t0', None)
-    base = getattr(node, '_window_published', {})
-    published = getattr(node, 'published', {})
-    return {
-        'window_s': None if t0 is None else time.monotonic() - t0,
-        'window_published': {k: v - base.get(k, 0) for k, v in published.items()},
-    }
-
-
-def stats_path(node: Any) -> Any:
-    """Where ``main()`` writes the node's statistics at exit.
-
-    ``$PNEUMATIC_RIG_STATS_DIR/<fqn>.json``; None when that variable is unset.
-    """
-    from pathlib import Path
-
-    directory = os.environ.get('PNEUMATIC_RIG_STATS_DIR')
-    if not directory:
-        return None
-    name = node.get_fully_qualified_name().strip('/').replace('/', '.')
-    return Path(directory) / f'{name}.{os.getpid()}.json'
-
-
-def write_stats(node: Any) -> None:
-    """Write ``node.stats()`` (counts per topic, deadlines, ...) as JSON.
-
-    It goes where :func:`stats_path` says.
-    """
-    import json
-
-    path = stats_path(node)
-    if path is None or not hasattr(node, 'stats'):
-        return
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix('.tmp')
-        tmp.write_text(json.dumps(node.stats(), indent=1), encoding='utf-8')
-        tmp.replace(path)
-    except Exception as error:  # noqa: BLE001 - statistics are best effort
-        node.get_logger().error(f'cannot write statistics to {path}: {error}')
-
-
 def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> int:
     """The ``main()`` of every rig node: init, build, spin until SIGINT/SIGTERM, clean up.
 
@@ -357,30 +268,7 @@ def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> 
         summary = node.callback_errors.summary()
         if summary is not None:
             logger.error(summary)
-        write_stats(node)  # before the linger: the window ends with the spinning
-        linger_if_counted([node])
+        write_and_linger([node])
         node.destroy_node()
         rclpy.try_shutdown()
     return status
-
-
-def linger_if_counted(nodes: list[Any], timeout_s: float = 5.0) -> None:
-    """When statistics are asked for, wait until what ``nodes`` published is acknowledged.
-
-    Every reliable subscriber (a recorder) then has the last messages before the publishers
-    go, so its count can equal ours; at most ``timeout_s`` [s] in all (a subscriber that
-    died never acknowledges).
-    """
-    import time
-
-    from rclpy.duration import Duration
-
-    if not os.environ.get('PNEUMATIC_RIG_STATS_DIR'):
-        return
-    end = time.monotonic() + timeout_s
-    for node in nodes:
-        for publisher in node.publishers:
-            left = end - time.monotonic()
-            if left <= 0.0:
-                return
-            publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))

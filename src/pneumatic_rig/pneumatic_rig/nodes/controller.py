@@ -55,15 +55,8 @@ from ..configuration.node_parameters import CONTROLLER_PARAMETERS as SPECS
 from ..configuration.node_parameters import PID_SPECS
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
-from .common import (
-    counted_publisher,
-    fast_now_ns,
-    on_clock_reset,
-    open_window,
-    run_node,
-    stamp_ns,
-    window_stats,
-)
+from .common import fast_now_ns, on_clock_reset, run_node, stamp_ns
+from .node_statistics import NodeStatistics, SampleTiming
 from .qos import rig_qos
 
 NODE_NAME = 'controller'
@@ -105,8 +98,6 @@ class Controller(Node):
         self.callback_count = 0
         self.sample_count = 0
         self.missed_deadlines = 0
-        self.longest_miss = 0
-        self.late_samples = 0
         self.late_readings = 0
         self.rejected: dict[str, int] = {
             'setpoint': 0,
@@ -117,10 +108,17 @@ class Controller(Node):
         self.restarts = 0
         self.resets = 0
         self.last_error = math.nan
-        self.published: dict[str, int] = {}
-        self.matched_at: dict[str, list[tuple[int, int]]] = {}
-        self._window_samples = 0
-        open_window(self)
+        self._timing = SampleTiming()  # the longest run of missed samples, late samples
+        self.statistics = NodeStatistics(
+            self,
+            self._figures,
+            windowed={
+                'window_samples': 'sample_count',
+                'missed_deadlines': 'missed_deadlines',
+                'late_readings': 'late_readings',
+            },
+            timing=self._timing,
+        )
         self._setpoint_range = self._range(self._flat)
         self._reading_timeout_ns = round(self._flat['reading_timeout_s'] * 1e9)
         # latest readings: value and stamp [ns]
@@ -140,9 +138,9 @@ class Controller(Node):
         self._next_due_ns = 0
         self._last_sample_ns: int | None = None
         qos = rig_qos(self.get_parameter('qos_depth').value)
-        self._pub_u = counted_publisher(self, Float64, 'control_effort', qos)
-        self._pub_a = counted_publisher(self, Float64, 'valve_a/duty_cycle', qos)
-        self._pub_b = counted_publisher(self, Float64, 'valve_b/duty_cycle', qos)
+        self._pub_u = self.statistics.publisher(Float64, 'control_effort', qos)
+        self._pub_a = self.statistics.publisher(Float64, 'valve_a/duty_cycle', qos)
+        self._pub_b = self.statistics.publisher(Float64, 'valve_b/duty_cycle', qos)
         self._keys = (self._pub_u.topic_name, self._pub_a.topic_name, self._pub_b.topic_name)
         self._msg_u = Float64()
         self._only_subscribed = self.get_parameter('publish_only_subscribed').value
@@ -174,9 +172,8 @@ class Controller(Node):
                 self._on_encoder_trigger if sensor_trigger else self._on_encoder,
                 qos,
             )
-        self.timer = None
         if not sensor_trigger:
-            self.timer = self.create_timer(self._period_s, self._on_timer)
+            self.create_timer(self._period_s, self._on_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
         self.get_logger().info(
@@ -378,8 +375,7 @@ class Controller(Node):
             slots = round((t_ns - last) / period)
             if slots > 1:
                 self.missed_deadlines += slots - 1
-                if slots - 1 > self.longest_miss:
-                    self.longest_miss = slots - 1
+                self._timing.missed(slots - 1)
                 dt = slots * self._period_s
         self._last_sample_ns = t_ns
         # the latest setpoint received strictly before the sample (never one of the same instant)
@@ -402,7 +398,7 @@ class Controller(Node):
         self._pub_a.publish(self._msg_a)
         self._msg_b.data = duty_b
         self._pub_b.publish(self._msg_b)
-        published, keys = self.published, self._keys
+        published, keys = self.statistics.published, self._keys
         published[keys[1]] += 1
         published[keys[2]] += 1
         if self._only_subscribed and self.sample_count % self._lookup_every == 1:
@@ -411,38 +407,14 @@ class Controller(Node):
             self._msg_u.data = u
             self._pub_u.publish(self._msg_u)
             published[keys[0]] += 1
-        if self._sensor_trigger:
-            lateness = self._now_ns() - t_ns
-            if lateness > period:
-                self.late_samples += 1
+        if self._sensor_trigger and self._now_ns() - t_ns > period:
+            self._timing.late_samples += 1  # computed more than a period after its instant
 
-    def reset_stats(self) -> None:
-        """Start a measurement window: deadline counts from here (SIGUSR1, benchmarks)."""
-        self.missed_deadlines = 0
-        self.longest_miss = 0
-        self.late_samples = 0
-        self.late_readings = 0
-        self._window_samples = self.sample_count
-        open_window(self)
-
-    def stats(self) -> dict[str, Any]:
-        """Counts for benchmarks, written at exit by ``main()``.
-
-        The deadline counts are since :meth:`reset_stats`.
-        """
+    def _figures(self) -> dict[str, Any]:
+        """What the statistics report of the node itself (:class:`NodeStatistics`)."""
         return {
-            **window_stats(self),
-            'window_samples': self.sample_count - self._window_samples,
             'sample_period_s': self._period_s,
-            'node': self.get_fully_qualified_name(),
-            'published': dict(self.published),
-            'matched_at': {k: list(v) for k, v in self.matched_at.items()},
-            'callbacks': self.callback_count,
             'samples': self.sample_count,
-            'missed_deadlines': self.missed_deadlines,
-            'longest_miss': self.longest_miss,
-            'late_samples': self.late_samples,
-            'late_readings': self.late_readings,
             'rejected': dict(self.rejected),
             'restarts': self.restarts,
             'resets': self.resets,

@@ -90,15 +90,8 @@ from ..configuration.node_parameters import (
 from ..configuration.node_parameters import PLANT_NODE_SPECS as NODE_SPECS
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
-from .common import (
-    counted_publisher,
-    fast_now_ns,
-    on_clock_reset,
-    open_window,
-    run_node,
-    stamp,
-    window_stats,
-)
+from .common import fast_now_ns, on_clock_reset, run_node, stamp
+from .node_statistics import NodeStatistics, TickTiming
 from .qos import rig_qos
 
 NODE_NAME = 'plant_simulator'
@@ -171,7 +164,6 @@ class _Cylinder:
         'keys',
         'failed',
         'seed',
-        'subscriptions',
         'wanted',
     )
 
@@ -223,7 +215,6 @@ class PlantSimulator(Node):
         self._period_ns = round(1e9 / rate)
         seed = self.get_parameter('seed').value
         self.array = PlantArray([self.plant_parameters] * count)
-        self.plant = self.array.plants[0]
         self._states = self.array.states
         self._gates = self.array.gates
         try:
@@ -239,7 +230,6 @@ class PlantSimulator(Node):
         except ValueError as error:
             # e.g. a filter cut-off at or above the Nyquist frequency of publish_rate_hz
             raise ConfigError(source, 'sensors', f'{error} (publish_rate_hz = {rate})') from None
-        self.sensors = self.cylinders[0].sensors
         self._max_advance_ns = int(self.get_parameter('max_advance_s').value * 1e9)
         self.array.advance(0.0)  # load the compiled kernel now, not in the first step
         self._now_ns = fast_now_ns(self.get_clock())
@@ -250,17 +240,14 @@ class PlantSimulator(Node):
         self._cylinders_apart = False  # True: some cylinder is ahead of _last_ns
         self._started = False
         self.callback_count = 0
-        self.published: dict[str, int] = {}
-        self.matched_at: dict[str, list[tuple[int, int]]] = {}
         self.samples = 0
         self.skipped_s = 0.0
-        self.late_ticks = 0
-        self.max_tick_gap_ns = 0
-        self.tick_time_ns = 0
-        self.max_tick_time_ns = 0
-        self._last_tick_ns: int | None = None
         self.resets = 0
         self.fault_events: list[dict[str, Any]] = []
+        self._ticks = TickTiming(self._period_ns)  # late ticks, the longest gap, time spent
+        self.statistics = NodeStatistics(
+            self, self._figures, windowed={'window_samples': 'samples'}, timing=self._ticks
+        )
         self.faults: list[Fault] = []
         self._fault_ns: list[tuple[int, int | None]] = []
         self._changes_ns: list[int] = []
@@ -268,49 +255,36 @@ class PlantSimulator(Node):
         self._active: tuple[int, ...] = ()
 
         qos = rig_qos(self.get_parameter('qos_depth').value)
+        publisher = self.statistics.publisher  # counted topics
         for cyl in self.cylinders:
             ns = cyl.namespace
-            cyl.pub_encoder = counted_publisher(
-                self, JointState, _topic(ns, 'encoder/position'), qos
-            )
-            cyl.pub_pa = counted_publisher(
-                self, FluidPressure, _topic(ns, 'chamber_a/pressure'), qos
-            )
-            cyl.pub_pb = counted_publisher(
-                self, FluidPressure, _topic(ns, 'chamber_b/pressure'), qos
-            )
-            cyl.pub_supply = counted_publisher(
-                self, FluidPressure, _topic(ns, 'supply/pressure'), qos
-            )
-            cyl.pub_state = counted_publisher(self, JointState, _topic(ns, 'piston/state'), qos)
+            cyl.pub_encoder = publisher(JointState, _topic(ns, 'encoder/position'), qos)
+            cyl.pub_pa = publisher(FluidPressure, _topic(ns, 'chamber_a/pressure'), qos)
+            cyl.pub_pb = publisher(FluidPressure, _topic(ns, 'chamber_b/pressure'), qos)
+            cyl.pub_supply = publisher(FluidPressure, _topic(ns, 'supply/pressure'), qos)
+            cyl.pub_state = publisher(JointState, _topic(ns, 'piston/state'), qos)
             cyl.keys = tuple(
                 p.topic_name
                 for p in (cyl.pub_encoder, cyl.pub_pa, cyl.pub_pb, cyl.pub_supply, cyl.pub_state)
             )
-            cyl.subscriptions = [
-                self.create_subscription(
-                    Bool,
-                    _topic(ns, 'valve_a/gate'),
-                    lambda m, k=cyl.index: self._on_gate(k, 0, m),
-                    qos,
-                ),
-                self.create_subscription(
-                    Bool,
-                    _topic(ns, 'valve_b/gate'),
-                    lambda m, k=cyl.index: self._on_gate(k, 1, m),
-                    qos,
-                ),
-            ]
-        self._pub_encoder = self.cylinders[0].pub_encoder
+            self.create_subscription(
+                Bool,
+                _topic(ns, 'valve_a/gate'),
+                lambda m, k=cyl.index: self._on_gate(k, 0, m),
+                qos,
+            )
+            self.create_subscription(
+                Bool,
+                _topic(ns, 'valve_b/gate'),
+                lambda m, k=cyl.index: self._on_gate(k, 1, m),
+                qos,
+            )
         self._only_subscribed = self.get_parameter('publish_only_subscribed').value
         self._wanted_every = max(1, round(0.1 * rate))  # samples between subscription look-ups
-        self._window_samples = 0
-        open_window(self)
         self._set_faults(faults, self._origin_ns)
         # the initial state under the faults active at t = 0 (as the core's closed loop)
         self.array.reset()
-        self._failed = False
-        self.timer = self.create_timer(self.publish_period_s, self._on_timer)
+        self.create_timer(self.publish_period_s, self._on_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
         where = f'{count} cylinders ({", ".join(namespaces)})' if count > 1 else 'one cylinder'
@@ -493,20 +467,9 @@ class PlantSimulator(Node):
             self._started = True
             if now_ns - self._last_ns > 2 * self._period_ns:
                 self._set_time(now_ns)
-        last_tick = self._last_tick_ns
-        if last_tick is not None:
-            gap = now_ns - last_tick
-            if gap > self.max_tick_gap_ns:
-                self.max_tick_gap_ns = gap
-            if gap * 2 > 3 * self._period_ns:
-                self.late_ticks += 1
-        self._last_tick_ns = now_ns
         self._advance_to(now_ns)
         self._publish(now_ns)
-        spent = time.perf_counter_ns() - t0
-        self.tick_time_ns += spent
-        if spent > self.max_tick_time_ns:
-            self.max_tick_time_ns = spent
+        self._ticks.tick(now_ns, time.perf_counter_ns() - t0)
 
     @guarded('clock reset')
     def _on_clock_reset(self, now_ns: int) -> None:
@@ -514,7 +477,7 @@ class PlantSimulator(Node):
         self.resets += 1
         self._origin_ns = now_ns
         self._set_time(now_ns)
-        self._last_tick_ns = None
+        self._ticks.restart()
         self._gates[:] = False
         self._set_faults(self.faults, now_ns)
         self.array.reset()
@@ -539,7 +502,7 @@ class PlantSimulator(Node):
             self._look_up_subscriptions()
         self.samples += 1
         states = self._states
-        published = self.published
+        published = self.statistics.published
         t_s = None
         for cyl in self.cylinders:
             s = states[cyl.index].tolist()  # Python floats in one call
@@ -629,43 +592,14 @@ class PlantSimulator(Node):
         """Air mass drawn from the supply since the start by the first cylinder [kg]."""
         return float(self._states[0, S_SUPPLY_MASS])
 
-    def supply_air_mass_kg_of(self, index: int) -> float:
-        """Air mass drawn from the supply since the start by cylinder ``index`` [kg]."""
-        return float(self._states[index, S_SUPPLY_MASS])
-
-    def reset_stats(self) -> None:
-        """Start a measurement window: late ticks and tick timings from here.
-
-        Called on SIGUSR1 (benchmarks).
-        """
-        self.late_ticks = 0
-        self.max_tick_gap_ns = 0
-        self.tick_time_ns = 0
-        self.max_tick_time_ns = 0
-        self._window_samples = self.samples
-        open_window(self)
-
-    def stats(self) -> dict[str, Any]:
-        """Counts and timings for benchmarks, written at exit by ``main()``.
-
-        The timings are since :meth:`reset_stats`.
-        """
+    def _figures(self) -> dict[str, Any]:
+        """What the statistics report of the node itself (:class:`NodeStatistics`)."""
         return {
-            **window_stats(self),
-            'window_samples': self.samples - self._window_samples,
             'rate_hz': 1.0 / self.publish_period_s,
             'namespaces': [c.namespace for c in self.cylinders],
-            'node': self.get_fully_qualified_name(),
             'cylinders': len(self.cylinders),
             'samples': self.samples,
-            'published': dict(self.published),
-            'matched_at': {k: list(v) for k, v in self.matched_at.items()},
-            'callbacks': self.callback_count,
-            'late_ticks': self.late_ticks,
-            'max_tick_gap_s': self.max_tick_gap_ns * 1e-9,
             'skipped_s': self.skipped_s,
-            'tick_time_s': self.tick_time_ns * 1e-9,
-            'max_tick_time_s': self.max_tick_time_ns * 1e-9,
             'fault_events': list(self.fault_events),
             'resets': self.resets,
             'final_position_m': [float(x) for x in self._states[:, S_POSITION]],

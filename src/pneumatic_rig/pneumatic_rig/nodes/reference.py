@@ -28,14 +28,8 @@ from ..configuration.node_parameters import REFERENCE_PARAMETERS as SPECS
 from ..configuration.node_parameters import REFERENCE_SPECS
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
-from .common import (
-    counted_publisher,
-    fast_now_ns,
-    on_clock_reset,
-    open_window,
-    run_node,
-    window_stats,
-)
+from .common import fast_now_ns, on_clock_reset, run_node
+from .node_statistics import NodeStatistics
 from .qos import rig_qos
 
 NODE_NAME = 'reference'
@@ -73,19 +67,15 @@ class Reference(Node):
         self._last_publish_ns = 0
         self.callback_count = 0
         self.resets = 0
-        self.published: dict[str, int] = {}
-        self.matched_at: dict[str, list[tuple[int, int]]] = {}
+        self.statistics = NodeStatistics(self, self._figures)
         self._msg = Float64()
-        self._pub = counted_publisher(
-            self, Float64, 'setpoint', rig_qos(self.get_parameter('qos_depth').value)
+        self._pub = self.statistics.publisher(
+            Float64, 'setpoint', rig_qos(self.get_parameter('qos_depth').value)
         )
         self._key = self._pub.topic_name
-        self.timer = self.create_timer(
-            1.0 / self.get_parameter('publish_rate_hz').value, self._on_timer
-        )
+        self.create_timer(1.0 / self.get_parameter('publish_rate_hz').value, self._on_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
-        open_window(self)
         self.get_logger().info(f'reference: {self.profile!r}')
 
     @guarded('reference')
@@ -97,7 +87,7 @@ class Reference(Node):
         if value != self._last_value or now_ns - self._last_publish_ns >= self._repeat_ns:
             self._msg.data = value
             self._pub.publish(self._msg)
-            self.published[self._key] += 1
+            self.statistics.published[self._key] += 1
             self._last_value = value
             self._last_publish_ns = now_ns
 
@@ -110,20 +100,9 @@ class Reference(Node):
         self._last_publish_ns = 0
         self.get_logger().warning(f'clock jumped back to {now_ns * 1e-9:.6f} s: profile restarted')
 
-    def reset_stats(self) -> None:
-        """Start a measurement window (SIGUSR1, benchmarks)."""
-        open_window(self)
-
-    def stats(self) -> dict[str, Any]:
-        """Counts for benchmarks (written at exit by ``main()``)."""
-        return {
-            **window_stats(self),
-            'node': self.get_fully_qualified_name(),
-            'published': dict(self.published),
-            'matched_at': {k: list(v) for k, v in self.matched_at.items()},
-            'callbacks': self.callback_count,
-            'resets': self.resets,
-        }
+    def _figures(self) -> dict[str, Any]:
+        """What the statistics report of the node itself (:class:`NodeStatistics`)."""
+        return {'resets': self.resets}
 
     def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
         ours = [c for c in changes if c.name.startswith(PREFIX)]

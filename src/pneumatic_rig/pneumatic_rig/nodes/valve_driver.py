@@ -45,14 +45,8 @@ from std_msgs.msg import Bool, Float64
 from ..configuration.node_parameters import VALVE_DRIVER_PARAMETERS as SPECS
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
-from .common import (
-    counted_publisher,
-    fast_now_ns,
-    on_clock_reset,
-    open_window,
-    run_node,
-    window_stats,
-)
+from .common import fast_now_ns, on_clock_reset, run_node
+from .node_statistics import NodeStatistics
 from .qos import rig_qos
 
 NODE_NAME = 'valve_driver'
@@ -86,8 +80,9 @@ class ValveDriver(Node):
         self.failsafe_count = 0
         self.rejected = {v: 0 for v in VALVES}
         self.resets = 0
-        self.published: dict[str, int] = {}
-        self.matched_at: dict[str, list[tuple[int, int]]] = {}
+        self.statistics = NodeStatistics(
+            self, self._figures, windowed={'window_failsafes': 'failsafe_count'}
+        )
         # when each valve's duty was last commanded [ns]; before the first command (and after a
         # fail-safe or a clock reset) the time the wait for it began
         self._commanded_ns = {v: self._origin_ns for v in VALVES}
@@ -95,7 +90,7 @@ class ValveDriver(Node):
         self._scheduled_s: dict[str, float | None] = {v: None for v in VALVES}
         self._gate_msg = Bool()
         qos = rig_qos(self.get_parameter('qos_depth').value)
-        self._pub = {v: counted_publisher(self, Bool, f'valve_{v}/gate', qos) for v in VALVES}
+        self._pub = {v: self.statistics.publisher(Bool, f'valve_{v}/gate', qos) for v in VALVES}
         # subscriptions last looked up
         self._gate_readers: dict[str, int | None] = {v: None for v in VALVES}
         self._commands = {v: 0 for v in VALVES}
@@ -110,8 +105,6 @@ class ValveDriver(Node):
         self._watchdog = self.create_timer(self._timeout_s, self._on_watchdog)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
-        self._window_failsafes = 0
-        open_window(self)
         self.get_logger().info(
             f'PWM period {period} s, fail-safe after {self._timeout_s} s without a command'
         )
@@ -130,7 +123,7 @@ class ValveDriver(Node):
         msg = self._gate_msg
         msg.data = state
         self._pub[valve].publish(msg)
-        self.published[self._pub_key[valve]] += 1
+        self.statistics.published[self._pub_key[valve]] += 1
 
     def _schedule(self, valve: str, now_s: float) -> None:
         """Arm the valve's edge timer at its next edge (or cancel it if there is none)."""
@@ -296,26 +289,12 @@ class ValveDriver(Node):
             f'clock jumped back to {now_ns * 1e-9:.6f} s: PWM restarted, valves de-energised'
         )
 
-    def reset_stats(self) -> None:
-        """Start a measurement window: fail-safes counted from here (SIGUSR1, benchmarks)."""
-        self._window_failsafes = self.failsafe_count
-        open_window(self)
-
-    def stats(self) -> dict[str, Any]:
-        """Counts for benchmarks, written at exit by ``main()``.
-
-        The ``window_*`` counts are since :meth:`reset_stats`.
-        """
+    def _figures(self) -> dict[str, Any]:
+        """What the statistics report of the node itself (:class:`NodeStatistics`)."""
         return {
-            **window_stats(self),
-            'node': self.get_fully_qualified_name(),
-            'published': dict(self.published),
-            'matched_at': {k: list(v) for k, v in self.matched_at.items()},
-            'callbacks': self.callback_count,
             'failsafe_count': self.failsafe_count,
             'rejected': dict(self.rejected),
             'resets': self.resets,
-            'window_failsafes': self.failsafe_count - self._window_failsafes,
         }
 
     def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
