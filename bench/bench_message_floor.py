@@ -2,7 +2,7 @@
 what the node graph's message sets need at that cost before any node does any work.
 
 Bare nodes (no physics, no control, empty callbacks), the rig QoS (reliable, volatile, keep-last
-10), the EventsExecutor, the DESIGN message types: ``Bool`` (gates), ``Float64`` (duty cycles,
+10), the EventsExecutor, the rig message types: ``Bool`` (gates), ``Float64`` (duty cycles,
 setpoints), ``JointState`` (the encoder: joint ``piston``, one position, stamped). Each case
 publishes on ``--topics`` topics at ``--rate`` Hz from one timer (a burst per tick, as a plant
 node with many cylinders does) and measures CPU time (all threads, the middleware's included)

@@ -3,7 +3,7 @@
 :mod:`pneumatic_rig.runtime.soak` does the run.
 
 The four nodes as separate processes (laship_sine_8mm: the setpoint changes every sample, the
-valves switch all along), the recorder in this process writing every DESIGN topic. Figures:
+valves switch all along), the recorder in this process writing every rig topic. Figures:
 
 * messages per topic: published while the recorder listened, recorded, lost (target: none lost);
 * memory per node process (and the recorder's): RSS growth after the warm-up and the fitted

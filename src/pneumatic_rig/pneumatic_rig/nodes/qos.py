@@ -1,4 +1,4 @@
-"""QoS of the rig topics (DESIGN: reliable, volatile, keep-last; depth a parameter)."""
+"""QoS of the rig topics (the contract: reliable, volatile, keep-last; depth a parameter)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ DEFAULT_QOS_DEPTH = 10
 
 
 def rig_qos(depth: int = DEFAULT_QOS_DEPTH) -> QoSProfile:
-    """Reliable, volatile, keep-last ``depth`` (DESIGN topic table)."""
+    """Reliable, volatile, keep-last ``depth`` (rig topic table)."""
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=int(depth),

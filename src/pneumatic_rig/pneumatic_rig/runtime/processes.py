@@ -384,21 +384,14 @@ def compose_main(argv: list[str] | None = None) -> int:
     unusable parameter file or parameter; statistics of every node at exit as the single
     nodes write them (``$PNEUMATIC_RIG_STATS_DIR``).
     """
+    from pneumatic_rig.nodes.node_statistics import install_reset_handler, write_and_linger
+
+    install_reset_handler()  # before the slow imports: a benchmark's SIGUSR1 must not end it
     import rclpy
     from pneumatic_rig_model.errors import ConfigError
     from rclpy.signals import SignalHandlerOptions
 
-    from pneumatic_rig.nodes.common import (
-        install_reset_handler,
-        linger_if_counted,
-        params_file_error,
-        reduce_timer_slack,
-        spin_nodes,
-        write_stats,
-    )
-
-    # before the slow imports: a benchmark's SIGUSR1 must not end the process
-    install_reset_handler()
+    from pneumatic_rig.nodes.common import params_file_error, reduce_timer_slack, spin_nodes
     from pneumatic_rig.nodes.registry import NODE_CLASSES as classes
 
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -438,9 +431,7 @@ def compose_main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        for node in made:  # before the linger: the statistics windows end with the spinning
-            write_stats(node)
-        linger_if_counted(made)
+        write_and_linger(made)  # the statistics windows end with the spinning
         for node in made:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -5,15 +5,15 @@ Lost messages, memory growth, missed deadlines, message rates.
 :func:`soak` runs a scenario's four nodes as separate processes (their console scripts, as
 ``ros2 run`` starts them) at the rig file's rates (1 kHz sensors and control) on the wall clock,
 with the recorder (:class:`~pneumatic_rig.runtime.recorder.Recorder`, ``take_all`` loop) in this
-process writing every DESIGN topic into a bag. The reference is laship_sine_8mm's sine, so the
+process writing every rig topic into a bag. The reference is laship_sine_8mm's sine, so the
 setpoint changes at every sample and the valves switch all along.
 
 * Lost messages, per topic: the nodes count what they publish and, at every subscription match,
   how many they had published by then (``$PNEUMATIC_RIG_STATS_DIR``); the recorder joins after
   the loop runs, so the count at its match is where its share starts. Lost = published after
   the recorder's match - recorded (<= 0: nothing lost; a few more recorded than counted is the
-  latency of the match event). The nodes stop first (SIGINT; they wait 0.3 s before their
-  publishers go), the recorder drains until nothing has come for ``quiet_s``, then the bag
+  latency of the match event). The nodes stop first (SIGINT; before their publishers
+  go they wait until the recorder acknowledged what they published), the recorder drains until nothing has come for ``quiet_s``, then the bag
   is closed.
 * Memory: RSS and USS of every node process and of this one (the recorder) every
   ``sample_every_s``; growth = last - first sample after ``warmup_s``, and the slope of a
