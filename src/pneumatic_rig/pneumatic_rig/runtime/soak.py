@@ -13,7 +13,8 @@ setpoint changes at every sample and the valves switch all along.
   the loop runs, so the count at its match is where its share starts. Lost = published after
   the recorder's match - recorded (<= 0: nothing lost; a few more recorded than counted is the
   latency of the match event). The nodes stop first (SIGINT; before their publishers
-  go they wait until the recorder acknowledged what they published), the recorder drains until nothing has come for ``quiet_s``, then the bag
+  go they wait until the recorder acknowledged what they published), the recorder drains
+  until nothing has come for ``quiet_s``, then the bag
   is closed.
 * Memory: RSS and USS of every node process and of this one (the recorder) every
   ``sample_every_s``; growth = last - first sample after ``warmup_s``, and the slope of a
