@@ -26,7 +26,11 @@ side by side in one process or in parallel tests.
 Any node can stand in for one of ours (``node_factories``): a user's own controller node
 class, built with this run's context, the rig's namespace and ``use_sim_time``; its
 timers, subscriptions and publishers join the lockstep like ours. The recorder records the
-DESIGN topics plus every other topic the rig's nodes publish in the rig's namespace.
+rig topics plus every other topic the rig's nodes publish in the rig's namespace.
+
+Nodes that are not one rig's four (``build_nodes``: any graph of nodes, e.g. the many
+cylinders of :mod:`pneumatic_rig.runtime.many_cylinders`) join the lockstep the same way;
+they are not recorded.
 """
 
 from __future__ import annotations
@@ -37,7 +41,7 @@ import traceback
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import rclpy
 from rclpy.context import Context
@@ -48,11 +52,8 @@ from rosgraph_msgs.msg import Clock
 
 from pneumatic_rig.analysis import topics as tp
 from pneumatic_rig.nodes.common import make_executor, reduce_timer_slack
-from pneumatic_rig.nodes.controller import Controller
-from pneumatic_rig.nodes.plant_simulator import PlantSimulator
 from pneumatic_rig.nodes.qos import clock_qos
-from pneumatic_rig.nodes.reference import Reference
-from pneumatic_rig.nodes.valve_driver import ValveDriver
+from pneumatic_rig.nodes.registry import NODE_CLASSES
 from pneumatic_rig.runtime.recorder import Recorder
 
 __all__ = [
@@ -61,17 +62,11 @@ __all__ = [
     'LockstepExecutor',
     'LockstepStats',
     'RigNodes',
+    'build_node',
     'parameter_overrides',
 ]
 
 EXECUTORS = ('lockstep', 'events', 'single')
-
-NODE_CLASSES = {
-    'plant_simulator': PlantSimulator,
-    'valve_driver': ValveDriver,
-    'controller': Controller,
-    'reference': Reference,
-}
 
 
 def parameter_overrides(flat: Mapping[str, Any], *, use_sim_time: bool) -> list[Parameter]:
@@ -180,16 +175,23 @@ class LockstepExecutor:
                 return
             callback(msg_info[0])
 
+    @staticmethod
+    def _call_if_ready(timer: Any) -> bool:
+        """Call ``timer``'s callback if it is ready (``rcl_timer_call`` first); whether it was."""
+        handle = timer.handle
+        with handle:
+            if not handle.is_timer_ready():
+                return False
+            handle.call_timer()
+        timer.callback()
+        return True
+
     def _run_timers(self) -> int:
         fired = 0
+        call_if_ready = self._call_if_ready
         for timer in self.timers:
-            handle = timer.handle
-            with handle:
-                if not handle.is_timer_ready():
-                    continue
-                handle.call_timer()
-            timer.callback()
-            fired += 1
+            if call_if_ready(timer):
+                fired += 1
         return fired
 
     def _sweep(self) -> None:
@@ -215,15 +217,11 @@ class LockstepExecutor:
             take_pending(queue.pop(0))
         if due_timers is not None:
             rounds = 1
+            call_if_ready = self._call_if_ready
             for timer in due_timers:
-                handle = timer.handle
-                with handle:
-                    if not handle.is_timer_ready():
-                        continue
-                    handle.call_timer()
-                timer.callback()
-                while queue:
-                    take_pending(queue.pop(0))
+                if call_if_ready(timer):
+                    while queue:
+                        take_pending(queue.pop(0))
         else:
             while True:
                 rounds += 1
@@ -260,6 +258,17 @@ def destroy_nodes(nodes: list[Node], context: Any) -> None:
 #: ``parameter_overrides`` (any ``rclpy.node.Node`` subclass whose ``__init__`` passes
 #: ``**kwargs`` on to ``Node.__init__`` is one).
 NodeFactory = Callable[..., Node]
+
+
+def build_node(
+    factory: NodeFactory, context: Context, namespace: str, flat: Mapping[str, Any]
+) -> Node:
+    """``factory``'s node in ``context`` and ``namespace``, in sim time, parameters ``flat``."""
+    return factory(
+        context=context,
+        namespace=namespace,
+        parameter_overrides=parameter_overrides(flat, use_sim_time=True),
+    )
 
 
 @dataclass
@@ -311,25 +320,29 @@ class LockstepRunError(RuntimeError):
 
 
 class Lockstep:
-    """A lockstep run of one or more rigs (one namespace each) in one process.
+    """A lockstep run of one or more rigs (one namespace each) and any other nodes in one process.
 
     Args:
         rigs: ``[(namespace, {node_name: flat parameters})]``; the flat parameters are a
             rig file's sections (``Scenario.nodes``).
-        bag_path: Record every DESIGN topic of every rig there (None: no recording).
+        bag_path: Record every rig topic of every rig there (None: no recording).
         domain_id: ROS domain of this run's private context (None: ``$ROS_DOMAIN_ID``).
         executor: ``'lockstep'`` (:class:`LockstepExecutor`, default), ``'events'`` (rclpy
             EventsExecutor) or ``'single'`` (SingleThreadedExecutor).
-        shared_clock: see the module docstring.
+        shared_clock: see the module docstring (the recorder node's TimeSource: that node is
+            there when ``shared_clock`` or ``bag_path`` asks for it).
         custom_data: bag metadata.
         node_factories: ``{node_name: factory or None}``: build that node of every rig with
             the factory (see :data:`NodeFactory`) instead of our class, or leave it out
             (None). Its parameters are still ``rigs``' section of that name.
+        build_nodes: called with this run's context once the rigs are built; the nodes it
+            returns (in sim time, e.g. through :func:`build_node`) join the lockstep after
+            the rigs' (their timers make steps too); they are not recorded.
     """
 
     def __init__(
         self,
-        rigs: Sequence[tuple[str, Mapping[str, Mapping[str, Any]]]],
+        rigs: Sequence[tuple[str, Mapping[str, Mapping[str, Any]]]] = (),
         *,
         bag_path: Path | None = None,
         domain_id: int | None = None,
@@ -338,7 +351,17 @@ class Lockstep:
         custom_data: Mapping[str, str] | None = None,
         qos_depth: int = 10,
         node_factories: Mapping[str, NodeFactory | None] | None = None,
+        build_nodes: Callable[[Context], Sequence[Node]] | None = None,
     ) -> None:
+        if executor not in EXECUTORS:
+            raise ValueError(f'executor must be one of {EXECUTORS}, got {executor!r}')
+        factories: dict[str, NodeFactory | None] = dict(NODE_CLASSES)
+        for name, factory in (node_factories or {}).items():
+            if name not in NODE_CLASSES:
+                raise ValueError(
+                    f'node_factories: unknown node {name!r} (known: {", ".join(NODE_CLASSES)})'
+                )
+            factories[name] = factory
         reduce_timer_slack()
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         self.context = Context()
@@ -350,72 +373,43 @@ class Lockstep:
             signal_handler_options=SignalHandlerOptions.NO,
         )
         self.executor_kind = executor
+        self.shared_clock = shared_clock
         self._closed = False
         self.rigs: list[RigNodes] = []
         self.recorder: Recorder | None = None
         self.recorders: list[Recorder] = []
+        self.listener: Node | None = None
+        self._all_nodes: list[Node] = []
+        self._stepped: list[Node] = []  # the nodes whose timers make the steps
         try:
             self.clock_node = Node('lockstep_clock', context=self.context)
+            self._all_nodes.append(self.clock_node)
             self._clock_pub = self.clock_node.create_publisher(Clock, tp.CLOCK_TOPIC, clock_qos())
-            self.listener = Node(
-                'lockstep_recorder',
-                context=self.context,
-                parameter_overrides=[Parameter('use_sim_time', value=True)],
-            )
-            factories: dict[str, NodeFactory | None] = dict(NODE_CLASSES)
-            for name, factory in (node_factories or {}).items():
-                if name not in NODE_CLASSES:
-                    raise ValueError(
-                        f'node_factories: unknown node {name!r} (known: {", ".join(NODE_CLASSES)})'
-                    )
-                factories[name] = factory
+            if shared_clock or bag_path is not None:
+                self.listener = Node(
+                    'lockstep_recorder',
+                    context=self.context,
+                    parameter_overrides=[Parameter('use_sim_time', value=True)],
+                )
+                self._all_nodes.append(self.listener)
             for namespace, sections in rigs:
-                made: dict[str, Any] = {}
-                for name, factory in factories.items():
-                    made[name] = (
-                        None
-                        if factory is None
-                        else factory(
-                            context=self.context,
-                            namespace=tp.normalize_namespace(namespace) or '/',
-                            parameter_overrides=parameter_overrides(
-                                sections.get(name, {}), use_sim_time=True
-                            ),
-                        )
-                    )
-                for node in made.values():
-                    errors = getattr(node, 'callback_errors', None)
-                    if errors is not None:
-                        errors.strict = True  # a bug fails the run (nodes/callback_guard.py)
-                self.rigs.append(RigNodes(namespace=tp.normalize_namespace(namespace), **made))
+                rig = self._build_rig(namespace, sections, factories)
+                self.rigs.append(rig)
+                self._stepped += rig.nodes()
+            if build_nodes is not None:
+                self._stepped += build_nodes(self.context)
+            self._all_nodes += self._stepped
             if bag_path is not None:
-                for k, rig in enumerate(self.rigs):
-                    path = (
-                        Path(bag_path)
-                        if len(self.rigs) == 1
-                        else Path(bag_path) / (rig.namespace.strip('/') or f'rig{k}')
-                    )
-                    if len(self.rigs) > 1:
-                        path.parent.mkdir(parents=True, exist_ok=True)
-                    self.recorders.append(
-                        Recorder(
-                            self.listener,
-                            path,
-                            namespace=rig.namespace,
-                            qos_depth=qos_depth,
-                            custom_data=custom_data,
-                            topics=self._record_topics(rig),
-                        )
-                    )
-                self.recorder = self.recorders[0] if self.recorders else None
-            self._all_nodes: list[Node] = [self.clock_node, self.listener]
-            for rig in self.rigs:
-                self._all_nodes += rig.nodes()
-            self.shared_clock = shared_clock
+                self._make_recorders(Path(bag_path), qos_depth, custom_data)
             if shared_clock:
                 self._share_clock()
-            if executor not in EXECUTORS:
-                raise ValueError(f'executor must be one of {EXECUTORS}, got {executor!r}')
+            # the /clock deliveries no callback of ours counts (TimeSource): see settle
+            self._time_sources = sum(
+                1
+                for node in self._all_nodes
+                for subscription in node.subscriptions
+                if subscription.topic_name == tp.CLOCK_TOPIC
+            ) - len(self.recorders)
             self.executor = make_executor('events', context=self.context)  # discovery and matching
             for node in self._all_nodes:
                 self.executor.add_node(node)
@@ -439,10 +433,59 @@ class Lockstep:
         self._now_ns = 0
         self._clock_msg = Clock()
 
+    @property
+    def now_ns(self) -> int:
+        """The sim time [ns] last published on ``/clock``."""
+        return self._now_ns
+
     # -- setup -----------------------------------------------------------------------
+    def _build_rig(
+        self,
+        namespace: str,
+        sections: Mapping[str, Mapping[str, Any]],
+        factories: Mapping[str, NodeFactory | None],
+    ) -> RigNodes:
+        namespace = tp.normalize_namespace(namespace)
+        made: dict[str, Any] = {}
+        for name, factory in factories.items():
+            made[name] = (
+                None
+                if factory is None
+                else build_node(factory, self.context, namespace or '/', sections.get(name, {}))
+            )
+            errors = getattr(made[name], 'callback_errors', None)
+            if errors is not None:
+                errors.strict = True  # a bug fails the run (nodes/callback_guard.py)
+        return RigNodes(namespace=namespace, **made)
+
+    def _make_recorders(
+        self, bag_path: Path, qos_depth: int, custom_data: Mapping[str, str] | None
+    ) -> None:
+        """One recorder a rig: ``bag_path`` (one rig) or ``bag_path/<namespace>``."""
+        assert self.listener is not None
+        for k, rig in enumerate(self.rigs):
+            path = (
+                bag_path
+                if len(self.rigs) == 1
+                else bag_path / (rig.namespace.strip('/') or f'rig{k}')
+            )
+            if len(self.rigs) > 1:
+                path.parent.mkdir(parents=True, exist_ok=True)
+            self.recorders.append(
+                Recorder(
+                    self.listener,
+                    path,
+                    namespace=rig.namespace,
+                    qos_depth=qos_depth,
+                    custom_data=custom_data,
+                    topics=self._record_topics(rig),
+                )
+            )
+        self.recorder = self.recorders[0] if self.recorders else None
+
     @staticmethod
     def _record_topics(rig: RigNodes) -> list[tuple[str, str]]:
-        """The DESIGN topics of ``rig``, then every other topic its nodes publish.
+        """The rig topics of ``rig``, then every other topic its nodes publish.
 
         Only the topics in the rig's namespace are added.
         """
@@ -466,22 +509,14 @@ class Lockstep:
 
     def _share_clock(self) -> None:
         shared = getattr(self.listener, '_time_source', None)
-        for rig in self.rigs:
-            for node in rig.nodes():
-                own = getattr(node, '_time_source', None)
-                subscription = getattr(own, '_clock_sub', None)
-                if shared is None or subscription is None:
-                    continue  # rclpy internals changed: keep the per-node subscription
-                node.destroy_subscription(subscription)
-                own._clock_sub = None
-                shared.attach_clock(node.get_clock())
-
-    def _clock_subscribers(self) -> int:
-        return self._clock_pub.get_subscription_count()
-
-    def _expected_clock_subscribers(self) -> int:
-        per_rig_nodes = 0 if self.shared_clock else sum(len(rig.nodes()) for rig in self.rigs)
-        return 1 + per_rig_nodes + len(self.recorders)
+        for node in self._stepped:
+            own = getattr(node, '_time_source', None)
+            subscription = getattr(own, '_clock_sub', None)
+            if shared is None or subscription is None:
+                continue  # rclpy internals changed: keep the per-node subscription
+            node.destroy_subscription(subscription)
+            own._clock_sub = None
+            shared.attach_clock(node.get_clock())
 
     def _unmatched(self) -> list[str]:
         """Publishers of this process with too few matched subscriptions.
@@ -508,12 +543,12 @@ class Lockstep:
     def _wait_for_matching(self, timeout_s: float = 60.0) -> None:
         """Discovery inside the process.
 
-        Waits until every publisher is matched with the subscriptions of its topic.
+        Waits until every publisher (``/clock``'s too) is matched with the subscriptions of its
+        topic.
         """
         deadline = time.monotonic() + timeout_s
-        expected = self._expected_clock_subscribers()
         while time.monotonic() < deadline:
-            if self._clock_subscribers() >= expected and not self._unmatched():
+            if not self._unmatched():
                 return
             self.executor.spin_once(timeout_sec=0.01)
         unmatched = self._unmatched()
@@ -535,31 +570,17 @@ class Lockstep:
     # -- stepping --------------------------------------------------------------------
     def _activity(self) -> int:
         total = 0
-        for rig in self.rigs:
-            for node in rig.nodes():
-                total += getattr(node, 'callback_count', 0)
+        for node in self._stepped:
+            total += getattr(node, 'callback_count', 0)
         for recorder in self.recorders:
             total += recorder.message_count
         return total
 
     def _timers(self) -> list[Any]:
         timers = []
-        for rig in self.rigs:
-            for node in rig.nodes():
-                timers.extend(node.timers)
+        for node in self._stepped:
+            timers.extend(node.timers)
         return timers
-
-    def next_due_ns(self) -> int | None:
-        """The earliest instant [ns] at which a timer of a rig node is due (None: none armed)."""
-        best = None
-        for timer in self._timers():
-            left = timer.time_until_next_call()
-            if left is None:
-                continue
-            due = self._now_ns + max(left, 0)
-            if best is None or due < best:
-                best = due
-        return best
 
     def _any_due(self) -> bool:
         for timer in self._timers():
@@ -575,7 +596,7 @@ class Lockstep:
         self._clock_pub.publish(msg)
 
     def _due(self) -> tuple[int | None, list[Any]]:
-        """The earliest due instant [ns] of the rig nodes' timers and the timers due then."""
+        """The earliest due instant [ns] of the stepped nodes' timers and the timers due then."""
         best = None
         timers: list[Any] = []
         now = self._now_ns
@@ -598,7 +619,7 @@ class Lockstep:
         spin_once = self.executor.spin_once
         activity = self._activity
         # the /clock deliveries just queued: handled by callbacks we do not count (TimeSource)
-        uncounted = self._expected_clock_subscribers() - len(self.recorders)
+        uncounted = self._time_sources
         spins = 0
         before = activity()
         while True:
@@ -692,7 +713,7 @@ class Lockstep:
                 pass
         destroy_nodes(getattr(self, '_all_nodes', []), self.context)
 
-    def __enter__(self) -> Lockstep:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
