@@ -398,6 +398,10 @@ class Lockstep:
                 self._stepped += rig.nodes()
             if build_nodes is not None:
                 self._stepped += build_nodes(self.context)
+            for node in self._stepped:
+                errors = getattr(node, 'callback_errors', None)
+                if errors is not None:
+                    errors.strict = True  # a bug fails the run (nodes/callback_guard.py)
             self._all_nodes += self._stepped
             if bag_path is not None:
                 self._make_recorders(Path(bag_path), qos_depth, custom_data)
@@ -453,9 +457,6 @@ class Lockstep:
                 if factory is None
                 else build_node(factory, self.context, namespace or '/', sections.get(name, {}))
             )
-            errors = getattr(made[name], 'callback_errors', None)
-            if errors is not None:
-                errors.strict = True  # a bug fails the run (nodes/callback_guard.py)
         return RigNodes(namespace=namespace, **made)
 
     def _make_recorders(
