@@ -17,6 +17,10 @@ from .errors import ConfigError
 _MISSING = object()
 
 
+#: the refusal of a key nobody reads (a rig check and the readers say it alike)
+UNKNOWN_KEY = 'unknown key (misspelt, or not a parameter of this rig)'
+
+
 class ParameterReader:
     """Read values below ``prefix`` from ``params`` and remember which keys were used.
 
@@ -131,9 +135,7 @@ class ParameterReader:
         heads = tuple(prefixes) if prefixes is not None else (self.prefix,)
         for key in sorted(self._params):
             if key.startswith(heads) and key not in self.used:
-                raise ConfigError(
-                    self.source, key, 'unknown key (misspelt, or not a parameter of this rig)'
-                )
+                raise ConfigError(self.source, key, UNKNOWN_KEY)
 
 
 def require_float(source: str, key: str, value: Any) -> float:

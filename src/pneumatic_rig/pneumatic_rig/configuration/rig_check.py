@@ -21,7 +21,7 @@ from typing import Any
 from pneumatic_rig_model.controller import ControllerParameters
 from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.faults import faults_from_arrays
-from pneumatic_rig_model.parameter_reader import ParameterReader
+from pneumatic_rig_model.parameter_reader import UNKNOWN_KEY, ParameterReader
 from pneumatic_rig_model.plant_parameters import PlantParameters
 from pneumatic_rig_model.reference import reference_from_parameters
 from pneumatic_rig_model.sensors import SensorParameters
@@ -46,9 +46,15 @@ def _is_standard(key: str) -> bool:
 
 def _check_node_keys(node: str, params: Mapping[str, Any], source: str) -> None:
     allowed = NODE_KEYS[node]
+    # a key in a group the node has (``cylinder.strok_m``) is a misspelling of that group's keys;
+    # a key of a group it does not have (``pid.p`` for the plant) belongs to another node
+    groups = tuple({name.split('.', 1)[0] + '.' for name in allowed if '.' in name})
     for key in sorted(params):
-        if not _is_standard(key) and key not in allowed:
-            raise ConfigError(source, f'{node}.{key}', f'unknown key for node {node}')
+        if _is_standard(key) or key in allowed:
+            continue
+        if key.startswith(groups):
+            raise ConfigError(source, key, UNKNOWN_KEY)
+        raise ConfigError(source, f'{node}.{key}', f'unknown key for node {node}')
 
 
 def _check_node_values(node: str, params: Mapping[str, Any], source: str) -> None:
