@@ -19,30 +19,8 @@ from pneumatic_rig.analysis.metrics import (
 from pneumatic_rig.analysis.run_data import RunData, TimeSeries
 from scipy.optimize import brentq
 
-CONTRACT_KEYS = [
-    'scenario',
-    'sim_time_s',
-    'wall_time_s',
-    'real_time_factor',
-    'steady_state_error_m',
-    'steady_state_error_n',
-    'max_abs_error_m',
-    'max_abs_error_n',
-    'rms_error_m',
-    'rms_error_n',
-    'overshoot_percent',
-    'peak_time_s',
-    'rise_time_s',
-    'settling_time_s',
-    'steady_state_error_percent',
-    'pressure_a_min_pa',
-    'pressure_a_max_pa',
-    'pressure_b_min_pa',
-    'pressure_b_max_pa',
-    'valve_a_switches',
-    'valve_b_switches',
-    'air_consumption_kg',
-]
+#: the documented order (test_contract_docs.py pins METRIC_KEYS to docs/ARCHITECTURE.md)
+CONTRACT_KEYS = list(METRIC_KEYS)
 STEP_KEYS = (
     'overshoot_percent',
     'peak_time_s',

@@ -8,11 +8,23 @@ from pathlib import Path
 
 from pneumatic_rig_model.errors import ConfigError
 
+from pneumatic_rig.analysis.metrics import METRIC_KEYS
 from pneumatic_rig.analysis.run_data import RunData
 
 __all__ = ['SUMMARY_KEYS', 'add_scenario_arguments', 'finish_outputs', 'print_summary']
 
-#: the metrics printed after a run, in this order (metrics.json holds them all)
+_TIMES = ('sim_time_s', 'wall_time_s', 'real_time_factor')
+#: the metrics printed after a run: the errors, step response, pressures, switches, air, then
+#: the times (metrics.json holds them all)
+SUMMARY_KEYS = (
+    tuple(
+        key
+        for key in METRIC_KEYS
+        if key
+        not in ('scenario', 'rms_error_n', 'peak_time_s', 'steady_state_error_percent', *_TIMES)
+    )
+    + _TIMES
+)
 SUMMARY_KEYS = (
     'steady_state_error_m',
     'steady_state_error_n',

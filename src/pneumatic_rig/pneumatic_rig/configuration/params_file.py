@@ -57,18 +57,14 @@ def write_params_file(
     namespace: str = '',
     use_sim_time: bool = False,
 ) -> Path:
-    """A ROS 2 parameter file for the nodes under ``namespace``.
+    """A ROS 2 parameter file for the nodes ``{name: flat parameters}`` under ``namespace``.
 
     Its keys are the fully qualified node names.
     """
     ns = tp.normalize_namespace(namespace)
-    document = {}
-    for name, flat in nodes.items():
-        values = {k: v for k, v in flat.items() if k != 'use_sim_time'}
-        values['use_sim_time'] = use_sim_time
-        document[f'{ns}/{name}'] = {'ros__parameters': _unflatten(values)}
-    path.write_text(_dump(document), encoding='utf-8')
-    return path
+    return write_node_params_file(
+        path, {f'{ns}/{name}': flat for name, flat in nodes.items()}, use_sim_time=use_sim_time
+    )
 
 
 def write_node_params_file(
