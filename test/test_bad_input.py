@@ -23,6 +23,7 @@ from pneumatic_rig.nodes.controller import Controller
 from pneumatic_rig.nodes.plant_simulator import PlantSimulator
 from pneumatic_rig.nodes.qos import rig_qos
 from pneumatic_rig.nodes.reference import Reference
+from pneumatic_rig.nodes.registry import NODE_CLASSES
 from pneumatic_rig.nodes.valve_driver import ValveDriver
 from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
@@ -384,12 +385,7 @@ def _remote_set(
     return list(future.result().results) if not atomically else [future.result().result]
 
 
-NODES = {
-    'plant_simulator': PlantSimulator,
-    'valve_driver': ValveDriver,
-    'controller': Controller,
-    'reference': Reference,
-}
+NODES = NODE_CLASSES
 REFERENCE = {
     'reference.kind': 'step',
     'reference.initial_value': 0.07,

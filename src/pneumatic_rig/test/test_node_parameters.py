@@ -124,17 +124,9 @@ def test_every_declared_key_of_every_node_is_accepted() -> None:
 
 
 def _node_class(node: str) -> Callable[..., Any]:
-    from pneumatic_rig.nodes.controller import Controller
-    from pneumatic_rig.nodes.plant_simulator import PlantSimulator
-    from pneumatic_rig.nodes.reference import Reference
-    from pneumatic_rig.nodes.valve_driver import ValveDriver
+    from pneumatic_rig.nodes.registry import NODE_CLASSES
 
-    return {
-        'plant_simulator': PlantSimulator,
-        'valve_driver': ValveDriver,
-        'controller': Controller,
-        'reference': Reference,
-    }[node]
+    return NODE_CLASSES[node]
 
 
 def _make_node(ros: Callable[..., Any], node: str, extra: dict[str, Any] | None = None) -> Any:

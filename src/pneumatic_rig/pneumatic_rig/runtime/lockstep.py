@@ -54,6 +54,7 @@ from pneumatic_rig.analysis import topics as tp
 from pneumatic_rig.nodes.common import make_executor, reduce_timer_slack
 from pneumatic_rig.nodes.qos import clock_qos
 from pneumatic_rig.nodes.registry import NODE_CLASSES
+from pneumatic_rig.runtime.environment import domain_id_or_default
 from pneumatic_rig.runtime.recorder import Recorder
 
 __all__ = [
@@ -365,8 +366,7 @@ class Lockstep:
         reduce_timer_slack()
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         self.context = Context()
-        if domain_id is None:
-            domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
+        domain_id = domain_id_or_default(domain_id)
         rclpy.init(
             context=self.context,
             domain_id=domain_id,

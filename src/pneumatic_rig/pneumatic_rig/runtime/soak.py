@@ -43,7 +43,7 @@ from typing import Any
 from pneumatic_rig.analysis import topics as tp
 from pneumatic_rig.configuration.params_file import node_parameters, write_params_file
 from pneumatic_rig.configuration.scenario import load_scenario
-from pneumatic_rig.runtime.environment import loopback_environment
+from pneumatic_rig.runtime.environment import domain_id_or_default, loopback_environment
 from pneumatic_rig.runtime.processes import NodeProcesses, read_stats
 
 __all__ = ['soak', 'lost_messages']
@@ -133,7 +133,7 @@ def soak(
         for section in nodes.values():
             section['qos_depth'] = qos_depth
     params = write_params_file(root / 'params.yaml', nodes)
-    domain = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0) if domain_id is None else domain_id
+    domain = domain_id_or_default(domain_id)
     env = loopback_environment()
     env['ROS_DOMAIN_ID'] = str(domain)
     env['PNEUMATIC_RIG_STATS_DIR'] = str(root / 'stats')
