@@ -5,6 +5,7 @@ The PID's output, sensor-triggered sampling, gains at run time, startup errors.
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -98,6 +99,51 @@ def test_gains_change_at_run_time_validated(loop) -> None:  # noqa: ANN001
     h.spin_for(0.01)
     reading(1_000_000, 0.070)
     assert out['control_effort'][-1] == pytest.approx(0.1)
+
+
+def test_an_integral_gain_of_1e308_restored_to_70_leaves_the_duty_cycles_free(loop) -> None:  # noqa: ANN001
+    """Issue 13: pid.i = 1e308 for a few samples, then 70: the loop is not pinned at a limit."""
+    h, node, out, setpoint, reading = loop
+    h.publish_clock(500_000)
+    setpoint.publish(Float64(data=0.0705))
+    h.spin_for(0.01)
+    reading(1_000_000, 0.070)  # e = 0.5 mm: u = 0.5, not saturated, so the integral integrates
+    t_ns = 1_000_000
+    if node.set_parameters([Parameter('pid.i', value=1e308)])[0].successful:
+        for _ in range(5):  # 5e298 per sample
+            t_ns += 1_000_000
+            reading(t_ns, 0.070)
+        assert out['control_effort'][-1] == 1.0
+    assert node.set_parameters([Parameter('pid.i', value=70.0)])[0].successful
+    assert abs(node.core.pid.integral) <= 1.0
+    held = {}
+    for x in (0.0720, 0.0710):  # 1.5 mm, then 0.5 mm past the setpoint: each held 30 samples
+        for _ in range(30):  # (the derivative filter, Tf = 10 ms, settles)
+            t_ns += 1_000_000
+            reading(t_ns, x)
+        held[x] = (
+            out['control_effort'][-1],
+            out['valve_a/duty_cycle'][-1],
+            out['valve_b/duty_cycle'][-1],
+        )
+    efforts = out['control_effort'] + out['valve_a/duty_cycle'] + out['valve_b/duty_cycle']
+    assert all(math.isfinite(v) for v in efforts)
+    (u_far, a_far, b_far), (u_near, a_near, b_near) = held[0.0720], held[0.0710]
+    # u follows the error (P = 1000 u/m: +1 for 1 mm) inside (-1, 1); neither valve is pinned
+    assert -1.0 < u_far < u_near < 1.0
+    assert u_near - u_far == pytest.approx(1.0, abs=0.05)
+    assert 0.0 < a_far < 1.0 or 0.0 < b_far < 1.0
+    assert 0.0 < a_near < 1.0 or 0.0 < b_near < 1.0
+
+
+def test_a_gain_the_core_refuses_for_this_loop_is_refused_with_its_reason(loop) -> None:  # noqa: ANN001
+    """d = 1e306 with readings up to 2 x the 0.16 m stroke apart, 1 ms apart: d * D = inf."""
+    _, node, *_ = loop
+    result = node.set_parameters([Parameter('pid.d', value=1e306)])[0]
+    assert not result.successful
+    assert 'pid.d: ' in result.reason and 'non-finite' in result.reason
+    assert node.core.pid.gains.d == 1.0
+    assert node.get_parameter('pid.d').value == 1.0
 
 
 def test_a_bad_parameter_file_value_exits_with_code_2_and_one_clear_line(

@@ -51,12 +51,34 @@ step, chosen by ``antiwindup``:
   default with ``p = d = 0`` (``Tt = 0``) is dead-beat too. With ``i = 0`` there is
   no integral and nothing is back-calculated (as in control_toolbox).
 
-Finally, in every strategy, ``I_{k+1}`` is clamped to ``[i_min, i_max]``.
+Finally, in every strategy, ``I_{k+1}`` is clamped to ``[i_min, i_max]``. The clamp is on
+the integral CONTRIBUTION ``I`` (in u, like the output), not on the integral of the error:
+``i_max = 1`` with ``|u| <= 1`` lets the integral term alone command at most full output,
+whatever ``i``.
 
 The command uses the integral up to the previous step (forward-Euler integral, as in
 control_toolbox and Astrom & Hagglund's discrete PID): after ``n`` updates with a constant
 error ``e``, ``integral == i * e * n * h`` and the last command is
 ``p * e + i * e * (n - 1) * h`` (unsaturated).
+
+Finite state, whatever the gains and the inputs (a gain of 1e308 set and then restored to 70
+must leave a working loop):
+
+* A step whose unsaturated command ``v_k`` is not finite (a term overflowed: a huge gain
+  times the error, or times a derivative that overflowed) is skipped like a non-finite
+  input: the last command is returned and the state is left untouched.
+* A step whose new integral would not be finite (``h * i * e`` overflowed) leaves it at
+  the integral clamp it ran into, if that clamp is finite, and otherwise RESETS it to 0
+  (an integral past the float range means nothing any more; 0 restarts it).
+* :meth:`Pid.set_gains` refuses gains for which ``v`` or the integral step would not be
+  finite: for the current state (the last error, the integral, the derivative, the last
+  ``h``) and, given :class:`SignalBounds`, for every error and sample time the loop can
+  produce. The ``ValueError`` (a :class:`GainError`) names the gain; the old gains stay.
+* A new ``i`` (the gain itself, not just the other fields) also brings the integral into
+  ``[min(u_min, 0), max(u_max, 0)]``, the most the output can use. Within that range the
+  integral is kept (a bumpless gain change); windup beyond it was accumulated at the old
+  rate and would take the new one arbitrarily long to unwind (1e302 at i = 70 u/(m s)
+  needs ~1e300 m s of opposite error: a loop pinned at a limit for good).
 """
 
 from __future__ import annotations
@@ -69,7 +91,14 @@ from typing import Any
 from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.parameter_reader import require_float
 
-__all__ = ['ANTIWINDUP_STRATEGIES', 'DERIVATIVE_SOURCES', 'Pid', 'PidGains']
+__all__ = [
+    'ANTIWINDUP_STRATEGIES',
+    'DERIVATIVE_SOURCES',
+    'GainError',
+    'Pid',
+    'PidGains',
+    'SignalBounds',
+]
 
 #: Allowed values of :attr:`PidGains.antiwindup`.
 ANTIWINDUP_STRATEGIES: tuple[str, ...] = ('none', 'conditional_integration', 'back_calculation')
@@ -104,13 +133,44 @@ _STR_FIELDS = ('antiwindup', 'derivative_on')
 _REQUIRED_FIELDS = ('p', 'i', 'd')
 
 
-class _FieldError(ValueError):
-    """A ``ValueError`` that remembers which field it is about."""
+class GainError(ValueError):
+    """Gains refused: ``str(error)`` is ``<field>: <reason>``; ``field`` and ``reason`` kept.
+
+    ``field`` is the :class:`PidGains` field (``'i'``), so a caller reading the gains under
+    a prefix can name its parameter (``pid.i``).
+    """
 
     def __init__(self, field: str, message: str) -> None:
         self.field = field
         self.reason = message
         super().__init__(f'{field}: {message}')
+
+
+@dataclass(frozen=True)
+class SignalBounds:
+    """What the loop around a :class:`Pid` can feed it, for :meth:`Pid.set_gains`.
+
+    Attributes:
+        error: the largest ``|e|`` the loop can produce, and the largest change of the
+            derivative's input (``e`` or ``y``) from one sample to the next [unit of the
+            error: m, or N in force mode] (position: about the stroke), > 0, finite.
+        dt_min_s, dt_max_s: the range of the sample time ``h`` [s] (a controller that
+            covers missed samples with a longer ``h`` gives the longest gap it keeps
+            integrating over), ``0 < dt_min_s <= dt_max_s``, finite.
+    """
+
+    error: float
+    dt_min_s: float
+    dt_max_s: float
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.error < _INF):
+            raise ValueError(f'error: expected a finite value > 0, got {self.error!r}')
+        if not (0.0 < self.dt_min_s <= self.dt_max_s < _INF):
+            raise ValueError(
+                'dt_min_s, dt_max_s: expected 0 < dt_min_s <= dt_max_s, finite, got '
+                f'{self.dt_min_s!r}, {self.dt_max_s!r}'
+            )
 
 
 @dataclass(frozen=True)
@@ -152,9 +212,9 @@ class PidGains:
         for name in _FLOAT_FIELDS:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise _FieldError(name, f'expected a number, got {value!r}')
+                raise GainError(name, f'expected a number, got {value!r}')
             if math.isnan(value):
-                raise _FieldError(name, 'expected a number, got NaN')
+                raise GainError(name, 'expected a number, got NaN')
         for name in (
             'p',
             'i',
@@ -164,15 +224,15 @@ class PidGains:
         ):
             value = getattr(self, name)
             if not (0.0 <= value < _INF):
-                raise _FieldError(name, f'expected a finite value >= 0, got {value!r}')
+                raise GainError(name, f'expected a finite value >= 0, got {value!r}')
         if not self.u_min < self.u_max:
-            raise _FieldError(
+            raise GainError(
                 'u_min', f'expected u_min < u_max, got u_min={self.u_min!r}, u_max={self.u_max!r}'
             )
         if not self.i_min <= 0.0:
-            raise _FieldError('i_min', f'expected i_min <= 0, got {self.i_min!r}')
+            raise GainError('i_min', f'expected i_min <= 0, got {self.i_min!r}')
         if not self.i_max >= 0.0:
-            raise _FieldError('i_max', f'expected i_max >= 0, got {self.i_max!r}')
+            raise GainError('i_max', f'expected i_max >= 0, got {self.i_max!r}')
         for name, allowed in (
             ('antiwindup', ANTIWINDUP_STRATEGIES),
             ('derivative_on', DERIVATIVE_SOURCES),
@@ -180,7 +240,7 @@ class PidGains:
             value = getattr(self, name)
             if value not in allowed:
                 names = ', '.join(repr(a) for a in allowed)
-                raise _FieldError(name, f'expected one of {names}, got {value!r}')
+                raise GainError(name, f'expected one of {names}, got {value!r}')
 
     @property
     def effective_tracking_time_constant_s(self) -> float:
@@ -242,7 +302,7 @@ class PidGains:
         gains = cls(**values)
         try:
             gains.validate()
-        except _FieldError as error:
+        except GainError as error:
             raise ConfigError(source, prefix + error.field, error.reason) from None
         return gains
 
@@ -274,6 +334,8 @@ class Pid:
         '_x_prev',
         '_has_prev',
         '_command',
+        '_error',
+        '_dt',
     )
 
     def __init__(self, gains: PidGains) -> None:
@@ -283,6 +345,8 @@ class Pid:
         self._x_prev = 0.0
         self._has_prev = False
         self._command = 0.0
+        self._error = 0.0
+        self._dt = 0.0
         self._on_error = gains.derivative_on == 'error'
         self._apply(gains)
 
@@ -323,19 +387,46 @@ class Pid:
         """Integral contribution ``I`` for the next update, in output units [u]."""
         return self._integral
 
-    def set_gains(self, gains: PidGains) -> None:
+    def set_gains(self, gains: PidGains, *, bounds: SignalBounds | None = None) -> None:
         """Use new gains from the next update on; the state (integral, filter) is kept.
 
-        The integral is clamped into the new ``[i_min, i_max]``. Switching
-        ``derivative_on`` restarts the derivative (0 on the next update, no kick).
+        The integral is clamped into the new ``[i_min, i_max]``; a new ``i`` also brings it
+        into ``[min(u_min, 0), max(u_max, 0)]`` (windup beyond the output range is dropped,
+        see the module docstring). Switching ``derivative_on`` restarts the derivative (0 on
+        the next update, no kick).
+
+        Args:
+            gains: the new gains.
+            bounds: what the loop can feed the PID; if given, gains for which some error
+                and sample time within them would make the command or the integral step
+                non-finite are refused too (without, only the current state is checked).
 
         Raises:
-            ValueError: the gains are invalid; the old gains stay in use.
+            GainError: (a ``ValueError``, message ``<field>: <reason>``) the gains are
+                invalid, or would make the command ``v = p e + I + d D`` or the integral
+                step ``h i e`` non-finite for the current state or within ``bounds``; the
+                old gains stay in use and the state is unchanged.
         """
         gains.validate()
+        integral = self._integral
+        if gains.i != self._i:
+            integral = min(max(integral, min(gains.u_min, 0.0)), max(gains.u_max, 0.0))
+        integral = min(max(integral, gains.i_min), gains.i_max)
+        on_error = gains.derivative_on == 'error'
+        derivative = self._derivative if on_error == self._on_error else 0.0
+        what = f'the current error {self._error:g}'
+        _check_finite(gains, self._error, derivative, integral, self._dt, what)
+        if bounds is not None:
+            _check_finite(
+                gains,
+                bounds.error,
+                bounds.error / bounds.dt_min_s,
+                abs(integral),
+                bounds.dt_max_s,
+                f'an error of {bounds.error:g} (the largest the loop can produce)',
+            )
         self._apply(gains)
-        # keep the integral inside the new clamp
-        self._integral = min(max(self._integral, self._i_min), self._i_max)
+        self._integral = integral
 
     def reset(self) -> None:
         """Zero the integral, the derivative filter, the previous sample and the command."""
@@ -344,6 +435,8 @@ class Pid:
         self._x_prev = 0.0
         self._has_prev = False
         self._command = 0.0
+        self._error = 0.0
+        self._dt = 0.0
 
     def update(self, setpoint: float, measurement: float, dt_s: float) -> float:
         """Advance one step and return the clamped command ``u`` [u].
@@ -356,7 +449,8 @@ class Pid:
 
         Returns:
             ``u`` in ``[u_min, u_max]``. A non-finite setpoint or measurement (or a
-            non-finite error) returns the last command and leaves the state untouched.
+            non-finite error), or a step whose unsaturated command would not be finite,
+            returns the last command and leaves the state untouched.
 
         Raises:
             ValueError: ``dt_s`` is negative or not finite.
@@ -380,12 +474,14 @@ class Pid:
                 derivative = raw
         else:
             derivative = 0.0
-            self._has_prev = True
-        self._x_prev = x
-        self._derivative = derivative
         # command
         integral = self._integral
         unsat = self._p * error + integral + self._d * derivative
+        if not _isfinite(unsat):
+            return self._command  # an overflowed term: skip the step, the state stays finite
+        self._has_prev = True
+        self._x_prev = x
+        self._derivative = derivative
         u_max = self._u_max
         u_min = self._u_min
         if unsat > u_max:
@@ -409,6 +505,51 @@ class Pid:
             integral = self._i_max
         elif integral < self._i_min:
             integral = self._i_min
+        elif not _isfinite(integral):
+            integral = 0.0  # overflowed with no finite clamp on that side: reset
         self._integral = integral
+        self._error = error
+        self._dt = dt_s
         self._command = u
         return u
+
+
+def _check_finite(
+    gains: PidGains,
+    error: float,
+    derivative: float,
+    integral: float,
+    dt_s: float,
+    what: str,
+) -> None:
+    """Raise :class:`GainError` if ``gains`` make ``v`` or the integral step non-finite.
+
+    ``v = p * error + integral + d * derivative`` and ``h * i * error`` with ``h = dt_s``
+    (all finite; ``error``, ``derivative`` may be bounds). ``what`` says which error it is.
+    """
+    p_term = gains.p * error
+    d_term = gains.d * derivative
+    i_step = gains.i * error * dt_s
+    if not _isfinite(p_term):
+        raise GainError(
+            'p', f'{gains.p:g} would make the proportional term p * e non-finite for {what}'
+        )
+    if not _isfinite(d_term):
+        raise GainError(
+            'd',
+            f'{gains.d:g} would make the derivative term d * D non-finite for {what} '
+            f'(derivative D {derivative:g})',
+        )
+    if not _isfinite(p_term + integral + d_term):
+        field = 'p' if abs(p_term) >= abs(d_term) else 'd'
+        raise GainError(
+            field,
+            f'{getattr(gains, field):g} would make the command p * e + I + d * D '
+            f'non-finite for {what} (integral I {integral:g})',
+        )
+    if not _isfinite(i_step):
+        raise GainError(
+            'i',
+            f'{gains.i:g} would make the integral step i * e * dt non-finite for {what} '
+            f'over dt = {dt_s:g} s',
+        )

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 from pneumatic_rig_model.errors import ConfigError
-from pneumatic_rig_model.pid import ANTIWINDUP_STRATEGIES, Pid, PidGains
+from pneumatic_rig_model.pid import ANTIWINDUP_STRATEGIES, GainError, Pid, PidGains, SignalBounds
 
 INF = math.inf
 NAN = math.nan
@@ -366,6 +366,200 @@ def test_reset_clears_state() -> None:
 def test_update_returns_python_float() -> None:
     pid = Pid(PidGains(1000.0, 70.0, 1.0))
     assert type(pid.update(0.01, 0.0, 0.001)) is float
+
+
+# -- extreme gains: the state stays finite, the loop recovers ------------------------
+
+#: config/laship.yaml's gains, without its integral clamp (the integral unbounded by it)
+LASHIP = PidGains(
+    1000.0,
+    70.0,
+    1.0,
+    antiwindup='conditional_integration',
+    derivative_filter_time_constant_s=0.01,
+)
+
+
+def piston_loop(
+    pid: Pid, y: float, steps: int, setpoint: float = 0.0705, dt_s: float = 0.001
+) -> tuple[float, list[float]]:
+    """A piston moving at 0.05 m/s per unit of u, on end stops at 0 and 0.16 m (LASHIP's stroke).
+
+    Returns the final position and the commands.
+    """
+    commands = []
+    for _ in range(steps):
+        u = pid.update(setpoint, y, dt_s)
+        commands.append(u)
+        y = min(max(y + 0.05 * u * dt_s, 0.0), 0.16)
+    return y, commands
+
+
+def all_finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+@pytest.mark.parametrize('i_clamp', [INF, 1.0])
+@pytest.mark.parametrize('antiwindup', ANTIWINDUP_STRATEGIES)
+def test_integral_gain_1e308_then_70_leaves_a_working_loop(
+    antiwindup: str, i_clamp: float
+) -> None:
+    """Issue 13: i = 1e308 for a few samples, then back to 70: the loop is not pinned."""
+    gains = dataclasses.replace(LASHIP, antiwindup=antiwindup, i_min=-i_clamp, i_max=i_clamp)
+    pid = Pid(gains)
+    y, _ = piston_loop(pid, 0.070, 1)  # 0.5 mm below the setpoint: u = 0.5, not saturated
+    pid.set_gains(dataclasses.replace(gains, i=1e308))  # accepted: finite for this state
+    y, commands = piston_loop(pid, y, 5)
+    assert all_finite(pid.integral, pid.last_command, *commands)
+    if i_clamp == INF:
+        assert abs(pid.integral) > 1e300  # wound up (finite): this pinned the loop for good
+    else:
+        assert abs(pid.integral) <= i_clamp
+    pid.set_gains(gains)
+    # the windup beyond the output range goes with the old integral gain: |I| <= max |u|
+    assert abs(pid.integral) <= 1.0
+    y, _ = piston_loop(pid, y, 1000)  # 1 s to settle, then 2 s looked at
+    y, commands = piston_loop(pid, y, 2000)
+    assert all_finite(y, pid.integral, *commands)
+    # not pinned: the piston is near the setpoint, not on a stop, and u is inside its range
+    assert abs(0.0705 - y) < 1.5e-3
+    assert max(abs(u) for u in commands) < 0.01
+    # the integral unwinds at the restored rate (PI: integral time P / I = 14 s)
+    before = pid.integral
+    y, _ = piston_loop(pid, y, 1000)
+    assert abs(pid.integral) < abs(before)
+
+
+def test_a_changed_integral_gain_drops_only_the_windup_beyond_the_output_range() -> None:
+    pid = wound_up('none')  # I = 2 (the output clamp is [-1, 1])
+    gains = pid.gains
+    pid.set_gains(dataclasses.replace(gains, p=0.6))  # not i: the windup is kept
+    assert pid.integral == pytest.approx(2.0)
+    pid.set_gains(dataclasses.replace(gains, i=2.0))
+    assert pid.integral == 1.0
+    inside = Pid(gains)
+    run_constant(inside, 0.3, 1.0, 1)  # I = 0.3: inside the output range, kept (bumpless)
+    inside.set_gains(dataclasses.replace(gains, i=70.0))
+    assert inside.integral == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize(
+    ('changes', 'field', 'match'),
+    [
+        ({'p': 1e308}, 'p', r'proportional term p \* e non-finite for the current error 10$'),
+        ({'i': 1e308}, 'i', r'integral step i \* e \* dt non-finite .* over dt = 0.5 s$'),
+        ({'d': 1e307}, 'd', r'derivative term d \* D non-finite .*\(derivative D 20\)$'),
+        # finite terms whose sum is not: the larger term's gain is named
+        ({'p': 1.5e307, 'd': 5e306}, 'p', r'command p \* e \+ I \+ d \* D non-finite'),
+    ],
+)
+def test_gains_making_the_output_non_finite_for_the_current_state_are_refused(
+    changes: dict[str, float], field: str, match: str
+) -> None:
+    old = PidGains(0.01, 0.001, 0.001)
+    pid, twin = Pid(old), Pid(old)
+    for controller in (pid, twin):
+        controller.update(10.0, 0.0, 0.5)
+        controller.update(0.0, -10.0, 0.5)  # e = 10, dy/dt = -20: D = 20, h = 0.5 s
+    with pytest.raises(GainError, match=f'^{field}: .*{match}') as info:
+        pid.set_gains(dataclasses.replace(old, **changes))
+    assert isinstance(info.value, ValueError)
+    assert (info.value.field, f'{field}: {info.value.reason}') == (field, str(info.value))
+    assert pid.gains is old
+    assert run_constant(pid, 5.0, 0.1, 5) == run_constant(twin, 5.0, 0.1, 5)
+
+
+FORCE_LOOP = SignalBounds(error=2800.0, dt_min_s=0.001, dt_max_s=0.6)  # N, IPA-like
+POSITION_LOOP = SignalBounds(error=0.32, dt_min_s=0.001, dt_max_s=0.6)  # m, LASHIP-like
+
+
+@pytest.mark.parametrize(
+    ('bounds', 'changes', 'field'),
+    [
+        (FORCE_LOOP, {'p': 1e306}, 'p'),
+        (FORCE_LOOP, {'i': 1e306}, 'i'),
+        (FORCE_LOOP, {'d': 1e303}, 'd'),
+        (POSITION_LOOP, {'d': 1e306}, 'd'),
+    ],
+)
+def test_gains_non_finite_for_an_error_the_loop_can_produce_are_refused(
+    bounds: SignalBounds, changes: dict[str, float], field: str
+) -> None:
+    old = PidGains(0.002, 0.05, 0.0)
+    pid = Pid(old)
+    run_constant(pid, 1.0, 0.001, 10)
+    new = dataclasses.replace(old, **changes)
+    with pytest.raises(
+        GainError, match=f'^{field}: .*non-finite for an error of {bounds.error:g}'
+    ):
+        pid.set_gains(new, bounds=bounds)
+    assert pid.gains is old
+    pid.set_gains(new)  # for the current state alone these gains are fine
+
+
+def test_an_extreme_but_finite_integral_gain_is_accepted_for_a_position_loop() -> None:
+    pid = Pid(LASHIP)
+    piston_loop(pid, 0.070, 10)
+    pid.set_gains(dataclasses.replace(LASHIP, i=1e308), bounds=POSITION_LOOP)  # 2e307 per step
+    assert pid.gains.i == 1e308
+
+
+@pytest.mark.parametrize(
+    'bad', [{'error': INF}, {'error': 0.0}, {'dt_min_s': 0.0}, {'dt_max_s': 1e-4}]
+)
+def test_signal_bounds_are_checked(bad: dict[str, float]) -> None:
+    with pytest.raises(ValueError, match='expected'):
+        SignalBounds(**{'error': 1.0, 'dt_min_s': 0.001, 'dt_max_s': 0.5, **bad})
+
+
+def test_an_integral_that_overflows_step_by_step_is_reset() -> None:
+    pid = Pid(PidGains(0.0, 1e308, 0.0, **WIDE))
+    values = []
+    for _ in range(20):  # + 1e307 per step: past the float range (1.8e308) at step 18
+        pid.update(1.0, 0.0, 0.1)
+        values.append(pid.integral)
+    assert all_finite(*values)
+    assert values[16] == pytest.approx(1.7e308)
+    assert values[17] == 0.0  # reset (no finite clamp): it then integrates again
+    assert values[18] == pytest.approx(1e307)
+
+
+@pytest.mark.parametrize(
+    ('error', 'i_min', 'i_max', 'held'),
+    [
+        (1e3, -INF, INF, 0.0),
+        (-1e3, -INF, INF, 0.0),
+        (1e3, -5.0, 5.0, 5.0),
+        (-1e3, -5.0, 5.0, -5.0),
+    ],
+)
+@pytest.mark.parametrize('antiwindup', ANTIWINDUP_STRATEGIES)
+def test_an_integral_step_that_overflows_holds_it_at_the_clamp_or_resets_it(
+    error: float, i_min: float, i_max: float, held: float, antiwindup: str
+) -> None:
+    pid = Pid(PidGains(0.0, 1e308, 0.0, i_min=i_min, i_max=i_max, antiwindup=antiwindup))
+    assert pid.update(error, 0.0, 0.01) == 0.0  # u = I = 0: integrates, 1e308 * 1e3 * 0.01 = inf
+    assert pid.integral == held
+
+
+@pytest.mark.parametrize(
+    ('gains', 'setpoint', 'measurement'),
+    [
+        (PidGains(1e308, 0.0, 0.0, **WIDE), 10.0, 0.0),  # p * e = inf
+        (PidGains(0.0, 0.0, 1.0, **WIDE), 0.0, 1e308),  # dy/dt = 1e308 / 1e-3 = inf
+        (PidGains(1e308, 0.0, 1e308, **WIDE), 11.0, 1.0),  # p * e = inf, d * D = -inf: NaN
+    ],
+)
+def test_a_step_whose_command_is_not_finite_is_skipped_and_the_state_kept(
+    gains: PidGains, setpoint: float, measurement: float
+) -> None:
+    pid, twin = Pid(gains), Pid(gains)
+    run_constant(pid, 1e-300, 0.001, 3)
+    run_constant(twin, 1e-300, 0.001, 3)
+    last = pid.last_command  # 1e8 with p = 1e308: inside the output clamp
+    assert pid.update(setpoint, measurement, 0.001) == last
+    assert all_finite(pid.integral, pid.last_command)
+    assert run_constant(pid, 1e-300, 0.001, 3) == run_constant(twin, 1e-300, 0.001, 3)
 
 
 # -- parameters -----------------------------------------------------------------------

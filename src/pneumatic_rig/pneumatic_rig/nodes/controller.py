@@ -24,8 +24,9 @@ time), so a setpoint published at the same instant as the sample never races it.
 
 Modes: ``position`` (setpoint in m), ``force`` (setpoint in N, force estimated from the
 chamber pressures), ``open_loop`` (u = setpoint, clipped to [-1, 1]; no PID). The gains
-``pid.*`` change at run time, validated by building the new gains (refused with the
-core's message, the old gains kept); the rest is read-only.
+``pid.*`` change at run time, validated by building the new gains and by the PID core for
+the loop's state and for every error and sample time the loop can produce (refused with the
+core's message, naming the ``pid.*`` parameter; the old gains kept); the rest is read-only.
 
 Bad input never reaches the PID: a setpoint that is NaN, infinite or out of range
 (position: outside [0, ``cylinder.stroke_m``]; force: outside what the supply can push,
@@ -46,6 +47,7 @@ from typing import Any
 from pneumatic_rig_model.controller import ControllerParameters, RigController
 from pneumatic_rig_model.duty_cycle import duty_cycle_law
 from pneumatic_rig_model.errors import ConfigError
+from pneumatic_rig_model.pid import GainError, SignalBounds
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
@@ -422,6 +424,26 @@ class Controller(Node):
             'setpoint': self._sp,
         }
 
+    def _signal_bounds(self) -> SignalBounds | None:
+        """What this loop can feed its PID, for the core's check of new gains.
+
+        Errors up to twice the span of the valid setpoints (a reading may lie outside it:
+        noise, an end stop's give; position: 2 x the stroke); sample times from one period
+        to the reading timeout plus a period (a longer gap restarts the PID). None if the
+        setpoints are unbounded (no ``cylinder.stroke_m`` or ``supply_pressure_pa``): then
+        the core checks the gains for the current state only.
+        """
+        low, high, _ = self._setpoint_range
+        span = high - low
+        if not 0.0 < span < math.inf:
+            return None
+        period = self._period_s
+        return SignalBounds(
+            error=2.0 * span,
+            dt_min_s=period,
+            dt_max_s=max(period, self._reading_timeout_ns * 1e-9) + period,
+        )
+
     def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
         ours = [c for c in changes if c.name in P.names(PID_SPECS)]
         if not ours:
@@ -429,7 +451,10 @@ class Controller(Node):
         would_be = P.with_changes(self._flat, ours)
         try:
             parameters = controller_parameters(would_be, source=self._source)
-            self.core.pid.set_gains(parameters.gains)
+            self.core.pid.set_gains(parameters.gains, bounds=self._signal_bounds())
+        except GainError as error:  # the core refuses them for this loop: name the parameter
+            reason = str(ConfigError(self._source, 'pid.' + error.field, error.reason))
+            return SetParametersResult(successful=False, reason=reason)
         except (ConfigError, ValueError) as error:
             return SetParametersResult(successful=False, reason=str(error))
         self._flat = would_be
