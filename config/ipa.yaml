@@ -136,6 +136,13 @@ controller:
       d: 0.0                       # P1: PI
       u_min: -1.0                  # duty-cycle laws take |u| <= 1
       u_max: 1.0
+      # The integral clamp bounds the integral TERM I (in u, as the output), not the integral of
+      # the error. +-1 (the integral alone at most full output) would be the natural bound, but the
+      # scenarios of P1's simulation inherit it, and there (Simulink's PID: no anti-windup, no
+      # integrator limit) the windup IS Fig. 7's 35 % overshoot: I reaches 2.4 in ipa_step (5.3
+      # with the 0.2 s encoder dropout); +-1 cuts the overshoot to 18 %, +-2 to 31.5 %, +-3 leaves it.
+      i_min: -10.0                 # assumed: P1 gives no integral limit; +-10 because it never binds in P1's figures (above) and still bounds the integrator
+      i_max: 10.0                  # assumed: as i_min, symmetric because |u| <= 1 is
       antiwindup: conditional_integration  # assumed for the hardware: a PSoC loop would clamp; the simulation scenarios use none (Simulink's PID default)
       derivative_filter_time_constant_s: 0.0  # no derivative term
       derivative_on: measurement

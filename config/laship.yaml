@@ -134,6 +134,10 @@ controller:
       d: 1.0                       # P2: D = 1
       u_min: -1.0                  # P2 eq. 6 takes |u| <= 1
       u_max: 1.0
+      # The integral clamp bounds the integral TERM I (in u, as the output), not the integral of
+      # the error: +-1 lets the integral alone command at most full output, whatever pid.i.
+      i_min: -1.0                  # assumed: P2 gives no integral limit; +-1 because beyond full output the integral is windup only (the paper scenarios need |I| < 0.08)
+      i_max: 1.0                   # assumed: as i_min, symmetric because |u| <= 1 is
       antiwindup: conditional_integration  # assumed: P2 does not say; clamping is Simulink's usual choice
       derivative_filter_time_constant_s: 0.01  # assumed: Simulink PID default filter coefficient N = 100
       derivative_on: measurement   # assumed: no derivative kick on the setpoint steps
