@@ -27,6 +27,7 @@ SIGNED = (
     'seed',
     'pid.d',
     'pid.u_min',
+    'pid.i_min',
     'pid.u_max',
     'opening_delay_s',
     'closing_delay_s',
