@@ -15,11 +15,15 @@ SIGKILL (or a power cut) leaves neither; what reached the file is still there:
 (the original kept as ``<name>.mcap.unfinished``) with its summary and a ``metadata.yaml``;
 sqlite3 gets the ``metadata.yaml`` rebuilt from its tables. That is what ``ros2 bag reindex
 DIR`` does for a ROS user (it rebuilds ``metadata.yaml`` from the storage files), plus the
-MCAP index, which rosbags needs and rosbag2 does not.
+MCAP index, which rosbags needs and rosbag2 does not. With ``out``, the complete bag is
+written to a new directory instead and the unfinished one is left as it is: the way out
+when the bag's disk is full (recovering in place needs about the bag's size again beside
+it), which :func:`recover_bag` then says, with what is readable.
 """
 
 from __future__ import annotations
 
+import errno
 import shutil
 import sqlite3
 import struct
@@ -33,7 +37,9 @@ __all__ = [
     'RecoveryReport',
     'describe_unfinished',
     'find_storage_file',
+    'is_disk_full',
     'is_unfinished',
+    'readable',
     'recover_bag',
     'scan_mcap',
 ]
@@ -50,8 +56,23 @@ _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_FOOTER, _OP_DATA_END = (
 CUSTOM_RECOVERED = 'pneumatic_rig.recovered'
 
 
+#: sqlite's result code for "database or disk is full"
+_SQLITE_FULL = 13
+
+
 class RecoveryError(RuntimeError):
-    """A directory that is not an unfinished bag, or a storage file that cannot be read."""
+    """A directory that is not an unfinished bag, a storage file that cannot be read, or no
+    room to write the recovered bag."""
+
+
+def is_disk_full(error: BaseException) -> bool:
+    """``error`` says the disk (or the quota) is full: ``ENOSPC``/``EDQUOT``, sqlite's FULL."""
+    if isinstance(error, OSError):
+        return error.errno in (errno.ENOSPC, errno.EDQUOT)
+    if isinstance(error, sqlite3.Error):
+        code = getattr(error, 'sqlite_errorcode', None)  # Python >= 3.11
+        return code == _SQLITE_FULL or 'disk is full' in str(error)
+    return False
 
 
 @dataclass
@@ -226,7 +247,10 @@ def is_unfinished(bag: Path) -> bool:
 
 @dataclass
 class RecoveryReport:
-    """What :func:`recover_bag` did: messages per topic, time range [ns], bytes lost at the end."""
+    """What :func:`recover_bag` did: messages per topic, time range [ns], bytes lost at the end.
+
+    ``bag``: the complete bag; ``source``: the unfinished one it came from, if elsewhere.
+    """
 
     bag: Path
     storage: str
@@ -235,6 +259,7 @@ class RecoveryReport:
     lost_bytes: int = 0
     partial_chunk_messages: int = 0
     backup: Path | None = None
+    source: Path | None = None
 
     @property
     def message_count(self) -> int:
@@ -255,6 +280,8 @@ class RecoveryReport:
             )
         if self.backup is not None:
             lines.append(f'  the unfinished file is kept as {self.backup}')
+        if self.source is not None:
+            lines.append(f'  from the unfinished bag {self.source}, left as it was')
         return '\n'.join(lines)
 
 
@@ -267,21 +294,24 @@ def _rihs01(msgtype: str, msgdef: str) -> str:
     return store.hash_rihs01(msgtype)
 
 
-def _recover_mcap(bag: Path, storage_file: Path) -> RecoveryReport:
+def _recover_mcap(bag: Path, storage_file: Path, out: Path | None) -> RecoveryReport:
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.rosbag2.metadata import parse_qos
 
     scan = scan_mcap(storage_file)
-    work = bag.parent / f'.{bag.name}.recovering'
-    if work.exists():
-        shutil.rmtree(work)
-    work.mkdir()
-    target = work / bag.name
+    if out is None:  # beside the bag first, then moved in: the bag is never half rewritten
+        work = bag.parent / f'.{bag.name}.recovering'
+        if work.exists():
+            shutil.rmtree(work)
+        work.mkdir()
+        target = work / bag.name
+    else:
+        work = target = out
     writer = Writer(target, version=8, storage_plugin=StoragePlugin.MCAP)
     writer.set_custom_data(CUSTOM_RECOVERED, 'rebuilt from an unfinished recording')
-    writer.open()
     connections: dict[int, Any] = {}
     try:
+        writer.open()
         for cid, (sid, topic, encoding, metadata) in sorted(scan.channels.items()):
             name, _enc, msgdef = scan.schemas.get(sid, ('', '', ''))
             if not name:
@@ -301,36 +331,52 @@ def _recover_mcap(bag: Path, storage_file: Path) -> RecoveryReport:
                 writer.write(connection, t_ns, data)
         writer.close()
     except BaseException:
-        writer.abort()
+        try:
+            writer.abort()
+        except OSError:  # the disk is full: closing the file cannot write its buffer either
+            pass
         shutil.rmtree(work, ignore_errors=True)
         raise
+    counts = {
+        scan.channels[c][1]: n
+        for c, n in ((c, sum(1 for m in scan.messages if m[0] == c)) for c in connections)
+    }
+    report = RecoveryReport(
+        bag=bag if out is None else out,
+        storage='mcap',
+        counts=counts,
+        time_range_ns=scan.time_range_ns(),
+        lost_bytes=scan.lost_bytes,
+        partial_chunk_messages=scan.partial_chunk_messages,
+        source=None if out is None else bag,
+    )
+    if out is not None:
+        return report
     backup = storage_file.with_name(storage_file.name + '.unfinished')
     storage_file.rename(backup)
     new_file = target / f'{bag.name}.mcap'
     new_file.rename(bag / new_file.name)
     (target / 'metadata.yaml').rename(bag / 'metadata.yaml')
     shutil.rmtree(work, ignore_errors=True)
-    counts = {
-        scan.channels[c][1]: n
-        for c, n in ((c, sum(1 for m in scan.messages if m[0] == c)) for c in connections)
-    }
-    return RecoveryReport(
-        bag=bag,
-        storage='mcap',
-        counts=counts,
-        time_range_ns=scan.time_range_ns(),
-        lost_bytes=scan.lost_bytes,
-        partial_chunk_messages=scan.partial_chunk_messages,
-        backup=backup,
-    )
+    report.backup = backup
+    return report
 
 
-def _recover_sqlite3(bag: Path, storage_file: Path) -> RecoveryReport:
+def _recover_sqlite3(bag: Path, storage_file: Path, out: Path | None) -> RecoveryReport:
     import yaml
 
+    target_dir = bag if out is None else out
+    if out is not None:
+        out.mkdir(parents=True)
     try:
         db = sqlite3.connect(str(storage_file))  # rolls an unfinished transaction back
         try:
+            if out is not None:  # a consistent copy (what was committed), then read that
+                copy = sqlite3.connect(str(out / f'{out.name}.db3'))
+                try:
+                    db.backup(copy)
+                finally:
+                    copy.close()
             topics = db.execute(
                 'SELECT id, name, type, serialization_format, offered_qos_profiles, '
                 'type_description_hash FROM topics ORDER BY id'
@@ -344,16 +390,21 @@ def _recover_sqlite3(bag: Path, storage_file: Path) -> RecoveryReport:
         finally:
             db.close()
     except sqlite3.DatabaseError as error:
+        if out is not None:
+            shutil.rmtree(out, ignore_errors=True)
+        if is_disk_full(error):
+            raise
         raise RecoveryError(
             f'{storage_file}: cannot read as a rosbag2 sqlite3 file: {error}'
         ) from None
+    file_name = storage_file.name if out is None else f'{out.name}.db3'
     total = sum(counts.values())
     start = first if first is not None else 0
     duration = (last - first) if first is not None else 0
     info = {
         'version': 8,
         'storage_identifier': 'sqlite3',
-        'relative_file_paths': [storage_file.name],
+        'relative_file_paths': [file_name],
         'duration': {'nanoseconds': duration},
         'starting_time': {'nanoseconds_since_epoch': start},
         'message_count': total,
@@ -374,7 +425,7 @@ def _recover_sqlite3(bag: Path, storage_file: Path) -> RecoveryReport:
         'compression_mode': '',
         'files': [
             {
-                'path': storage_file.name,
+                'path': file_name,
                 'starting_time': {'nanoseconds_since_epoch': start},
                 'duration': {'nanoseconds': duration},
                 'message_count': total,
@@ -383,24 +434,36 @@ def _recover_sqlite3(bag: Path, storage_file: Path) -> RecoveryReport:
         'custom_data': {CUSTOM_RECOVERED: 'rebuilt from an unfinished recording'},
         'ros_distro': 'rosbags',
     }
-    tmp = bag / 'metadata.yaml.tmp'
-    tmp.write_text(
-        yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False), encoding='utf-8'
-    )
-    tmp.replace(bag / 'metadata.yaml')
+    tmp = target_dir / 'metadata.yaml.tmp'
+    try:
+        tmp.write_text(
+            yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False),
+            encoding='utf-8',
+        )
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        if out is not None:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+    tmp.replace(target_dir / 'metadata.yaml')
     return RecoveryReport(
-        bag=bag,
+        bag=target_dir,
         storage='sqlite3',
         counts={name: counts.get(tid, 0) for tid, name, *_ in topics},
         time_range_ns=(first, last) if first is not None else None,
+        source=None if out is None else bag,
     )
 
 
-def recover_bag(bag: Path) -> RecoveryReport:
+def recover_bag(bag: Path, out: Path | None = None) -> RecoveryReport:
     """Make the unfinished bag directory ``bag`` a complete bag (see the module docstring).
 
+    ``out``: write the complete bag there (a new directory) and leave ``bag`` as it is.
+
     Raises:
-        RecoveryError: ``bag`` is complete already, or holds no single storage file.
+        RecoveryError: ``bag`` is complete already, or holds no single storage file; ``out``
+            exists; or the disk is full (the message says what is readable, how much room the
+            recovery needs and how to recover onto another disk).
     """
     bag = Path(bag)
     if not bag.is_dir():
@@ -408,9 +471,66 @@ def recover_bag(bag: Path) -> RecoveryReport:
     if (bag / 'metadata.yaml').exists():
         raise RecoveryError(f'{bag}: has a metadata.yaml: the bag is complete, nothing to recover')
     storage_file = find_storage_file(bag)
+    if out is not None:
+        out = Path(out)
+        if out.exists():
+            raise RecoveryError(
+                f'{out}: exists; --out takes a new directory for the recovered bag'
+            )
+    recover = _recover_mcap if storage_file.suffix == '.mcap' else _recover_sqlite3
+    try:
+        return recover(bag, storage_file, out)
+    except (OSError, sqlite3.Error) as error:
+        if not is_disk_full(error):
+            raise
+        raise RecoveryError(_no_room(bag, storage_file, out, error)) from None
+
+
+def _no_room(bag: Path, storage_file: Path, out: Path | None, error: BaseException) -> str:
+    size = storage_file.stat().st_size
+    where = f'beside it in {bag.parent}' if out is None else f'in {out}'
+    return (
+        f'{bag}: no space left on the disk to write the recovered bag {where} '
+        f'({getattr(error, "strerror", None) or error}); {bag} is unchanged: '
+        f'{readable(bag)}. The recovery needs about {_size(size)} free: free some space, or '
+        f'recover it onto another disk: pneumatic-rig record --recover {bag} '
+        f'--out OTHER_DISK/{bag.name}'
+    )
+
+
+def _size(n_bytes: int) -> str:
+    for unit, scale in (('GB', 1e9), ('MB', 1e6), ('kB', 1e3)):
+        if n_bytes >= scale:
+            return f'{n_bytes / scale:.1f} {unit}'
+    return f'{n_bytes} bytes'
+
+
+def readable(bag: Path, *, scan: McapScan | None = None) -> str:
+    """What the unfinished bag ``bag`` holds that can be read, e.g. ``'1200 messages on 11
+    topics over 1.100 s are readable'`` (MCAP: a stream read, or ``scan`` if given; sqlite3:
+    what was committed)."""
+    storage_file = find_storage_file(Path(bag))
     if storage_file.suffix == '.mcap':
-        return _recover_mcap(bag, storage_file)
-    return _recover_sqlite3(bag, storage_file)
+        scan = scan or scan_mcap(storage_file)
+        counts = scan.counts()
+        span = scan.time_range_ns()
+        total, topics = sum(counts.values()), len(counts)
+    else:
+        try:  # read only: what was committed (an unfinished transaction is not seen)
+            db = sqlite3.connect(f'{storage_file.resolve().as_uri()}?mode=ro', uri=True)
+            try:
+                total, first, last = db.execute(
+                    'SELECT COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages'
+                ).fetchone()
+                (topics,) = db.execute('SELECT COUNT(*) FROM topics').fetchone()
+            finally:
+                db.close()
+        except sqlite3.Error:
+            return 'what was committed is readable (sqlite3)'
+        span = (first, last) if first is not None else None
+    length = f' over {(span[1] - span[0]) * 1e-9:.3f} s' if span else ''
+    on_topics = f'{topics} topic' + ('s' if topics != 1 else '')
+    return f'{total} messages on {on_topics}{length} are readable'
 
 
 def describe_unfinished(bag: Path) -> str:
@@ -419,21 +539,18 @@ def describe_unfinished(bag: Path) -> str:
     storage_file = find_storage_file(bag)
     if storage_file.suffix == '.mcap':
         scan = scan_mcap(storage_file)
-        counts = scan.counts()
-        span = scan.time_range_ns()
-        length = f' over {(span[1] - span[0]) * 1e-9:.3f} s' if span else ''
         text = (
             f'{bag} is an unfinished recording (no metadata.yaml, MCAP without its summary): '
-            f'{sum(counts.values())} messages on {len(counts)} topics{length} are readable'
+            f'{readable(bag, scan=scan)}'
         )
         if scan.lost_bytes:
             text += f'; the last {scan.lost_bytes} bytes are a record cut short'
     else:
         text = (
             f'{bag} is an unfinished recording '
-            '(no metadata.yaml; sqlite3 keeps what was committed)'
+            f'(no metadata.yaml; sqlite3 keeps what was committed): {readable(bag)}'
         )
     return (
         text + f'. Recover it with: pneumatic-rig record --recover {bag}   '
-        f'(ROS 2: ros2 bag reindex {bag})'
+        f'(or into a new directory: --out DIR; ROS 2: ros2 bag reindex {bag})'
     )

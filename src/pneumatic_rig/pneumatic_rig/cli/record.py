@@ -7,7 +7,10 @@ topics that appear while recording are picked up; each subscription's QoS is mat
 publishers. The loop takes messages itself (no executor), flushes the bag every
 ``--flush-interval`` seconds, and closes it cleanly on SIGINT, SIGTERM or ``--duration``.
 A SIGKILLed recording is readable up to its last flush; ``--recover DIR`` makes it a
-complete bag again (:mod:`pneumatic_rig.analysis.bag_recovery`).
+complete bag again (:mod:`pneumatic_rig.analysis.bag_recovery`), in place or, with ``--out
+NEW_DIR``, as a new bag elsewhere (the way out when the bag's disk is full). A write that
+fails (a full disk) stops the recording with one line naming the bag, what reached the disk
+and how to recover it, exit status 2.
 
 This module imports rclpy only inside :func:`main`.
 """
@@ -107,15 +110,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help='make the unfinished bag DIR (a killed recording) a complete bag, then exit',
     )
     parser.add_argument(
+        '--out',
+        type=Path,
+        metavar='NEW_DIR',
+        dest='recover_out',
+        help='with --recover: write the complete bag to the new directory NEW_DIR (e.g. on '
+        'another disk) and leave DIR as it is',
+    )
+    parser.add_argument(
         '--quiet', action='store_true', help='print only errors and the final summary'
     )
 
 
-def _recover(bag: Path) -> int:
+def _recover(bag: Path, out: Path | None) -> int:
     from pneumatic_rig.analysis.bag_recovery import RecoveryError, recover_bag
 
     try:
-        report = recover_bag(bag)
+        report = recover_bag(bag, out)
     except RecoveryError as error:
         print(f'error: {error}', file=sys.stderr)
         return EXIT_ERROR
@@ -136,8 +147,14 @@ def _refuse_existing(bag: Path) -> int:
 def main(args: argparse.Namespace) -> int:
     """Run ``pneumatic-rig record`` with the parsed ``args`` (:func:`add_record_arguments`)."""
     bag = Path(args.out)
+    out = getattr(args, 'recover_out', None)
     if args.recover:
-        return _recover(bag)
+        return _recover(bag, out)
+    if out is not None:
+        print(
+            'error: --out NEW_DIR goes with --recover (the bag to record is DIR)', file=sys.stderr
+        )
+        return EXIT_ERROR
     if bag.exists():
         return _refuse_existing(bag)
     for name in ('depth', 'flush_interval', 'discovery_interval'):
@@ -158,7 +175,7 @@ def main(args: argparse.Namespace) -> int:
     from pneumatic_rig.analysis import topics as tp
     from pneumatic_rig.nodes.common import reduce_timer_slack
     from pneumatic_rig.runtime.environment import domain_id_or_default
-    from pneumatic_rig.runtime.recorder import GraphRecorder, TopicSelection
+    from pneumatic_rig.runtime.recorder import WRITE_ERRORS, GraphRecorder, TopicSelection
 
     stop: list[int] = []
     previous = {}
@@ -177,6 +194,7 @@ def main(args: argparse.Namespace) -> int:
     rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     recorder = None
+    failure: BaseException | None = None
     try:
         node = Node(
             'pneumatic_rig_record',
@@ -192,9 +210,14 @@ def main(args: argparse.Namespace) -> int:
             exclude=args.exclude,
             include_hidden=bool(args.include_hidden),
         )
-        recorder = GraphRecorder(
-            node, bag, selection=selection, storage=args.storage, depth=args.depth, log=log
-        )
+        try:
+            recorder = GraphRecorder(
+                node, bag, selection=selection, storage=args.storage, depth=args.depth, log=log
+            )
+        except WRITE_ERRORS as error:
+            reason = getattr(error, 'strerror', None) or error
+            print(f'error: {bag}: cannot create the bag ({reason})', file=sys.stderr)
+            return EXIT_ERROR
         log(
             f'recording into {bag} ({args.storage}, ROS domain {domain}); '
             'Ctrl-C or SIGTERM stops and closes the bag. '
@@ -206,19 +229,24 @@ def main(args: argparse.Namespace) -> int:
         next_flush = start + args.flush_interval
         end = start + args.duration if args.duration is not None else None
         take_all, sleep = recorder.take_all, time.sleep
-        while not stop:
-            now = time.monotonic()
-            if now >= next_discovery:
-                recorder.discover()
-                next_discovery = now + args.discovery_interval
-            if now >= next_flush:
-                recorder.flush()
-                next_flush = now + args.flush_interval
-            if end is not None and now >= end:
-                break
-            if not take_all():
-                sleep(0.0005)
-        take_all()
+        try:
+            while not stop:
+                now = time.monotonic()
+                if now >= next_discovery:
+                    recorder.discover()
+                    next_discovery = now + args.discovery_interval
+                if now >= next_flush:
+                    recorder.flush()
+                    next_flush = now + args.flush_interval
+                if end is not None and now >= end:
+                    break
+                if not take_all():
+                    sleep(0.0005)
+            take_all()
+            recorder.close()
+        except WRITE_ERRORS as error:  # a full disk: the bag stays unfinished, recoverable
+            failure = error
+            recorder.abort()
     finally:
         if recorder is not None:
             recorder.close()
@@ -227,6 +255,9 @@ def main(args: argparse.Namespace) -> int:
         rclpy.try_shutdown(context=context)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+    if failure is not None:
+        print(f'error: {recorder.write_failure(failure)}', file=sys.stderr)
+        return EXIT_ERROR
     reason = f'signal {signal.Signals(stop[0]).name}' if stop else 'duration reached'
     print(
         f'{bag}: {recorder.message_count} messages on {len(recorder.topics)} topics '

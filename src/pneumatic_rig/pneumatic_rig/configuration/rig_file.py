@@ -2,10 +2,18 @@
 
 A rig file is ``node_name: {ros__parameters: {...}}`` with ``/**`` for values every node
 shares; nested mappings flatten to dotted names, exactly as ``--params-file`` does.
+
+Every problem is one :class:`ConfigError` naming the file: one that cannot be read, is not
+UTF-8 text (e.g. a binary file), is larger than :data:`MAX_FILE_BYTES`, holds more than
+:data:`MAX_PARAMETERS` parameters, is not YAML, or has something else where a mapping goes
+(the message says what was found: ``expected a mapping ..., got a list``). The nodes' own
+pre-check of ``--params-file`` (:func:`pneumatic_rig.nodes.common.params_file_error`) uses
+the same reader and limits.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 from collections.abc import Mapping
@@ -15,7 +23,24 @@ from typing import Any
 import yaml
 from pneumatic_rig_model.errors import ConfigError
 
+from pneumatic_rig.configuration.node_parameters import NODE_PARAMETERS, SHARED_PARAMETERS, names
+
 NODE_NAMES = ('plant_simulator', 'valve_driver', 'controller', 'reference')
+#: The largest rig, scenario or parameter file read (1 MiB). A rig file is about 10 kB
+#: (``config/laship.yaml`` 9.6 kB, ``ipa.yaml`` 10.5 kB) and the params file of one rig
+#: about 4 kB, so this is room for some 250 rigs in one file. Beyond it a file is a mistake
+#: (a log, a bag, a generated file gone wrong): a 10 MB params file held a node's start-up
+#: for 5 minutes (19 s in the YAML pre-check, the rest in rcl's parser, which does not let
+#: SIGINT through), so it is refused with one line before anything parses it.
+MAX_FILE_BYTES = 1 << 20
+#: The most parameters (leaf values, an array counting as one) one file may set: 10,000.
+#: One rig sets about 110 (82 plant, 23 controller, 18 reference, 4 valve-driver
+#: parameters in the tables), so this is about 90 rigs in one params file (the many-cylinder
+#: benchmark goes to 20). rcl's parameter parser grows faster than linearly with the count
+#: (measured on the 2-core machine: 10,000 take 0.12 s in ``rclpy.init``, 30,000 0.9 s; the
+#: 10 MB file of 407,000 held start-up for 5 minutes), and holds the GIL, so a SIGINT waits
+#: for it: refusing beyond 10,000 keeps start-up short and interruptible.
+MAX_PARAMETERS = 10_000
 #: Parameters every rclpy node has; the rig file may set them for any node.
 STANDARD_PARAMETERS = frozenset(
     {'use_sim_time', 'qos_overrides', 'start_type_description_service'}
@@ -48,6 +73,92 @@ def config_directory() -> Path:
     return candidates[-1]
 
 
+def describe(value: Any) -> str:
+    """What ``value`` (as YAML gives it) is, for messages: ``a list``, ``a string 'x'``, ..."""
+    if value is None:
+        return 'nothing (an empty value)'
+    if isinstance(value, bool):
+        return f'a boolean ({str(value).lower()})'
+    if isinstance(value, (int, float)):
+        return f'a number ({value!r})'
+    if isinstance(value, str):
+        shown = value if len(value) <= 40 else value[:37] + '...'
+        return f'a string ({shown!r})'
+    if isinstance(value, (list, tuple)):
+        return 'a list'
+    if isinstance(value, Mapping):
+        return 'a mapping'
+    return f'a {type(value).__name__}'
+
+
+def expected_mapping(what: str, found: Any) -> str:
+    """``expected <what>, got <what found is>``: the text for a value where a mapping goes."""
+    return f'expected {what}, got {describe(found)}'
+
+
+def parameter_groups(node: str) -> frozenset[str]:
+    """The parameter groups of ``node`` (``pid``, ``sensors.position``, ...): mappings in a file.
+
+    ``node`` a rig node name: its groups and the shared ones; ``'*'`` (``/**`` and other
+    wildcard sections): the groups of every rig node (no name is a group in one node and a
+    value in another); any other name: none (a node this package does not know).
+    """
+    return _groups().get(node, frozenset())
+
+
+@functools.cache
+def _groups() -> dict[str, frozenset[str]]:
+    def prefixes(keys: frozenset[str]) -> frozenset[str]:
+        return frozenset(
+            '.'.join(key.split('.')[:k]) for key in keys for k in range(1, key.count('.') + 1)
+        )
+
+    shared = names(SHARED_PARAMETERS)
+    table = {node: prefixes(names(specs) | shared) for node, specs in NODE_PARAMETERS.items()}
+    table['*'] = frozenset().union(*table.values())
+    return table
+
+
+def section_node(section: str) -> str:
+    """The node a parameter file's section is for: ``/rig1/controller`` -> ``controller``.
+
+    ``/**``, ``/rig1/*`` and other wildcard sections -> ``'*'``.
+    """
+    last = section.rstrip('/').rsplit('/', 1)[-1] if section.strip('/') else section
+    return '*' if '*' in last else last
+
+
+def check_groups(flat: Mapping[str, Any], node: str, *, source: str, where: str = '') -> None:
+    """Refuse a value where one of ``node``'s parameter groups goes (``load: [1, 2]``).
+
+    Without this, the node finds none of the group's parameters and reports the first one
+    as missing; ``where`` prefixes the key in the message (``'plant_simulator.'``).
+    """
+    groups = parameter_groups(node)
+    for key, value in flat.items():
+        if key in groups:
+            raise ConfigError(
+                source,
+                where + key,
+                expected_mapping(f'a mapping of the {key}.* parameters', value),
+            )
+
+
+def count_parameters(tree: Any) -> int:
+    """The leaf values of a loaded parameter file (an array is one parameter)."""
+    if isinstance(tree, Mapping):
+        return sum(count_parameters(value) for value in tree.values())
+    return 1
+
+
+def too_many_parameters(count: int) -> str:
+    """The refusal of a file with ``count`` > :data:`MAX_PARAMETERS` parameters."""
+    return (
+        f'{count} parameters, more than the {MAX_PARAMETERS} a parameter file may hold '
+        '(one rig has about 110)'
+    )
+
+
 def flatten(tree: Mapping[str, Any], *, source: str, prefix: str = '') -> dict[str, Any]:
     """Nested mappings to dotted keys (``{'a': {'b': 1}}`` -> ``{'a.b': 1}``)."""
     flat: dict[str, Any] = {}
@@ -65,19 +176,35 @@ def parse_parameter_tree(document: Any, *, source: str) -> dict[str, dict[str, A
     """A loaded parameter file -> ``{node_name: flat parameters}``, ``/**`` merged into each."""
     if not isinstance(document, Mapping):
         raise ConfigError(
-            source, '<top level>', 'expected a mapping of node names to {ros__parameters: ...}'
+            source,
+            '<top level>',
+            expected_mapping('a mapping of node names to {ros__parameters: ...}', document),
         )
+    count = count_parameters(document)
+    if count > MAX_PARAMETERS:
+        raise ConfigError(source, '<file>', too_many_parameters(count))
     sections: dict[str, dict[str, Any]] = {}
     for node, body in document.items():
-        if (
-            not isinstance(body, Mapping)
-            or set(body) != {'ros__parameters'}
-            or not isinstance(body['ros__parameters'], Mapping)
-        ):
+        if not isinstance(body, Mapping):
+            raise ConfigError(
+                source,
+                str(node),
+                expected_mapping('a mapping with one key, ros__parameters', body),
+            )
+        if set(body) != {'ros__parameters'}:
             raise ConfigError(
                 source, str(node), 'expected exactly one key, ros__parameters, holding a mapping'
             )
-        sections[str(node)] = flatten(body['ros__parameters'], source=source)
+        parameters = body['ros__parameters']
+        if not isinstance(parameters, Mapping):
+            raise ConfigError(
+                source,
+                f'{node}.ros__parameters',
+                expected_mapping('a mapping of parameters', parameters),
+            )
+        flat = flatten(parameters, source=source)
+        check_groups(flat, section_node(str(node)), source=source, where=f'{node}.')
+        sections[str(node)] = flat
     shared = sections.pop('/**', {})
     merged = {}
     for node in set(NODE_NAMES) | set(sections):
@@ -92,25 +219,65 @@ def load_rig_file(path: str | os.PathLike[str]) -> dict[str, dict[str, Any]]:
 
 
 def read_yaml_file(path: Path) -> Any:
-    """A YAML file's data; an unreadable file or a syntax error is one :class:`ConfigError`."""
-    source = str(path)
+    """A YAML file's data; an unreadable, binary or too large file, or a syntax error, is one
+    :class:`ConfigError`."""
+    return parse_yaml(read_text_file(path), source=str(path))
+
+
+def read_text_file(path: str | os.PathLike[str]) -> str:
+    """The UTF-8 text of a rig, scenario or parameter file of at most :data:`MAX_FILE_BYTES`.
+
+    Raises one :class:`ConfigError` (key ``<file>``) for a file that cannot be read, is larger
+    (only that much is read, so a huge file or a device costs nothing), or is not UTF-8 text.
+    """
+    source = os.fspath(path)
     try:
-        text = path.read_text(encoding='utf-8')
+        with open(path, 'rb') as handle:
+            data = handle.read(MAX_FILE_BYTES + 1)
+            if len(data) > MAX_FILE_BYTES:
+                raise ConfigError(source, '<file>', _too_large(handle))
     except OSError as error:
-        raise ConfigError(source, '<file>', f'cannot read: {error.strerror}') from None
-    return parse_yaml(text, source=source)
+        raise ConfigError(source, '<file>', f'cannot read: {error.strerror or error}') from None
+    try:
+        return data.decode('utf-8')
+    except UnicodeDecodeError as error:
+        raise ConfigError(
+            source,
+            '<file>',
+            f'not a text file: byte 0x{data[error.start]:02x} at offset {error.start} is not '
+            'UTF-8 (a YAML file is UTF-8 text; is this a binary file?)',
+        ) from None
+
+
+def _too_large(handle: Any) -> str:
+    try:
+        size = os.fstat(handle.fileno()).st_size
+    except OSError:  # pragma: no cover - fstat of an open file
+        size = 0
+    known = f'{size} bytes, ' if size > MAX_FILE_BYTES else ''  # not a pipe or a device
+    return f'{known}larger than the 1 MiB a rig, scenario or parameter file may be'
+
+
+def yaml_problem(error: yaml.YAMLError) -> tuple[int | None, str]:
+    """The line (1-based, or None) and the one-line problem of a YAML error."""
+    mark = getattr(error, 'problem_mark', None)
+    problem = getattr(error, 'problem', None) or str(error).splitlines()[0]
+    return (mark.line + 1 if mark is not None else None), problem
+
+
+def load_yaml(text: str) -> Any:
+    """YAML text -> data (libyaml's safe loader where PyYAML has it)."""
+    return yaml.load(text, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
 
 
 def parse_yaml(text: str, *, source: str) -> Any:
     """YAML text -> data; a syntax error is one :class:`ConfigError` with its line and problem."""
     try:
-        return yaml.load(text, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
+        return load_yaml(text)
     except yaml.YAMLError as error:
-        mark = getattr(error, 'problem_mark', None)
-        where = f'line {mark.line + 1}' if mark is not None else '<yaml>'
-        raise ConfigError(
-            source, where, f'cannot read as YAML: {getattr(error, "problem", error)}'
-        ) from None
+        line, problem = yaml_problem(error)
+        where = f'line {line}' if line is not None else '<yaml>'
+        raise ConfigError(source, where, f'cannot read as YAML: {problem}') from None
 
 
 def find_config_file(name_or_path: str, directory: Path) -> Path | None:

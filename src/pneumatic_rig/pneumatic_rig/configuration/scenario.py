@@ -36,7 +36,9 @@ from pneumatic_rig_model.reference import Profile, reference_from_parameters
 from pneumatic_rig.configuration.rig_check import check_rig
 from pneumatic_rig.configuration.rig_file import (
     NODE_NAMES,
+    check_groups,
     config_directory,
+    expected_mapping,
     find_config_file,
     flatten,
     load_rig_file,
@@ -100,13 +102,15 @@ def load_scenario(name_or_path: str) -> Scenario:
     path = resolve_scenario(name_or_path)
     source = str(path)
     document = read_yaml_file(path)
-    if (
-        not isinstance(document, Mapping)
-        or set(document) != {'scenario'}
-        or not isinstance(document['scenario'], Mapping)
-    ):
+    if not isinstance(document, Mapping):
+        raise ConfigError(
+            source, '<top level>', expected_mapping('a mapping with one key, scenario', document)
+        )
+    if set(document) != {'scenario'}:
         raise ConfigError(source, '<top level>', 'expected one key, scenario, holding a mapping')
     body = document['scenario']
+    if not isinstance(body, Mapping):
+        raise ConfigError(source, 'scenario', expected_mapping('a mapping', body))
     for key in body:
         if key not in _SCENARIO_KEYS:
             raise ConfigError(
@@ -129,7 +133,9 @@ def load_scenario(name_or_path: str) -> Scenario:
     overrides = body.get('overrides', {}) or {}
     if not isinstance(overrides, Mapping):
         raise ConfigError(
-            source, 'scenario.overrides', 'expected a mapping of node names to parameters'
+            source,
+            'scenario.overrides',
+            expected_mapping('a mapping of node names to parameters', overrides),
         )
     for node, values in overrides.items():
         if node not in NODE_NAMES:
@@ -138,17 +144,21 @@ def load_scenario(name_or_path: str) -> Scenario:
                 f'scenario.overrides.{node}',
                 f'unknown node (known: {", ".join(NODE_NAMES)})',
             )
+        where = f'scenario.overrides.{node}'
         if not isinstance(values, Mapping):
-            raise ConfigError(
-                source, f'scenario.overrides.{node}', 'expected a mapping of parameters'
-            )
-        nodes[node].update(flatten(values, source=source))
+            raise ConfigError(source, where, expected_mapping('a mapping of parameters', values))
+        flat = flatten(values, source=source)
+        check_groups(flat, node, source=source, where=f'{where}.')
+        nodes[node].update(flat)
     reference_tree = body.get('reference')
     if not isinstance(reference_tree, Mapping):
         raise ConfigError(
             source,
             'scenario.reference',
-            'expected a mapping (kind: step | multi_step | sine | multi_sine | ramp, ...)',
+            expected_mapping(
+                'a mapping (kind: step | multi_step | sine | multi_sine | ramp, ...)',
+                reference_tree,
+            ),
         )
     reference_parameters = flatten(reference_tree, source=source, prefix='reference.')
     profile = reference_from_parameters(reference_parameters, source=source, prefix='reference.')
@@ -165,7 +175,7 @@ def load_scenario(name_or_path: str) -> Scenario:
         nodes['plant_simulator'].update(faults_to_parameters(faults))
     paper = body.get('paper', {}) or {}
     if not isinstance(paper, Mapping):
-        raise ConfigError(source, 'scenario.paper', 'expected a mapping')
+        raise ConfigError(source, 'scenario.paper', expected_mapping('a mapping', paper))
     return Scenario(
         name=path.stem,
         path=path,

@@ -7,10 +7,13 @@ importable from here too.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import signal
 import sys
+import threading
+from collections.abc import Iterator
 from typing import Any
 
 import rclpy
@@ -25,8 +28,10 @@ from .node_statistics import (
 )
 
 __all__ = [
+    'StartupInterrupted',
     'fast_now_ns',
     'install_reset_handler',
+    'interruptible_start_up',
     'linger_if_counted',
     'make_executor',
     'on_clock_reset',
@@ -193,42 +198,131 @@ def params_file_error(args: list[str] | None) -> str | None:
     """One line naming the file and the problem if a ``--params-file`` of ``args`` is unusable.
 
     rcl reports a malformed file as an ``RCLError`` from ``rclpy.init`` after an ``[ERROR]``
-    line of its own; checking first gives one clear line instead.
+    line of its own (a binary one as a traceback of this check's YAML reader), and takes
+    minutes over a huge one without letting SIGINT through; checking first gives one clear
+    line instead. Refused, with the ROS-less reader's words and limits
+    (:mod:`pneumatic_rig.configuration.rig_file`): a file that cannot be read, is not UTF-8
+    text, is larger than ``MAX_FILE_BYTES`` (1 MiB: only that much is read), is not YAML,
+    holds more than ``MAX_PARAMETERS`` (10,000) parameters, or has something other than a
+    mapping where the node names, ``ros__parameters`` or a rig node's parameter group
+    (``pid``, ``load``, ...) go; the message says what was found (``got a list``).
     """
-    import yaml
-
     ros_args = _ros_args(list(sys.argv if args is None else args))
     files = [ros_args[k + 1] for k, arg in enumerate(ros_args[:-1]) if arg == '--params-file']
     files += [arg.split('=', 1)[1] for arg in ros_args if arg.startswith('--params-file=')]
     for path in files:
-        try:
-            with open(path, encoding='utf-8') as handle:
-                document = yaml.safe_load(handle)
-        except OSError as error:
-            return f'{path}: cannot read the parameter file ({error.strerror or error})'
-        except yaml.YAMLError as error:
-            where = getattr(error, 'problem_mark', None)
-            line = f' at line {where.line + 1}' if where is not None else ''
-            problem = getattr(error, 'problem', None) or str(error).splitlines()[0]
-            return f'{path}: not valid YAML{line} ({problem})'
-        if not isinstance(document, dict):
-            return f'{path}: expected a mapping of node names to {{ros__parameters: ...}}'
-        for key, section in document.items():
-            if not isinstance(section, dict) or not isinstance(
-                section.get('ros__parameters'), dict
-            ):
-                return (
-                    f'{path}: {key}: expected a mapping with ros__parameters '
-                    '(a mapping of parameters)'
-                )
+        problem = _params_file_problem(path)
+        if problem is not None:
+            return f'{path}: {problem}'
     return None
+
+
+def _params_file_problem(path: str) -> str | None:
+    import yaml
+    from pneumatic_rig_model.errors import ConfigError
+
+    from pneumatic_rig.configuration import rig_file
+
+    try:
+        document = rig_file.load_yaml(rig_file.read_text_file(path))
+    except ConfigError as error:
+        return error.reason
+    except yaml.YAMLError as error:
+        line, problem = rig_file.yaml_problem(error)
+        return f'not valid YAML{f" at line {line}" if line is not None else ""} ({problem})'
+    if not isinstance(document, dict):
+        return rig_file.expected_mapping(
+            'a mapping of node names to {ros__parameters: ...}', document
+        )
+    count = rig_file.count_parameters(document)
+    if count > rig_file.MAX_PARAMETERS:
+        return rig_file.too_many_parameters(count)
+    for key, section in document.items():
+        if not isinstance(section, dict):
+            return f'{key}: ' + rig_file.expected_mapping(
+                'a mapping with ros__parameters', section
+            )
+        if 'ros__parameters' not in section:
+            return f'{key}: expected a mapping with ros__parameters (a mapping of parameters)'
+        parameters = section['ros__parameters']
+        if not isinstance(parameters, dict):
+            return f'{key}.ros__parameters: ' + rig_file.expected_mapping(
+                'a mapping of parameters', parameters
+            )
+        try:
+            rig_file.check_groups(
+                _leaves(parameters), rig_file.section_node(str(key)), source=str(key), where=''
+            )
+        except ConfigError as error:
+            return str(error)
+    return None
+
+
+def _leaves(tree: dict[Any, Any], prefix: str = '') -> dict[str, Any]:
+    """A parameter tree's values by dotted name, as rcl reads them (a key is its text)."""
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            flat.update(_leaves(value, f'{prefix}{key}.'))
+        else:
+            flat[f'{prefix}{key}'] = value
+    return flat
+
+
+class StartupInterrupted(BaseException):
+    """SIGINT arrived while a node was starting (:func:`interruptible_start_up`).
+
+    A ``BaseException``, as ``KeyboardInterrupt``: no ``except Exception`` on the way (rclpy's,
+    a node constructor's, :func:`run_node`'s around ``rclpy.init``) takes it for a failure.
+    """
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        self.name = signal.Signals(signum).name
+        super().__init__(f'interrupted by {self.name}')
+
+
+def _run_pending_signal_handlers() -> None:
+    """Run the Python handlers of signals that arrived during a C call now (they may raise).
+
+    A SIGINT that interrupted a read inside rcl makes that call fail; its handler runs at
+    the next bytecode, which may be in the middle of reporting the failure: this runs it first.
+    """
+    ctypes.pythonapi.PyErr_CheckSignals()
+
+
+@contextlib.contextmanager
+def interruptible_start_up() -> Iterator[None]:
+    """During the block (the params-file pre-check, ``rclpy.init``, building the node), SIGINT
+    raises :class:`StartupInterrupted`, so :func:`run_node` ends with one line.
+
+    The nodes install their SIGINT/SIGTERM handler only when they spin (:func:`spin_nodes`);
+    before, Python's default handler raised ``KeyboardInterrupt`` (a traceback) wherever it
+    landed, or none at all if the process was started with SIGINT ignored. rcl's parameter
+    parser holds the GIL: a SIGINT while it runs takes effect when it returns, which the
+    limits of :func:`params_file_error` keep short (10,000 parameters: 0.12 s here). The
+    previous handler is back after the block. Outside the main thread: no change.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def on_sigint(signum: int, frame: Any) -> None:
+        raise StartupInterrupted(signum)
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> int:
     """The ``main()`` of every rig node: init, build, spin until SIGINT/SIGTERM, clean up.
 
     Exit status 2 with one FATAL line for an unusable parameter file or parameter
-    (:class:`~pneumatic_rig_model.errors.ConfigError`); 1 when a strict node's callback
+    (:class:`~pneumatic_rig_model.errors.ConfigError`); 130 with one line for a SIGINT before
+    the node spins (:func:`interruptible_start_up`); 1 when a strict node's callback
     raised (:mod:`~pneumatic_rig.nodes.callback_guard`: the traceback is logged, then the
     node stops); 0 otherwise (a production node logs its callback errors and lives on).
     """
@@ -241,21 +335,31 @@ def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> 
     reduce_timer_slack()  # before rclpy.init: the middleware's threads inherit it
     install_reset_handler()
     logger = rclpy.logging.get_logger(node_name)
-    problem = params_file_error(args)
-    if problem is not None:
-        logger.fatal(f'cannot start: {problem}')
-        return 2
+    node = None
     try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as error:  # noqa: BLE001 - rclpy's RCLError for arguments rcl refuses
-        logger.fatal(f'cannot start: {str(error).splitlines()[0]}')
-        return 2
-    try:
-        node = node_class()
-    except ConfigError as error:
-        logger.fatal(f'cannot start: {error}')
+        with interruptible_start_up():
+            problem = params_file_error(args)
+            if problem is not None:
+                logger.fatal(f'cannot start: {problem}')
+                return 2
+            try:
+                rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+            except Exception as error:  # noqa: BLE001 - rclpy's RCLError for arguments rcl refuses
+                _run_pending_signal_handlers()  # a SIGINT that made rcl fail: that line instead
+                logger.fatal(f'cannot start: {str(error).splitlines()[0]}')
+                return 2
+            try:
+                node = node_class()
+            except ConfigError as error:
+                logger.fatal(f'cannot start: {error}')
+                rclpy.try_shutdown()
+                return 2
+    except StartupInterrupted as interrupted:
+        logger.warning(f'{interrupted} while starting: not started')
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown()
-        return 2
+        return 128 + interrupted.signum
     status = 0
     try:
         spin_node(node)

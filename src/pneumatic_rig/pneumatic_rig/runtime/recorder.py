@@ -23,12 +23,19 @@ effort; transient local if every publisher is), and :meth:`Recorder.flush` bound
 killed recording loses: it closes the MCAP chunk being filled and hands it to the OS
 (sqlite3: commits), so a SIGKILLed bag is readable up to its last flush
 (:mod:`pneumatic_rig.analysis.bag_recovery` makes it a complete bag again).
+
+A write that fails (the disk full: ``ENOSPC``, sqlite's "database or disk is full") raises
+out of :meth:`Recorder.take_all`, :meth:`~Recorder.flush` or :meth:`~Recorder.close`
+(:data:`WRITE_ERRORS`); :meth:`Recorder.abort` then closes the file without its index (an
+unfinished bag, as a kill leaves it) and :meth:`Recorder.write_failure` is the line to print:
+the bag, what reached the disk, and how to recover it onto another disk.
 """
 
 from __future__ import annotations
 
 import importlib
 import re
+import sqlite3
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,15 +55,26 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from pneumatic_rig.analysis import topics as tp
+from pneumatic_rig.analysis.bag_recovery import is_disk_full
 from pneumatic_rig.nodes.common import fast_now_ns
 from pneumatic_rig.nodes.qos import DEFAULT_QOS_DEPTH, rig_qos
 
-__all__ = ['GraphRecorder', 'Recorder', 'TopicSelection', 'message_class', 'msgtype_of']
+__all__ = [
+    'WRITE_ERRORS',
+    'GraphRecorder',
+    'Recorder',
+    'TopicSelection',
+    'message_class',
+    'msgtype_of',
+]
 
 _STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 _INFINITE = QosTime(9223372036, 854775807)
 _INFINITE_NS = 9223372036854775807
 BAG_VERSION = 8
+#: What a bag write raises when the disk is full (or fails otherwise): the OS's error (MCAP
+#: and the metadata) or sqlite's (sqlite3 storage).
+WRITE_ERRORS = (OSError, sqlite3.Error)
 
 # rclpy's field type names -> .msg primitive names
 _PRIMITIVES = {
@@ -231,6 +249,8 @@ class Recorder:
             self._writer.set_custom_data(key, str(value))
         self._writer.open()
         self._closed = False
+        #: messages per topic on disk at the last :meth:`flush` (at least that much is readable)
+        self.flushed_counts: dict[str, int] = {}
         self._now_ns = fast_now_ns(node.get_clock())
         try:
             for name, msgtype in wanted:
@@ -360,6 +380,7 @@ class Recorder:
         conn = getattr(storage, 'conn', None)
         if conn is not None:  # rosbags Sqlite3Writer
             conn.commit()
+        self.flushed_counts = dict(self.counts)
 
     def close(self) -> None:
         """Stop recording and finish the bag (idempotent)."""
@@ -376,6 +397,56 @@ class Recorder:
             topic.subscription = None
         if getattr(self._writer, 'storage', None) is not None:
             self._writer.close()
+
+    def abort(self) -> None:
+        """Stop recording and close the file without finishing the bag (after a failed write).
+
+        The bag is then unfinished, as a killed recording leaves it: readable up to the last
+        :meth:`flush` and recoverable (``pneumatic-rig record --recover``). Idempotent after
+        :meth:`close` too: a bag that :meth:`close` could not finish (no ``metadata.yaml``)
+        is left unfinished.
+        """
+        self._closed = True
+        for topic in self.topics.values():
+            if topic.subscription is not None:
+                try:
+                    self.node.destroy_subscription(topic.subscription)
+                except Exception:  # noqa: BLE001 - node already destroyed
+                    pass
+                topic.subscription = None
+        try:
+            self._writer.abort()  # closes the file; its buffer cannot be written on a full disk
+        except WRITE_ERRORS:
+            pass
+        (self.path / 'metadata.yaml.tmp').unlink(missing_ok=True)
+
+    def write_failure(self, error: BaseException) -> str:
+        """One line on a write that failed with ``error`` and stopped the recording.
+
+        It names the bag, says how many messages reached the disk (those up to the last
+        :meth:`flush`, at least) and how many came after, and how to recover the bag: on a
+        full disk, onto another one (``--recover BAG --out DIR``).
+        """
+        reason = getattr(error, 'strerror', None) or str(error)
+        flushed = sum(self.flushed_counts.values())
+        topics = sum(1 for n in self.flushed_counts.values() if n)
+        on_topics = f'{topics} topic' + ('s' if topics != 1 else '')
+        later = self.message_count - flushed
+        what = 'the disk is full' if is_disk_full(error) else 'cannot write to the disk'
+        text = (
+            f'{self.path}: {what} ({reason}): recording stopped; the bag is unfinished. '
+            f'{flushed} messages on {on_topics} reached the disk up to the last flush and are '
+            'readable'
+            + (f' (the {later} received after it may be lost)' if later > 0 else '')
+            + '. Recover it'
+        )
+        if is_disk_full(error):
+            return (
+                text + " onto a disk with room (about the bag's size): pneumatic-rig record "
+                f'--recover {self.path} --out OTHER_DISK/{self.path.name}   (or free some '
+                f'space, then: pneumatic-rig record --recover {self.path})'
+            )
+        return text + f' with: pneumatic-rig record --recover {self.path}'
 
     def __enter__(self) -> Recorder:
         return self
