@@ -1,17 +1,20 @@
 """plant_simulator alone against a probe node, over Fast DDS on loopback.
 
-Sim time, ``--params-file``.
+Sim time, ``--params-file``; the gate liveliness in real time (the end of its gate publisher
+as a destroyed publisher; a killed driver process: test/test_driver_failsafe.py).
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from pathlib import Path
 
 import pytest
 from pneumatic_rig.nodes.plant_simulator import PlantSimulator
-from pneumatic_rig.nodes.qos import rig_qos
+from pneumatic_rig.nodes.qos import gate_qos, rig_qos
+from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
 
@@ -118,3 +121,100 @@ def test_gates_drive_the_piston(plant) -> None:  # noqa: ANN001
     assert got['chamber_b/pressure'][-1].fluid_pressure < 6.9e5  # meter-out exhaust: slow
     assert last.position[0] > 0.0705 and last.velocity[0] > 0.0
     assert node.supply_air_mass_kg > 0.0
+
+
+# ------------------------------------------------------------------------ one sample per stamp
+
+
+def test_one_sample_per_stamp_under_a_1khz_clock(plant) -> None:  # noqa: ANN001
+    """/clock at 1 kHz, mostly several steps before the plant's timer runs: rcl then calls the
+    late timer more than once at one instant (its next call moved to now itself, not past it);
+    the plant published that sample again, same stamp, same values. One sample per stamp."""
+    h, node, got, *_ = plant
+    for k in range(1, 601):
+        h.publish_clock(k * 1_000_000, settle=0 if k % 3 else 4)
+    h.spin_for(0.5)
+    for topic in ('encoder/position', 'piston/state'):
+        stamps = Counter(_stamp(m) for m in got[topic])
+        assert len(stamps) > 50, topic
+        assert [t for t, n in stamps.items() if n > 1] == [], topic
+    assert node.samples <= 600
+
+
+def test_every_encoder_stamp_of_a_lockstep_bag_is_unique(tmp_path: Path, ros_domain_id) -> None:  # noqa: ANN001
+    from pneumatic_rig.configuration.params_file import node_parameters
+    from pneumatic_rig.configuration.scenario import load_scenario
+    from pneumatic_rig.runtime.lockstep import Lockstep
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    nodes = node_parameters(load_scenario('laship_step_10mm'))
+    nodes['reference'].update({'reference.step_time_s': 0.05, 'reference.final_value': 0.075})
+    with Lockstep([('', nodes)], bag_path=tmp_path / 'bag', domain_id=ros_domain_id) as run:
+        run.run(0.3)
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(tmp_path / 'bag') as reader:
+        connections = [c for c in reader.connections if c.topic == '/encoder/position']
+        stamps = [
+            _stamp(store.deserialize_cdr(data, c.msgtype))
+            for c, _, data in reader.messages(connections=connections)
+        ]
+    assert len(stamps) == 300 and len(set(stamps)) == 300
+
+
+# ----------------------------------------------------------------- gate liveliness (real time)
+
+
+def _rosout(h) -> list[Log]:  # noqa: ANN001
+    logs: list[Log] = []
+    qos = QoSProfile(
+        depth=1000,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+    h.probe.create_subscription(Log, '/rosout', logs.append, qos)
+    return logs
+
+
+@pytest.fixture
+def real_time_plant(ros):  # noqa: ANN001, ANN201
+    """The plant in real time (its gates watched) and a gate publisher offering the driver's
+    lease, in a context of its own (a participant, as a driver process is)."""
+    h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
+    logs = _rosout(h)
+    node = h.add(PlantSimulator(context=h.context))
+    driver = ros()  # another participant in the same domain
+    gate = driver.probe.create_publisher(Bool, 'valve_a/gate', gate_qos(10, 0.02))
+    assert h.spin_until(lambda: gate.get_subscription_count() >= 1)
+    return h, node, logs, driver, gate
+
+
+def test_the_valve_of_a_gate_publisher_that_is_gone_is_de_energised(real_time_plant) -> None:  # noqa: ANN001
+    h, node, logs, driver, gate = real_time_plant
+    gate.publish(Bool(data=True))
+    assert h.spin_until(lambda: node._gates[0, 0])
+    driver.probe.destroy_publisher(gate)  # no publisher of valve_a/gate alive any more
+    assert h.spin_until(lambda: not node._gates[0, 0])
+    assert node.driver_losses == 1
+    h.spin_for(0.2)
+    lost = [m.msg for m in logs if m.level == Log.WARN and 'no publisher alive' in m.msg]
+    assert len(lost) == 1 and lost[0].startswith('valve_a/gate'), lost
+    # a new publisher (a restarted driver): off until it says otherwise, then followed
+    again = driver.probe.create_publisher(Bool, 'valve_a/gate', gate_qos(10, 0.02))
+    assert h.spin_until(lambda: again.get_subscription_count() >= 1)
+    h.spin_for(0.2)
+    assert not node._gates[0, 0]
+    again.publish(Bool(data=True))
+    assert h.spin_until(lambda: node._gates[0, 0])
+    assert not node._gates[0, 1]  # valve b: never energised
+
+
+def test_a_gate_publisher_without_liveliness_is_refused_with_an_error(real_time_plant) -> None:  # noqa: ANN001
+    h, node, logs, driver, _ = real_time_plant
+    plain = driver.probe.create_publisher(Bool, 'valve_b/gate', rig_qos())
+    assert h.spin_until(
+        lambda: any(m.level == Log.ERROR and 'incompatible QoS' in m.msg for m in logs)
+    )
+    assert plain.get_subscription_count() == 0
+    errors = [m.msg for m in logs if m.level == Log.ERROR]
+    assert len(errors) == 1 and 'gate_liveliness_lease_s' in errors[0], errors

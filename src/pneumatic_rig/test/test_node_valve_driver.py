@@ -1,6 +1,7 @@
 """valve_driver alone against a probe node.
 
-PWM edge timing (sim time), fail-safe timing (real time), parameters.
+PWM edge timing (sim time), fail-safe timing (real time), parameters, the gate states
+published at start, fail-safe and restart, time jumps, the smallest period, two commanders.
 """
 
 from __future__ import annotations
@@ -8,9 +9,15 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import pytest
+from pneumatic_rig.configuration.node_parameters import VALVE_DRIVER_PARAMETERS, by_name
 from pneumatic_rig.nodes.qos import rig_qos
-from pneumatic_rig.nodes.valve_driver import ValveDriver
+from pneumatic_rig.nodes.valve_driver import MAX_EDGES_PER_CALLBACK, ValveDriver
+from pneumatic_rig_model.pwm import Pwm
+from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool, Float64
 
 LASHIP = Path(__file__).resolve().parents[3] / 'config' / 'laship.yaml'
@@ -87,6 +94,7 @@ def test_edges_at_the_pwm_timing_in_sim_time(ros) -> None:  # noqa: ANN001
     h.spin_for(0.05)
     edges = gates['a']
     expected = [
+        (1_000_000, False),  # the state of both gates at the first command (the start)
         (10_000_000, True),
         (13_000_000, False),
         (20_000_000, True),
@@ -100,7 +108,7 @@ def test_edges_at_the_pwm_timing_in_sim_time(ros) -> None:  # noqa: ANN001
     assert all(
         0 <= ts - exp < 2 for (ts, _), (exp, _) in zip(edges, expected, strict=True)
     )  # ns-rounded up
-    assert gates['b'] == []
+    assert gates['b'] == [(1_000_000, False)]
 
 
 def test_fail_safe_de_energises_both_valves_after_the_timeout(ros) -> None:  # noqa: ANN001
@@ -202,3 +210,203 @@ def test_a_late_subscriber_hears_an_energised_gate(ros) -> None:  # noqa: ANN001
 
     assert h.spin_until(keep_commanding, 30.0), 'the late subscriber heard nothing'
     assert late == [True]
+
+
+# ------------------------------------------------------------------ sim-time stepping helpers
+
+
+def _step_to_due_timers(h, node, duty, t: int, end: int, duties: dict[str, float]) -> int:  # noqa: ANN001
+    """Step ``/clock`` from ``t`` to ``end`` [ns] to each instant a timer of ``node`` is due,
+    as the lockstep clock owner does, commanding ``duties`` at every step; the new time."""
+    while t < end:
+        lefts = [tm.time_until_next_call() for tm in node.timers]
+        due = min((t + max(left, 0) for left in lefts if left is not None), default=end)
+        t = min(due, end) if due > t else t + 1
+        _clock_and_command(h, duty, t, duties)
+    return t
+
+
+def _clock_and_command(h, duty, t: int, duties: dict[str, float]) -> None:  # noqa: ANN001
+    h.sim_now = t
+    h.publish_clock(t)
+    for v, value in duties.items():
+        duty[v].publish(Float64(data=value))
+    h.spin_for(0.002)
+
+
+def _until_quiet(h, gates: dict[str, list], quiet_s: float = 0.3) -> None:  # noqa: ANN001
+    """Spin until three spins of ``quiet_s`` in a row brought no gate message (at most 2 min)."""
+    end = time.monotonic() + 120.0
+    quiet = 0
+    while quiet < 3 and time.monotonic() < end:
+        heard = len(gates['a']) + len(gates['b'])
+        h.spin_for(quiet_s)
+        quiet = quiet + 1 if len(gates['a']) + len(gates['b']) == heard else 0
+
+
+def _rosout(h) -> list[Log]:  # noqa: ANN001
+    logs: list[Log] = []
+    qos = QoSProfile(
+        depth=1000,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+    h.probe.create_subscription(Log, '/rosout', logs.append, qos)
+    return logs
+
+
+def _warnings(logs: list[Log], text: str) -> list[str]:
+    return [log.msg for log in logs if log.level == Log.WARN and text in log.msg]
+
+
+# --------------------------------------------------------- gate states at start, fail-safe, reset
+
+
+def test_both_gates_are_published_off_at_start_fail_safe_and_restart_whatever_is_commanded(
+    ros,  # noqa: ANN001
+) -> None:
+    """Duty 0 on valve a only: nothing would ever switch, yet every subscriber hears both gates
+    off once when the driver starts (its first command), fails safe and restarts (the clock
+    jumps back), e.g. a plant whose valve a driver killed while energised left open."""
+    h, node, gates, duty = _setup(ros, sim=True, command_timeout_s=0.05, pwm__period_s=0.01)
+    t = 1_000_000
+    for _ in range(5):
+        _clock_and_command(h, duty, t, {'a': 0.0})
+        t += 1_000_000
+    assert h.spin_until(lambda: gates['a'] and gates['b'])
+    h.spin_for(0.1)
+    assert gates == {'a': [(1_000_000, False)], 'b': [(1_000_000, False)]}  # once, at the start
+    while t < 70_000_000:  # no more commands: the fail-safe (b was never commanded)
+        t += 5_000_000
+        _clock_and_command(h, duty, t, {})
+    assert h.spin_until(lambda: node.failsafe_count == 1 and len(gates['b']) == 2)
+    _clock_and_command(h, duty, 10_000_000, {})  # back to 10 ms: a restart
+    assert h.spin_until(lambda: node.resets == 1 and len(gates['a']) == 3 and len(gates['b']) == 3)
+    h.spin_for(0.1)
+    assert [state for _, state in gates['a'] + gates['b']] == [False] * 6
+
+
+# ------------------------------------------------------------------- time jumps, edge storms
+
+
+def test_a_clock_jump_of_an_hour_resumes_at_the_new_time_without_replaying_the_edges(
+    ros,  # noqa: ANN001
+) -> None:
+    """Period 10 ms, duty 0.5 on both valves, then /clock an hour on (within the fail-safe
+    timeout, so that the edges are what the driver has to handle): before, it sent every edge
+    of the hour (720,000 a valve); now the state of each gate, the skipped time logged once,
+    and the PWM goes on from the next period start after the jump."""
+    h, node, gates, duty = _setup(ros, sim=True, pwm__period_s=0.01, command_timeout_s=3600.0)
+    logs = _rosout(h)
+    both = {'a': 0.5, 'b': 0.5}
+    _clock_and_command(h, duty, 1_000_000, both)
+    _step_to_due_timers(h, node, duty, 1_000_000, 45_000_000, both)
+    assert h.spin_until(lambda: len(gates['a']) >= 8 and len(gates['b']) >= 8)
+    heard = {v: len(gates[v]) for v in 'ab'}
+    published = node.statistics.published
+    sent = {v: published[node._pub_key[v]] for v in 'ab'}
+    jump = 3_600_044_500_000  # an hour on from the last command (45 ms), mid-period
+    _clock_and_command(h, duty, jump, both)
+    _until_quiet(h, gates)
+    # one message a valve, not thousands: the current state
+    assert {v: published[node._pub_key[v]] - sent[v] for v in 'ab'} == {'a': 1, 'b': 1}
+    assert all([state for _, state in gates[v][heard[v] :]] == [False] for v in 'ab')
+    assert node.skips == 1 and node.skipped_s == pytest.approx(3600.0, abs=0.1)
+    assert node.failsafe_count == 0
+    _step_to_due_timers(h, node, duty, jump, jump + 40_000_000, both)
+    assert h.spin_until(lambda: any(state for _, state in gates['a'][heard['a'] :]))
+    h.spin_for(0.1)
+    for v in 'ab':  # followed again from the next period start (10 ms multiples, ns-rounded up)
+        ons = [ts for ts, state in gates[v][heard[v] :] if state]
+        assert ons and all((ts + 1) % 10_000_000 <= 2 for ts in ons), ons
+        assert ons[0] == pytest.approx(jump + 5_500_000, abs=2)
+    assert len(_warnings(logs, 'skipped (clock jump or stall)')) == 1
+
+
+def test_the_smallest_declared_period_keeps_the_node_responsive(ros) -> None:  # noqa: ANN001
+    """pwm.period_s at its declared minimum, duty 0.5, /clock at 1 kHz (a coarse clock for
+    such a period, as a bag played with --clock gives): each step publishes a bounded number
+    of edges, and the parameter service answers. (At the old minimum, 10 us, a step was 100
+    periods: 200 edges a callback; in real time the driver livelocked.)"""
+    period = by_name(VALVE_DRIVER_PARAMETERS)['pwm.period_s'].minimum
+    Pwm(period)  # the core takes it
+    h, node, gates, duty = _setup(ros, sim=True, pwm__period_s=period)
+    client = AsyncParameterClient(h.probe, 'valve_driver')
+    assert h.spin_until(client.services_are_ready)
+    published = node.statistics.published
+    keys = {v: node._pub_key[v] for v in 'ab'}
+    most = 0
+    for k in range(1, 301):
+        before = {v: published[keys[v]] for v in 'ab'}
+        _clock_and_command(h, duty, k * 1_000_000, {'a': 0.5, 'b': 0.5})
+        most = max(most, *(published[keys[v]] - before[v] for v in 'ab'))
+        if k == 150:
+            future = client.get_parameters(['pwm.period_s'])
+            assert h.spin_until(future.done, 30.0)
+            assert future.result().values[0].double_value == period
+    assert 0 < most <= MAX_EDGES_PER_CALLBACK + 1
+    assert h.spin_until(lambda: len(gates['a']) > 100)  # the valves do pulse
+    assert {state for _, state in gates['a']} == {False, True}
+
+
+# ------------------------------------------------------------------------- two commanders
+
+
+def test_a_second_publisher_on_a_duty_topic_is_warned_about_once(ros) -> None:  # noqa: ANN001
+    h, node, _, duty = _setup(ros, sim=True)
+    logs = _rosout(h)
+    second = h.probe.create_publisher(Float64, 'valve_a/duty_cycle', rig_qos())
+    assert h.spin_until(lambda: second.get_subscription_count() >= 1)
+    h.publish_clock(1_000_000)
+    for _ in range(350):  # look-ups at commands 1, 101, 201, 301
+        duty['a'].publish(Float64(data=0.3))
+        second.publish(Float64(data=0.6))
+        duty['b'].publish(Float64(data=0.0))
+        h.spin_for(0.001)
+    assert h.spin_until(lambda: _warnings(logs, 'duty_cycle: 2 publishers'), 30.0)
+    h.spin_for(0.2)
+    warnings = _warnings(logs, 'duty_cycle: 2 publishers')
+    assert len(warnings) == 1 and warnings[0].startswith('valve_a/duty_cycle'), warnings
+
+
+# ------------------------------------------------------------- the core's steady fast-forward
+
+
+def test_a_steady_gate_costs_one_step_however_long_and_matches_the_period_loop(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """What keeps a driver callback bounded when no edge is due (duty 0 or 1 for an hour at
+    1 ms): Pwm.advance crosses periods that latch a constant gate in one step, to exactly the
+    state the period by period loop reaches (random duties, periods, resets and advances)."""
+    import random
+
+    import pneumatic_rig_model.pwm as pwm_module
+
+    def trace(seed: int, fast: bool) -> list[object]:
+        if not fast:
+            monkeypatch.setattr(pwm_module, '_constant', lambda *_: False)
+        rng = random.Random(seed)
+        pwm = Pwm(0.02, min_pulse_width_s=rng.choice([0.0, 0.002]))
+        t, out = 0.0, []
+        for _ in range(1500):
+            action = rng.random()
+            if action < 0.4:
+                pwm.set_duty_cycle(rng.choice([0.0, 1.0, rng.random(), 0.05, 0.95, 0.01]))
+            elif action < 0.43:
+                pwm.period_s = rng.choice([0.01, 0.02, 0.033])
+            elif action < 0.45:
+                pwm.reset(t)
+            else:
+                t += rng.choice([rng.random() * 0.03, 0.0, rng.random() * 3.0, 0.02])
+                out.append(pwm.advance(t))
+            out.append(tuple(getattr(pwm, name) for name in Pwm.__slots__))  # the whole state
+            out.append(pwm.next_edge_s())
+        monkeypatch.undo()
+        return out
+
+    for seed in range(10):
+        assert trace(seed, fast=True) == trace(seed, fast=False), seed
+    pwm = Pwm(1e-3)
+    pwm.set_duty_cycle(1.0)
+    assert pwm.advance(3600.0) == [(0.0, True)]
+    assert pwm.next_period_start_s == pytest.approx(3600.001) and pwm.gate

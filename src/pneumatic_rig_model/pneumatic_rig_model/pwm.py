@@ -18,6 +18,11 @@ effect, see :attr:`Pwm.period_s`). With the duty ``d`` latched at ``s_k``:
 ``d = 0`` is always off, ``d = 1`` always on. Edge times are computed from the period
 index, never by accumulating increments, so they are exact to float precision however
 long the run. Only real changes of the gate are reported as edges.
+
+Periods that latch the same constant gate (duty 0 or 1, or a pulse or gap dropped by the
+minimum width) are crossed in one step of :meth:`Pwm.advance`, to the state the period by
+period loop reaches: an advance over an hour at duty 1 costs what one period does (with
+pulses an advance still costs a step a period; a caller bounds how far it advances).
 """
 
 from __future__ import annotations
@@ -234,6 +239,12 @@ class Pwm:
             if on != gate:
                 gate = on
                 edges.append((start, on))
+            if next_start <= t_end_s and _constant(duty, period, self._min_pulse):
+                # every later period latches the same constant gate: no edge up to t_end; on
+                # to the last period start <= t_end, with the start times of the loop
+                k = _last_period_at_or_before(anchor, period, k, t_end_s)
+                self._k = k
+                next_start = anchor + (k + 1) * period
         self._gate = gate
         self._t_off = t_off
         self._next_start = next_start
@@ -288,6 +299,31 @@ def _latch(
     if t_off >= next_start:  # gap shorter than float resolution
         return True, _INF
     return True, t_off
+
+
+def _constant(duty: float, period: float, min_pulse: float) -> bool:
+    """Whether ``duty`` latches the same gate in every period (no float-resolution case).
+
+    Duty 0 or 1, or the on-pulse or the off-gap shorter than the minimum width (the first
+    two cases of :func:`_latch`, which do not depend on the period index).
+    """
+    on_time = duty * period
+    return duty <= 0.0 or duty >= 1.0 or on_time < min_pulse or period - on_time < min_pulse
+
+
+def _last_period_at_or_before(anchor: float, period: float, k: int, t_s: float) -> int:
+    """The largest period index ``j >= k`` whose start ``anchor + j * period`` is <= ``t_s``.
+
+    The starts are computed as :meth:`Pwm.advance` computes them; period ``k`` starts at or
+    before ``t_s``.
+    """
+    j = max(k, math.floor((t_s - anchor) / period))
+    # guard the rounding of the division
+    while j > k and anchor + j * period > t_s:
+        j -= 1
+    while anchor + (j + 1) * period <= t_s:
+        j += 1
+    return j
 
 
 def _check_period(period_s: float) -> float:

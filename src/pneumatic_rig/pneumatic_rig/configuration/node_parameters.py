@@ -490,6 +490,22 @@ PLANT_NODE_SPECS: tuple[ParameterSpec, ...] = (
         'publish_rate_hz, as the rig',
         False,
     ),
+    # the lease the gate subscriptions request: DDS declares a publisher gone this long after
+    # its last liveliness assertion; it must be >= the lease the driver offers (else no match)
+    d(
+        'gate_liveliness_lease_s',
+        'Real time: a valve whose gate publisher (the valve driver) asserts no DDS liveliness '
+        'within this is de-energised until a driver is alive again [s]; >= the valve '
+        "driver's gate_liveliness_lease_s, else the gates are not matched; 0: not watched "
+        '(any gate publisher matches). 50 ms, like the watchdog of a hardware valve driver: '
+        'a valve of a dead driver closes within 1.5 LASHIP PWM periods, and 2.5 of the '
+        "driver's 20 ms leases keep a scheduling hiccup of a loaded machine from passing for "
+        'a dead driver. Not watched under use_sim_time: liveliness runs on the wall clock, '
+        "and a lockstep run's pace is not the driver's health",
+        0.05,
+        minimum=0.0,
+        maximum=10.0,
+    ),
     QOS_DEPTH,
 )
 
@@ -637,12 +653,19 @@ CONTROLLER_PARAMETERS: tuple[ParameterSpec, ...] = (
 # ---------------------------------------------------------------------------- valve_driver
 
 VALVE_DRIVER_PARAMETERS: tuple[ParameterSpec, ...] = (
+    # the smallest period is what the node can serve: every edge is a timer callback and a
+    # message to the plant, up to four a period for the two valves
     d(
         'pwm.period_s',
-        'PWM period [s]; a change takes effect at the next period start',
+        'PWM period [s]; a change takes effect at the next period start; longer than '
+        'pwm.min_pulse_width_s. At least 1 ms, what the node can serve: every edge is a '
+        'timer callback and a message (up to 4 a period for the two valves, some 0.1 ms of '
+        'Python each), so at 1 ms and duty 0.5 the driver takes about 2/3 of a core, its '
+        'parameter services still answered; on/off solenoid valves switch in milliseconds '
+        'anyway',
         0.033,
         read_only=False,
-        minimum=1.0e-5,
+        minimum=1.0e-3,
         maximum=10.0,
     ),
     d(
@@ -659,6 +682,17 @@ VALVE_DRIVER_PARAMETERS: tuple[ParameterSpec, ...] = (
         read_only=False,
         minimum=1.0e-4,
         maximum=3600.0,
+    ),
+    d(
+        'gate_liveliness_lease_s',
+        'Liveliness lease the gate publishers offer [s] (DDS AUTOMATIC liveliness, asserted '
+        'by the middleware every 2/3 of it whatever the callbacks do): a plant requesting a '
+        'lease >= it de-energises the valves of a driver that stops asserting (killed, '
+        "stopped); <= the plant's gate_liveliness_lease_s, else the gates are not matched. "
+        "20 ms: three assertions within the plant's 50 ms",
+        0.02,
+        minimum=1.0e-3,
+        maximum=10.0,
     ),
     QOS_DEPTH,
 )

@@ -5,17 +5,34 @@ integrated in one kernel call), :class:`pneumatic_rig_model.sensors.SensorSuite`
 fault model :mod:`pneumatic_rig_model.faults`. Per cylinder (topics relative to the node's
 namespace, under the cylinder's namespace when there are several):
 
-* ``valve_a/gate``, ``valve_b/gate`` (std_msgs/Bool): a gate message first integrates the
-  plant up to the node's ``now`` with the gates held so far, then switches the gate: the
-  edge takes effect at the instant it is received (exactly at the PWM edge in lockstep).
+* ``valve_a/gate``, ``valve_b/gate`` (std_msgs/Bool): a gate message that changes the gate
+  first integrates the plant up to the node's ``now`` with the gates held so far, then
+  switches the gate: the edge takes effect at the instant it is received (exactly at the
+  PWM edge in lockstep); one that repeats the state changes nothing.
+* A dead valve driver releases its valves (real time, ``gate_liveliness_lease_s`` > 0): the
+  gate subscriptions request DDS liveliness with that lease
+  (:func:`~pneumatic_rig.nodes.qos.gate_qos`; a gate publisher must offer a lease at most
+  as long, as the valve driver does). Gates are edges only, so without it a driver killed
+  while a valve is energised would leave the valve open for good. When no publisher of a
+  gate is alive any more (killed, stopped, starved longer than the lease) the plant
+  de-energises that valve at once and logs it once; when one is alive again it follows the
+  gates again: the state last received if the publisher that lapsed came back (a stalled
+  driver), off if it is a new one (a restarted driver, which has sent nothing yet). A gate
+  message also counts as a sign of life. Under ``use_sim_time`` the gates are not watched
+  (liveliness runs on the wall clock; in lockstep the driver is alive all along).
 * a timer at ``1 / publish_rate_hz`` integrates from the last time to ``now`` and
   publishes ``encoder/position``, ``chamber_a/pressure``, ``chamber_b/pressure``,
   ``supply/pressure`` (the supply actually delivered: ``supply_pressure_pa``, or a supply
   fault's value while it lasts) and the ground truth ``piston/state``, all stamped ``now``
-  (the ROS time at which the values hold). ``piston/state`` has three joints:
-  ``piston`` (position [m], velocity [m/s], effort = net pneumatic force [N]) and
-  ``valve_a``, ``valve_b`` (position = spool opening, 0 = de-energised position ..
-  1 = energised; velocity and effort 0), so stuck and slow valves show in the bag.
+  (the ROS time at which the values hold). One sample per stamp: a tick at the instant of
+  the last sample is skipped. Under sim time rcl calls a timer more than once at one
+  instant: one called late by a whole number of periods (``/clock`` stepped on before the
+  timer ran) gets its next call at ``now`` itself (``rcl_timer_call`` skips ahead only while
+  the next call is < now), so it is ready again before the clock moves; the plant published
+  that sample again, same stamp, same values. ``piston/state`` has three joints: ``piston``
+  (position [m], velocity [m/s], effort = net pneumatic force [N]) and ``valve_a``,
+  ``valve_b`` (position = spool opening, 0 = de-energised position .. 1 = energised;
+  velocity and effort 0), so stuck and slow valves show in the bag.
 
 Many cylinders: ``cylinders`` (N, read-only) cylinders with identical parameters, cylinder
 k under ``cylinder_namespaces[k]`` (default ``rig1`` .. ``rigN``; one cylinder: the node's
@@ -77,6 +94,7 @@ from pneumatic_rig_model.plant import (
 from pneumatic_rig_model.plant_parameters import PlantParameters
 from pneumatic_rig_model.sensors import SensorParameters, SensorSuite
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
@@ -92,7 +110,7 @@ from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
 from .common import fast_now_ns, on_clock_reset, run_node, stamp
 from .node_statistics import NodeStatistics, TickTiming
-from .qos import rig_qos
+from .qos import gate_qos, rig_qos
 
 NODE_NAME = 'plant_simulator'
 JOINT_NAME = 'piston'
@@ -243,6 +261,8 @@ class PlantSimulator(Node):
         self.samples = 0
         self.skipped_s = 0.0
         self.resets = 0
+        self.driver_losses = 0  # gate publishers found not alive (liveliness)
+        self._last_sample_ns: int | None = None  # the stamp of the last sample published
         self.fault_events: list[dict[str, Any]] = []
         self._ticks = TickTiming(self._period_ns)  # late ticks, the longest gap, time spent
         self.statistics = NodeStatistics(
@@ -254,7 +274,17 @@ class PlantSimulator(Node):
         self._active_plant: tuple[int, ...] = ()
         self._active: tuple[int, ...] = ()
 
-        qos = rig_qos(self.get_parameter('qos_depth').value)
+        depth = self.get_parameter('qos_depth').value
+        qos = rig_qos(depth)
+        lease_s = self.get_parameter('gate_liveliness_lease_s').value
+        sim_time = self.get_parameter('use_sim_time').value
+        self._lease_s = lease_s if lease_s > 0.0 and not sim_time else 0.0
+        gate_subscription_qos = gate_qos(depth, self._lease_s)
+        # per cylinder and valve: the gate last received, and whether a publisher of it is
+        # alive (or not known dead: before any event, and always when not watched)
+        self._gate_heard = np.zeros((count, 2), dtype=np.bool_)
+        self._driver_alive = np.ones((count, 2), dtype=np.bool_)
+        self._incompatible_logged: set[str] = set()
         publisher = self.statistics.publisher  # counted topics
         for cyl in self.cylinders:
             ns = cyl.namespace
@@ -267,18 +297,14 @@ class PlantSimulator(Node):
                 p.topic_name
                 for p in (cyl.pub_encoder, cyl.pub_pa, cyl.pub_pb, cyl.pub_supply, cyl.pub_state)
             )
-            self.create_subscription(
-                Bool,
-                _topic(ns, 'valve_a/gate'),
-                lambda m, k=cyl.index: self._on_gate(k, 0, m),
-                qos,
-            )
-            self.create_subscription(
-                Bool,
-                _topic(ns, 'valve_b/gate'),
-                lambda m, k=cyl.index: self._on_gate(k, 1, m),
-                qos,
-            )
+            for valve, name in enumerate(('valve_a/gate', 'valve_b/gate')):
+                self.create_subscription(
+                    Bool,
+                    _topic(ns, name),
+                    lambda m, k=cyl.index, v=valve: self._on_gate(k, v, m),
+                    gate_subscription_qos,
+                    event_callbacks=self._gate_events(cyl.index, valve, _topic(ns, name)),
+                )
         self._only_subscribed = self.get_parameter('publish_only_subscribed').value
         self._wanted_every = max(1, round(0.1 * rate))  # samples between subscription look-ups
         self._set_faults(faults, self._origin_ns)
@@ -288,10 +314,28 @@ class PlantSimulator(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
         where = f'{count} cylinders ({", ".join(namespaces)})' if count > 1 else 'one cylinder'
+        watched = (
+            f', valves released {self._lease_s} s after their driver is gone'
+            if self._lease_s
+            else ''
+        )
         self.get_logger().info(
             f'plant ready: {where}, {self.plant_parameters.wiring}, '
             f'x0 = {self.plant_parameters.initial_position_m} m, '
-            f'publishing at {rate} Hz' + (f', {len(self.faults)} faults' if self.faults else '')
+            f'publishing at {rate} Hz'
+            + (f', {len(self.faults)} faults' if self.faults else '')
+            + watched
+        )
+
+    def _gate_events(
+        self, index: int, valve: int, topic: str
+    ) -> SubscriptionEventCallbacks | None:
+        """The liveliness and QoS events of a gate subscription (None: gates not watched)."""
+        if not self._lease_s:
+            return None
+        return SubscriptionEventCallbacks(
+            liveliness=lambda info: self._on_gate_liveliness(index, valve, topic, info),
+            incompatible_qos=lambda info: self._on_gate_incompatible(topic, info),
         )
 
     # -- faults ----------------------------------------------------------------------
@@ -443,6 +487,17 @@ class PlantSimulator(Node):
     @guarded('valve gate of cylinder {0}')
     def _on_gate(self, index: int, valve: int, msg: Bool) -> None:
         self.callback_count += 1
+        state = bool(msg.data)
+        self._gate_heard[index, valve] = state
+        if not self._driver_alive[index, valve]:  # a gate message: its publisher is alive
+            self._driver_alive[index, valve] = True
+            self._log_driver_back(index, valve)
+        self._switch_gate(index, valve, state)
+
+    def _switch_gate(self, index: int, valve: int, state: bool) -> None:
+        """Set a gate at the node's now: the plant integrated up to now first, if it changes."""
+        if bool(self._gates[index, valve]) == state:
+            return
         now_ns = self._now_ns()
         if self._changes_ns and self._changes_ns[0] <= now_ns:
             self._advance_to(now_ns)  # a fault instant on the way: every cylinder through it
@@ -451,13 +506,60 @@ class PlantSimulator(Node):
             self._integrate_cylinder(index, now_ns)
         else:
             self._integrate(now_ns)
-        self._gates[index, valve] = bool(msg.data)
+        self._gates[index, valve] = state
+
+    @guarded('gate liveliness of cylinder {0}')
+    def _on_gate_liveliness(self, index: int, valve: int, topic: str, info: Any) -> None:
+        """A gate publisher lost or regained liveliness (see the module docstring)."""
+        self.callback_count += 1
+        alive = bool(self._driver_alive[index, valve])
+        if info.alive_count == 0:
+            if not alive:
+                return
+            self._driver_alive[index, valve] = False
+            self.driver_losses += 1
+            self._switch_gate(index, valve, False)
+            self.get_logger().warning(
+                f'{topic}: no publisher alive (its valve driver killed or stopped? no '
+                f'liveliness within {self._lease_s} s): valve {"ab"[valve]} de-energised'
+            )
+            return
+        if alive:
+            return
+        self._driver_alive[index, valve] = True
+        if info.not_alive_count_change >= 0:
+            # a new publisher, not the one that lapsed: it has sent nothing yet, so off
+            self._gate_heard[index, valve] = False
+        self._switch_gate(index, valve, bool(self._gate_heard[index, valve]))
+        self._log_driver_back(index, valve)
+
+    def _log_driver_back(self, index: int, valve: int) -> None:
+        topic = _topic(self.cylinders[index].namespace, f'valve_{"ab"[valve]}/gate')
+        self.get_logger().info(f'{topic}: a publisher is alive again: following its gates')
+
+    @guarded('gate QoS of {0}')
+    def _on_gate_incompatible(self, topic: str, info: Any) -> None:
+        """A gate publisher this subscription cannot match (logged once per topic)."""
+        self.callback_count += 1
+        if topic in self._incompatible_logged:
+            return
+        self._incompatible_logged.add(topic)
+        policy = getattr(info.last_policy_kind, 'name', info.last_policy_kind)
+        self.get_logger().error(
+            f'{topic}: a publisher offers incompatible QoS ({policy}); its gates are not '
+            f'heard. This plant requests liveliness with a lease of {self._lease_s} s '
+            '(gate_liveliness_lease_s): a gate publisher must offer AUTOMATIC liveliness with '
+            "a lease no longer (the valve driver's gate_liveliness_lease_s), or set the "
+            "plant's to 0"
+        )
 
     @guarded('plant step')
     def _on_timer(self) -> None:
         self.callback_count += 1
         t0 = time.perf_counter_ns()
         now_ns = self._now_ns()
+        if now_ns == self._last_sample_ns:
+            return  # a second call at the instant of the last sample (see the module docstring)
         # the clock went back without a jump callback (system time): go on from here
         if now_ns < self._last_ns:
             self._set_time(now_ns)
@@ -469,6 +571,7 @@ class PlantSimulator(Node):
                 self._set_time(now_ns)
         self._advance_to(now_ns)
         self._publish(now_ns)
+        self._last_sample_ns = now_ns
         self._ticks.tick(now_ns, time.perf_counter_ns() - t0)
 
     @guarded('clock reset')
@@ -478,7 +581,9 @@ class PlantSimulator(Node):
         self._origin_ns = now_ns
         self._set_time(now_ns)
         self._ticks.restart()
+        self._last_sample_ns = None
         self._gates[:] = False
+        self._gate_heard[:] = False
         self._set_faults(self.faults, now_ns)
         self.array.reset()
         for cyl in self.cylinders:
@@ -602,6 +707,7 @@ class PlantSimulator(Node):
             'skipped_s': self.skipped_s,
             'fault_events': list(self.fault_events),
             'resets': self.resets,
+            'driver_losses': self.driver_losses,
             'final_position_m': [float(x) for x in self._states[:, S_POSITION]],
             'air_consumption_kg': [float(m) for m in self._states[:, S_SUPPLY_MASS]],
         }

@@ -11,14 +11,30 @@ register latched at each period start; LASHIP period 0.033 s):
   re-armed timer per valve fires at the next edge (:meth:`Pwm.next_edge_s`). Under sim
   time the clock owner steps ``/clock`` to those instants, so in lockstep an edge is
   published at its exact time (ns-rounded up); in real time the error is the timer's
-  wake-up latency. A subscriber that joins while a gate is on is sent the state again
+  wake-up latency. The state of both gates (off) is published once when the driver starts
+  (at its first duty command, when the plant listens), restarts (clock reset) or fails safe,
+  whatever the controller sends. A subscriber that joins later is sent the state again
   (looked up every ``READER_LOOKUP_EVERY`` commands).
+* Liveliness: the gate publishers offer DDS AUTOMATIC liveliness with the lease
+  ``gate_liveliness_lease_s`` (:func:`~pneumatic_rig.nodes.qos.gate_qos`): the middleware
+  asserts it from its own thread, so a plant watching it de-energises the valves of a
+  driver that was killed or stopped (``plant_simulator``).
 * Fail-safe: if a valve's duty command is older than ``command_timeout_s``, both valves
   are de-energised at once (PWMs reset, gates off) with a warning; the next command
   re-arms them from the next period start. A command only notes its time: one watchdog
   timer is armed at the deadline (the older of the two last commands + the timeout) and,
   when it fires, fails safe or re-arms at the deadline the commands meanwhile moved it to
   (one timer wake-up per timeout instead of a timer reset per command).
+* Time jumps and stalls: the past is not replayed. When a callback finds an edge of a
+  valve due more than a period ago (``/clock`` jumped forward, the process was stopped or
+  starved), that valve's PWM resumes at the current time: the edges on the way are skipped,
+  the period in progress is off and the duty in the register applies from the next period
+  start; the state of both gates is published once and the skipped time logged once. So
+  one callback publishes at most ``MAX_EDGES_PER_CALLBACK`` edges per valve, whatever the
+  period, the clock or the scheduling (and a steady gate costs one step however long:
+  :meth:`Pwm.advance`).
+* Two controllers: more than one publisher on a duty topic is warned about once (looked up
+  with the gate subscribers; a killed publisher counts until DDS discovery forgets it).
 * Bad commands: a duty cycle that is NaN, infinite or outside [0, 1] is rejected with a
   throttled warning naming the topic; the last valid duty stays in the register, and a
   rejected command does not count as a command for the fail-safe (a controller sending
@@ -47,14 +63,17 @@ from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
 from .common import fast_now_ns, on_clock_reset, run_node
 from .node_statistics import NodeStatistics
-from .qos import rig_qos
+from .qos import gate_qos, rig_qos
 
 NODE_NAME = 'valve_driver'
 
 VALVES = ('a', 'b')
-#: Duty commands between two look-ups of a gate topic's subscriptions
-#: (see ``_look_up_gate_readers``).
+#: Duty commands between two look-ups of a gate topic's subscriptions and a duty topic's
+#: publishers (see ``_look_up_peers``).
 READER_LOOKUP_EVERY = 100
+#: The most gate edges one callback publishes per valve: a callback at most a period after the
+#: valve's next edge (later ones resume: see the module docstring) sees at most three.
+MAX_EDGES_PER_CALLBACK = 3
 
 
 class ValveDriver(Node):
@@ -73,6 +92,7 @@ class ValveDriver(Node):
             raise ConfigError(source, 'pwm.min_pulse_width_s', str(error)) from None
         self._timeout_s = self.get_parameter('command_timeout_s').value
         self._timeout_ns = round(self._timeout_s * 1e9)
+        lease_s = self.get_parameter('gate_liveliness_lease_s').value
         self._clock_ns = fast_now_ns(self.get_clock())
         self._origin_ns = self._clock_ns()
         self.callback_count = 0
@@ -80,6 +100,8 @@ class ValveDriver(Node):
         self.failsafe_count = 0
         self.rejected = {v: 0 for v in VALVES}
         self.resets = 0
+        self.skips = 0  # jumps or stalls the PWMs resumed after
+        self.skipped_s = 0.0  # PWM time skipped by them [s]
         self.statistics = NodeStatistics(
             self, self._figures, windowed={'window_failsafes': 'failsafe_count'}
         )
@@ -89,14 +111,19 @@ class ValveDriver(Node):
         self._commanded = {v: False for v in VALVES}
         self._scheduled_s: dict[str, float | None] = {v: None for v in VALVES}
         self._gate_msg = Bool()
-        qos = rig_qos(self.get_parameter('qos_depth').value)
-        self._pub = {v: self.statistics.publisher(Bool, f'valve_{v}/gate', qos) for v in VALVES}
-        # subscriptions last looked up
+        depth = self.get_parameter('qos_depth').value
+        qos = rig_qos(depth)
+        gates = gate_qos(depth, lease_s)
+        self._pub = {v: self.statistics.publisher(Bool, f'valve_{v}/gate', gates) for v in VALVES}
+        # subscriptions when the gate states were last published to all (None: not yet)
         self._gate_readers: dict[str, int | None] = {v: None for v in VALVES}
         self._commands = {v: 0 for v in VALVES}
         self._pub_key = {v: self._pub[v].topic_name for v in VALVES}
-        self.create_subscription(Float64, 'valve_a/duty_cycle', self._on_duty_a, qos)
-        self.create_subscription(Float64, 'valve_b/duty_cycle', self._on_duty_b, qos)
+        self._duty_sub = {
+            'a': self.create_subscription(Float64, 'valve_a/duty_cycle', self._on_duty_a, qos),
+            'b': self.create_subscription(Float64, 'valve_b/duty_cycle', self._on_duty_b, qos),
+        }
+        self._many_commanders = {v: False for v in VALVES}  # warned: several duty publishers
         self._edge_timer = {
             v: self.create_timer(period, lambda v=v: self._on_edge_timer(v)) for v in VALVES
         }
@@ -106,7 +133,8 @@ class ValveDriver(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
         self.get_logger().info(
-            f'PWM period {period} s, fail-safe after {self._timeout_s} s without a command'
+            f'PWM period {period} s, fail-safe after {self._timeout_s} s without a command, '
+            f'gate liveliness lease {lease_s} s'
         )
 
     # -- time ------------------------------------------------------------------------
@@ -114,10 +142,52 @@ class ValveDriver(Node):
         return (self._clock_ns() - self._origin_ns) * 1e-9
 
     def _advance(self, valve: str, t_s: float) -> None:
+        """Publish the valve's edges up to ``t_s`` (callbacks :meth:`_catch_up` first)."""
         pwm = self.pwm[valve]
         edges = pwm.advance(t_s if t_s > pwm.t_now_s else pwm.t_now_s)
+        if len(edges) > MAX_EDGES_PER_CALLBACK:  # never after _catch_up; a guard all the same
+            edges = edges[-1:]
         for _, state in edges:
             self._publish_gate(valve, state)
+
+    def _catch_up(self, now_s: float) -> None:
+        """Resume the PWMs at ``now_s`` if an edge was due more than a period ago.
+
+        A jump of the clock or a stall of the process: the edges on the way are not replayed
+        (see the module docstring); the duty register is kept and applies from the next
+        period start. The state of both gates is published, the skipped time logged once.
+        """
+        late = {}
+        for valve in VALVES:
+            pwm = self.pwm[valve]
+            late_s = now_s - pwm.next_edge_s()  # -inf: no edge to come
+            if late_s > pwm.period_s:
+                late[valve] = late_s
+        if not late:
+            return
+        for valve in late:
+            pwm = self.pwm[valve]
+            duty = pwm.duty_cycle
+            pwm.reset(max(now_s, pwm.t_now_s))
+            pwm.set_duty_cycle(duty)
+            self._scheduled_s[valve] = None
+            self._schedule(valve, now_s)
+        skipped_s = max(late.values())
+        self.skips += 1
+        self.skipped_s += skipped_s
+        self._publish_states()
+        self.get_logger().warning(
+            f'{skipped_s:.3f} s of PWM edges skipped (clock jump or stall) on valve '
+            f'{" and ".join(late)}: resumed at {now_s:.6f} s, the duty from the next period '
+            'start',
+            throttle_duration_sec=5.0,
+        )
+
+    def _publish_states(self) -> None:
+        """Publish the state of both gates to every subscriber (and note how many there are)."""
+        for valve in VALVES:
+            self._publish_gate(valve, self.pwm[valve].gate)
+            self._gate_readers[valve] = self._pub[valve].get_subscription_count()
 
     def _publish_gate(self, valve: str, state: bool) -> None:
         msg = self._gate_msg
@@ -172,10 +242,13 @@ class ValveDriver(Node):
         self.callback_count += 1
         now_ns = self._clock_ns()
         now_s = (now_ns - self._origin_ns) * 1e-9
+        self._catch_up(now_s)
         self._advance(valve, now_s)
+        if self._gate_readers[valve] is None:  # the first command since the start
+            self._publish_states()
         commands = self._commands[valve] = self._commands[valve] + 1
         if commands % READER_LOOKUP_EVERY == 1:
-            self._look_up_gate_readers(valve)
+            self._look_up_peers(valve)
         self.pwm[valve].set_duty_cycle(duty)
         self._commanded_ns[valve] = now_ns
         self._commanded[valve] = True
@@ -192,6 +265,7 @@ class ValveDriver(Node):
     def _on_edge_timer(self, valve: str) -> None:
         self.callback_count += 1
         now_s = self._now_s()
+        self._catch_up(now_s)
         scheduled = self._scheduled_s[valve]
         # the timer fires at the ns-rounded edge; never advance short of the edge itself
         target = (
@@ -203,21 +277,35 @@ class ValveDriver(Node):
         self._scheduled_s[valve] = None
         self._schedule(valve, now_s)
 
-    def _look_up_gate_readers(self, valve: str) -> None:
-        """Send an energised gate again if a subscriber joined since the last look-up.
+    def _look_up_peers(self, valve: str) -> None:
+        """Send the gate's state again if a subscriber joined; warn of a second commander.
 
         Gates are sent at their edges only and volatile QoS keeps nothing for a late joiner
         (a restarted plant, a recorder started late): at duty 1 it would never hear that the
-        valve is open. Off is the state before any message, so only on is re-sent. Looked up
-        at the first command (the gate is still off: a baseline) and every
-        ``READER_LOOKUP_EVERY`` commands after it (a publisher event callback would do it at
-        once, but its events delay the first timers of an EventsExecutor lockstep run).
+        valve is open. Looked up at the first command (the states were just published: a
+        baseline) and every ``READER_LOOKUP_EVERY`` commands after it (a publisher event
+        callback would do it at once, but its events delay the first timers of an
+        EventsExecutor lockstep run). More than one publisher on the valve's duty topic is
+        warned about once (again if it comes back after a look-up found one).
         """
         count = self._pub[valve].get_subscription_count()
         known = self._gate_readers[valve]
-        if known is not None and count > known and self.pwm[valve].gate:
-            self._publish_gate(valve, True)
+        if known is not None and count > known:
+            self._publish_gate(valve, self.pwm[valve].gate)
         self._gate_readers[valve] = count
+        subscription = self._duty_sub[valve]
+        commanders = subscription.get_publisher_count()
+        if commanders > 1 and not self._many_commanders[valve]:
+            nodes = sorted(
+                f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                for info in self.get_publishers_info_by_topic(subscription.topic_name)
+            )
+            self.get_logger().warning(
+                f'valve_{valve}/duty_cycle: {commanders} publishers ({", ".join(nodes)}): two '
+                'controllers? The last command received counts (a killed publisher counts '
+                'until DDS discovery forgets it)'
+            )
+        self._many_commanders[valve] = commanders > 1
 
     def _arm_watchdog(self, now_ns: int) -> None:
         """Arm the watchdog at the fail-safe deadline.
@@ -239,6 +327,7 @@ class ValveDriver(Node):
             self._watchdog.cancel()  # the next command re-arms it
             return
         now_ns = self._clock_ns()
+        self._catch_up((now_ns - self._origin_ns) * 1e-9)  # after a stall, before failing safe
         valve = min(VALVES, key=self._commanded_ns.__getitem__)
         if now_ns - self._commanded_ns[valve] >= self._timeout_ns:
             self._watchdog.cancel()
@@ -254,12 +343,10 @@ class ValveDriver(Node):
         now_s = self._now_s()
         for valve in VALVES:
             pwm = self.pwm[valve]
-            was_on = pwm.gate
             pwm.reset(max(now_s, pwm.t_now_s))
             self._edge_timer[valve].cancel()
             self._scheduled_s[valve] = None
-            if was_on:
-                self._publish_gate(valve, False)
+        self._publish_states()  # both off, whatever they were
         self.failsafe_active = True
         self.failsafe_count += 1
         self._commanded = {v: False for v in VALVES}  # commands from before no longer count
@@ -275,14 +362,12 @@ class ValveDriver(Node):
         self._origin_ns = now_ns
         for valve in VALVES:
             pwm = self.pwm[valve]
-            was_on = pwm.gate
             pwm.reset(0.0)
             self._edge_timer[valve].cancel()
             self._scheduled_s[valve] = None
             self._commanded[valve] = False
             self._commanded_ns[valve] = now_ns
-            if was_on:
-                self._publish_gate(valve, False)
+        self._publish_states()  # both off, whatever they were
         self.failsafe_active = False
         self._arm_watchdog(now_ns)
         self.get_logger().warning(
@@ -295,6 +380,8 @@ class ValveDriver(Node):
             'failsafe_count': self.failsafe_count,
             'rejected': dict(self.rejected),
             'resets': self.resets,
+            'skips': self.skips,
+            'skipped_s': self.skipped_s,
         }
 
     def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
