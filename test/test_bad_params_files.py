@@ -580,7 +580,20 @@ def test_a_full_disk_while_recording_names_the_bag_what_is_readable_and_the_reco
     publisher = h.probe.create_publisher(Float64, '/setpoint', rig_qos(100))
     try:
         deadline = time.monotonic() + WAIT_S
-        k = 0
+        # a first few messages, flushed to the disk before the flood: what a full disk must
+        # leave readable (how many arrive before the first flush is up to the scheduler)
+        while not list(bag.glob('*.mcap')):
+            assert recorder.poll() is None and time.monotonic() < deadline, 'no bag file'
+            h.spin_for(0.05)
+        assert h.spin_until(lambda: publisher.get_subscription_count() > 0, WAIT_S)
+        mcap = next(bag.glob('*.mcap'))
+        empty = mcap.stat().st_size
+        for k in range(20):
+            publisher.publish(Float64(data=float(k)))
+        while mcap.stat().st_size == empty:  # the recorder's periodic flush wrote them
+            assert recorder.poll() is None and time.monotonic() < deadline, 'never flushed'
+            h.spin_for(0.05)
+        k = 20
         while recorder.poll() is None:  # until the disk is full and the recorder stops
             assert time.monotonic() < deadline, 'the recorder never filled its disk'
             publisher.publish(Float64(data=float(k)))
