@@ -91,6 +91,20 @@ class RosHarness:
             self.executor.spin_once(timeout_sec=0.01)
         return condition()
 
+    def capture_rosout(self) -> list[Any]:
+        """Every ``/rosout`` record from now on (and the latched ones), appended as they come."""
+        from rcl_interfaces.msg import Log
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+        logs: list[Any] = []
+        qos = QoSProfile(
+            depth=1000,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+        self.probe.create_subscription(Log, '/rosout', logs.append, qos)
+        return logs
+
     def publish_clock(self, t_ns: int, settle: int = 30) -> None:
         """Publish ``/clock`` = ``t_ns`` and handle what it triggers (sim-time tests)."""
         from pneumatic_rig.nodes.qos import clock_qos

@@ -28,7 +28,6 @@ from pneumatic_rig.nodes.valve_driver import ValveDriver
 from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool, Float64
 
@@ -42,17 +41,6 @@ def _sim(**overrides: Any) -> list[Parameter]:
     return [Parameter('use_sim_time', value=True)] + [
         Parameter(k, value=v) for k, v in overrides.items()
     ]
-
-
-def _logs(h) -> list[Log]:  # noqa: ANN001
-    logs: list[Log] = []
-    qos = QoSProfile(
-        depth=1000,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    )
-    h.probe.create_subscription(Log, '/rosout', logs.append, qos)
-    return logs
 
 
 def _warnings(logs: list[Log], text: str, level: int = Log.WARN) -> list[str]:
@@ -74,7 +62,7 @@ def _stamped(msg: Any, t_ns: int) -> Any:
 @pytest.fixture
 def driver(ros):  # noqa: ANN001, ANN201
     h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
-    logs = _logs(h)
+    logs = h.capture_rosout()
     node = h.add(
         ValveDriver(context=h.context, parameter_overrides=_sim(**{'pwm.period_s': 0.01}))
     )
@@ -147,7 +135,7 @@ def test_rejected_commands_do_not_hold_off_the_fail_safe(ros) -> None:  # noqa: 
 def controller(ros):  # noqa: ANN001, ANN201
     def make(**overrides: Any):  # noqa: ANN202
         h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
-        logs = _logs(h)
+        logs = h.capture_rosout()
         node = h.add(Controller(context=h.context, parameter_overrides=_sim(**overrides)))
         out: list[float] = []
         h.probe.create_subscription(
@@ -246,7 +234,7 @@ def test_late_and_bursty_readings(controller) -> None:  # noqa: ANN001
 
 def test_bursts_of_gates_and_duty_cycles_are_absorbed(ros) -> None:  # noqa: ANN001
     h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
-    logs = _logs(h)
+    logs = h.capture_rosout()
     plant = h.add(PlantSimulator(context=h.context, parameter_overrides=_sim()))
     driver = h.add(
         ValveDriver(context=h.context, parameter_overrides=_sim(**{'pwm.period_s': 0.01}))
@@ -280,7 +268,7 @@ def test_bursts_of_gates_and_duty_cycles_are_absorbed(ros) -> None:  # noqa: ANN
 
 def test_clock_jumping_back_restarts_the_plant_from_its_initial_state(ros) -> None:  # noqa: ANN001
     h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
-    logs = _logs(h)
+    logs = h.capture_rosout()
     plant = h.add(PlantSimulator(context=h.context, parameter_overrides=_sim()))
     states: list[JointState] = []
     h.probe.create_subscription(JointState, 'piston/state', states.append, rig_qos(500))
@@ -313,7 +301,7 @@ def test_clock_jumping_back_restarts_the_plant_from_its_initial_state(ros) -> No
 
 def test_clock_jumping_back_restarts_the_driver_controller_and_reference(ros) -> None:  # noqa: ANN001
     h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
-    logs = _logs(h)
+    logs = h.capture_rosout()
     driver = h.add(
         ValveDriver(context=h.context, parameter_overrides=_sim(**{'pwm.period_s': 0.01}))
     )

@@ -14,7 +14,7 @@ from pneumatic_rig.nodes.plant_simulator import PlantSimulator
 from pneumatic_rig.nodes.qos import gate_qos, rig_qos
 from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
 
@@ -165,23 +165,12 @@ def test_every_encoder_stamp_of_a_lockstep_bag_is_unique(tmp_path: Path, ros_dom
 # ----------------------------------------------------------------- gate liveliness (real time)
 
 
-def _rosout(h) -> list[Log]:  # noqa: ANN001
-    logs: list[Log] = []
-    qos = QoSProfile(
-        depth=1000,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    )
-    h.probe.create_subscription(Log, '/rosout', logs.append, qos)
-    return logs
-
-
 @pytest.fixture
 def real_time_plant(ros):  # noqa: ANN001, ANN201
     """The plant in real time (its gates watched) and a gate publisher offering the driver's
     lease, in a context of its own (a participant, as a driver process is)."""
     h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
-    logs = _rosout(h)
+    logs = h.capture_rosout()
     node = h.add(PlantSimulator(context=h.context))
     driver = ros()  # another participant in the same domain
     gate = driver.probe.create_publisher(Bool, 'valve_a/gate', gate_qos(10, 0.02))

@@ -17,7 +17,6 @@ from pneumatic_rig_model.pwm import Pwm
 from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool, Float64
 
 LASHIP = Path(__file__).resolve().parents[3] / 'config' / 'laship.yaml'
@@ -244,17 +243,6 @@ def _until_quiet(h, gates: dict[str, list], quiet_s: float = 0.3) -> None:  # no
         quiet = quiet + 1 if len(gates['a']) + len(gates['b']) == heard else 0
 
 
-def _rosout(h) -> list[Log]:  # noqa: ANN001
-    logs: list[Log] = []
-    qos = QoSProfile(
-        depth=1000,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    )
-    h.probe.create_subscription(Log, '/rosout', logs.append, qos)
-    return logs
-
-
 def _warnings(logs: list[Log], text: str) -> list[str]:
     return [log.msg for log in logs if log.level == Log.WARN and text in log.msg]
 
@@ -297,7 +285,7 @@ def test_a_clock_jump_of_an_hour_resumes_at_the_new_time_without_replaying_the_e
     of the hour (720,000 a valve); now the state of each gate, the skipped time logged once,
     and the PWM goes on from the next period start after the jump."""
     h, node, gates, duty = _setup(ros, sim=True, pwm__period_s=0.01, command_timeout_s=3600.0)
-    logs = _rosout(h)
+    logs = h.capture_rosout()
     both = {'a': 0.5, 'b': 0.5}
     _clock_and_command(h, duty, 1_000_000, both)
     _step_to_due_timers(h, node, duty, 1_000_000, 45_000_000, both)
@@ -354,7 +342,7 @@ def test_the_smallest_declared_period_keeps_the_node_responsive(ros) -> None:  #
 
 def test_a_second_publisher_on_a_duty_topic_is_warned_about_once(ros) -> None:  # noqa: ANN001
     h, node, _, duty = _setup(ros, sim=True)
-    logs = _rosout(h)
+    logs = h.capture_rosout()
     second = h.probe.create_publisher(Float64, 'valve_a/duty_cycle', rig_qos())
     assert h.spin_until(lambda: second.get_subscription_count() >= 1)
     h.publish_clock(1_000_000)
