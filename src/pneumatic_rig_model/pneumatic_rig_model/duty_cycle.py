@@ -57,8 +57,16 @@ DutyCycleLaw = Callable[[float], tuple[float, float]]
 _isfinite = math.isfinite
 
 
-def _not_finite(u: float) -> ValueError:
-    return ValueError(f'controller output u must be finite, got {u!r}')
+def _clipped(u: float) -> float:
+    """``u`` [-] as a Python float clipped to [-1, 1].
+
+    Raises:
+        ValueError: ``u`` is not finite.
+    """
+    u = float(u)
+    if not _isfinite(u):
+        raise ValueError(f'controller output u must be finite, got {u!r}')
+    return 1.0 if u > 1.0 else (-1.0 if u < -1.0 else u)
 
 
 def laship_duty_cycles(u: float) -> tuple[float, float]:
@@ -67,14 +75,8 @@ def laship_duty_cycles(u: float) -> tuple[float, float]:
     Raises:
         ValueError: ``u`` is not finite.
     """
-    u = float(u)
-    if not _isfinite(u):
-        raise _not_finite(u)
-    if u > 0.0:
-        return 1.0, (1.0 - u if u < 1.0 else 0.0)
-    if u < 0.0:
-        return (1.0 + u if u > -1.0 else 0.0), 1.0
-    return 1.0, 1.0
+    u = _clipped(u)
+    return (1.0, 1.0 - u) if u > 0.0 else (1.0 + u, 1.0)
 
 
 def ipa_duty_cycles(u: float) -> tuple[float, float]:
@@ -86,14 +88,8 @@ def ipa_duty_cycles(u: float) -> tuple[float, float]:
     Raises:
         ValueError: ``u`` is not finite.
     """
-    u = float(u)
-    if not _isfinite(u):
-        raise _not_finite(u)
-    if u > 0.0:
-        return (u if u < 1.0 else 1.0), 0.0
-    if u < 0.0:
-        return 0.0, (-u if u > -1.0 else 1.0)
-    return 0.0, 0.0
+    u = _clipped(u)
+    return (u, 0.0) if u > 0.0 else (0.0, 0.0 - u)  # 0 - u: +0.0 at u = +-0, not -0.0
 
 
 def symmetric_duty_cycles(u: float) -> tuple[float, float]:
@@ -102,13 +98,7 @@ def symmetric_duty_cycles(u: float) -> tuple[float, float]:
     Raises:
         ValueError: ``u`` is not finite.
     """
-    u = float(u)
-    if not _isfinite(u):
-        raise _not_finite(u)
-    if u > 1.0:
-        u = 1.0
-    elif u < -1.0:
-        u = -1.0
+    u = _clipped(u)
     return 0.5 * (1.0 + u), 0.5 * (1.0 - u)
 
 
