@@ -340,13 +340,7 @@ class Pid:
 
     def __init__(self, gains: PidGains) -> None:
         gains.validate()
-        self._integral = 0.0
-        self._derivative = 0.0
-        self._x_prev = 0.0
-        self._has_prev = False
-        self._command = 0.0
-        self._error = 0.0
-        self._dt = 0.0
+        self.reset()
         self._on_error = gains.derivative_on == 'error'
         self._apply(gains)
 
