@@ -64,17 +64,11 @@ _TARGETS = {
     **{kind: ('position', 'pressure_a', 'pressure_b') for kind in SENSOR_FAULTS[:4]},
     'encoder_missed_counts': ('position',),
 }
-_NEEDS_VALUE = {
-    'valve_slow',
-    'leak_between_chambers',
-    'leak_to_atmosphere',
-    'supply_pressure',
-    'load_force',
-    'friction_increase',
-    'sensor_bias',
-    'sensor_noise_burst',
-    'encoder_missed_counts',
-}
+#: the kinds with no value (``--`` in the module table); every other kind needs one
+_VALUELESS = frozenset(
+    {'valve_stuck_open', 'valve_stuck_closed', 'sensor_dropout', 'sensor_frozen'}
+)
+_NEEDS_VALUE = frozenset(PLANT_FAULTS + SENSOR_FAULTS) - _VALUELESS
 
 
 @dataclass(frozen=True)
