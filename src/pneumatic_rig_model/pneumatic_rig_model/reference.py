@@ -64,6 +64,12 @@ def _number(field: str, value: Any) -> float:
     return value
 
 
+def _every_field_a_number(profile: Profile) -> None:
+    """Replace each field of the frozen dataclass ``profile`` by :func:`_number` of it."""
+    for f in fields(profile):
+        object.__setattr__(profile, f.name, _number(f.name, getattr(profile, f.name)))
+
+
 def _numbers(field: str, value: Any) -> tuple[float, ...]:
     if isinstance(value, (str, bytes)) or not isinstance(
         value, (Sequence, array.array, np.ndarray)
@@ -130,8 +136,7 @@ class Step(Profile):
     step_time_s: float
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            object.__setattr__(self, f.name, _number(f.name, getattr(self, f.name)))
+        _every_field_a_number(self)
 
     def value(self, t_s: float) -> float:
         _check_time(t_s)
@@ -206,8 +211,7 @@ class Sine(Profile):
     start_time_s: float = 0.0
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            object.__setattr__(self, f.name, _number(f.name, getattr(self, f.name)))
+        _every_field_a_number(self)
         if not self.frequency_hz > 0.0:
             raise _FieldError('frequency_hz', f'expected a value > 0, got {self.frequency_hz!r}')
 
@@ -313,8 +317,7 @@ class Ramp(Profile):
     end_time_s: float
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            object.__setattr__(self, f.name, _number(f.name, getattr(self, f.name)))
+        _every_field_a_number(self)
         if not self.end_time_s > self.start_time_s:
             raise _FieldError(
                 'end_time_s',
