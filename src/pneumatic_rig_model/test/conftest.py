@@ -20,27 +20,24 @@ from pneumatic_rig_model.plant_parameters import (
 NO_FRICTION = FrictionParameters(0.0, 0.0, 1e-3, 1e-3, 0.05, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
 
+def _ideal_valve(supply: tuple[float, float], exhaust: tuple[float, float]) -> ValveParameters:
+    """A valve with no delays or switching time and the same paths both ways.
+
+    ``supply``, ``exhaust``: (size [m^3/(s*Pa)] or [m^2], critical ratio [-]) of each path.
+    """
+    supply_path, exhaust_path = (
+        Restriction(size, ratio, size, ratio) for size, ratio in (supply, exhaust)
+    )
+    return ValveParameters(supply_path, exhaust_path, 0.0, 0.0, 0.0)
+
+
 def _laship_like(**changes: object) -> PlantParameters:
     """Locateli's rig (Table 1-2) with the flow-control valves, 7 bar absolute supply."""
-    valve_a = ValveParameters(
-        Restriction(6.90e-9, 0.33, 6.90e-9, 0.33),
-        Restriction(6.17e-9, 0.36, 6.17e-9, 0.36),
-        0.0,
-        0.0,
-        0.0,
-    )
-    valve_b = ValveParameters(
-        Restriction(7.03e-9, 0.30, 7.03e-9, 0.30),
-        Restriction(6.16e-9, 0.33, 6.16e-9, 0.33),
-        0.0,
-        0.0,
-        0.0,
-    )
     parameters = PlantParameters(
         cylinder=CylinderParameters(0.16, 1.15e-2, 1.15e-2, 2.832e-5, 2.83e-5),
         gas=GasParameters(288.0, 1.4, 1.4, 1.0, 293.15, 1.22, 293.15),
-        valve_a=valve_a,
-        valve_b=valve_b,
+        valve_a=_ideal_valve((6.90e-9, 0.33), (6.17e-9, 0.36)),
+        valve_b=_ideal_valve((7.03e-9, 0.30), (6.16e-9, 0.33)),
         flow_control_a=FlowControlParameters(
             True, Restriction(5.70e-9, 0.26, 2.80e-9, 0.56), 9e-6
         ),
@@ -70,9 +67,7 @@ def _differential_cylinder(**changes: object) -> PlantParameters:
     bore = math.pi / 4 * 0.040**2
     annulus = bore - math.pi / 4 * 0.016**2
     area = 1.2e-6  # Cf * Av of a ~1.4 mm orifice
-    valve = ValveParameters(
-        Restriction(area, 0.0, area, 0.0), Restriction(area, 0.0, area, 0.0), 0.0, 0.0, 0.0
-    )
+    valve = _ideal_valve((area, 0.0), (area, 0.0))
     off = FlowControlParameters(False, Restriction(0.0, 0.0, 0.0, 0.0), 0.0)
     parameters = _laship_like(
         cylinder=CylinderParameters(0.2, bore, annulus, 5e-6, 5e-6),
