@@ -472,7 +472,18 @@ def test_faults_change_at_run_time_atomically(ros) -> None:  # noqa: ANN001
 # ------------------------------------------------------- malformed files: one clear error at start
 
 
-def _start(command: list[str], ros_domain_id: int) -> subprocess.CompletedProcess[str]:
+def _start(
+    node_name: str, params_file: Path, ros_domain_id: int
+) -> subprocess.CompletedProcess[str]:
+    """Run the node ``node_name`` as ``ros2 run`` would, with ``--params-file params_file``."""
+    command = [
+        sys.executable,
+        '-m',
+        f'pneumatic_rig.nodes.{node_name}',
+        '--ros-args',
+        '--params-file',
+        str(params_file),
+    ]
     env = {**os.environ, 'ROS_DOMAIN_ID': str(ros_domain_id)}
     return subprocess.run(
         command, capture_output=True, text=True, timeout=60, env=env, stdin=subprocess.DEVNULL
@@ -509,17 +520,7 @@ def test_a_malformed_parameter_file_is_one_fatal_line_and_exit_2(
     path = tmp_path / 'broken.yaml'
     if text is not None:
         path.write_text(text)
-    proc = _start(
-        [
-            sys.executable,
-            '-m',
-            f'pneumatic_rig.nodes.{node_name}',
-            '--ros-args',
-            '--params-file',
-            str(path),
-        ],
-        ros_domain_id,
-    )
+    proc = _start(node_name, path, ros_domain_id)
     _one_fatal_line(proc, str(path), needle)
 
 
@@ -558,17 +559,7 @@ def test_bad_fault_or_cylinder_parameters_in_the_file_are_one_fatal_line(
             1,
         )
     )
-    proc = _start(
-        [
-            sys.executable,
-            '-m',
-            'pneumatic_rig.nodes.plant_simulator',
-            '--ros-args',
-            '--params-file',
-            str(path),
-        ],
-        ros_domain_id,
-    )
+    proc = _start('plant_simulator', path, ros_domain_id)
     _one_fatal_line(proc, needle)
 
 
@@ -620,15 +611,5 @@ def test_a_sensor_filter_above_the_nyquist_frequency_is_one_fatal_line(
     path.write_text(
         text.replace('publish_rate_hz: 1000.0', 'publish_rate_hz: 150.0', 1)
     )  # 100 Hz filters, 75 Hz Nyquist
-    proc = _start(
-        [
-            sys.executable,
-            '-m',
-            'pneumatic_rig.nodes.plant_simulator',
-            '--ros-args',
-            '--params-file',
-            str(path),
-        ],
-        ros_domain_id,
-    )
+    proc = _start('plant_simulator', path, ros_domain_id)
     _one_fatal_line(proc, 'sensors', 'Nyquist', 'publish_rate_hz = 150.0')
