@@ -16,7 +16,6 @@ The profile of where the time goes (``--profile``) uses cProfile on the lockstep
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -26,6 +25,7 @@ from pathlib import Path
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+from _common import bench_parser
 from pneumatic_rig.configuration.params_file import node_parameters
 from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.runtime.lockstep import Lockstep
@@ -61,18 +61,12 @@ def measure(
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = bench_parser(__doc__, 150)
     parser.add_argument(
         '--duration', type=float, default=4.0, help='sim seconds per run (single: half)'
     )
     parser.add_argument('--rates', default='1000,500,250')
     parser.add_argument('--executors', default='lockstep,events,single')
-    parser.add_argument(
-        '--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '150'))
-    )
-    parser.add_argument('--json', type=Path, help='write the results there')
     parser.add_argument('--no-record', action='store_true', help='run without the recorder')
     parser.add_argument('--profile', action='store_true', help='cProfile one 1 kHz lockstep run')
     args = parser.parse_args(argv)

@@ -38,7 +38,6 @@ the window.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import signal
@@ -52,6 +51,7 @@ import psutil
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+from _common import bench_parser
 from pneumatic_rig.configuration.params_file import node_parameters, write_node_params_file
 from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.runtime.environment import loopback_environment
@@ -281,9 +281,7 @@ def evaluate(
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = bench_parser(__doc__, 152)
     parser.add_argument('--counts', type=int, nargs='+', default=[1, 5, 10, 20])
     parser.add_argument('--ways', nargs='+', choices=WAYS, default=list(WAYS))
     parser.add_argument(
@@ -306,10 +304,6 @@ def main(argv: list[str] | None = None) -> int:
         help='the plants publish every topic (default: publish_only_subscribed, the topics a '
         'subscriber listens to: the encoder for position control)',
     )
-    parser.add_argument(
-        '--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '152'))
-    )
-    parser.add_argument('--json', type=Path)
     args = parser.parse_args(argv)
     signal.signal(
         signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum)

@@ -45,6 +45,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from _common import bench_parser
+
 TYPES = ('Bool', 'Float64', 'JointState')
 
 
@@ -331,9 +333,7 @@ def lockstep_floor(
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = bench_parser(__doc__, 154)
     parser.add_argument(
         '--child',
         nargs=5,
@@ -351,10 +351,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         '--cylinder-rate', type=float, default=200.0, help='sensor/control rate priced [Hz]'
     )
-    parser.add_argument(
-        '--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '154'))
-    )
-    parser.add_argument('--json', type=Path)
     args = parser.parse_args(argv)
     if args.child:
         role, kind, topics, rate, seconds = args.child

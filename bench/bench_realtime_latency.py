@@ -40,8 +40,6 @@ A probe node in this process (EventsExecutor) listens to ``encoder/position``,
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import re
 import signal
@@ -58,6 +56,7 @@ import psutil
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 import rclpy
+from _common import bench_parser, report
 from pneumatic_rig.configuration.params_file import node_parameters, write_params_file
 from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.nodes.common import fast_now_ns, make_executor, reduce_timer_slack
@@ -261,13 +260,8 @@ def _measure_record(domain: int, seconds: float, kills: int, tmp: Path) -> dict[
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = bench_parser(__doc__, 151)
     parser.add_argument('--duration', type=float, default=10.0, help='measurement window [s]')
-    parser.add_argument(
-        '--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '151'))
-    )
     parser.add_argument(
         '--no-record', action='store_true', help='leave out the record command figures'
     )
@@ -280,7 +274,6 @@ def main(argv: list[str] | None = None) -> int:
         type=int,
         default=int(os.environ.get('BENCH_RECORD_DOMAIN_ID', '154')),
     )
-    parser.add_argument('--json', type=Path)
     args = parser.parse_args(argv)
     reduce_timer_slack()
     scenario = load_scenario('laship_step_10mm')
@@ -421,9 +414,7 @@ def main(argv: list[str] | None = None) -> int:
         'record': record,
         'loadavg': os.getloadavg()[0],
     }
-    print(json.dumps(result, indent=2))
-    if args.json:
-        args.json.write_text(json.dumps(result, indent=2))
+    report(result, args.json)
     return 0
 
 

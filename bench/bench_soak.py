@@ -27,8 +27,6 @@ for the same reason.
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import signal
 import sys
@@ -36,6 +34,7 @@ from pathlib import Path
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+from _common import bench_parser, report
 from pneumatic_rig.runtime.soak import soak
 
 MEMORY_TARGET_MB = 10.0
@@ -43,9 +42,7 @@ BURST_TARGET = 10  # samples (1 ms each)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = bench_parser(__doc__, 153)
     parser.add_argument(
         '--duration', type=float, default=600.0, help='recording time [s] (default 600)'
     )
@@ -53,11 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         '--sample-every', type=float, default=10.0, help='memory sampling period [s]'
     )
-    parser.add_argument(
-        '--domain-id', type=int, default=int(os.environ.get('BENCH_DOMAIN_ID', '153'))
-    )
     parser.add_argument('--out', type=Path, help='keep the bag, logs and node statistics here')
-    parser.add_argument('--json', type=Path)
     args = parser.parse_args(argv)
     signal.signal(
         signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum)
@@ -89,9 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     result['loadavg_before'] = [round(x, 2) for x in load_before]
     result['loadavg_after'] = [round(x, 2) for x in os.getloadavg()]
-    print(json.dumps(result, indent=2))
-    if args.json:
-        args.json.write_text(json.dumps(result, indent=2))
+    report(result, args.json)
     return 0
 
 
