@@ -13,11 +13,16 @@ __all__ = [
     'BOOL',
     'CLOCK',
     'CLOCK_TOPIC',
+    'FAULT_EVENTS',
     'FLOAT64',
     'FLUID_PRESSURE',
     'JOINT_NAME',
     'JOINT_STATE',
+    'HEADER',
     'RIG_TOPICS',
+    'RUN_TOPICS',
+    'START',
+    'STRING',
     'TOPICS',
     'TOPIC_TYPES',
     'Topic',
@@ -31,6 +36,8 @@ BOOL = 'std_msgs/msg/Bool'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 FLUID_PRESSURE = 'sensor_msgs/msg/FluidPressure'
 CLOCK = 'rosgraph_msgs/msg/Clock'
+HEADER = 'std_msgs/msg/Header'
+STRING = 'std_msgs/msg/String'
 
 #: The joint name in ``encoder/position`` and ``piston/state``.
 JOINT_NAME = 'piston'
@@ -78,6 +85,26 @@ TOPICS: tuple[Topic, ...] = (
     Topic(CLOCK_TOPIC, CLOCK, False, 'simulated time for use_sim_time'),
 )
 
+#: The run's own topics, beside the loop: reliable and transient local (latched: a node or a
+#: recorder that joins later still gets them), not written as bag topics. ``start``: the
+#: experiment starts (t = 0) at ``header.stamp`` (a zero stamp: when received); a plant and a
+#: reference with ``wait_for_start`` hold until then (``pneumatic-rig run`` sends it once the
+#: graph is matched). ``fault_events``: what the plant applied, one JSON object a message; a
+#: recorder keeps them in the bag's metadata (``pneumatic_rig.fault_events``).
+START = Topic(
+    'start',
+    HEADER,
+    True,
+    'run start: t = 0 at header.stamp (zero stamp: on receipt); latched',
+)
+FAULT_EVENTS = Topic(
+    'fault_events',
+    STRING,
+    False,
+    'each fault start and end the plant applied, JSON {t_s, event, kind, target, value}; latched',
+)
+RUN_TOPICS: tuple[Topic, ...] = (START, FAULT_EVENTS)
+
 #: Relative names of the rig topics (everything but ``/clock``).
 RIG_TOPICS: tuple[str, ...] = tuple(t.name for t in TOPICS if t.name != CLOCK_TOPIC)
 
@@ -115,7 +142,7 @@ def resolve(name: str, namespace: str | None = '') -> str:
 def topics_markdown() -> str:
     """The topic table as Markdown (docs/ARCHITECTURE.md holds it; a test keeps them equal)."""
     rows = ['| topic | type | stamped | meaning |', '|---|---|---|---|']
-    for topic in TOPICS:
+    for topic in TOPICS + RUN_TOPICS:
         stamped = 'yes' if topic.stamped else 'no (bag time)'
         rows.append(f'| `{topic.name}` | `{topic.msgtype}` | {stamped} | {topic.meaning} |')
     return '\n'.join(rows) + '\n'

@@ -237,6 +237,17 @@ QOS_DEPTH = i(
     maximum=10000,
 )
 
+#: The plant and the reference: hold until the run's start (topic ``start``, latched).
+WAIT_FOR_START = b(
+    'wait_for_start',
+    'Real time: hold until a message on start (std_msgs/Header, t = 0 at its stamp; a zero '
+    'stamp: when received): the plant publishes its initial state without integrating, the '
+    'reference publishes nothing. pneumatic-rig run sets it and sends start once the whole '
+    'graph is matched; by hand: ros2 topic pub --once /start std_msgs/msg/Header. Ignored '
+    'under use_sim_time (t = 0 is the clock owner\'s first /clock)',
+    False,
+)
+
 # -------------------------------------------------------------------------- plant_simulator
 
 
@@ -506,6 +517,7 @@ PLANT_NODE_SPECS: tuple[ParameterSpec, ...] = (
         minimum=0.0,
         maximum=10.0,
     ),
+    WAIT_FOR_START,
     QOS_DEPTH,
 )
 
@@ -744,6 +756,7 @@ REFERENCE_PARAMETERS: tuple[ParameterSpec, ...] = (
         minimum=1.0e-4,
         maximum=3600.0,
     ),
+    WAIT_FOR_START,
     QOS_DEPTH,
 )
 

@@ -52,7 +52,16 @@ an advance that crosses a fault's start or end integrates up to it with the old
 parameters and goes on with the new ones (no timer: in lockstep and in real time alike the
 timing error is 0 in plant time). Sensor faults change the published readings at the
 samples within ``[start_s, end_s)`` (dropout: that topic is not published). Every start
-and end is logged and kept in :attr:`PlantSimulator.fault_events`.
+and end is logged, kept in :attr:`PlantSimulator.fault_events` and published on
+``fault_events`` (std_msgs/String, one JSON object ``{t_s, event, kind, target, value}`` a
+message; latched, so a recorder that joins later gets them all: it keeps them in the bag's
+metadata).
+
+Start (real time, ``wait_for_start: true``, as ``pneumatic-rig run`` sets it): the plant holds
+its initial state until the run's start (``start``, std_msgs/Header, latched; t = 0 at its
+stamp, a zero stamp: when received): it publishes that state at its rate and follows the
+gates, but does not integrate, and fault times count from the start. A plant started after
+the start (a restart) begins at once, its fault times still counted from the start.
 
 Real time: the plant integrates against the node clock; one advance is capped at
 ``max_advance_s`` so that a stalled process does not integrate minutes in one go (the
@@ -64,6 +73,7 @@ read-only.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import re
 import time
@@ -97,7 +107,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, Header, String
 
 from ..configuration.node_parameters import (
     CYLINDER_NAMESPACES,
@@ -108,9 +118,9 @@ from ..configuration.node_parameters import (
 from ..configuration.node_parameters import PLANT_NODE_SPECS as NODE_SPECS
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
-from .common import fast_now_ns, on_clock_reset, run_node, stamp
+from .common import fast_now_ns, on_clock_reset, run_node, stamp, stamp_ns
 from .node_statistics import NodeStatistics, TickTiming
-from .qos import gate_qos, rig_qos
+from .qos import FAULT_EVENTS_DEPTH, gate_qos, latched_qos, rig_qos
 
 NODE_NAME = 'plant_simulator'
 JOINT_NAME = 'piston'
@@ -305,6 +315,14 @@ class PlantSimulator(Node):
                     gate_subscription_qos,
                     event_callbacks=self._gate_events(cyl.index, valve, _topic(ns, name)),
                 )
+        self._pub_fault_events = self.create_publisher(
+            String, 'fault_events', latched_qos(FAULT_EVENTS_DEPTH)
+        )
+        # wait_for_start: holding until the run's start, at _start_ns once it is known
+        self._holding = self.get_parameter('wait_for_start').value and not sim_time
+        self._start_ns: int | None = None
+        if self._holding:
+            self.create_subscription(Header, 'start', self._on_start, latched_qos())
         self._only_subscribed = self.get_parameter('publish_only_subscribed').value
         self._wanted_every = max(1, round(0.1 * rate))  # samples between subscription look-ups
         self._set_faults(faults, self._origin_ns)
@@ -325,6 +343,7 @@ class PlantSimulator(Node):
             f'publishing at {rate} Hz'
             + (f', {len(self.faults)} faults' if self.faults else '')
             + watched
+            + (', holding its initial state until start' if self._holding else '')
         )
 
     def _gate_events(
@@ -346,16 +365,7 @@ class PlantSimulator(Node):
         """
         origin = self._origin_ns
         for k in self._active:  # the faults replaced while active end here
-            fault = self.faults[k]
-            self.fault_events.append(
-                {
-                    't_s': (now_ns - origin) / 1e9,
-                    'event': 'end',
-                    'kind': fault.kind,
-                    'target': fault.target,
-                    'value': fault.value,
-                }
-            )
+            self._fault_event((now_ns - origin) / 1e9, 'end', self.faults[k])
         self.faults = list(faults)
         self._fault_ns = [
             (
@@ -384,6 +394,18 @@ class PlantSimulator(Node):
         self._active = ()
         self._apply_faults(now_ns, force=True)
 
+    def _fault_event(self, t_s: float, event: str, fault: Fault) -> None:
+        """Keep and publish (``fault_events``) that ``fault`` starts or ends at ``t_s`` [s]."""
+        record = {
+            't_s': t_s,
+            'event': event,
+            'kind': fault.kind,
+            'target': fault.target,
+            'value': fault.value,
+        }
+        self.fault_events.append(record)
+        self._pub_fault_events.publish(String(data=json.dumps(record)))
+
     def _apply_faults(self, t_ns: int, *, force: bool = False) -> None:
         """Plant parameters with the faults active at ``t_ns``, for every cylinder.
 
@@ -399,15 +421,7 @@ class PlantSimulator(Node):
             for k in sorted(set(active) ^ set(self._active)):
                 fault = self.faults[k]
                 what = 'starts' if k in active else 'ends'
-                self.fault_events.append(
-                    {
-                        't_s': t_s,
-                        'event': 'start' if k in active else 'end',
-                        'kind': fault.kind,
-                        'target': fault.target,
-                        'value': fault.value,
-                    }
-                )
+                self._fault_event(t_s, 'start' if k in active else 'end', fault)
                 target = f' {fault.target}' if fault.target else ''
                 self.get_logger().info(
                     f'fault {fault.kind}{target} (value {fault.value:g}) {what} at {t_s:.6f} s'
@@ -472,11 +486,55 @@ class PlantSimulator(Node):
         self._cylinder_ns[index] = t_ns
         self._cylinders_apart = True
 
+    def _translate(self, delta_ns: int) -> None:
+        """Move the origin and the fault instants by ``delta_ns`` [ns] (the plant as it is)."""
+        self._origin_ns += delta_ns
+        self._fault_ns = [
+            (start + delta_ns, None if end is None else end + delta_ns)
+            for start, end in self._fault_ns
+        ]
+        self._changes_ns = [t + delta_ns for t in self._changes_ns]
+
+    def _hold(self, now_ns: int) -> None:
+        """Waiting for the start: the plant stays in its initial state, its time base at now."""
+        if now_ns > self._last_ns:
+            self._translate(now_ns - self._last_ns)
+            self._set_time(now_ns)
+
+    @guarded('start')
+    def _on_start(self, msg: Header) -> None:
+        """The run's start (``start``): t = 0 at its stamp, or now for a zero stamp."""
+        self.callback_count += 1
+        if not self._holding:
+            return
+        now_ns = self._now_ns()
+        self._start_ns = stamp_ns(msg.stamp) or now_ns
+        self.get_logger().info(
+            f'start at {self._start_ns * 1e-9:.6f} s ({(self._start_ns - now_ns) * 1e-9:+.3f} s '
+            'from now)'
+        )
+
+    def _begin(self, now_ns: int) -> None:
+        """The start is due: run from the initial state at the start (or now, if long past)."""
+        start_ns = self._start_ns
+        assert start_ns is not None
+        self._holding = False
+        if now_ns - start_ns <= 2 * self._period_ns:
+            self._hold(start_ns)
+        else:  # started after the start (a restart): from now, fault times from the start
+            self._hold(now_ns)
+            self._translate(start_ns - now_ns)
+
     def _advance_to(self, now_ns: int) -> None:
         """Integrate to ``now_ns``.
 
         The fault parameters are switched exactly at their instants on the way.
         """
+        if self._holding:
+            if self._start_ns is None or now_ns < self._start_ns:
+                self._hold(now_ns)
+                return
+            self._begin(now_ns)
         changes = self._changes_ns
         while changes and changes[0] <= now_ns:
             t_change = changes.pop(0)
@@ -499,6 +557,8 @@ class PlantSimulator(Node):
         if bool(self._gates[index, valve]) == state:
             return
         now_ns = self._now_ns()
+        if self._holding:
+            self._advance_to(now_ns)
         if self._changes_ns and self._changes_ns[0] <= now_ns:
             self._advance_to(now_ns)  # a fault instant on the way: every cylinder through it
         elif len(self.cylinders) > 1:
@@ -705,7 +765,6 @@ class PlantSimulator(Node):
             'cylinders': len(self.cylinders),
             'samples': self.samples,
             'skipped_s': self.skipped_s,
-            'fault_events': list(self.fault_events),
             'resets': self.resets,
             'driver_losses': self.driver_losses,
             'final_position_m': [float(x) for x in self._states[:, S_POSITION]],

@@ -60,3 +60,21 @@ def clock_qos() -> QoSProfile:
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.VOLATILE,
     )
+
+
+def latched_qos(depth: int = 1) -> QoSProfile:
+    """Reliable, transient local, keep-last ``depth``: the run's ``start`` and ``fault_events``.
+
+    A subscription that joins later still receives the last ``depth`` messages (the
+    ``RUN_TOPICS`` of :mod:`pneumatic_rig.analysis.topics`).
+    """
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=int(depth),
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+
+
+#: History of ``fault_events`` a late subscriber still receives [messages].
+FAULT_EVENTS_DEPTH = 1000

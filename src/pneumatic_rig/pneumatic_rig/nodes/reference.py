@@ -3,9 +3,15 @@
 A thin adapter over :func:`pneumatic_rig_model.reference.reference_from_parameters`
 (``reference.kind`` = step, multi_step, sine, multi_sine or ramp, and that kind's fields).
 A timer at ``publish_rate_hz`` evaluates the profile at ``t = now - start`` (start = the
-node's ROS time when it was created: 0 under sim time) and publishes the value when it
-changed, and at least every ``repeat_period_s`` otherwise (so a late subscriber gets it,
-and a constant reference costs almost nothing).
+node's ROS time when it was created: 0 under sim time; with ``wait_for_start``, the run's
+start) and publishes the value when it changed, and at least every ``repeat_period_s``
+otherwise (so a late subscriber gets it, and a constant reference costs almost nothing).
+
+Start (real time, ``wait_for_start: true``, as ``pneumatic-rig run`` sets it): nothing is
+published until the run's start (``start``, std_msgs/Header, latched; t = 0 at its stamp, a
+zero stamp: when received), so the controller commands nothing and the plant holds its
+initial state. A reference started after the start (a restart) goes on with the profile at
+the time since the start.
 
 The profile changes at run time: setting any ``reference.*`` parameter builds the new
 profile from the would-be parameter set (the fields of the new kind only; fields of other
@@ -22,15 +28,15 @@ from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.reference import PROFILE_KINDS, Profile, reference_from_parameters
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Header
 
 from ..configuration.node_parameters import REFERENCE_PARAMETERS as SPECS
 from ..configuration.node_parameters import REFERENCE_SPECS
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
-from .common import fast_now_ns, on_clock_reset, run_node
+from .common import fast_now_ns, on_clock_reset, run_node, stamp_ns
 from .node_statistics import NodeStatistics
-from .qos import rig_qos
+from .qos import latched_qos, rig_qos
 
 NODE_NAME = 'reference'
 PREFIX = 'reference.'
@@ -73,6 +79,13 @@ class Reference(Node):
             Float64, 'setpoint', rig_qos(self.get_parameter('qos_depth').value)
         )
         self._key = self._pub.topic_name
+        # wait_for_start: nothing published until the start is known (it is the origin then)
+        self._holding = self.get_parameter('wait_for_start').value and not (
+            self.get_parameter('use_sim_time').value
+        )
+        self._start_known = False
+        if self._holding:
+            self.create_subscription(Header, 'start', self._on_start, latched_qos())
         self.create_timer(1.0 / self.get_parameter('publish_rate_hz').value, self._on_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
@@ -82,6 +95,10 @@ class Reference(Node):
     def _on_timer(self) -> None:
         self.callback_count += 1
         now_ns = self._clock_ns()
+        if self._holding:
+            if not self._start_known or now_ns < self._origin_ns:
+                return
+            self._holding = False
         t_s = (now_ns - self._origin_ns) * 1e-9
         value = self.profile.value(t_s if t_s > 0.0 else 0.0)
         if value != self._last_value or now_ns - self._last_publish_ns >= self._repeat_ns:
@@ -90,6 +107,16 @@ class Reference(Node):
             self.statistics.published[self._key] += 1
             self._last_value = value
             self._last_publish_ns = now_ns
+
+    @guarded('start')
+    def _on_start(self, msg: Header) -> None:
+        """The run's start (``start``): the profile's t = 0 at its stamp, or now (zero stamp)."""
+        self.callback_count += 1
+        if not self._holding:
+            return
+        self._origin_ns = stamp_ns(msg.stamp) or self._clock_ns()
+        self._start_known = True
+        self.get_logger().info(f'start at {self._origin_ns * 1e-9:.6f} s')
 
     @guarded('clock reset')
     def _on_clock_reset(self, now_ns: int) -> None:

@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import Any
 
 from pneumatic_rig.analysis import topics as tp
-from pneumatic_rig.analysis.bag import CUSTOM_FAULT_EVENTS
 from pneumatic_rig.configuration.rig_file import NODE_NAMES
 from pneumatic_rig.runtime.environment import loopback_environment
 
@@ -162,6 +161,28 @@ class NodeProcesses:
         return {name: proc.poll() for name, proc in self.procs.items()}
 
 
+#: The nodes :func:`run_processes` starts with ``wait_for_start`` (they hold until the start).
+START_WAITERS = ('plant_simulator', 'reference')
+#: The loop's topics (relative) with the publishers and subscriptions a run waits for before
+#: it starts: each consumer of the loop and the recorder (``start``: the plant and the
+#: reference; the run's own publisher of it is not counted).
+LOOP_ENDPOINTS: tuple[tuple[str, int, int], ...] = (
+    ('setpoint', 1, 2),
+    ('encoder/position', 1, 2),
+    ('chamber_a/pressure', 1, 1),
+    ('chamber_b/pressure', 1, 1),
+    ('valve_a/duty_cycle', 1, 2),
+    ('valve_b/duty_cycle', 1, 2),
+    ('valve_a/gate', 1, 2),
+    ('valve_b/gate', 1, 2),
+    (tp.START.name, 0, 2),
+)
+#: t = 0 is this far ahead of the start's publication [s]: the start reaches every node first.
+START_LEAD_S = 0.2
+#: A run fails when no setpoint or duty command was recorded this long after its start [s].
+FIRST_COMMAND_S = 2.0
+
+
 @dataclass
 class ProcessRun:
     """What :func:`run_processes` measured: wall times [s] and the plant's applied faults."""
@@ -195,11 +216,14 @@ def run_processes(
     recorder). ``strict``: a callback error in one of our nodes ends its process, so the
     run fails with its traceback (:mod:`pneumatic_rig.nodes.callback_guard`).
 
-    The start is staged so that the loop exists before the run starts: the plant, the valve
-    driver and the controller first; the reference (whose profile's times count from its
-    start) once the recorder hears the sensors, gates and duty cycles; the run's
-    ``duration_s`` counts from the first setpoint and duty command the recorder receives.
-    Node logs go to ``log_dir/<node>.log``.
+    The run starts as an operator starts an experiment on a powered rig: every node is
+    started with ``wait_for_start`` (the plant holds its initial state, the reference
+    publishes nothing, so the controller commands nothing); once the recorder sees every
+    topic of the loop with its publisher and all its subscriptions (:data:`LOOP_ENDPOINTS`),
+    the run's ``start`` (latched) is published with t = 0 :data:`START_LEAD_S` ahead, and the
+    bag holds exactly ``[t0, t0 + duration_s]`` of log time. Node logs go to
+    ``log_dir/<node>.log``. The plant's applied faults reach the bag's metadata through its
+    ``fault_events`` topic (:class:`~pneumatic_rig.runtime.recorder.Recorder`).
     """
     import tempfile
 
@@ -207,10 +231,12 @@ def run_processes(
     from rclpy.context import Context
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
+    from std_msgs.msg import Header
 
     from pneumatic_rig.configuration.params_file import write_params_file
     from pneumatic_rig.nodes.callback_guard import STRICT_ENV
-    from pneumatic_rig.nodes.common import make_executor, reduce_timer_slack
+    from pneumatic_rig.nodes.common import fast_now_ns, make_executor, reduce_timer_slack, stamp
+    from pneumatic_rig.nodes.qos import latched_qos
     from pneumatic_rig.runtime.lockstep import parameter_overrides
     from pneumatic_rig.runtime.progress import progress_bar
     from pneumatic_rig.runtime.recorder import Recorder
@@ -224,23 +250,24 @@ def run_processes(
     ns = tp.normalize_namespace(namespace)
     executable = isinstance(controller, (list, tuple))
     ours = controller is None
-    names = ('plant_simulator', 'valve_driver') + (('controller',) if ours else ())
+    names = (
+        ('plant_simulator', 'valve_driver') + (('controller',) if ours else ()) + ('reference',)
+    )
+    waiting = {'wait_for_start': True}
     context = Context()
     rclpy.init(
         context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO
     )
     made: list[Any] = []
-    recorder = children = reference = external = None
+    recorder = children = external = None
     result = ProcessRun(setup_s=0.0, run_s=0.0)
     try:
         with tempfile.TemporaryDirectory(prefix='pneumatic_rig_') as tmp:
-            stats_dir = Path(tmp) / 'stats'
-            env['PNEUMATIC_RIG_STATS_DIR'] = str(stats_dir)  # the plant's applied faults
             params = write_params_file(
                 Path(tmp) / 'params.yaml',
                 {
-                    n: nodes[n]
-                    for n in (*names, 'reference', *(('controller',) if executable else ()))
+                    n: {**nodes[n], **(waiting if n in START_WAITERS else {})}
+                    for n in (*names, *(('controller',) if executable else ()))
                 },
                 namespace=ns,
             )
@@ -248,6 +275,10 @@ def run_processes(
             made.append(listener)
             recorder = Recorder(
                 listener, bag, namespace=ns, custom_data=dict(custom_data or {}), qos_depth=1000
+            )
+            recorder.window[1] = -1  # nothing is written before the start
+            start_publisher = listener.create_publisher(
+                Header, tp.resolve(tp.START.name, ns), latched_qos()
             )
             if not ours and not executable:
                 made.append(
@@ -275,73 +306,78 @@ def run_processes(
                         env=env,
                         stdin=subprocess.DEVNULL,
                     )
-            deadline = time.monotonic() + startup_timeout_s
 
             def check_alive() -> None:
                 children.check_alive()
-                if reference is not None:
-                    reference.check_alive()
                 if external is not None and external.poll() is not None:
                     raise RuntimeError(
                         f'the controller exited with code {external.returncode} '
                         f'(log: {log_dir / "controller.log"})'
                     )
 
-            def wait_until(ready: Callable[[], bool], missing: Callable[[], str]) -> None:
-                while not ready():
+            def spin_until(
+                done: Callable[[], bool], deadline: float, missing: Callable[[], str]
+            ) -> None:
+                while not done():
                     check_alive()
                     if time.monotonic() > deadline:
-                        raise RuntimeError(
-                            f'the rig did not come up within {startup_timeout_s} s: {missing()} '
-                            f'(logs in {log_dir})'
-                        )
+                        raise RuntimeError(f'{missing()} (logs in {log_dir})')
                     executor.spin_once(timeout_sec=0.05)
 
-            def wait_for(topics: tuple[str, ...]) -> None:
-                wanted = [tp.resolve(t, ns) for t in topics]
-                wait_until(
-                    lambda: all(listener.count_publishers(topic) >= 1 for topic in wanted),
-                    lambda: (
-                        'nobody publishes '
-                        + ', '.join(t for t in wanted if not listener.count_publishers(t))
-                    ),
-                )
+            endpoints = [
+                (tp.resolve(topic, ns), publishers, subscriptions)
+                for topic, publishers, subscriptions in LOOP_ENDPOINTS
+            ]
 
-            wait_for(('encoder/position', 'valve_a/gate', 'valve_a/duty_cycle'))
-            settle = time.monotonic() + 0.3  # let the controller's subscriptions match
-            while time.monotonic() < settle:
-                executor.spin_once(timeout_sec=0.05)
-            reference = NodeProcesses(
-                params, namespace=ns, env=env, log_dir=log_dir, names=('reference',)
-            )
-            wait_for(('setpoint',))
-            # graph discovery is not data: the run starts when setpoints and duty commands
-            # arrive (a participant that misses the others' first announcements is only found
-            # at the next one, 3 s later)
-            first = [tp.resolve(t, ns) for t in ('setpoint', 'valve_a/duty_cycle')]
-            wait_until(
-                lambda: all(recorder.counts.get(topic, 0) for topic in first),
+            def unmatched() -> list[str]:
+                return [
+                    f'{topic} ({listener.count_publishers(topic)} of {pubs} publishers, '
+                    f'{listener.count_subscribers(topic)} of {subs} subscriptions)'
+                    for topic, pubs, subs in endpoints
+                    if listener.count_publishers(topic) < pubs
+                    or listener.count_subscribers(topic) < subs
+                ]
+
+            spin_until(
+                lambda: not unmatched(),
+                time.monotonic() + startup_timeout_s,
                 lambda: (
-                    'no message on ' + ', '.join(t for t in first if not recorder.counts.get(t, 0))
+                    f'the rig did not come up within {startup_timeout_s} s: not matched: '
+                    + ', '.join(unmatched())
                 ),
             )
+            now_ns = fast_now_ns(listener.get_clock())
+            t0_ns = now_ns() + round(START_LEAD_S * 1e9)
+            end_ns = t0_ns + round(duration_s * 1e9)
+            recorder.window[:] = [t0_ns, end_ns]
+            message = Header()
+            stamp(message.stamp, t0_ns)
+            start_publisher.publish(message)
             result.setup_s = time.perf_counter() - start
+            spin_until(lambda: now_ns() >= t0_ns, time.monotonic() + 10.0, lambda: 'no start')
+            first = [tp.resolve(t, ns) for t in ('setpoint', 'valve_a/duty_cycle')]
+            t_run = time.monotonic()
             with progress_bar(duration_s, label, enabled=progress) as bar:
-                t_run = time.monotonic()
-                while (elapsed := time.monotonic() - t_run) < duration_s:
+                while (t_ns := now_ns()) < end_ns:
                     executor.spin_once(timeout_sec=0.05)
+                    elapsed = (t_ns - t0_ns) * 1e-9
                     bar.update(elapsed)
                     if int(elapsed * 4) != int((elapsed - 0.05) * 4):
                         check_alive()
+                        silent = [t for t in first if not recorder.counts.get(t, 0)]
+                        if elapsed > FIRST_COMMAND_S and silent:
+                            raise RuntimeError(
+                                f'no message on {", ".join(silent)} {FIRST_COMMAND_S} s after '
+                                f'the start (logs in {log_dir})'
+                            )
+                for _ in range(4):  # what was sent before the end and is still on its way
+                    executor.spin_once(timeout_sec=0.01)
             result.run_s = time.monotonic() - t_run
             executor.shutdown()
             if external is not None and external.poll() is None:
                 external.send_signal(signal.SIGINT)
-            for group in (reference, children):
-                group.stop()
-            result.fault_events = [
-                event for stats in read_stats(stats_dir) for event in stats.get('fault_events', [])
-            ]
+            children.stop()
+            result.fault_events = list(recorder.fault_events)
     finally:
         if external is not None and external.poll() is None:
             external.terminate()
@@ -350,12 +386,9 @@ def run_processes(
             except subprocess.TimeoutExpired:
                 external.kill()
                 external.wait()
-        for group in (reference, children):
-            if group is not None:
-                group.stop()
+        if children is not None:
+            children.stop()
         if recorder is not None:
-            if result.fault_events:
-                recorder.set_custom_data(CUSTOM_FAULT_EVENTS, json.dumps(result.fault_events))
             recorder.close()
         for node in made:
             node.destroy_node()

@@ -8,7 +8,12 @@ Connections are registered with their message definitions (rosbags' Jazzy typest
 built from the rclpy message class for types it does not know), so ``ros2 bag``, rosbags,
 the mcap library and our :func:`~pneumatic_rig.analysis.bag.read_bag` decode the bag. Log
 time = the receive time in the recording node's ROS time (sim time in lockstep). Nothing
-is deserialised.
+is deserialised. :attr:`Recorder.window` limits what is written to a span of log time (a
+run of separate processes: from its start for the scenario's duration).
+
+The plant's ``fault_events`` (latched) are not a bag topic: the recorder subscribes to them
+under its namespace and writes what it received into the bag's metadata at :meth:`close`
+(``pneumatic_rig.fault_events``, a JSON list, as ``simulate`` and the in-process graph do).
 
 Two ways to drive it:
 
@@ -34,6 +39,7 @@ the bag, what reached the disk, and how to recover it onto another disk.
 from __future__ import annotations
 
 import importlib
+import json
 import re
 import sqlite3
 from collections.abc import Callable, Iterable, Mapping
@@ -53,11 +59,13 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from std_msgs.msg import String
 
 from pneumatic_rig.analysis import topics as tp
+from pneumatic_rig.analysis.bag import CUSTOM_FAULT_EVENTS
 from pneumatic_rig.analysis.bag_recovery import is_disk_full
 from pneumatic_rig.nodes.common import fast_now_ns
-from pneumatic_rig.nodes.qos import DEFAULT_QOS_DEPTH, rig_qos
+from pneumatic_rig.nodes.qos import DEFAULT_QOS_DEPTH, FAULT_EVENTS_DEPTH, latched_qos, rig_qos
 
 __all__ = [
     'WRITE_ERRORS',
@@ -251,7 +259,18 @@ class Recorder:
         self._closed = False
         #: messages per topic on disk at the last :meth:`flush` (at least that much is readable)
         self.flushed_counts: dict[str, int] = {}
+        #: ``[first, last]`` log time [ns] written; a message received outside is dropped
+        #: (not counted). Default: everything.
+        self.window = [0, _INFINITE_NS]
+        #: the plant's fault events received (``fault_events``), in order
+        self.fault_events: list[dict[str, Any]] = []
         self._now_ns = fast_now_ns(node.get_clock())
+        self._fault_subscription = node.create_subscription(
+            String,
+            tp.resolve(tp.FAULT_EVENTS.name, self.namespace),
+            self._on_fault_event,
+            latched_qos(FAULT_EVENTS_DEPTH),
+        )
         try:
             for name, msgtype in wanted:
                 full = tp.resolve(name, self.namespace)
@@ -306,17 +325,20 @@ class Recorder:
         """(Re)create the subscription of ``topic`` with this QoS (the bag connection stays)."""
         if topic.subscription is not None:
             self.node.destroy_subscription(topic.subscription)
-        write, now_ns, counts, connection, name = (
+        write, now_ns, counts, connection, name, window = (
             self._writer.write,
             self._now_ns,
             self.counts,
             topic.connection,
             topic.name,
+            self.window,
         )
 
         def callback(data: bytes) -> None:
-            counts[name] += 1
-            write(connection, now_ns(), data)
+            t_ns = now_ns()
+            if window[0] <= t_ns <= window[1]:
+                counts[name] += 1
+                write(connection, t_ns, data)
 
         qos = (
             rig_qos(depth)
@@ -357,6 +379,14 @@ class Recorder:
                 callback(msg_info[0])
         return taken
 
+    def _on_fault_event(self, msg: String) -> None:
+        try:
+            self.fault_events.append(json.loads(msg.data))
+        except ValueError:
+            self.node.get_logger().warning(
+                f'{tp.FAULT_EVENTS.name}: not a JSON object, not kept: {msg.data!r}'
+            )
+
     # -- the bag ---------------------------------------------------------------------
     def set_custom_data(self, key: str, value: str) -> None:
         """Add metadata before :meth:`close` (e.g. the air consumption known at the end)."""
@@ -387,6 +417,8 @@ class Recorder:
         if self._closed:
             return
         self._closed = True
+        if self.fault_events:
+            self.set_custom_data(CUSTOM_FAULT_EVENTS, json.dumps(self.fault_events))
         for topic in self.topics.values():
             if topic.subscription is None:
                 continue
