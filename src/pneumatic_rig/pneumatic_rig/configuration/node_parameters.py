@@ -20,6 +20,7 @@ indices <= k, ...) are the core's to check.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -244,7 +245,7 @@ WAIT_FOR_START = b(
     'stamp: when received): the plant publishes its initial state without integrating, the '
     'reference publishes nothing. pneumatic-rig run sets it and sends start once the whole '
     'graph is matched; by hand: ros2 topic pub --once /start std_msgs/msg/Header. Ignored '
-    'under use_sim_time (t = 0 is the clock owner\'s first /clock)',
+    "under use_sim_time (t = 0 is the clock owner's first /clock)",
     False,
 )
 
@@ -564,6 +565,12 @@ PLANT_SIMULATOR_PARAMETERS: tuple[ParameterSpec, ...] = (
 
 # ------------------------------------------------------------------------------ controller
 
+
+def _shared(name: str, description: str) -> ParameterSpec:
+    """The shared row ``name`` (its kind, range, read-only) in the controller's own words."""
+    return dataclasses.replace(by_name(SHARED_PARAMETERS)[name], description=description)
+
+
 PID_SPECS: tuple[ParameterSpec, ...] = (
     d(
         'pid.p',
@@ -626,24 +633,18 @@ CONTROLLER_PARAMETERS: tuple[ParameterSpec, ...] = (
         'sensor',
         choices=SAMPLE_TRIGGERS,
     ),
-    d('cylinder.piston_area_a_m2', 'Piston area a, for the force estimate [m^2]', minimum=0.0),
-    d('cylinder.piston_area_b_m2', 'Piston area b, for the force estimate [m^2]', minimum=0.0),
-    d(
-        'ambient_pressure_pa',
-        'Ambient pressure, absolute, for the force estimate [Pa]',
-        minimum=0.0,
-    ),
-    d(
+    _shared('cylinder.piston_area_a_m2', 'Piston area a, for the force estimate [m^2]'),
+    _shared('cylinder.piston_area_b_m2', 'Piston area b, for the force estimate [m^2]'),
+    _shared('ambient_pressure_pa', 'Ambient pressure, absolute, for the force estimate [Pa]'),
+    _shared(
         'cylinder.stroke_m',
         'Cylinder stroke [m]: position setpoints outside [0, stroke] are rejected (unset: '
         'no bound)',
-        minimum=0.0,
     ),
-    d(
+    _shared(
         'supply_pressure_pa',
         'Supply pressure, absolute [Pa]: force setpoints beyond what it can push are '
         'rejected (unset: no bound)',
-        minimum=0.0,
     ),
     d(
         'reading_timeout_s',
