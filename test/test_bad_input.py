@@ -424,6 +424,11 @@ def test_bad_parameters_are_refused_with_a_reason_and_the_node_keeps_running(
     assert h.spin_until(future.done, 30.0) and future.result().values
 
 
+def _faults(**arrays: list[Any]) -> list[Parameter]:
+    """The ``faults.<key>`` parameters (parallel arrays), in the order given."""
+    return [Parameter(f'faults.{key}', value=value) for key, value in arrays.items()]
+
+
 def test_faults_change_at_run_time_atomically(ros) -> None:  # noqa: ANN001
     h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
     node = h.add(PlantSimulator(context=h.context, parameter_overrides=_sim()))
@@ -437,26 +442,18 @@ def test_faults_change_at_run_time_atomically(ros) -> None:  # noqa: ANN001
     assert h.spin_until(lambda: node.cylinders[0].pub_supply.get_subscription_count() >= 1)
     for k in range(1, 4):
         h.publish_clock(k * MS)
-    faults = [
-        Parameter('faults.kind', value=['supply_pressure']),
-        Parameter('faults.target', value=['']),
-        Parameter('faults.start_s', value=[0.005]),
-        Parameter('faults.end_s', value=[0.007]),
-        Parameter('faults.value', value=[4.0e5]),
-    ]
+    faults = _faults(
+        kind=['supply_pressure'], target=[''], start_s=[0.005], end_s=[0.007], value=[4.0e5]
+    )
     (result,) = _remote_set(
         h, '/plant_simulator', faults[:1]
     )  # one array alone: the lengths disagree
     assert not result.successful
     (result,) = _remote_set(h, '/plant_simulator', faults, atomically=True)
     assert result.successful, result.reason
-    bad = [
-        Parameter('faults.kind', value=['valve_stuck_sideways']),
-        Parameter('faults.target', value=['a']),
-        Parameter('faults.start_s', value=[0.0]),
-        Parameter('faults.end_s', value=[1.0]),
-        Parameter('faults.value', value=[0.0]),
-    ]
+    bad = _faults(
+        kind=['valve_stuck_sideways'], target=['a'], start_s=[0.0], end_s=[1.0], value=[0.0]
+    )
     (result,) = _remote_set(h, '/plant_simulator', bad, atomically=True)
     assert not result.successful and 'valve_stuck_sideways' in result.reason
     for k in range(4, 10):
