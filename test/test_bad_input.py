@@ -560,28 +560,28 @@ def test_bad_fault_or_cylinder_parameters_in_the_file_are_one_fatal_line(
     _one_fatal_line(proc, needle)
 
 
+#: A valid scenario up to its ``faults:`` list: a case adds one fault entry.
+STEP_SCENARIO_FAULTS = (
+    'scenario:\n'
+    '  rig: laship\n'
+    '  duration_s: 1.0\n'
+    '  mode: position\n'
+    '  reference: {kind: step, initial_value: 0.07, final_value: 0.08, step_time_s: 0.5}\n'
+    '  faults:\n'
+)
+
+
 @pytest.mark.parametrize(
     ('text', 'needle'),
     [
         ('scenario:\n  rig: laship\n  duration_s: [1.0\n', 'cannot read as YAML'),
         (
-            'scenario:\n'
-            '  rig: laship\n'
-            '  duration_s: 1.0\n'
-            '  mode: position\n'
-            '  reference: {kind: step, initial_value: 0.07, final_value: 0.08, step_time_s: 0.5}\n'
-            '  faults:\n'
-            '    - {kind: valve_stuck_sideways, target: a, start_s: 0.1}\n',
+            STEP_SCENARIO_FAULTS + '    - {kind: valve_stuck_sideways, target: a, start_s: 0.1}\n',
             'valve_stuck_sideways',
         ),
         (
-            'scenario:\n'
-            '  rig: laship\n'
-            '  duration_s: 1.0\n'
-            '  mode: position\n'
-            '  reference: {kind: step, initial_value: 0.07, final_value: 0.08, step_time_s: 0.5}\n'
-            '  faults:\n'
-            '    - {kind: sensor_dropout, target: position, start_s: 0.5, end_s: 0.2}\n',
+            STEP_SCENARIO_FAULTS
+            + '    - {kind: sensor_dropout, target: position, start_s: 0.5, end_s: 0.2}\n',
             'end_s',
         ),
     ],
