@@ -9,14 +9,22 @@ UTF-8 text (e.g. a binary file), is larger than :data:`MAX_FILE_BYTES`, holds mo
 (the message says what was found: ``expected a mapping ..., got a list``). The nodes' own
 pre-check of ``--params-file`` (:func:`pneumatic_rig.nodes.common.params_file_error`) uses
 the same reader and limits.
+
+Scalars are read as rcl reads them (:func:`rcl_scalar`), not by YAML 1.1's rules, so a value
+means the same to ``simulate``, ``run``, the harness and a node started with
+``--params-file``: ``7.01325e5`` is a number to all of them.
 """
 
 from __future__ import annotations
 
 import functools
+import math
 import os
+import re
 import sys
 from collections.abc import Mapping
+from decimal import Decimal
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
@@ -265,9 +273,151 @@ def yaml_problem(error: yaml.YAMLError) -> tuple[int | None, str]:
     return (mark.line + 1 if mark is not None else None), problem
 
 
+# --------------------------------------------------------------------------- rcl's scalars
+
+_RCL_TRUE = frozenset('Y y yes Yes YES true True TRUE on On ON'.split())
+_RCL_FALSE = frozenset('N n no No NO false False FALSE off Off OFF'.split())
+# rcl's own spellings of YAML's infinities and NaN (no others: ``+.nan`` and ``.Nan`` are text)
+_RCL_NAN = frozenset({'.nan', '.NaN', '.NAN'})
+_RCL_INF = frozenset(f'{sign}{inf}' for sign in ('', '+', '-') for inf in ('.inf', '.Inf', '.INF'))
+# what strtol(text, &end, 0) consumes whole: a sign, then hex (0x), octal (a leading 0), decimal
+_STRTOL = re.compile(r'([+-]?)(?:0[xX]([0-9a-fA-F]+)|(0[0-7]*)|([1-9][0-9]*))')
+# what strtod consumes whole: decimal, C99 hexadecimal, inf/infinity, nan[(chars)]
+_STRTOD_DECIMAL = re.compile(r'[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?')
+_STRTOD_HEX = re.compile(r'([+-]?)0[xX]([0-9a-fA-F]*)(?:\.([0-9a-fA-F]*))?(?:[pP]([+-]?[0-9]+))?')
+_STRTOD_INF = re.compile(r'[+-]?(?:inf|infinity)', re.IGNORECASE)
+_STRTOD_NAN = re.compile(r'[+-]?nan(?:\([0-9A-Za-z_]*\))?', re.IGNORECASE)
+_INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
+_DBL_MIN = 2.2250738585072014e-308  # the smallest normal double
+#: YAML's nulls, kept as ``None`` (see :func:`rcl_scalar`).
+YAML_NULLS = frozenset({'', '~', 'null', 'Null', 'NULL'})
+
+
+def _strtol(text: str) -> int | None:
+    match = _STRTOL.fullmatch(text)
+    if match is None:
+        return None
+    sign, hexadecimal, octal, decimal = match.groups()
+    if hexadecimal is not None:
+        value = int(hexadecimal, 16)
+    elif octal is not None:
+        value = int(octal, 8)
+    else:
+        value = int(decimal)
+    value = -value if sign == '-' else value
+    return value if _INT64_MIN <= value <= _INT64_MAX else None  # beyond: ERANGE
+
+
+def _rounded(exact: Fraction, negative: bool) -> float | None:
+    """The double nearest ``exact`` (>= 0), or None where strtod sets ``ERANGE``."""
+    try:
+        value = float(exact)
+    except OverflowError:
+        return None
+    if math.isinf(value):
+        return None  # overflow
+    if exact and value < _DBL_MIN and Fraction(value) != exact:
+        return None  # underflow: an inexact subnormal or zero result
+    return -value if negative else value
+
+
+def _strtod(text: str) -> float | None:
+    negative = text.startswith('-')
+    if _STRTOD_DECIMAL.fullmatch(text):
+        return _rounded(abs(Fraction(Decimal(text))), negative)
+    match = _STRTOD_HEX.fullmatch(text)
+    if match is not None:
+        _, whole, fraction, exponent = match.groups()
+        digits = whole + (fraction or '')
+        if not digits:
+            return None  # ``0x.`` or ``0xp1``: strtod takes the ``0`` only
+        exact = Fraction(int(digits, 16), 16 ** len(fraction or '')) * Fraction(2) ** int(
+            exponent or 0
+        )
+        return _rounded(exact, negative)
+    if _STRTOD_INF.fullmatch(text):
+        return -math.inf if negative else math.inf
+    if _STRTOD_NAN.fullmatch(text):
+        return math.copysign(math.nan, -1.0 if negative else 1.0)
+    return None
+
+
+def rcl_scalar(text: str) -> bool | int | float | str | None:
+    """A plain (unquoted) YAML scalar as rcl's parameter parser reads it.
+
+    rcl_yaml_param_parser (``get_value`` in its ``parse.c``, which both ``--params-file`` and
+    ``-p name:=value`` go through) tries, in this order, on the text of an unquoted scalar:
+
+    1. a bool: exactly ``Y y yes Yes YES true True TRUE on On ON`` (true) or ``N n no No NO
+       false False FALSE off Off OFF`` (false); ``tRue`` is text;
+    2. an integer (int64): C ``strtol(text, &end, 0)`` consuming the whole text without
+       ``ERANGE``: an optional sign, then ``0x``/``0X`` and hex digits (``0x10`` is 16), or a
+       leading ``0`` and octal digits (``010`` is 8), or decimal digits (``+1``, ``-0``);
+    3. a double: ``.nan .NaN .NAN`` and ``.inf .Inf .INF`` with an optional sign, or C
+       ``strtod`` consuming the whole text without ``ERANGE``: decimal with or without a dot
+       or an exponent (``1e5``, ``7.01325e5``, ``1.0e+5``, ``.5``, ``1.``, and ``08``,
+       ``09.5``, which are not octal), C99 hexadecimal (``0x1p3``, ``0x1.8``), ``inf``,
+       ``infinity``, ``nan`` in any case. A value that overflows (``1e400``) or underflows to
+       an inexact subnormal or zero (``1e-310``, ``1e-400``) is not a double; an integer
+       beyond int64 (``9223372036854775808``) is one;
+    4. anything else is text: ``1_000``, ``0b101``, ``0o17``, ``1:30``, ``1e``, ``+.nan``,
+       ``.Nan``. A quoted scalar is always text.
+
+    Checked against rclpy (Jazzy) reading a ``--params-file`` on this project's machine:
+    every example above has the type and value stated (``test/test_parameter_overrides.py``
+    keeps the two readers equal). Where this differs from YAML 1.1 (PyYAML's own rules):
+    ``1e5``, ``7.0e5``, ``1.0e5`` are numbers (YAML 1.1: text), ``y``/``n`` are bools,
+    ``1_000`` and ``1:30`` are text (YAML 1.1: 1000 and 90), ``inf`` and ``nan`` are numbers.
+    One choice of ours: YAML's nulls (an empty value, ``~``, ``null``) stay ``None`` (rcl
+    refuses an empty value and reads ``~``/``null`` as text): every parameter that takes a
+    number, a bool or a mapping refuses both readings, and ours says "nothing (an empty
+    value)". Block scalars (``|``, ``>``) are text here.
+    """
+    if text in YAML_NULLS:
+        return None
+    if text in _RCL_TRUE:
+        return True
+    if text in _RCL_FALSE:
+        return False
+    integer = _strtol(text)
+    if integer is not None:
+        return integer
+    if text in _RCL_NAN:
+        return math.nan
+    if text in _RCL_INF:
+        return -math.inf if text.startswith('-') else math.inf
+    number = _strtod(text)
+    return text if number is None else number
+
+
+_RCL_TAG = 'tag:pneumatic-rig,2025:rcl-scalar'
+_STR_TAG = 'tag:yaml.org,2002:str'
+
+
+class _RclLoader(getattr(yaml, 'CSafeLoader', yaml.SafeLoader)):  # type: ignore[misc]
+    """The safe loader with rcl's reading of plain scalars (:func:`rcl_scalar`); a mapping
+    key is its text, as rcl takes it (``on:`` is the key ``'on'``, not true)."""
+
+    def resolve(self, kind: Any, value: Any, implicit: Any) -> Any:
+        if kind is yaml.ScalarNode and implicit[0]:
+            return _RCL_TAG
+        return super().resolve(kind, value, implicit)
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        if isinstance(node, yaml.MappingNode):
+            for key_node, _ in node.value:
+                if key_node.tag == _RCL_TAG:
+                    key_node.tag = _STR_TAG
+        return super().construct_mapping(node, deep=deep)
+
+
+_RclLoader.add_constructor(_RCL_TAG, lambda loader, node: rcl_scalar(node.value))
+
+
 def load_yaml(text: str) -> Any:
-    """YAML text -> data (libyaml's safe loader where PyYAML has it)."""
-    return yaml.load(text, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
+    """YAML text -> data: libyaml's safe loader (where PyYAML has it), with scalars as rcl
+    reads them (:func:`rcl_scalar`)."""
+    return yaml.load(text, Loader=_RclLoader)
 
 
 def parse_yaml(text: str, *, source: str) -> Any:
