@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import math
 import os
 import signal
 import sys
 import threading
 from collections.abc import Iterator
+from dataclasses import dataclass
 from typing import Any
 
 import rclpy
@@ -28,13 +30,17 @@ from .node_statistics import (
 )
 
 __all__ = [
+    'ParameterRule',
     'StartupInterrupted',
+    'command_line_overrides',
     'fast_now_ns',
     'install_reset_handler',
     'interruptible_start_up',
     'linger_if_counted',
     'make_executor',
     'on_clock_reset',
+    'override_not_applied',
+    'parameter_rules',
     'params_file_error',
     'reduce_timer_slack',
     'run_node',
@@ -269,6 +275,142 @@ def _leaves(tree: dict[Any, Any], prefix: str = '') -> dict[str, Any]:
     return flat
 
 
+# --------------------------------------------------------------------------- -p overrides
+
+
+@dataclass(frozen=True)
+class ParameterRule:
+    """One ``-p [node:]name:=value`` of the command line (its value as rcl reads it)."""
+
+    node: str | None  # the node name before ``:``; None for a plain ``-p name:=value``
+    name: str
+    text: str  # the value as typed
+    value: Any
+
+    def typed(self) -> str:
+        prefix = f'{self.node}:' if self.node is not None else ''
+        return f'-p {prefix}{self.name}:={self.text}'
+
+
+def _rules(ros_args: list[str], flags: tuple[str, ...]) -> list[str]:
+    return [ros_args[k + 1] for k, arg in enumerate(ros_args[:-1]) if arg in flags]
+
+
+def _split_rule(rule: str) -> tuple[str | None, str, str] | None:
+    if ':=' not in rule:
+        return None
+    left, text = rule.split(':=', 1)
+    node, _, name = left.rpartition(':')
+    return (node or None), name, text
+
+
+def parameter_rules(args: list[str] | None) -> list[ParameterRule]:
+    """The ``-p``/``--param`` rules of ``args`` (``sys.argv`` if None) in their order.
+
+    Each value is read as rcl reads it (:func:`pneumatic_rig.configuration.rig_file.load_yaml`:
+    ``500.0`` a double, ``500`` an integer, ``[1.0, 2.0]`` a double array, ``abc`` text).
+    """
+    from pneumatic_rig.configuration.rig_file import load_yaml
+
+    out = []
+    for rule in _rules(_ros_args(list(sys.argv if args is None else args)), ('-p', '--param')):
+        split = _split_rule(rule)
+        if split is None:
+            continue  # rcl refuses it in rclpy.init
+        node, name, text = split
+        try:
+            value = load_yaml(text)
+        except Exception:  # noqa: BLE001 - not YAML: rcl refuses it in rclpy.init
+            continue
+        out.append(ParameterRule(node, name, text, value))
+    return out
+
+
+def _expected_name(args: list[str] | None, node_name: str) -> tuple[str, str]:
+    """The node's name and namespace after the ``-r __node:=``/``__ns:=`` remaps of ``args``."""
+    name, namespace = node_name, '/'
+    ros_args = _ros_args(list(sys.argv if args is None else args))
+    for rule in _rules(ros_args, ('-r', '--remap')):
+        split = _split_rule(rule)
+        if split is None or split[0] not in (None, node_name):
+            continue
+        _, key, text = split
+        if key in ('__node', '__name'):
+            name = text
+        elif key == '__ns':
+            namespace = text if text.startswith('/') else '/' + text
+    return name, namespace
+
+
+def command_line_overrides(
+    rules: list[ParameterRule], node_name: str, namespace: str
+) -> dict[str, ParameterRule]:
+    """The rule that sets each parameter of the node ``namespace``/``node_name``: the last of
+    the plain ``-p name:=value`` and the ``-p node_name:name:=value`` (which rcl applies to the
+    node ``/node_name`` only) that name it."""
+    applies = namespace.rstrip('/') == ''
+    chosen: dict[str, ParameterRule] = {}
+    for rule in rules:
+        if rule.node is None or (applies and rule.node == node_name):
+            chosen[rule.name] = rule
+    return chosen
+
+
+def _same(actual: Any, expected: Any) -> bool:
+    if isinstance(expected, list):
+        try:
+            actual = list(actual)
+        except TypeError:
+            return False
+        return len(actual) == len(expected) and all(
+            _same(a, e) for a, e in zip(actual, expected, strict=True)
+        )
+    if isinstance(expected, float) and isinstance(actual, float):
+        return actual == expected or (math.isnan(actual) and math.isnan(expected))
+    return type(actual) is type(expected) and actual == expected
+
+
+def override_not_applied(node: Any, chosen: dict[str, ParameterRule]) -> str | None:
+    """One line if a parameter the node declares has another value than its ``-p`` gave."""
+    for name, rule in chosen.items():
+        if not node.has_parameter(name):
+            continue  # not one of this node's (rclpy ignores it too)
+        actual = node.get_parameter(name).value
+        if not _same(actual, rule.value):
+            return (
+                f'{rule.typed()} does not take effect on {node.get_fully_qualified_name()}: '
+                f'{name} is {actual!r} (from a --params-file section or another rule); write '
+                f'it as a plain -p {name}:={rule.text} (which wins over every --params-file)'
+            )
+    return None
+
+
+def _build_node(node_class: Any, node_name: str, args: list[str] | None) -> tuple[Any, str | None]:
+    """The node, built with the command line's ``-p`` values winning; and the refusal, if a
+    ``-p`` still did not take effect (the node is destroyed then).
+
+    rcl puts a plain ``-p name:=value`` in the ``/**`` section, which a node-named section
+    of a ``--params-file`` overrides (ROS 2's rule: ``-p pid.p:=500.0`` beside
+    ``--params-file config/laship.yaml`` would leave the file's ``pid.p``); the node is built
+    with the ``-p`` values as its ``parameter_overrides`` instead, which win over every file.
+    """
+    rules = parameter_rules(args)
+    if not rules:
+        return node_class(), None
+    from rclpy.parameter import Parameter
+
+    chosen = command_line_overrides(rules, *_expected_name(args, node_name))
+    overrides = [Parameter(rule.name, value=rule.value) for rule in chosen.values()]
+    node = node_class(parameter_overrides=overrides) if overrides else node_class()
+    # the rules for the name the node really has (a remap this did not foresee)
+    problem = override_not_applied(
+        node, command_line_overrides(rules, node.get_name(), node.get_namespace())
+    )
+    if problem is not None:
+        node.destroy_node()
+    return node, problem
+
+
 class StartupInterrupted(BaseException):
     """SIGINT arrived while a node was starting (:func:`interruptible_start_up`).
 
@@ -349,9 +491,14 @@ def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> 
                 logger.fatal(f'cannot start: {str(error).splitlines()[0]}')
                 return 2
             try:
-                node = node_class()
+                node, problem = _build_node(node_class, node_name, args)
             except ConfigError as error:
                 logger.fatal(f'cannot start: {error}')
+                rclpy.try_shutdown()
+                return 2
+            if problem is not None:
+                logger.fatal(f'cannot start: {problem}')
+                node = None
                 rclpy.try_shutdown()
                 return 2
     except StartupInterrupted as interrupted:
