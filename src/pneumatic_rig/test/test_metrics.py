@@ -267,7 +267,9 @@ def test_empty_run_has_every_key() -> None:
     m = compute_metrics(RunData())
     assert list(m) == CONTRACT_KEYS
     assert m['sim_time_s'] == 0.0
-    assert all(m[k] is None for k in CONTRACT_KEYS if k not in ('scenario', 'sim_time_s'))
+    assert m['segments'] == []  # a list, empty: no setpoint
+    others = ('scenario', 'sim_time_s', 'segments')
+    assert all(m[k] is None for k in CONTRACT_KEYS if k not in others)
 
 
 def test_sim_time_override() -> None:

@@ -1,38 +1,32 @@
-"""Metrics of one run: the ``metrics.json`` of the product contract (docs/ARCHITECTURE.md).
+"""Metrics of one run: the ``metrics.json`` of the product contract.
 
-Definitions (SI units; times relative to the start of the run, the earliest
-sample of any signal):
+The definitions, with the papers' figures they follow, are in docs/METRICS.md; in short
+(SI units; times relative to the start of the run, the earliest sample of any signal):
 
-- error ``e = r - y`` at the reported samples: ``y`` = ``encoder/position``
-  [m] in position mode, the net force [N] in force mode (``piston/state``
-  effort unless the caller passes another measured series); the setpoint
-  ``r`` is sample-and-held onto those times (samples before the first
-  setpoint are left out).
-- constant-reference segments: maximal intervals over which the setpoint
-  keeps its value; a segment ends at the next change, the last one at the
-  last error sample. ``steady_state_error_m`` (``_n``): over the segments at
-  least 2 s long, the mean ``|e|`` over each one's last 1 s; the largest.
+- measured ``y``: ``encoder/position`` [m] in position mode; in force mode the net force
+  [N] (``piston/state`` effort unless the caller passes another series) averaged over each
+  PWM period (:func:`pwm_period`, :func:`period_means`), so the metrics see the force the
+  loop makes, not the valves' ripple inside a period. Error ``e = r - y``, the setpoint
+  ``r`` sample-and-held onto the times of ``y`` (samples before the first setpoint are
+  left out).
+- segments: the reference's constant pieces that last at least :data:`SEGMENT_MIN_S`
+  (:func:`reference_segments`); each lists start, end, reference, its steady-state error
+  (mean ``|e|`` over its last :data:`STEADY_WINDOW_S`, if it lasts at least
+  :data:`STEADY_MIN_SEGMENT_S`) and, if it begins with a step (a change from a level held
+  at least :data:`STEP_MIN_BEFORE_S`), that step's response (:func:`step_metrics`).
+- ``steady_state_error_m`` (``_n``): the largest steady-state error of the segments after
+  the first reference change; ``initial_hold_error_m`` (``_n``): that of the hold from the
+  start (the first piece of the reference), apart.
 - ``max_abs_error_m`` / ``rms_error_m`` (``_n``): over ``t >= start + 1 s``.
-- the first step: the first change of the setpoint, from ``r0`` to ``r1``
-  (step size ``|r1 - r0|``), after which the new value holds for at least
-  :data:`STEP_MIN_HOLD_S` (so the tiny increments of a sine or ramp are not
-  steps). With ``z = (y - r0) / (r1 - r0)`` over that step's segment, times
-  from the step time:
-  ``overshoot_percent = max(0, max z - 1) * 100``; ``peak_time_s`` = time of
-  the first maximum of ``z``; ``rise_time_s`` = time from ``z`` first reaching
-  0.1 to first reaching 0.9 (crossings linearly interpolated; ``None`` if it
-  never reaches 0.9); ``settling_time_s`` = time after which
-  ``|y - r1| <= 0.02 |r1 - r0|`` for the rest of the segment (crossing
-  interpolated; ``None`` if it is outside the band at the segment's end);
-  ``steady_state_error_percent`` = ``|mean e|`` over the last
-  ``min(1 s, segment / 2)`` of the segment, in percent of the step size.
-- ``valve_a_switches`` / ``_b``: changes of the gate between consecutive
-  messages (the state before the first message is unknown, so not counted).
+- ``overshoot_percent``, ``peak_time_s``, ``rise_time_s`` (10-90 %), ``settling_time_s``
+  (2 % band), ``steady_state_error_percent``: of the first step, from its step time.
+- ``valve_a_switches`` / ``_b``: gate changes between consecutive messages.
 - pressures: min / max of the reported chamber pressures [Pa].
 - ``air_consumption_kg``: from the run (the plant knows it; a bag does not).
+- ``force_mean_period_s``: the PWM period the force was averaged over (force mode).
 
-Keys that do not apply (no step, no data, other mode) are ``None`` (JSON
-``null``), never missing; NaN is never written. No rclpy here.
+Keys that do not apply (no step, no data, other mode) are ``None`` (JSON ``null``), never
+missing; NaN is never written. No rclpy here.
 """
 
 from __future__ import annotations
@@ -50,16 +44,32 @@ from pneumatic_rig.analysis.run_data import RunData, TimeSeries
 
 __all__ = [
     'METRIC_KEYS',
+    'SEGMENT_KEYS',
+    'STEP_KEYS',
     'STEP_MIN_HOLD_S',
+    'PwmPeriod',
     'SteadySegment',
     'Step',
     'compute_metrics',
     'constant_segments',
     'find_first_step',
+    'measured_series',
+    'period_means',
+    'pwm_period',
+    'reference_segments',
     'step_metrics',
     'tracking_error',
     'write_metrics',
 ]
+
+#: the response keys of one step (of the first step at the top level, of each in ``segments``)
+STEP_KEYS: tuple[str, ...] = (
+    'overshoot_percent',
+    'peak_time_s',
+    'rise_time_s',
+    'settling_time_s',
+    'steady_state_error_percent',
+)
 
 #: metrics.json keys, in the order of the contract (docs/ARCHITECTURE.md, "Metrics").
 METRIC_KEYS: tuple[str, ...] = (
@@ -69,15 +79,13 @@ METRIC_KEYS: tuple[str, ...] = (
     'real_time_factor',
     'steady_state_error_m',
     'steady_state_error_n',
+    'initial_hold_error_m',
+    'initial_hold_error_n',
     'max_abs_error_m',
     'max_abs_error_n',
     'rms_error_m',
     'rms_error_n',
-    'overshoot_percent',
-    'peak_time_s',
-    'rise_time_s',
-    'settling_time_s',
-    'steady_state_error_percent',
+    *STEP_KEYS,
     'pressure_a_min_pa',
     'pressure_a_max_pa',
     'pressure_b_min_pa',
@@ -85,11 +93,29 @@ METRIC_KEYS: tuple[str, ...] = (
     'valve_a_switches',
     'valve_b_switches',
     'air_consumption_kg',
+    'force_mean_period_s',
+    'segments',
 )
 
-#: A setpoint change counts as a step if the new value then holds this long [s].
+#: the keys of each entry of ``segments``, in order
+SEGMENT_KEYS: tuple[str, ...] = (
+    'start_s',
+    'end_s',
+    'reference',
+    'unit',
+    'step',
+    'steady_state_error',
+    *STEP_KEYS,
+)
+
+#: A setpoint change counts as a step if the new value then holds this long [s]; the
+#: constant pieces this long are the listed segments.
 STEP_MIN_HOLD_S = 1.0
-#: Segments at least this long enter the steady-state error [s].
+SEGMENT_MIN_S = STEP_MIN_HOLD_S
+#: ... and the value before it held at least this long [s] (not the increments of a sine or
+#: ramp, whose last one into a final hold is no step).
+STEP_MIN_BEFORE_S = 0.1
+#: Segments at least this long have a steady-state error [s].
 STEADY_MIN_SEGMENT_S = 2.0
 #: The steady-state error is averaged over the last this-many seconds of a segment [s].
 STEADY_WINDOW_S = 1.0
@@ -97,6 +123,8 @@ STEADY_WINDOW_S = 1.0
 ERROR_SKIP_S = 1.0
 #: Settling band, fraction of the step size.
 SETTLING_BAND = 0.02
+#: A PWM period is inferred from at least this many rising gate edges.
+PWM_MIN_EDGES = 3
 
 
 class SteadySegment:
@@ -147,6 +175,21 @@ class Step:
         )
 
 
+class PwmPeriod:
+    """PWM periods ``[anchor_s + k period_s, anchor_s + (k + 1) period_s)`` for integer ``k``."""
+
+    __slots__ = ('anchor_s', 'period_s')
+
+    def __init__(self, period_s: float, anchor_s: float) -> None:
+        """Period [s] and the start of one period [s]."""
+        self.period_s = period_s
+        self.anchor_s = anchor_s
+
+    def __repr__(self) -> str:
+        """Debug form."""
+        return f'PwmPeriod({self.period_s!r}, {self.anchor_s!r})'
+
+
 def _change_tolerance(y: NDArray[np.float64]) -> float:
     """Setpoint changes smaller than this are float noise, not changes."""
     scale = float(np.max(np.abs(y))) if y.size else 0.0
@@ -154,14 +197,14 @@ def _change_tolerance(y: NDArray[np.float64]) -> float:
 
 
 def constant_segments(reference: TimeSeries, end_s: float) -> list[SteadySegment]:
-    """Split a sample-and-hold reference into constant-value segments.
+    """Split a sample-and-hold reference into constant-value pieces (however short).
 
     Args:
         reference: Setpoint samples (times [s], values).
-        end_s: End of the last segment [s] (e.g. the last error sample).
+        end_s: End of the last piece [s] (e.g. the last error sample).
 
     Returns:
-        Segments in time order; the last one ends at ``end_s``.
+        Pieces in time order; the last one ends at ``end_s``.
     """
     t, y = reference.t, reference.y.astype(np.float64)
     if t.size == 0:
@@ -176,17 +219,22 @@ def constant_segments(reference: TimeSeries, end_s: float) -> list[SteadySegment
     return segs
 
 
+def _is_step(before: SteadySegment, seg: SteadySegment, min_hold_s: float) -> bool:
+    """Whether the change from ``before`` into ``seg`` is a step (both held long enough)."""
+    return seg.length_s >= min_hold_s - 1e-9 and before.length_s >= STEP_MIN_BEFORE_S - 1e-9
+
+
 def find_first_step(
     reference: TimeSeries, end_s: float, *, min_hold_s: float = STEP_MIN_HOLD_S
 ) -> Step | None:
-    """The first setpoint change whose new value holds at least ``min_hold_s`` [s].
+    """The first step of the reference (docs/METRICS.md, "Steps").
 
-    Returns ``None`` for a reference without such a change (constant, sine,
-    ramp).
+    A change whose new value holds at least ``min_hold_s`` [s] after a value held at least
+    :data:`STEP_MIN_BEFORE_S`. ``None`` for a reference without one (constant, sine, ramp).
     """
     segs = constant_segments(reference, end_s)
     for prev, seg in pairwise(segs):
-        if seg.length_s >= min_hold_s - 1e-9:
+        if _is_step(prev, seg, min_hold_s):
             return Step(seg.start_s, prev.value, seg.value, seg.end_s, closed=seg is segs[-1])
     return None
 
@@ -199,6 +247,74 @@ def tracking_error(reference: TimeSeries, measured: TimeSeries) -> TimeSeries:
     r = reference.hold(measured.t)
     ok = np.isfinite(r)
     return TimeSeries(measured.t[ok], r[ok] - measured.y.astype(np.float64)[ok])
+
+
+def pwm_period(*gates: TimeSeries) -> PwmPeriod | None:
+    """The PWM period of the valve gates, from their rising edges; ``None`` if too few.
+
+    The PWM switches a gate on at period starts only, so the rising edges of a modulated
+    gate lie on ``anchor + k T``. Of the gate with the most rising edges (at least
+    :data:`PWM_MIN_EDGES`): ``T`` from the shortest edge intervals, then ``anchor`` and ``T``
+    fitted (least squares) to every edge and its period index, so a long run does not drift.
+    """
+    best: NDArray[np.float64] | None = None
+    for gate in gates:
+        y = gate.y.astype(np.bool_)
+        rising = gate.t[1:][y[1:] & ~y[:-1]]
+        if rising.size >= PWM_MIN_EDGES and (best is None or rising.size > best.size):
+            best = rising
+    if best is None:
+        return None
+    gaps = np.diff(best)
+    gaps = gaps[gaps > 0]
+    if gaps.size == 0:
+        return None
+    rough = float(np.median(gaps[gaps <= 1.5 * gaps.min()]))
+    index = np.round((best - best[0]) / rough)
+    if index[-1] <= 0:
+        return None
+    period, anchor = np.polyfit(index, best, 1)
+    return PwmPeriod(float(period), float(anchor))
+
+
+def period_means(series: TimeSeries, periods: PwmPeriod) -> TimeSeries:
+    """The mean of ``series`` over each whole PWM period, at the period's middle [s].
+
+    A sample at ``t`` belongs to the period ``[s_k, s_k + T)`` that holds it. The first and
+    the last period the series touches are left out (either may be cut by its start or
+    end), and so are periods without samples.
+    """
+    if len(series) == 0:
+        return TimeSeries.empty()
+    period, anchor = periods.period_s, periods.anchor_s
+    k = np.floor((series.t - anchor) / period + 1e-6).astype(np.int64)
+    k0 = int(k[0])
+    slot = k - k0
+    sums = np.bincount(slot, weights=series.y.astype(np.float64))
+    counts = np.bincount(slot)
+    keep = counts > 0
+    keep[0] = keep[-1] = False  # partial periods at the ends
+    idx = np.flatnonzero(keep)
+    return TimeSeries(anchor + (idx + k0 + 0.5) * period, sums[idx] / counts[idx])
+
+
+def measured_series(
+    run: RunData, measured: TimeSeries | None = None
+) -> tuple[TimeSeries, PwmPeriod | None]:
+    """The series the metrics take the error against, and the PWM periods averaged over.
+
+    Position mode: ``measured`` (default ``encoder_position``) as it is, ``None``. Force
+    mode: ``measured`` (default ``piston_effort``) averaged over each PWM period of the
+    run's gates (:func:`pwm_period`, :func:`period_means`); as it is if the gates show no
+    period.
+    """
+    if run.mode != 'force':
+        return (run.encoder_position if measured is None else measured), None
+    force = run.piston_effort if measured is None else measured
+    periods = pwm_period(run.gate_a, run.gate_b)
+    if periods is None:
+        return force, None
+    return period_means(force, periods), periods
 
 
 def _first_crossing(t: NDArray[np.float64], z: NDArray[np.float64], level: float) -> float | None:
@@ -214,6 +330,13 @@ def _first_crossing(t: NDArray[np.float64], z: NDArray[np.float64], level: float
     return float(t[i - 1] + frac * (t[i] - t[i - 1]))
 
 
+def _in_segment(
+    t: NDArray[np.float64], start_s: float, end_s: float, *, closed: bool
+) -> NDArray[np.bool_]:
+    """``start_s <= t < end_s`` (``<= end_s`` if ``closed``)."""
+    return (t >= start_s) & ((t <= end_s) if closed else (t < end_s))
+
+
 def step_metrics(step: Step, measured: TimeSeries) -> dict[str, float | None]:
     """Overshoot, peak, rise, settling and steady-state error of one step.
 
@@ -222,23 +345,13 @@ def step_metrics(step: Step, measured: TimeSeries) -> dict[str, float | None]:
         measured: Reported response ``y`` (times [s], m or N).
 
     Returns:
-        ``overshoot_percent``, ``peak_time_s``, ``rise_time_s``,
-        ``settling_time_s``, ``steady_state_error_percent`` (times from the
-        step time); ``None`` where undefined (see the module docstring).
+        :data:`STEP_KEYS`: ``overshoot_percent``, ``peak_time_s``, ``rise_time_s``,
+        ``settling_time_s``, ``steady_state_error_percent`` (times [s] from the step time);
+        ``None`` where undefined (docs/METRICS.md).
     """
-    out: dict[str, float | None] = dict.fromkeys(
-        (
-            'overshoot_percent',
-            'peak_time_s',
-            'rise_time_s',
-            'settling_time_s',
-            'steady_state_error_percent',
-        )
-    )
+    out: dict[str, float | None] = dict.fromkeys(STEP_KEYS)
     delta = step.r1 - step.r0
-    in_seg = (measured.t >= step.time_s) & (
-        (measured.t <= step.end_s) if step.closed else (measured.t < step.end_s)
-    )
+    in_seg = _in_segment(measured.t, step.time_s, step.end_s, closed=step.closed)
     t = measured.t[in_seg] - step.time_s
     y = measured.y.astype(np.float64)[in_seg]
     if t.size < 2 or delta == 0.0:
@@ -274,19 +387,59 @@ def step_metrics(step: Step, measured: TimeSeries) -> dict[str, float | None]:
     return out
 
 
-def _steady_state_error(segs: list[SteadySegment], error: TimeSeries) -> float | None:
-    best: float | None = None
-    for seg in segs:
-        if seg.length_s < STEADY_MIN_SEGMENT_S - 1e-9:
+def _segment_error(seg: SteadySegment, error: TimeSeries, *, closed: bool) -> float | None:
+    """Mean ``|e|`` over the last :data:`STEADY_WINDOW_S` of a long enough segment."""
+    if seg.length_s < STEADY_MIN_SEGMENT_S - 1e-9:
+        return None
+    sel = _in_segment(error.t, seg.end_s - STEADY_WINDOW_S, seg.end_s, closed=closed)
+    return float(np.mean(np.abs(error.y[sel]))) if np.any(sel) else None
+
+
+def reference_segments(
+    reference: TimeSeries,
+    measured: TimeSeries,
+    *,
+    start_s: float = 0.0,
+    unit: str = 'm',
+) -> list[dict[str, Any]]:
+    """The ``segments`` of metrics.json: one entry (:data:`SEGMENT_KEYS`) per listed segment.
+
+    Args:
+        reference: The setpoint (times [s], m or N).
+        measured: The series the error is taken against (:func:`measured_series`).
+        start_s: The start of the run [s]; ``start_s`` / ``end_s`` are given from it.
+        unit: ``'m'`` or ``'N'``, the unit of ``reference``, ``step`` and
+            ``steady_state_error``.
+
+    Returns:
+        The reference's constant pieces of at least :data:`SEGMENT_MIN_S`, in time order, the
+        first piece (the hold from the start) always; ``step`` (r1 - r0) and the step keys
+        are ``None`` where the segment does not begin with a step.
+    """
+    error = tracking_error(reference, measured)
+    if not len(error):
+        return []
+    pieces = constant_segments(reference, float(error.t[-1]))
+    out = []
+    for k, seg in enumerate(pieces):
+        if k and seg.length_s < SEGMENT_MIN_S - 1e-9:
             continue
-        last = seg is segs[-1]
-        sel = (error.t >= seg.end_s - STEADY_WINDOW_S) & (
-            (error.t <= seg.end_s) if last else (error.t < seg.end_s)
+        closed = k == len(pieces) - 1
+        entry: dict[str, Any] = dict.fromkeys(SEGMENT_KEYS)
+        entry.update(
+            start_s=seg.start_s - start_s,
+            end_s=seg.end_s - start_s,
+            reference=seg.value,
+            unit=unit,
+            steady_state_error=_segment_error(seg, error, closed=closed),
         )
-        if np.any(sel):
-            value = float(np.mean(np.abs(error.y[sel])))
-            best = value if best is None else max(best, value)
-    return best
+        before = pieces[k - 1] if k else None
+        if before is not None and _is_step(before, seg, STEP_MIN_HOLD_S):
+            entry['step'] = seg.value - before.value
+            step = Step(seg.start_s, before.value, seg.value, seg.end_s, closed=closed)
+            entry.update(step_metrics(step, measured))
+        out.append(entry)
+    return out
 
 
 def _count_switches(gate: TimeSeries) -> int | None:
@@ -319,6 +472,11 @@ def _clean(value: Any) -> Any:
     return value
 
 
+def _largest(values: list[float | None]) -> float | None:
+    known = [v for v in values if v is not None]
+    return max(known) if known else None
+
+
 def compute_metrics(
     run: RunData,
     *,
@@ -338,15 +496,15 @@ def compute_metrics(
             [s], m or N); default: ``encoder_position`` in position mode,
             ``piston_effort`` in force mode. A real rig's force-mode bag has no
             ``piston/state``: pass the force computed from the chamber
-            pressures and piston areas.
+            pressures and piston areas. In force mode it is averaged over each
+            PWM period (:func:`measured_series`).
 
     Returns:
         A dict with exactly :data:`METRIC_KEYS`, in that order; values are
-        ``str``, ``int``, ``float`` or ``None``.
+        ``str``, ``int``, ``float``, ``None`` or (``segments``) a list of dicts.
     """
     force = run.mode == 'force'
-    if measured is None:
-        measured = run.piston_effort if force else run.encoder_position
+    measured, periods = measured_series(run, measured)
     start = run.start_time_s()
     sim = run.duration_s() if sim_time_s is None else float(sim_time_s)
     rtf = sim / wall_time_s if wall_time_s is not None and wall_time_s > 0 else None
@@ -356,20 +514,26 @@ def compute_metrics(
     m['sim_time_s'] = sim
     m['wall_time_s'] = wall_time_s
     m['real_time_factor'] = rtf
+    m['force_mean_period_s'] = periods.period_s if periods is not None else None
 
-    error = tracking_error(run.setpoint, measured)
     suffix = '_n' if force else '_m'
-    if len(error):
-        end = float(error.t[-1])
-        segs = constant_segments(run.setpoint, end)
-        m['steady_state_error' + suffix] = _steady_state_error(segs, error)
-        late = error.y[error.t >= start + ERROR_SKIP_S]
-        if late.size:
-            m['max_abs_error' + suffix] = float(np.max(np.abs(late)))
-            m['rms_error' + suffix] = float(np.sqrt(np.mean(late * late)))
-        step = find_first_step(run.setpoint, end)
-        if step is not None:
-            m.update(step_metrics(step, measured))
+    segments = reference_segments(
+        run.setpoint, measured, start_s=start, unit='N' if force else 'm'
+    )
+    m['segments'] = segments
+    if segments:
+        m['initial_hold_error' + suffix] = segments[0]['steady_state_error']
+        m['steady_state_error' + suffix] = _largest(
+            [seg['steady_state_error'] for seg in segments[1:]]
+        )
+        first_step = next((seg for seg in segments if seg['step'] is not None), None)
+        if first_step is not None:
+            m.update({key: first_step[key] for key in STEP_KEYS})
+    error = tracking_error(run.setpoint, measured)
+    late = error.y[error.t >= start + ERROR_SKIP_S]
+    if late.size:
+        m['max_abs_error' + suffix] = float(np.max(np.abs(late)))
+        m['rms_error' + suffix] = float(np.sqrt(np.mean(late * late)))
 
     m['pressure_a_min_pa'], m['pressure_a_max_pa'] = _minmax(run.pressure_a)
     m['pressure_b_min_pa'], m['pressure_b_max_pa'] = _minmax(run.pressure_b)

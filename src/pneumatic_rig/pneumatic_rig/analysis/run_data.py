@@ -10,14 +10,14 @@ relative to :meth:`RunData.start_time_s`. No rclpy here.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass, field, fields
 from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ['MODES', 'SIGNAL_TOPICS', 'RunBuilder', 'RunData', 'TimeSeries']
+__all__ = ['MODES', 'SIGNAL_TOPICS', 'RunData', 'TimeSeries']
 
 #: Control modes: the setpoint is a position [m] or a force [N].
 MODES: tuple[str, ...] = ('position', 'force')
@@ -171,43 +171,24 @@ class RunData:
             if ts.y.dtype != np.bool_:
                 setattr(self, name, TimeSeries(ts.t, ts.y != 0))
 
-    @classmethod
-    def from_lists(
-        cls,
-        *,
-        mode: str = 'position',
-        scenario: str = '',
-        air_consumption_kg: float | None = None,
-        **signals: tuple[Sequence[float], Sequence[float | bool]],
-    ) -> RunData:
-        """Build from ``signal=(times_s, values)`` pairs of Python sequences.
-
-        Example: ``RunData.from_lists(setpoint=([0.0, 1.0], [0.0, 0.1]))``.
-        Unknown signal names raise ``TypeError``.
-        """
-        unknown = sorted(set(signals) - set(cls.SIGNALS))
-        if unknown:
-            msg = f'RunData.from_lists: unknown signal(s) {unknown}; expected {cls.SIGNALS}'
-            raise TypeError(msg)
-        series = {
-            name: TimeSeries.from_lists(t, y, boolean=name in _BOOL_SIGNALS)
-            for name, (t, y) in signals.items()
-        }
-        return cls(**series, mode=mode, scenario=scenario, air_consumption_kg=air_consumption_kg)
-
     def series(self) -> dict[str, TimeSeries]:
         """Return signal name → series for every signal (empty ones included)."""
         return {name: getattr(self, name) for name in self.SIGNALS}
 
+    def _sample_times(self) -> NDArray[np.float64]:
+        """First and last sample time of every signal that has samples [s]."""
+        ends = [(ts.t[0], ts.t[-1]) for ts in self.series().values() if len(ts)]
+        return np.array(ends, dtype=np.float64).reshape(-1, 2)
+
     def start_time_s(self) -> float:
         """Earliest sample time over all signals [s] (0.0 if the run is empty)."""
-        starts = [ts.t[0] for ts in self.series().values() if len(ts)]
-        return float(min(starts)) if starts else 0.0
+        times = self._sample_times()
+        return float(times[:, 0].min()) if times.size else 0.0
 
     def end_time_s(self) -> float:
         """Latest sample time over all signals [s] (0.0 if the run is empty)."""
-        ends = [ts.t[-1] for ts in self.series().values() if len(ts)]
-        return float(max(ends)) if ends else 0.0
+        times = self._sample_times()
+        return float(times[:, 1].max()) if times.size else 0.0
 
     def duration_s(self) -> float:
         """``end_time_s() - start_time_s()`` [s]."""
@@ -222,40 +203,4 @@ class RunData:
             getattr(self, f.name).equals(getattr(other, f.name), atol_t_s=atol_t_s)
             for f in fields(self)
             if f.name in self.SIGNALS
-        )
-
-
-class RunBuilder:
-    """Collect samples one at a time (e.g. inside a simulation loop), then :meth:`build`.
-
-    Appending to Python lists is the fastest way to grow; arrays are made once.
-    """
-
-    def __init__(self) -> None:
-        """Start with no samples."""
-        self._t: dict[str, list[float]] = {name: [] for name in RunData.SIGNALS}
-        self._y: dict[str, list[float | bool]] = {name: [] for name in RunData.SIGNALS}
-
-    def add(self, signal: str, t_s: float, value: float | bool) -> None:
-        """Append ``value`` (SI units) holding from ``t_s`` [s] to ``signal``."""
-        try:
-            self._t[signal].append(t_s)
-        except KeyError:
-            msg = f'RunBuilder.add: unknown signal {signal!r}; expected {RunData.SIGNALS}'
-            raise KeyError(msg) from None
-        self._y[signal].append(value)
-
-    def build(
-        self,
-        *,
-        mode: str = 'position',
-        scenario: str = '',
-        air_consumption_kg: float | None = None,
-    ) -> RunData:
-        """Return the collected samples as a :class:`RunData`."""
-        return RunData.from_lists(
-            mode=mode,
-            scenario=scenario,
-            air_consumption_kg=air_consumption_kg,
-            **{name: (self._t[name], self._y[name]) for name in RunData.SIGNALS},
         )
