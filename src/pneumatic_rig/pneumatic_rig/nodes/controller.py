@@ -44,6 +44,7 @@ import dataclasses
 import math
 from typing import Any
 
+from pneumatic_rig_model.closed_loop import GRID_SETTLE_SAMPLES, SampleGrid
 from pneumatic_rig_model.controller import ControllerParameters, RigController
 from pneumatic_rig_model.duty_cycle import duty_cycle_law
 from pneumatic_rig_model.errors import ConfigError
@@ -62,8 +63,7 @@ from .node_statistics import NodeStatistics, SampleTiming
 from .qos import rig_qos
 
 NODE_NAME = 'controller'
-#: Samples after a (re)start during which the sample grid may still move earlier (see ``trigger``).
-GRID_SETTLE_SAMPLES = 20
+__all__ = ['GRID_SETTLE_SAMPLES', 'Controller', 'controller_parameters', 'main']
 _CORE_KEYS = P.names(PID_SPECS) | {
     'sample_period_s',
     'mode',
@@ -135,9 +135,8 @@ class Controller(Node):
         self._sp_ns = 0
         self._sp_prev = None
         self._now_ns = fast_now_ns(self.get_clock())
-        self._grid_origin_ns: int | None = None
-        self._grid_samples = 0
-        self._next_due_ns = 0
+        # the sample grid (trigger sensor), the core's: simulate samples on the same instants
+        self._grid = SampleGrid(self._period_ns)
         self._last_sample_ns: int | None = None
         qos = rig_qos(self.get_parameter('qos_depth').value)
         self._pub_u = self.statistics.publisher(Float64, 'control_effort', qos)
@@ -306,7 +305,7 @@ class Controller(Node):
     @guarded('encoder/position')
     def _on_encoder_trigger(self, msg: JointState) -> None:
         self.callback_count += 1
-        if self._encoder_value(msg) and self._x_ns >= self._next_due_ns:
+        if self._encoder_value(msg) and self._x_ns >= self._grid.next_due_ns:
             self._sample(self._x_ns)
 
     @guarded('chamber_a/pressure')
@@ -314,7 +313,7 @@ class Controller(Node):
         self.callback_count += 1
         if self._pa_value(msg):
             t = min(self._pa_ns, self._pb_ns)
-            if t >= self._next_due_ns:
+            if t >= self._grid.next_due_ns:
                 self._sample(t)
 
     @guarded('chamber_b/pressure')
@@ -322,7 +321,7 @@ class Controller(Node):
         self.callback_count += 1
         if self._pb_value(msg):
             t = min(self._pa_ns, self._pb_ns)
-            if t >= self._next_due_ns:
+            if t >= self._grid.next_due_ns:
                 self._sample(t)
 
     def _on_timer(self) -> None:
@@ -331,10 +330,8 @@ class Controller(Node):
 
     def _restart(self) -> None:
         self.core.reset()
-        self._grid_origin_ns = None
-        self._grid_samples = 0
+        self._grid.restart()
         self._last_sample_ns = None
-        self._next_due_ns = 0
 
     @guarded('clock reset')
     def _on_clock_reset(self, now_ns: int) -> None:
@@ -361,17 +358,7 @@ class Controller(Node):
             )
             self._restart()
             last = None
-        if self._grid_origin_ns is None:
-            self._grid_origin_ns = t_ns - period // 2
-        origin = self._grid_origin_ns
-        if self._grid_samples < GRID_SETTLE_SAMPLES:
-            self._grid_samples += 1
-            phase = (t_ns - origin) % period
-            # earlier in its slot than the first reading: that one came late
-            if phase < period // 2:
-                origin = self._grid_origin_ns = origin - (period // 2 - phase)
-        slot = (t_ns - origin) // period
-        self._next_due_ns = origin + (slot + 1) * period
+        self._grid.place(t_ns)
         dt = self._period_s
         if last is not None:
             slots = round((t_ns - last) / period)

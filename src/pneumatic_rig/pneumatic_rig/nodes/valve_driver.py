@@ -52,6 +52,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from pneumatic_rig_model.closed_loop import MAX_EDGES_PER_CALLBACK
 from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.pwm import Pwm
 from rcl_interfaces.msg import SetParametersResult
@@ -71,9 +72,6 @@ VALVES = ('a', 'b')
 #: Duty commands between two look-ups of a gate topic's subscriptions and a duty topic's
 #: publishers (see ``_look_up_peers``).
 READER_LOOKUP_EVERY = 100
-#: The most gate edges one callback publishes per valve: a callback at most a period after the
-#: valve's next edge (later ones resume: see the module docstring) sees at most three.
-MAX_EDGES_PER_CALLBACK = 3
 
 
 class ValveDriver(Node):
