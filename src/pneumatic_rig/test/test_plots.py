@@ -140,3 +140,43 @@ def test_decimate_minmax_keeps_envelope() -> None:
     np.testing.assert_array_equal(y[idx], yd)
     short_t, short_y = decimate_minmax(t[:100], y[:100])
     assert short_t.size == 100 and np.array_equal(short_y, y[:100])
+
+
+def test_the_error_axis_is_scaled_to_the_data_after_the_start_up() -> None:
+    """A -100 N start-up spike in the first second does not stretch an axis of +-35 N data."""
+    from matplotlib.figure import Figure
+    from pneumatic_rig.analysis.plots import _draw_error
+
+    t = np.arange(5000) * 1e-3
+    force = 35.0 * np.sin(2 * np.pi * 3.0 * t)
+    force[70] = 100.0  # the error is -100 N at 0.07 s
+    run = RunData(
+        setpoint=TimeSeries(t, np.zeros(t.size)), piston_effort=TimeSeries(t, force), mode='force'
+    )
+    ax = Figure().add_subplot()
+    _draw_error(ax, run, 0.0)
+    low, high = ax.get_ylim()
+    assert -40.0 < low < -35.0 and 35.0 < high < 40.0
+    notes = [text.get_text() for text in ax.texts]
+    assert notes == ['start-up off the axis: -100 N at 0.07 s']
+
+
+def test_plot_titles_name_the_scenario_of_the_bag(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import argparse
+
+    from pneumatic_rig.analysis import plots
+    from pneumatic_rig.analysis.bag import write_bag
+    from pneumatic_rig.cli import plot as plot_cli
+
+    run = synthetic_run(duration_s=2.0)
+    run.scenario = 'laship_step_10mm'
+    write_bag(tmp_path / 'bag', run)
+    titles = []
+    new_figure = plots._new_figure
+    monkeypatch.setattr(
+        plots, '_new_figure', lambda rows, title: titles.append(title) or new_figure(rows, title)
+    )
+    plot_cli.main(argparse.Namespace(bag=tmp_path / 'bag', out=tmp_path / 'png', mode=None))
+    assert titles and set(titles) == {'laship_step_10mm'}

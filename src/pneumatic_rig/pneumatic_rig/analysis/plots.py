@@ -14,6 +14,7 @@ exact. No rclpy here.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -21,7 +22,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from pneumatic_rig.analysis.metrics import tracking_error
+from pneumatic_rig.analysis.metrics import ERROR_SKIP_S, measured_series, tracking_error
 from pneumatic_rig.analysis.run_data import RunData, TimeSeries
 
 if TYPE_CHECKING:
@@ -38,7 +39,14 @@ PANELS: tuple[str, ...] = ('position', 'error', 'pressures', 'control', 'valves'
 _DPI = 110
 _PANEL_SIZE_IN = (7.0, 2.4)
 _PA_PER_BAR = 1e5
-_COLORS = {'a': 'tab:blue', 'b': 'tab:red', 'ref': 'black', 'supply': 'tab:gray'}
+_COLORS = {
+    'a': 'tab:blue',
+    'b': 'tab:red',
+    'ref': 'black',
+    'supply': 'tab:gray',
+    'raw': 'lightsteelblue',
+    'mean': 'tab:blue',
+}
 
 
 def decimate_minmax(
@@ -94,33 +102,33 @@ def _rel(t: NDArray[np.float64], t0: float) -> NDArray[np.float64]:
 
 
 def _line(
-    ax: Axes, ts: TimeSeries, t0: float, scale: float = 1.0, offset: float = 0.0, **kw: Any
+    ax: Axes,
+    ts: TimeSeries,
+    t0: float,
+    scale: float = 1.0,
+    offset: float = 0.0,
+    *,
+    end_s: float | None = None,
+    **kw: Any,
 ) -> None:
-    """Draw ``ts`` (times relative to ``t0`` [s], values × ``scale`` + ``offset``), decimated."""
+    """Draw ``ts`` (times relative to ``t0`` [s], values × ``scale`` + ``offset``).
+
+    With ``end_s`` [s] a held signal (reference, gates) is drawn as an exact step plot of
+    its change points up to ``end_s``; otherwise a line, min/max decimated.
+    """
     if len(ts) == 0:
         return
-    t, y = decimate_minmax(ts.t, ts.y.astype(np.float64))
+    if end_s is None:
+        t, y = decimate_minmax(ts.t, ts.y.astype(np.float64))
+    else:
+        t, y = step_points(ts, end_s)
+        kw.setdefault('drawstyle', 'steps-post')
     kw.setdefault('linewidth', 1.0)
     ax.plot(_rel(t, t0), y * scale + offset, **kw)
 
 
-def _steps(
-    ax: Axes,
-    ts: TimeSeries,
-    t0: float,
-    end_s: float,
-    scale: float = 1.0,
-    offset: float = 0.0,
-    **kw: Any,
-) -> None:
-    """Draw a held signal as an exact step plot up to ``end_s`` [s]."""
-    if len(ts) == 0:
-        return
-    t, y = step_points(ts, end_s)
-    ax.plot(_rel(t, t0), y * scale + offset, drawstyle='steps-post', linewidth=1.0, **kw)
-
-
-def _measured(run: RunData) -> TimeSeries:
+def _reported(run: RunData) -> TimeSeries:
+    """The reported signal as published: encoder position, or the net force in force mode."""
     return run.piston_effort if run.mode == 'force' else run.encoder_position
 
 
@@ -150,64 +158,108 @@ def _legend(ax: Axes) -> None:
         )
 
 
+def _scale_to_data(
+    ax: Axes, series: list[tuple[TimeSeries, float]], scale: float, unit: str
+) -> None:
+    """Y limits from the samples ``ERROR_SKIP_S`` after each run's start ``t0`` [s] on.
+
+    The start-up transient the error statistics leave out does not set the axis; where it
+    goes beyond, the panel says how far and when.
+    """
+    late, early = [], []
+    for ts, t0 in series:
+        y = ts.y.astype(np.float64) * scale
+        ok = np.isfinite(y)
+        after = ok & (ts.t >= t0 + ERROR_SKIP_S)
+        late.append(y[after])
+        early.append((ts.t[ok & ~after] - t0, y[ok & ~after]))
+    values = np.concatenate(late) if late else np.empty(0)
+    if values.size == 0:
+        return
+    low, high = float(values.min()), float(values.max())
+    margin = max(0.05 * (high - low), 1e-9 * max(abs(low), abs(high), 1.0))
+    low, high = low - margin, high + margin
+    ax.set_ylim(low, high)
+    clipped = [(t[k], y[k]) for t, y in early for k in np.flatnonzero((y < low) | (y > high))]
+    if clipped:
+        t_far, y_far = max(clipped, key=lambda ty: abs(ty[1]))
+        ax.text(
+            0.01,
+            0.04,
+            f'start-up off the axis: {y_far:.3g} {unit} at {t_far:.2f} s',
+            transform=ax.transAxes,
+            fontsize='small',
+            color='gray',
+        )
+
+
 def _draw_position(ax: Axes, run: RunData, t0: float, t1: float, label: str = '') -> None:
     quantity, scale, unit = _units(run)
-    meas = _measured(run)
+    meas = _reported(run)
     prefix = f'{label} ' if label else ''
-    _steps(
+    _line(
         ax,
         run.setpoint,
         t0,
-        t1,
         scale,
+        end_s=t1,
         color=_COLORS['ref'],
         linestyle='--',
         label=f'{prefix}reference',
+        zorder=3,  # over the response, which covers it once settled
     )
-    _line(ax, meas, t0, scale, label=f'{prefix}{"force" if run.mode == "force" else "position"}')
+    name = 'force' if run.mode == 'force' else 'position'
+    mean, periods = measured_series(run)
+    if periods is None:
+        _line(ax, meas, t0, scale, label=f'{prefix}{name}')
+    else:
+        _line(ax, meas, t0, scale, color=_COLORS['raw'], label=f'{prefix}{name}')
+        _line(ax, mean, t0, scale, color=_COLORS['mean'], label=f'{prefix}{name}, PWM-period mean')
     if not len(meas) and not len(run.setpoint):
         _no_data(ax)
     ax.set_ylabel(f'{quantity} [{unit}]')
 
 
+def _errors(run: RunData, label: str = '') -> list[tuple[TimeSeries, dict[str, Any]]]:
+    """The error series to draw with their styles: the raw error; in force mode the error
+    of the PWM-period mean too (what the metrics take)."""
+    prefix = f'{label} ' if label else ''
+    raw = tracking_error(run.setpoint, _reported(run))
+    mean, periods = measured_series(run)
+    if periods is None:
+        return [(raw, {'label': label or None})]
+    return [
+        (raw, {'color': _COLORS['raw'], 'label': f'{prefix}error'}),
+        (
+            tracking_error(run.setpoint, mean),
+            {'color': _COLORS['mean'], 'label': f'{prefix}error of the PWM-period mean'},
+        ),
+    ]
+
+
 def _draw_error(ax: Axes, run: RunData, t0: float, label: str = '') -> None:
-    quantity, scale, unit = _units(run)
-    err = tracking_error(run.setpoint, _measured(run))
-    _line(ax, err, t0, scale, label=label or None)
-    if not len(err):
+    _, scale, unit = _units(run)
+    errors = _errors(run, label)
+    for err, style in errors:
+        _line(ax, err, t0, scale, **style)
+    if not len(errors[0][0]):
         _no_data(ax)
+    _scale_to_data(ax, [(err, t0) for err, _ in errors], scale, unit)
     ax.axhline(0.0, color='gray', linewidth=0.5)
     ax.set_ylabel(f'Error [{unit}]')
 
 
 def _draw_pressures(ax: Axes, run: RunData, t0: float, label: str = '', **kw: Any) -> None:
+    """Both chambers and the supply in bar absolute; ``kw``: styles by ``a``, ``b``, ``supply``."""
     prefix = f'{label} ' if label else ''
-    scale = 1.0 / _PA_PER_BAR
-    _line(
-        ax,
-        run.pressure_a,
-        t0,
-        scale,
-        label=f'{prefix}chamber a',
-        **kw.get('a', {'color': _COLORS['a']}),
+    lines = (
+        ('a', run.pressure_a, 'chamber a', {'color': _COLORS['a']}),
+        ('b', run.pressure_b, 'chamber b', {'color': _COLORS['b']}),
+        ('supply', run.supply_pressure, 'supply', {'color': _COLORS['supply'], 'linestyle': ':'}),
     )
-    _line(
-        ax,
-        run.pressure_b,
-        t0,
-        scale,
-        label=f'{prefix}chamber b',
-        **kw.get('b', {'color': _COLORS['b']}),
-    )
-    _line(
-        ax,
-        run.supply_pressure,
-        t0,
-        scale,
-        label=f'{prefix}supply',
-        **kw.get('supply', {'color': _COLORS['supply'], 'linestyle': ':'}),
-    )
-    if not (len(run.pressure_a) or len(run.pressure_b) or len(run.supply_pressure)):
+    for key, series, name, style in lines:
+        _line(ax, series, t0, 1.0 / _PA_PER_BAR, label=f'{prefix}{name}', **kw.get(key, style))
+    if not any(len(series) for _, series, _, _ in lines):
         _no_data(ax)
     ax.set_ylabel('Pressure [bar abs]')
 
@@ -223,8 +275,8 @@ def _draw_control(ax: Axes, run: RunData, t0: float) -> None:
 
 def _draw_valves(ax: Axes, run: RunData, t0: float, t1: float) -> None:
     """Gates as exact 0/1 step plots, valve a drawn above valve b."""
-    _steps(ax, run.gate_a, t0, t1, 1.0, 1.5, color=_COLORS['a'])
-    _steps(ax, run.gate_b, t0, t1, 1.0, 0.0, color=_COLORS['b'])
+    _line(ax, run.gate_a, t0, 1.0, 1.5, end_s=t1, color=_COLORS['a'])
+    _line(ax, run.gate_b, t0, 1.0, 0.0, end_s=t1, color=_COLORS['b'])
     if not (len(run.gate_a) or len(run.gate_b)):
         _no_data(ax)
     ax.set_ylim(-0.2, 2.7)
@@ -269,44 +321,68 @@ def _span(run: RunData) -> tuple[float, float]:
     return run.start_time_s(), run.end_time_s()
 
 
-def plot_run(run: RunData, out_dir: Path, *, title: str = '') -> list[Path]:
+def _write_panels(
+    panels: dict[str, Callable[[Axes], None]],
+    out: Path,
+    *,
+    prefix: str,
+    title: str,
+    t_max: float,
+) -> list[Path]:
+    """Each panel alone (``<prefix><name>.png``), then all stacked (``<prefix>overview.png``)."""
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, draw in panels.items():
+        fig, (ax,) = _new_figure(1, title)
+        draw(ax)
+        ax.set_xlim(0.0, t_max)
+        _legend(ax)
+        paths.append(_save(fig, out / f'{prefix}{name}.png'))
+    fig, axes = _new_figure(len(panels), title)
+    for draw, ax in zip(panels.values(), axes, strict=True):
+        draw(ax)
+        _legend(ax)
+    axes[0].set_xlim(0.0, t_max)
+    for ax in axes[:-1]:
+        ax.tick_params(labelbottom=False)
+    paths.append(_save(fig, out / f'{prefix}overview.png'))
+    return paths
+
+
+def plot_run(run: RunData, out_dir: Path, *, title: str | None = None) -> list[Path]:
     """Draw the papers' panels of ``run`` into ``out_dir`` (created if needed).
 
     Writes one PNG per panel (``position.png``, ``error.png``,
     ``pressures.png``, ``control.png``, ``valves.png``; see :data:`PANELS`)
     and ``overview.png`` with all panels stacked on a shared time axis.
-    Position and error in mm (force mode: N), pressures in bar absolute,
-    u in [-1, 1], gates as step plots. Empty signals give a "no data" panel.
+    Position and error in mm (force mode: N, with the mean over each PWM period the
+    metrics take drawn over the raw force), pressures in bar absolute, u in [-1, 1],
+    gates as step plots. Empty signals give a "no data" panel. The error axis is scaled
+    to the data from ``ERROR_SKIP_S`` on (a start-up transient beyond it is noted).
+
+    Args:
+        run: The run.
+        out_dir: Where the PNG files go.
+        title: Figure title; default the run's scenario name (from the bag's metadata).
 
     Returns:
         The written paths, panels first, ``overview.png`` last.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     t0, t1 = _span(run)
-    draw = {
+    draw: dict[str, Callable[[Axes], None]] = {
         'position': lambda ax: _draw_position(ax, run, t0, t1),
         'error': lambda ax: _draw_error(ax, run, t0),
         'pressures': lambda ax: _draw_pressures(ax, run, t0),
         'control': lambda ax: _draw_control(ax, run, t0),
         'valves': lambda ax: _draw_valves(ax, run, t0, t1),
     }
-    paths = []
-    for name in PANELS:
-        fig, (ax,) = _new_figure(1, title)
-        draw[name](ax)
-        ax.set_xlim(0.0, max(t1 - t0, 1e-9))
-        _legend(ax)
-        paths.append(_save(fig, out / f'{name}.png'))
-    fig, axes = _new_figure(len(PANELS), title)
-    for name, ax in zip(PANELS, axes, strict=True):
-        draw[name](ax)
-        _legend(ax)
-    axes[0].set_xlim(0.0, max(t1 - t0, 1e-9))
-    for ax in axes[:-1]:
-        ax.tick_params(labelbottom=False)
-    paths.append(_save(fig, out / 'overview.png'))
-    return paths
+    return _write_panels(
+        {name: draw[name] for name in PANELS},
+        Path(out_dir),
+        prefix='',
+        title=run.scenario if title is None else title,
+        t_max=max(t1 - t0, 1e-9),
+    )
 
 
 def plot_compare(
@@ -316,86 +392,64 @@ def plot_compare(
     *,
     labels: tuple[str, str] = ('A', 'B'),
     title: str = '',
+    offset_s: float = 0.0,
 ) -> list[Path]:
     """Overlay two runs (e.g. simulated vs a real rig's bag) into ``out_dir``.
 
     Writes ``compare_position.png`` (both references and responses),
     ``compare_error.png``, ``compare_pressures.png`` and
     ``compare_overview.png`` (the three stacked). Each run's time axis starts
-    at its own first sample.
+    at its own first sample; B's is then shifted by ``offset_s`` [s] (B's events happen
+    ``offset_s`` after A's, so B is drawn ``offset_s`` earlier).
 
     Returns:
         The written paths, ``compare_overview.png`` last.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     (a0, a1), (b0, b1) = _span(run_a), _span(run_b)
+    b0 += offset_s
     t_max = max(a1 - a0, b1 - b0, 1e-9)
-    la, lb = labels
-    styles_b = {
-        'a': {'color': _COLORS['a'], 'linestyle': '--'},
-        'b': {'color': _COLORS['b'], 'linestyle': '--'},
-        'supply': {'color': _COLORS['supply'], 'linestyle': '-.'},
-    }
+    (la, lb), runs = labels, ((run_a, a0, a1), (run_b, b0, b1))
+    styles = (
+        {'ref': {'color': 'black', 'linestyle': '--'}, 'y': {'color': 'tab:blue'}, 'p': {}},
+        {
+            'ref': {'color': 'gray', 'linestyle': ':'},
+            'y': {'color': 'tab:orange'},
+            'p': {
+                'a': {'color': _COLORS['a'], 'linestyle': '--'},
+                'b': {'color': _COLORS['b'], 'linestyle': '--'},
+                'supply': {'color': _COLORS['supply'], 'linestyle': '-.'},
+            },
+        },
+    )
+    quantity, scale, unit = _units(run_a)
 
     def position(ax: Axes) -> None:
-        quantity, scale, unit = _units(run_a)
-        _steps(
-            ax,
-            run_a.setpoint,
-            a0,
-            a1,
-            scale,
-            color='black',
-            linestyle='--',
-            label=f'{la} reference',
-        )
-        _steps(
-            ax, run_b.setpoint, b0, b1, scale, color='gray', linestyle=':', label=f'{lb} reference'
-        )
-        _line(ax, _measured(run_a), a0, scale, color='tab:blue', label=la)
-        _line(ax, _measured(run_b), b0, scale, color='tab:orange', label=lb)
+        for (run, t0, t1), label, style in zip(runs, labels, styles, strict=True):
+            _line(
+                ax, run.setpoint, t0, scale, end_s=t1, label=f'{label} reference', **style['ref']
+            )
+        for (run, t0, _), label, style in zip(runs, labels, styles, strict=True):
+            _line(ax, measured_series(run)[0], t0, scale, label=label, **style['y'])
         ax.set_ylabel(f'{quantity} [{unit}]')
 
     def error(ax: Axes) -> None:
-        _, scale, unit = _units(run_a)
-        _line(
-            ax,
-            tracking_error(run_a.setpoint, _measured(run_a)),
-            a0,
-            scale,
-            color='tab:blue',
-            label=la,
-        )
-        _line(
-            ax,
-            tracking_error(run_b.setpoint, _measured(run_b)),
-            b0,
-            scale,
-            color='tab:orange',
-            label=lb,
-        )
+        drawn = []
+        for (run, t0, _), label, style in zip(runs, labels, styles, strict=True):
+            err = tracking_error(run.setpoint, measured_series(run)[0])
+            _line(ax, err, t0, scale, label=label, **style['y'])
+            drawn.append((err, t0))
+        _scale_to_data(ax, drawn, scale, unit)
         ax.axhline(0.0, color='gray', linewidth=0.5)
         ax.set_ylabel(f'Error [{unit}]')
 
     def pressures(ax: Axes) -> None:
-        _draw_pressures(ax, run_a, a0, la)
-        _draw_pressures(ax, run_b, b0, lb, **styles_b)
+        _draw_pressures(ax, run_a, a0, la, **styles[0]['p'])
+        _draw_pressures(ax, run_b, b0, lb, **styles[1]['p'])
 
-    panels = {'position': position, 'error': error, 'pressures': pressures}
-    paths = []
-    for name, draw in panels.items():
-        fig, (ax,) = _new_figure(1, title)
-        draw(ax)
-        ax.set_xlim(0.0, t_max)
-        _legend(ax)
-        paths.append(_save(fig, out / f'compare_{name}.png'))
-    fig, axes = _new_figure(len(panels), title)
-    for draw, ax in zip(panels.values(), axes, strict=True):
-        draw(ax)
-        _legend(ax)
-    axes[0].set_xlim(0.0, t_max)
-    for ax in axes[:-1]:
-        ax.tick_params(labelbottom=False)
-    paths.append(_save(fig, out / 'compare_overview.png'))
-    return paths
+    return _write_panels(
+        {'position': position, 'error': error, 'pressures': pressures},
+        Path(out_dir),
+        prefix='compare_',
+        title=title,
+        t_max=t_max,
+    )

@@ -11,39 +11,19 @@ from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig.analysis.metrics import METRIC_KEYS
 from pneumatic_rig.analysis.run_data import RunData
 
-__all__ = ['SUMMARY_KEYS', 'add_scenario_arguments', 'finish_outputs', 'print_summary']
+__all__ = [
+    'SUMMARY_KEYS',
+    'add_scenario_arguments',
+    'finish_outputs',
+    'print_summary',
+    'segment_lines',
+]
 
 _TIMES = ('sim_time_s', 'wall_time_s', 'real_time_factor')
-#: the metrics printed after a run: the errors, step response, pressures, switches, air, then
-#: the times (metrics.json holds them all)
+#: the metrics printed after a run, in metrics.json's order, the times last (``segments``
+#: as a table below them; metrics.json holds them all)
 SUMMARY_KEYS = (
-    tuple(
-        key
-        for key in METRIC_KEYS
-        if key
-        not in ('scenario', 'rms_error_n', 'peak_time_s', 'steady_state_error_percent', *_TIMES)
-    )
-    + _TIMES
-)
-SUMMARY_KEYS = (
-    'steady_state_error_m',
-    'steady_state_error_n',
-    'max_abs_error_m',
-    'max_abs_error_n',
-    'rms_error_m',
-    'overshoot_percent',
-    'rise_time_s',
-    'settling_time_s',
-    'pressure_a_min_pa',
-    'pressure_a_max_pa',
-    'pressure_b_min_pa',
-    'pressure_b_max_pa',
-    'valve_a_switches',
-    'valve_b_switches',
-    'air_consumption_kg',
-    'sim_time_s',
-    'wall_time_s',
-    'real_time_factor',
+    tuple(key for key in METRIC_KEYS if key not in ('scenario', 'segments', *_TIMES)) + _TIMES
 )
 
 
@@ -87,18 +67,47 @@ def finish_outputs(run: RunData, out_dir: Path, *, wall_time_s: float | None, pl
     metrics = compute_metrics(run, wall_time_s=wall_time_s)
     write_metrics(out_dir / 'metrics.json', metrics)
     if plots:
-        plot_run(run, out_dir, title=run.scenario)
+        plot_run(run, out_dir)  # titled with the run's scenario
     return metrics
 
 
+def _cell(value: object, scale: float = 1.0) -> str:
+    if value is None:
+        return '-'
+    return f'{value * scale:.4g}' if isinstance(value, float) else str(value)
+
+
+def segment_lines(segments: list[dict]) -> list[str]:
+    """The ``segments`` of metrics.json as a table: one line each (mm or N, s, %)."""
+    if not segments:
+        return []
+    unit = segments[0].get('unit', 'm')
+    scale, shown = (1e3, 'mm') if unit == 'm' else (1.0, 'N')
+    header = ('start', 'reference', 'ss error', 'overshoot', 'rise', 'settling')
+    lines = [f'  segments ({shown}, s, %):', '    ' + '  '.join(f'{c:>9s}' for c in header)]
+    for seg in segments:
+        cells = (
+            _cell(seg.get('start_s')),
+            _cell(seg.get('reference'), scale),
+            _cell(seg.get('steady_state_error'), scale),
+            _cell(seg.get('overshoot_percent')),
+            _cell(seg.get('rise_time_s')),
+            _cell(seg.get('settling_time_s')),
+        )
+        lines.append('    ' + '  '.join(f'{c:>9s}' for c in cells))
+    return lines
+
+
 def print_summary(metrics: dict, out_dir: Path) -> None:
-    """The summary metrics and where the bag, metrics.json and plots are."""
+    """The summary metrics, the segments, and where the bag, metrics.json and plots are."""
     print(f'scenario {metrics.get("scenario")}')
     for key in SUMMARY_KEYS:
         value = metrics.get(key)
         if value is not None:
             text = f'{value:.6g}' if isinstance(value, float) else f'{value}'
             print(f'  {key:28s} {text}')
+    for line in segment_lines(metrics.get('segments') or []):
+        print(line)
     print(f'bag:     {out_dir / "run"}')
     print(f'metrics: {out_dir / "metrics.json"}')
     print(f'plots:   {out_dir}/*.png')

@@ -22,6 +22,6 @@ def main(args: argparse.Namespace) -> int:
     if args.mode:
         run.mode = args.mode
     args.out.mkdir(parents=True, exist_ok=True)
-    for path in plot_run(run, args.out, title=args.bag.name):
+    for path in plot_run(run, args.out):  # titled with the bag's scenario (its metadata)
         print(path)
     return 0
