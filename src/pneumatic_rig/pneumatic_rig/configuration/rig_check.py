@@ -11,11 +11,16 @@ before they use a rig, so a misspelt, missing, mistyped or implausible value is 
    messages name the key);
 3. every given value passes its row as the node's declare would take it (type, range,
    choices): the refusal names ``node.key``.
+
+:func:`setpoint_range` is what the rig can follow (the stroke, the force it can make), by which
+a scenario's reference is checked when it loads
+(:func:`pneumatic_rig.configuration.scenario.check_setpoints`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 from pneumatic_rig_model.controller import ControllerParameters
@@ -99,3 +104,77 @@ def check_rig(
         reference_from_parameters(nodes['reference'], source=source, prefix='reference.')
     for node in NODE_PARAMETERS:
         _check_node_values(node, nodes.get(node, {}), source)
+
+
+@dataclass(frozen=True)
+class SetpointRange:
+    """The setpoints a rig can follow in one mode: ``low`` to ``high`` [``unit``], inclusive."""
+
+    low: float
+    high: float
+    unit: str
+    #: what bounds them, for messages: ``the stroke (cylinder.stroke_m)``, ...
+    what: str
+
+    def text(self) -> str:
+        return f'{self.low:g} to {self.high:g} {self.unit}'
+
+
+def _stroke(params: Mapping[str, Any]) -> float | None:
+    value = params.get('cylinder.stroke_m')
+    return float(value) if _is_number(value) else None
+
+
+def _force_limits(params: Mapping[str, Any]) -> tuple[float, float] | None:
+    keys = (
+        'supply_pressure_pa',
+        'ambient_pressure_pa',
+        'cylinder.piston_area_a_m2',
+        'cylinder.piston_area_b_m2',
+    )
+    if not all(_is_number(params.get(key)) for key in keys):
+        return None
+    supply, ambient, area_a, area_b = (float(params[key]) for key in keys)
+    gauge = max(0.0, supply - ambient)
+    return -gauge * area_b, gauge * area_a
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def setpoint_range(nodes: Mapping[str, Mapping[str, Any]], mode: str) -> SetpointRange | None:
+    """The setpoints the rig ``nodes`` can follow in ``mode``; None for open loop (u is clipped
+    to [-1, 1] by the model and the node alike).
+
+    * ``position``: ``0`` to the stroke ``cylinder.stroke_m`` [m], the end stops of the plant;
+    * ``force``: the force the rig can make [N]: the net pneumatic force
+      ``(p_a - p_0) A_a - (p_b - p_0) A_b`` (the controller's estimate, Faudzi eq. 1) with
+      each chamber pressure between the exhaust (ambient ``p_0``, ``ambient_pressure_pa``) and
+      the supply (``supply_pressure_pa``): from ``-(p_s - p_0) A_b`` (chamber b at supply,
+      chamber a exhausted: pulling) to ``(p_s - p_0) A_a`` (pushing), with ``A_a``, ``A_b``
+      the ``cylinder.piston_area_*_m2``.
+
+    These are the bounds by which the controller node rejects a setpoint (it keeps the last
+    valid one). The plant's values and the controller's (the same ``/**`` keys unless an
+    override sets one of them apart) both count: the range is where both allow it.
+    """
+    plant = nodes.get('plant_simulator', {})
+    controller = nodes.get('controller', {})
+    if mode == 'position':
+        strokes = [s for s in (_stroke(plant), _stroke(controller)) if s is not None]
+        if not strokes:
+            return None
+        return SetpointRange(0.0, min(strokes), 'm', 'the stroke (cylinder.stroke_m)')
+    if mode == 'force':
+        limits = [f for f in (_force_limits(plant), _force_limits(controller)) if f is not None]
+        if not limits:
+            return None
+        return SetpointRange(
+            max(low for low, _ in limits),
+            min(high for _, high in limits),
+            'N',
+            'the force the rig can make ((supply_pressure_pa - ambient_pressure_pa) x '
+            'cylinder.piston_area_b_m2 pulling, x cylinder.piston_area_a_m2 pushing)',
+        )
+    return None
