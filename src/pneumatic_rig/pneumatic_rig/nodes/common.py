@@ -467,6 +467,11 @@ def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> 
     the node spins (:func:`interruptible_start_up`); 1 when a strict node's callback
     raised (:mod:`~pneumatic_rig.nodes.callback_guard`: the traceback is logged, then the
     node stops); 0 otherwise (a production node logs its callback errors and lives on).
+
+    A ``-p name:=value`` (or ``-p <node>:name:=value``) of ``args`` wins over every
+    ``--params-file``, wherever it stands; of several for one parameter the last wins
+    (:func:`command_line_overrides`). A ``-p`` that still does not take effect (a remap this
+    did not foresee) is exit status 2 with one FATAL line naming it and the plain form.
     """
     from pneumatic_rig_model.errors import ConfigError
     from rclpy.executors import ExternalShutdownException
