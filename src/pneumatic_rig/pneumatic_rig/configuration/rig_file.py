@@ -345,7 +345,7 @@ def _strtod(text: str) -> float | None:
 def rcl_scalar(text: str) -> bool | int | float | str | None:
     """A plain (unquoted) YAML scalar as rcl's parameter parser reads it.
 
-    rcl_yaml_param_parser (``get_value`` in its ``parse.c``, which both ``--params-file`` and
+    rcl_yaml_param_parser (its ``get_value``, which both ``--params-file`` and
     ``-p name:=value`` go through) tries, in this order, on the text of an unquoted scalar:
 
     1. a bool: exactly ``Y y yes Yes YES true True TRUE on On ON`` (true) or ``N n no No NO
