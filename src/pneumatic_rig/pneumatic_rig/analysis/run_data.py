@@ -175,20 +175,15 @@ class RunData:
         """Return signal name → series for every signal (empty ones included)."""
         return {name: getattr(self, name) for name in self.SIGNALS}
 
-    def _sample_times(self) -> NDArray[np.float64]:
-        """First and last sample time of every signal that has samples [s]."""
-        ends = [(ts.t[0], ts.t[-1]) for ts in self.series().values() if len(ts)]
-        return np.array(ends, dtype=np.float64).reshape(-1, 2)
-
     def start_time_s(self) -> float:
         """Earliest sample time over all signals [s] (0.0 if the run is empty)."""
-        times = self._sample_times()
-        return float(times[:, 0].min()) if times.size else 0.0
+        starts = [ts.t[0] for ts in self.series().values() if len(ts)]
+        return float(min(starts)) if starts else 0.0
 
     def end_time_s(self) -> float:
         """Latest sample time over all signals [s] (0.0 if the run is empty)."""
-        times = self._sample_times()
-        return float(times[:, 1].max()) if times.size else 0.0
+        ends = [ts.t[-1] for ts in self.series().values() if len(ts)]
+        return float(max(ends)) if ends else 0.0
 
     def duration_s(self) -> float:
         """``end_time_s() - start_time_s()`` [s]."""

@@ -80,22 +80,44 @@ class RigRun:
     the ``metrics.json`` keys, ``bag`` the rosbag2 bag, ``out_dir`` where plots go.
     """
 
-    scenario: str
-    mode: str
     controller: str
     execution: str
     domain_id: int
-    bag: Path
     out_dir: Path
     run: Any
     metrics: dict[str, Any]
-    sim_time_s: float
     wall_time_s: float
     setup_time_s: float
-    arrays: dict[str, Any] = field(default_factory=dict)
     stats: Any = None
     plots: list[Path] = field(default_factory=list)
-    t0: float = 0.0
+    #: the time the arrays count from [s]: 0 in lockstep (sim time), else the first sample
+    t0: float = field(init=False, default=0.0)
+    arrays: dict[str, Any] = field(init=False, default_factory=dict)
+
+    def __post_init__(self) -> None:
+        """The arrays on the position sensor's times, from :attr:`t0`."""
+        self.t0 = 0.0 if self.execution == 'lockstep' else self.run.start_time_s()
+        self.arrays = _arrays(self.run, self.t0)
+
+    @property
+    def scenario(self) -> str:
+        """The scenario's name."""
+        return self.run.scenario
+
+    @property
+    def mode(self) -> str:
+        """``'position'`` or ``'force'``."""
+        return self.run.mode
+
+    @property
+    def bag(self) -> Path:
+        """The rosbag2 bag of the run (``out_dir/run``)."""
+        return self.out_dir / 'run'
+
+    @property
+    def sim_time_s(self) -> float:
+        """The simulated (lockstep) or recorded duration of the run [s]."""
+        return float(self.metrics.get('sim_time_s') or 0.0)
 
     def __getattr__(self, name: str) -> Any:
         arrays = self.__dict__.get('arrays', {})
@@ -110,15 +132,15 @@ class RigRun:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else float('inf')
 
     # -- reporting -------------------------------------------------------------------
+    def _length(self, value: float | None) -> str:
+        """A position [m] in mm, a force [N] in N; 'n/a' for None."""
+        scale, unit = self._units()
+        return 'n/a' if value is None else f'{value * scale:.3f} {unit}'
+
     def summary(self) -> str:
         """A few lines: what ran, the main metrics, where the bag (and plots) are."""
         m = self.metrics
         unit = 'n' if self.mode == 'force' else 'm'
-        scale, label = (1.0, 'N') if unit == 'n' else (1e3, 'mm')
-
-        def length(key: str) -> str:
-            value = m.get(key)
-            return 'n/a' if value is None else f'{value * scale:.3f} {label}'
 
         def number(key: str, fmt: str = '.3g', suffix: str = '') -> str:
             value = m.get(key)
@@ -128,20 +150,27 @@ class RigRun:
             value = m.get(key)
             return 'n/a' if value is None else f'{value / 1e5:.2f}'
 
+        def switches(valve: str) -> int:
+            # our valve driver gates every run: no gate message is no switch
+            return m.get(f'valve_{valve}_switches') or 0
+
         clock = 'simulated' if self.execution == 'lockstep' else 'on the wall clock'
+        mean = ' (force: means over each PWM period)' if m.get('force_mean_period_s') else ''
         lines = [
             f'rig run {self.scenario!r}: controller {self.controller}, {self.execution}, '
             f'ROS domain {self.domain_id}; '
             f'{self.sim_time_s:.2f} s {clock} in {self.wall_time_s:.2f} s',
-            f'  steady-state error {length("steady_state_error_" + unit)}, '
-            f'max |error| {length("max_abs_error_" + unit)}, '
-            f'rms {length("rms_error_" + unit)}',
+            f'  steady-state error {self._length(m.get("steady_state_error_" + unit))} '
+            f'(initial hold {self._length(m.get("initial_hold_error_" + unit))}), '
+            f'max |error| {self._length(m.get("max_abs_error_" + unit))}, '
+            f'rms {self._length(m.get("rms_error_" + unit))}{mean}',
             f'  first step: overshoot {number("overshoot_percent", ".2f", " %")}, '
             f'rise {number("rise_time_s", ".3f", " s")}, '
-            f'settling (2 %) {number("settling_time_s", ".3f", " s")}',
+            f'settling (2 %) {number("settling_time_s", ".3f", " s")}, '
+            f'steady-state error {number("steady_state_error_percent", ".3g", " %")}',
             f'  pressures a {bar("pressure_a_min_pa")}..{bar("pressure_a_max_pa")} bar, '
             f'b {bar("pressure_b_min_pa")}..{bar("pressure_b_max_pa")} bar; '
-            f'valve switches a {m.get("valve_a_switches")}, b {m.get("valve_b_switches")}',
+            f'valve switches a {switches("a")}, b {switches("b")}',
             f'  bag:   {self.bag}',
         ]
         if self.plots:
@@ -166,11 +195,38 @@ class RigRun:
         raise RigAssertionError(f'{check}: {detail}\n{self.summary()}')
 
     # -- checks ----------------------------------------------------------------------
-    def _measured(self) -> Any:
-        return self.run.piston_effort if self.mode == 'force' else self.run.encoder_position
+    def _error(self) -> Any:
+        """``setpoint - measured`` as the metrics take it (force mode: PWM-period means)."""
+        from pneumatic_rig.analysis.metrics import measured_series, tracking_error
+
+        return tracking_error(self.run.setpoint, measured_series(self.run)[0])
 
     def _units(self) -> tuple[float, str]:
         return (1.0, 'N') if self.mode == 'force' else (1e3, 'mm')
+
+    def _what_it_did(self, error: Any, tolerance: float) -> str:
+        """The end of the run against the band: final error, since when inside for good."""
+        from pneumatic_rig.analysis.metrics import constant_segments
+
+        t, e = error.t, error.y
+        last = constant_segments(self.run.setpoint, float(t[-1]))[-1]
+        outside = np.flatnonzero(np.abs(e) > tolerance)
+        if not outside.size:
+            band = f'inside the band all run long ({t[-1] - t[0]:.3f} s)'
+        elif outside[-1] + 1 < t.size:
+            since = t[outside[-1] + 1]
+            band = (
+                f'inside the band for good from {since - self.t0:.3f} s '
+                f'({since - last.start_s:.3f} s after the last change), '
+                f'{t[-1] - since:.3f} s until the end'
+            )
+        else:
+            band = 'outside the band at the end'
+        return (
+            f'the run ends at {t[-1] - self.t0:.3f} s, {t[-1] - last.start_s:.3f} s after its '
+            f'last setpoint change (at {last.start_s - self.t0:.3f} s): final |error| '
+            f'{self._length(abs(float(e[-1])))}; {band}'
+        )
 
     def assert_settles(self, within_s: float, tolerance: float, *, steps: str = 'all') -> RigRun:
         """After every setpoint change, the error stays within ``tolerance`` from ``within_s`` on.
@@ -178,12 +234,13 @@ class RigRun:
         After every setpoint change (``steps='first'``: the first), the error stays within
         ``tolerance`` [m, or N in force mode] from ``within_s`` [s] after the change to the
         next one. Segments shorter than ``within_s`` are not checked; a run without a
-        setpoint change is checked from ``within_s`` after its start.
+        setpoint change is checked from ``within_s`` after its start. In force mode the
+        error is that of the mean over each PWM period, as the metrics take it.
         """
-        from pneumatic_rig.analysis.metrics import constant_segments, tracking_error
+        from pneumatic_rig.analysis.metrics import constant_segments
 
         scale, unit = self._units()
-        error = tracking_error(self.run.setpoint, self._measured())
+        error = self._error()
         check = f'settles within {within_s:g} s to within {tolerance * scale:g} {unit}'
         if not len(error):
             self._fail(check, 'no setpoint or no measured position in the run')
@@ -213,7 +270,7 @@ class RigRun:
                 else 'never entered the band for good'
             )
             problems.append(
-                f'setpoint {seg.value * (1e3 if unit == "mm" else 1):.4g} {unit} '
+                f'setpoint {seg.value * scale:.4g} {unit} '
                 f'from {seg.start_s - self.t0:.3f} s: '
                 f'|error| {abs(e[worst]) * scale:.3f} {unit} '
                 f'at {t[worst] - self.t0:.3f} s; {settled}'
@@ -221,8 +278,9 @@ class RigRun:
         if not checked:
             self._fail(
                 check,
-                f'no setpoint segment is longer than {within_s:g} s '
-                '(for a sine or ramp use assert_tracking_error_below)',
+                f'NOT CHECKED: no setpoint segment is longer than {within_s:g} s '
+                '(a longer duration_s; for a sine or ramp use assert_tracking_error_below)\n  '
+                + self._what_it_did(error, tolerance),
             )
         if problems:
             self._fail(check, 'FAILED\n  ' + '\n  '.join(problems))
@@ -313,23 +371,32 @@ class RigRun:
         return self
 
     def assert_steady_state_error_below(self, limit: float) -> RigRun:
-        """``steady_state_error_m`` (``_n`` in force mode) of metrics.json below ``limit``."""
+        """``steady_state_error_m`` (``_n`` in force mode) of metrics.json below ``limit``.
+
+        That is the largest mean ``|error|`` over the last 1 s of the setpoint segments of
+        2 s or more after the first setpoint change (docs/METRICS.md); the hold before the
+        first change is ``initial_hold_error_m`` (``_n``), not checked here.
+        """
         scale, unit = self._units()
         key = 'steady_state_error_' + ('n' if self.mode == 'force' else 'm')
         value = self.metrics.get(key)
         check = f'steady-state error below {limit * scale:g} {unit}'
         if value is None:
-            self._fail(check, 'no constant setpoint segment of 2 s or more')
+            error = self._error()
+            did = self._what_it_did(error, limit) if len(error) else 'no error samples'
+            self._fail(
+                check,
+                'NOT CHECKED: no setpoint segment of 2 s or more after the first setpoint '
+                f'change\n  {did}',
+            )
         if value >= limit:
             self._fail(check, f'FAILED: {key} = {value * scale:.4f} {unit}')
         return self
 
     def assert_tracking_error_below(self, max_abs: float, *, after_s: float = 1.0) -> RigRun:
         """|setpoint - measured| below ``max_abs`` from ``after_s`` [s] after the start on."""
-        from pneumatic_rig.analysis.metrics import tracking_error
-
         scale, unit = self._units()
-        error = tracking_error(self.run.setpoint, self._measured())
+        error = self._error()
         late = error.t >= self.t0 + after_s
         check = f'tracking error below {max_abs * scale:g} {unit} after {after_s:g} s'
         if not np.any(late):
@@ -454,7 +521,7 @@ def run_rig(
     if controller_parameters:
         nodes['controller'].update(_prefixed(controller_parameters, ''))
     domain_id = domain_id_or_default(domain_id)
-    bag = out_dir / 'run'
+    bag = out_dir / 'run'  # RigRun.bag
     if bag.exists():
         shutil.rmtree(bag)
     custom = bag_custom_data(sc)
@@ -502,24 +569,17 @@ def run_rig(
     metrics = compute_metrics(
         data, wall_time_s=run_wall, sim_time_s=sc.duration_s if execution == 'lockstep' else None
     )
-    result = RigRun(
-        scenario=sc.name,
-        mode=data.mode,
+    return RigRun(
         controller=_describe(controller),
         execution=execution,
         domain_id=domain_id,
-        bag=bag,
         out_dir=out_dir,
         run=data,
         metrics=metrics,
-        sim_time_s=float(metrics['sim_time_s'] or 0.0),
         wall_time_s=time.perf_counter() - wall0,
         setup_time_s=setup,
         stats=stats,
     )
-    result.t0 = 0.0 if execution == 'lockstep' else data.start_time_s()  # sim time starts at 0
-    result.arrays = _arrays(data, result.t0)
-    return result
 
 
 def _arrays(data: Any, t0: float) -> dict[str, Any]:
