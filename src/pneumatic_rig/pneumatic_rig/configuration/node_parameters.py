@@ -249,6 +249,16 @@ WAIT_FOR_START = b(
     False,
 )
 
+#: Every node: the period of its status on /diagnostics (nodes/diagnostics.py).
+DIAGNOSTICS_PERIOD = d(
+    'diagnostics_period_s',
+    "Period of the node's status on /diagnostics (diagnostic_msgs/DiagnosticArray; levels "
+    "in docs/DIAGNOSTICS.md) [s]; 0: none. On the node's clock (sim time: simulated seconds)",
+    1.0,
+    minimum=0.0,
+    maximum=3600.0,
+)
+
 # -------------------------------------------------------------------------- plant_simulator
 
 
@@ -519,6 +529,7 @@ PLANT_NODE_SPECS: tuple[ParameterSpec, ...] = (
         maximum=10.0,
     ),
     WAIT_FOR_START,
+    DIAGNOSTICS_PERIOD,
     QOS_DEPTH,
 )
 
@@ -659,6 +670,7 @@ CONTROLLER_PARAMETERS: tuple[ParameterSpec, ...] = (
         'the duty cycles are always sent): for many cylinders',
         False,
     ),
+    DIAGNOSTICS_PERIOD,
     QOS_DEPTH,
     *PID_SPECS,
 )
@@ -707,6 +719,7 @@ VALVE_DRIVER_PARAMETERS: tuple[ParameterSpec, ...] = (
         minimum=1.0e-3,
         maximum=10.0,
     ),
+    DIAGNOSTICS_PERIOD,
     QOS_DEPTH,
 )
 
@@ -758,6 +771,7 @@ REFERENCE_PARAMETERS: tuple[ParameterSpec, ...] = (
         maximum=3600.0,
     ),
     WAIT_FOR_START,
+    DIAGNOSTICS_PERIOD,
     QOS_DEPTH,
 )
 

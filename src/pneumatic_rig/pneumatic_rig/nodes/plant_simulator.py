@@ -63,6 +63,13 @@ stamp, a zero stamp: when received): it publishes that state at its rate and fol
 gates, but does not integrate, and fault times count from the start. A plant started after
 the start (a restart) begins at once, its fault times still counted from the start.
 
+Status and reset: ``/diagnostics`` every ``diagnostics_period_s`` (task ``plant``: ERROR
+when a cylinder's state is not finite; WARN while a fault is active, a piston is at an end
+stop, a valve is released for want of a live driver, or ticks came late or time was skipped
+since the last status; docs/DIAGNOSTICS.md). The service ``~/reset``
+(``std_srvs/srv/Trigger``, ``/plant_simulator/reset``) puts every cylinder back in its
+initial state now, fault times counted from then, as a backward clock jump does.
+
 Real time: the plant integrates against the node clock; one advance is capped at
 ``max_advance_s`` so that a stalled process does not integrate minutes in one go (the
 time skipped is logged). A backward jump of the clock (sim time reset) restarts every
@@ -108,6 +115,7 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool, Header, String
+from std_srvs.srv import Trigger
 
 from ..configuration.node_parameters import (
     CYLINDER_NAMESPACES,
@@ -119,6 +127,7 @@ from ..configuration.node_parameters import PLANT_NODE_SPECS as NODE_SPECS
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
 from .common import fast_now_ns, on_clock_reset, run_node, stamp, stamp_ns
+from .diagnostics import ERROR, OK, WARN, NodeDiagnostics, Status
 from .node_statistics import NodeStatistics, TickTiming
 from .qos import FAULT_EVENTS_DEPTH, gate_qos, latched_qos, rig_qos
 
@@ -127,6 +136,9 @@ JOINT_NAME = 'piston'
 #: Joints of ``piston/state``: the piston, then the spool openings of the two valves.
 STATE_JOINTS = (JOINT_NAME, 'valve_a', 'valve_b')
 CHANNELS = ('position', 'pressure_a', 'pressure_b')
+#: A piston this close to either end of the stroke is at the end stop [m] (1 um: the encoder
+#: pitches of the rigs are 5 um and more, so a reading cannot tell closer).
+ENDSTOP_M = 1.0e-6
 
 
 _NAMESPACE = re.compile(r'^[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$')
@@ -331,6 +343,15 @@ class PlantSimulator(Node):
         self.create_timer(self.publish_period_s, self._on_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self._reported = (0, 0.0)  # late ticks and skipped time at the last status
+        self.diagnostics = NodeDiagnostics(
+            self,
+            'plant',
+            self._status,
+            period_s=self.get_parameter('diagnostics_period_s').value,
+            depth=depth,
+        )
         where = f'{count} cylinders ({", ".join(namespaces)})' if count > 1 else 'one cylinder'
         watched = (
             f', valves released {self._lease_s} s after their driver is gone'
@@ -637,6 +658,32 @@ class PlantSimulator(Node):
     @guarded('clock reset')
     def _on_clock_reset(self, now_ns: int) -> None:
         """Sim time went back: every cylinder restarts from its initial state at ``now_ns``."""
+        self._restart(now_ns)
+        self.get_logger().warning(
+            f'clock jumped back to {now_ns * 1e-9:.6f} s: plant restarted from its initial state'
+        )
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        """``~/reset``: every cylinder back in its initial state now."""
+        self.callback_count += 1
+        try:
+            now_ns = self._now_ns()
+            self._restart(now_ns)
+        except Exception as error:  # noqa: BLE001 - reported (strict: raised); the client told
+            response.success = False
+            response.message = f'reset failed: {error}'
+            self.callback_errors.report('reset', error)
+            return response
+        response.success = True
+        response.message = (
+            f'{len(self.cylinders)} cylinder(s) back in the initial state at '
+            f'{now_ns * 1e-9:.6f} s; fault times count from now'
+        )
+        self.get_logger().info(f'reset: {response.message}')
+        return response
+
+    def _restart(self, now_ns: int) -> None:
+        """Every cylinder in its initial state at ``now_ns``, the faults timed from then."""
         self.resets += 1
         self._origin_ns = now_ns
         self._set_time(now_ns)
@@ -649,9 +696,6 @@ class PlantSimulator(Node):
         for cyl in self.cylinders:
             cyl.sensors.reset()
             cyl.failed = False
-        self.get_logger().warning(
-            f'clock jumped back to {now_ns * 1e-9:.6f} s: plant restarted from its initial state'
-        )
 
     # -- publishing ------------------------------------------------------------------
     def _look_up_subscriptions(self) -> None:
@@ -750,6 +794,61 @@ class PlantSimulator(Node):
             f'faults: {len(faults)} set at {(now_ns - self._origin_ns) / 1e9:.6f} s'
         )
         return SetParametersResult(successful=True)
+
+    # -- status ----------------------------------------------------------------------
+    def _status(self) -> Status:
+        """The plant's ``/diagnostics`` status (levels: the module docstring)."""
+        late, skipped = self._ticks.late_ticks, self.skipped_s
+        late_before, skipped_before = self._reported
+        new_late = late - late_before if late >= late_before else late  # a benchmark window
+        new_skipped = max(0.0, skipped - skipped_before)
+        self._reported = (late, skipped)
+        stroke = self.plant_parameters.cylinder.stroke_m
+        x = self._states[:, S_POSITION]
+        ends = [
+            f'{cyl.namespace or "piston"} at x = {"0" if x[k] <= ENDSTOP_M else "L"}'
+            for k, cyl in enumerate(self.cylinders)
+            if x[k] <= ENDSTOP_M or x[k] >= stroke - ENDSTOP_M
+        ]
+        faults = [
+            ' '.join(filter(None, (self.faults[k].kind, self.faults[k].target)))
+            for k in self._active
+        ]
+        released = int(np.count_nonzero(~self._driver_alive))
+        failed = [cyl.index for cyl in self.cylinders if cyl.failed]
+        problems = [f'cylinders {failed}: state not finite, publishing stopped'] if failed else []
+        warnings = []
+        if faults:
+            warnings.append(f'fault active: {", ".join(faults)}')
+        if ends:
+            warnings.append(f'end stop: {", ".join(ends)}')
+        if released:
+            warnings.append(f'{released} valve(s) released: no live driver')
+        if new_late:
+            warnings.append(f'{new_late} late ticks')
+        if new_skipped:
+            warnings.append(f'{new_skipped:.3f} s skipped (stalled)')
+        level = ERROR if problems else WARN if warnings else OK
+        idle = 'holding the initial state until start' if self._holding else 'running'
+        return Status(
+            level,
+            '; '.join(problems + warnings) or idle,
+            {
+                't_s': (self._last_ns - self._origin_ns) * 1e-9,
+                'holding_for_start': self._holding,
+                'active_faults': faults or 'none',
+                'end_stop': ends or 'none',
+                'position_m': [float(v) for v in x],
+                'supply_pressure_pa': float(self.array.plants[0].parameters.supply_pressure_pa),
+                'valves_released': released,
+                'late_ticks': new_late,
+                'skipped_s': new_skipped,
+                'samples': self.samples,
+                'pressure_substeps': self.array.plants[0].pressure_substeps,
+                'resets': self.resets,
+                'callback_errors': self.callback_errors.count,
+            },
+        )
 
     # -- results ---------------------------------------------------------------------
     @property

@@ -16,7 +16,10 @@ the time since the start.
 The profile changes at run time: setting any ``reference.*`` parameter builds the new
 profile from the would-be parameter set (the fields of the new kind only; fields of other
 kinds are ignored) and refuses the change with the core's message if it is invalid.
-A backward jump of the clock (sim time reset) restarts the profile at the new time.
+A backward jump of the clock (sim time reset), and the service ``~/reset``
+(``std_srvs/srv/Trigger``), restart the profile now. ``/diagnostics`` every
+``diagnostics_period_s`` (task ``reference``: OK with the profile and its time; WARN after a
+callback error; docs/DIAGNOSTICS.md).
 """
 
 from __future__ import annotations
@@ -29,12 +32,14 @@ from pneumatic_rig_model.reference import PROFILE_KINDS, Profile, reference_from
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Float64, Header
+from std_srvs.srv import Trigger
 
 from ..configuration.node_parameters import REFERENCE_PARAMETERS as SPECS
 from ..configuration.node_parameters import REFERENCE_SPECS
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
 from .common import fast_now_ns, on_clock_reset, run_node, stamp_ns
+from .diagnostics import OK, WARN, NodeDiagnostics, Status
 from .node_statistics import NodeStatistics
 from .qos import latched_qos, rig_qos
 
@@ -89,6 +94,14 @@ class Reference(Node):
         self.create_timer(1.0 / self.get_parameter('publish_rate_hz').value, self._on_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.diagnostics = NodeDiagnostics(
+            self,
+            'reference',
+            self._status,
+            period_s=self.get_parameter('diagnostics_period_s').value,
+            depth=self.get_parameter('qos_depth').value,
+        )
         self.get_logger().info(f'reference: {self.profile!r}')
 
     @guarded('reference')
@@ -121,11 +134,48 @@ class Reference(Node):
     @guarded('clock reset')
     def _on_clock_reset(self, now_ns: int) -> None:
         """Sim time went back: the profile restarts at ``now_ns``."""
+        self._restart(now_ns)
+        self.get_logger().warning(f'clock jumped back to {now_ns * 1e-9:.6f} s: profile restarted')
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        """``~/reset``: the profile restarts now (t = 0 now)."""
+        self.callback_count += 1
+        now_ns = self._clock_ns()
+        self._restart(now_ns)
+        response.success = True
+        response.message = f'profile restarted at {now_ns * 1e-9:.6f} s'
+        self.get_logger().info(f'reset: {response.message}')
+        return response
+
+    def _restart(self, now_ns: int) -> None:
         self.resets += 1
         self._origin_ns = now_ns
+        self._start_known = True  # a reset starts a reference that waited for the start
         self._last_value = None
         self._last_publish_ns = 0
-        self.get_logger().warning(f'clock jumped back to {now_ns * 1e-9:.6f} s: profile restarted')
+
+    def _status(self) -> Status:
+        """The reference's ``/diagnostics`` status."""
+        errors = self.callback_errors.count
+        t_s = (self._clock_ns() - self._origin_ns) * 1e-9
+        if self._holding:
+            message = 'waiting for start'
+        else:
+            message = f'{self.profile.__class__.__name__} at t = {t_s:.3f} s'
+        if errors:
+            message += f'; {errors} callback errors'
+        return Status(
+            WARN if errors else OK,
+            message,
+            {
+                'profile': repr(self.profile),
+                't_s': t_s if not self._holding else 0.0,
+                'waiting_for_start': self._holding,
+                'last_value': self._last_value if self._last_value is not None else 'none',
+                'resets': self.resets,
+                'callback_errors': errors,
+            },
+        )
 
     def _figures(self) -> dict[str, Any]:
         """What the statistics report of the node itself (:class:`NodeStatistics`)."""
