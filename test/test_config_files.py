@@ -155,19 +155,17 @@ def test_a_misspelt_key_is_named(tmp_path: Path) -> None:
         check_file(mutated(path, tmp_path, ('plant_simulator', 'publish_rate'), 100.0))
 
 
-def test_yaml_1_1_exponents_without_sign_are_reported(tmp_path: Path) -> None:
-    # `7.0e5` is a string in YAML 1.1 (PyYAML) and to rclpy: the error says what was expected
+def test_exponents_without_sign_are_numbers_as_rcl_reads_them(tmp_path: Path) -> None:
+    # `7.0e5` is a string in YAML 1.1 (PyYAML) but a double to rcl's parser (strtod), so the
+    # nodes took it; the ROS-less path reads it the same way now, as 7.0e5 Pa
     path = tmp_path / 'laship.yaml'
     path.write_text(
         (CONFIG / 'laship.yaml')
         .read_text()
         .replace('supply_pressure_pa: 7.0e+5', 'supply_pressure_pa: 7.0e5')
     )
-    with pytest.raises(
-        ConfigError,
-        match="supply_pressure_pa: expected a number in Pa [(]absolute[)], got '7.0e5'",
-    ):
-        check_file(path)
+    check_file(path)
+    assert load_rig_file(path)['plant_simulator']['supply_pressure_pa'] == 7.0e5
 
 
 def test_a_broken_scenario_is_one_line_and_exit_status_2(tmp_path: Path) -> None:
