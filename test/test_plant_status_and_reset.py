@@ -173,3 +173,36 @@ def test_reset_puts_the_plant_back_in_its_initial_state_and_restarts_the_referen
     assert reference.level == b'\x00'
     # the profile's time restarted at the reset (0.301 s): about 0.05 s now
     assert float(_values(reference)['t_s']) < 0.06
+
+
+def test_a_fault_injected_now_with_a_parameter_shows_in_the_state_and_the_status(
+    rig: Rig,
+) -> None:
+    rig.gate_a.publish(Bool(data=True))  # valve a energised: its spool opens
+    rig.run_to(0.1)
+    assert rig.states[-1].position[1] == 1.0  # joint valve_a: opening 1 = energised
+    # as `ros2 param set /plant_simulator inject_faults "[{kind: valve_stuck_closed, ...}]"`
+    future = rig.parameters.set_parameters(
+        [Parameter('inject_faults', value='[{kind: valve_stuck_closed, target: a}]')]
+    )
+    assert rig.h.spin_until(future.done)
+    assert future.result().results[0].successful
+    rig.run_to(0.15)
+    assert rig.states[-1].position[1] == 0.0  # stuck closed although energised
+    status = rig.status('plant_simulator: plant')
+    assert status.level == b'\x01' and 'valve_stuck_closed a' in status.message
+    # cleared: the valve follows its gate again
+    future = rig.parameters.set_parameters([Parameter('inject_faults', value='')])
+    assert rig.h.spin_until(future.done)
+    assert future.result().results[0].successful
+    rig.run_to(0.2)
+    assert rig.states[-1].position[1] == 1.0
+    assert [e['event'] for e in rig.events] == ['start', 'end']
+    assert 0.1 <= rig.events[0]['t_s'] < rig.events[1]['t_s'] <= 0.2
+    # a bad description is refused with the reason, and changes nothing
+    future = rig.parameters.set_parameters(
+        [Parameter('inject_faults', value='[{kind: no_such_fault}]')]
+    )
+    assert rig.h.spin_until(future.done)
+    result = future.result().results[0]
+    assert not result.successful and 'inject_faults[0].kind' in result.reason

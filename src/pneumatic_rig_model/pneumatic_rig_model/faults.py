@@ -96,7 +96,10 @@ def faults_from_parameters(
         where = f'{key}[{i}].'
         if not isinstance(entry, Mapping):
             raise ConfigError(source, f'{key}[{i}]', 'expected a mapping {kind, start_s, ...}')
-        reader = ParameterReader(dict(entry), source=source)
+        # the entry's keys under its place in the file, so that every error names it there
+        reader = ParameterReader(
+            {where + str(k): v for k, v in entry.items()}, source=source, prefix=where
+        )
         kind = reader.choice('kind', PLANT_FAULTS + SENSOR_FAULTS) if 'kind' in entry else None
         if kind is None:
             raise ConfigError(source, where + 'kind', 'missing (required)')
@@ -117,7 +120,7 @@ def faults_from_parameters(
                 'value', minimum=0.0 if kind not in ('load_force', 'sensor_bias') else None
             )
         for extra in entry:
-            if extra not in reader.used and extra != 'end_s':
+            if where + str(extra) not in reader.used and extra != 'end_s':
                 raise ConfigError(source, where + str(extra), f'unknown key for a {kind} fault')
         faults.append(Fault(kind, start, end, target, value))
     return faults

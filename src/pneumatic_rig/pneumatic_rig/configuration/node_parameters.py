@@ -565,12 +565,24 @@ FAULT_SPECS: tuple[ParameterSpec, ...] = (
     ),
 )
 
+#: Faults injected now, at run time (a live rig; ``ros2 param set``).
+INJECT_FAULTS = s(
+    'inject_faults',
+    "Faults that start when this is set, as a scenario's faults: list in YAML flow style, "
+    'times relative to now (start_s default 0, end_s default: until changed), e.g. '
+    "'[{kind: valve_stuck_closed, target: b}]'; setting it again ends the injected faults "
+    "still active and starts the new ones; '' or '[]': none. A reset clears them",
+    '',
+    read_only=False,
+)
+
 #: Everything plant_simulator declares, in its order.
 PLANT_SIMULATOR_PARAMETERS: tuple[ParameterSpec, ...] = (
     *PLANT_SPECS,
     *SENSOR_SPECS,
     *PLANT_NODE_SPECS,
     *FAULT_SPECS,
+    INJECT_FAULTS,
     CYLINDER_NAMESPACES,
 )
 

@@ -51,7 +51,10 @@ apply to every cylinder of the node. Plant faults take effect exactly at their i
 an advance that crosses a fault's start or end integrates up to it with the old
 parameters and goes on with the new ones (no timer: in lockstep and in real time alike the
 timing error is 0 in plant time). Sensor faults change the published readings at the
-samples within ``[start_s, end_s)`` (dropout: that topic is not published). Every start
+samples within ``[start_s, end_s)`` (dropout: that topic is not published).
+``inject_faults`` (a string: a scenario's ``faults:`` list in YAML flow style, times relative
+to when it is set) injects faults into the live rig now, beside the timed ones; setting it
+again ends those still active and starts the new ones, ``''`` clears them. Every start
 and end is logged, kept in :attr:`PlantSimulator.fault_events` and published on
 ``fault_events`` (std_msgs/String, one JSON object ``{t_s, event, kind, target, value}`` a
 message; latched, so a recorder that joins later gets them all: it keeps them in the bag's
@@ -87,6 +90,7 @@ import time
 from typing import Any
 
 import numpy as np
+import yaml
 from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.faults import (
     FAULT_PARAMETER_KEYS,
@@ -96,6 +100,7 @@ from pneumatic_rig_model.faults import (
     SensorFaults,
     apply_plant_faults,
     faults_from_arrays,
+    faults_from_parameters,
 )
 from pneumatic_rig_model.plant import (
     S_FORCE,
@@ -120,6 +125,7 @@ from std_srvs.srv import Trigger
 from ..configuration.node_parameters import (
     CYLINDER_NAMESPACES,
     FAULT_SPECS,
+    INJECT_FAULTS,
     PLANT_SPECS,
     SENSOR_SPECS,
 )
@@ -235,7 +241,7 @@ class PlantSimulator(Node):
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self.callback_errors = CallbackErrors(self.get_fully_qualified_name(), self.get_logger())
-        P.declare(self, PLANT_SPECS + SENSOR_SPECS + NODE_SPECS + FAULT_SPECS)
+        P.declare(self, PLANT_SPECS + SENSOR_SPECS + NODE_SPECS + FAULT_SPECS + (INJECT_FAULTS,))
         source = self._source = self.get_fully_qualified_name()
         count = self.get_parameter('cylinders').value
         namespaces_default = tuple(default_cylinder_namespaces(count))
@@ -250,6 +256,8 @@ class PlantSimulator(Node):
         self.sensor_parameters = SensorParameters.from_parameters(sensor_flat, source=source)
         self._fault_flat = P.flat_values(self, FAULT_SPECS)
         faults = faults_from_arrays(self._fault_flat, source=source)
+        self._scheduled = list(faults)  # faults.* (times since the origin)
+        self._injected: list[Fault] = []  # inject_faults (times since the origin)
         rate = self.get_parameter('publish_rate_hz').value
         self.publish_period_s = 1.0 / rate
         self._period_ns = round(1e9 / rate)
@@ -338,6 +346,9 @@ class PlantSimulator(Node):
         self._only_subscribed = self.get_parameter('publish_only_subscribed').value
         self._wanted_every = max(1, round(0.1 * rate))  # samples between subscription look-ups
         self._set_faults(faults, self._origin_ns)
+        injected = self.get_parameter(INJECT_FAULTS.name).value
+        if injected:
+            self._inject(injected, self._origin_ns)
         # the initial state under the faults active at t = 0 (as the core's closed loop)
         self.array.reset()
         self.create_timer(self.publish_period_s, self._on_timer)
@@ -691,7 +702,8 @@ class PlantSimulator(Node):
         self._last_sample_ns = None
         self._gates[:] = False
         self._gate_heard[:] = False
-        self._set_faults(self.faults, now_ns)
+        self._injected = []  # a reset clears the injected faults
+        self._set_faults(self._scheduled, now_ns)
         self.array.reset()
         for cyl in self.cylinders:
             cyl.sensors.reset()
@@ -775,25 +787,61 @@ class PlantSimulator(Node):
     # -- parameters ------------------------------------------------------------------
     def _on_set_parameters(self, changes: list[Any]) -> SetParametersResult:
         ours = [c for c in changes if c.name in FAULT_PARAMETER_KEYS]
-        if not ours:
+        injected = [c for c in changes if c.name == INJECT_FAULTS.name]
+        if not ours and not injected:
             return SetParametersResult(successful=True)
         would_be = P.with_changes(self._fault_flat, ours)
+        now_ns = self._now_ns()
         try:
-            faults = faults_from_arrays(would_be, source=self._source)
+            scheduled = faults_from_arrays(would_be, source=self._source)
+            new = self._injection(injected[-1].value, now_ns) if injected else list(self._injected)
         except (ConfigError, TypeError, ValueError) as error:
             return SetParametersResult(successful=False, reason=str(error))
         try:
-            now_ns = self._now_ns()
             self._advance_to(now_ns)  # up to now with the faults so far
-            self._set_faults(faults, now_ns)
+            self._set_faults(scheduled + new, now_ns)
         except Exception as error:  # noqa: BLE001 - never half a change: the old faults stay
             self.callback_errors.report('fault parameters', error)
             return SetParametersResult(successful=False, reason=f'faults: {error}')
         self._fault_flat = would_be
+        self._scheduled, self._injected = scheduled, new
         self.get_logger().info(
-            f'faults: {len(faults)} set at {(now_ns - self._origin_ns) / 1e9:.6f} s'
+            f'faults: {len(scheduled)} timed, {len(new)} injected, set at '
+            f'{(now_ns - self._origin_ns) / 1e9:.6f} s'
         )
         return SetParametersResult(successful=True)
+
+    def _injection(self, text: str, now_ns: int) -> list[Fault]:
+        """``inject_faults`` = ``text`` at ``now_ns``: the injected faults from now on.
+
+        Those injected before and still active end now; the new ones start ``start_s`` after
+        now. Raises :class:`ConfigError` naming the entry and key.
+        """
+        now_s = (now_ns - self._origin_ns) / 1e9
+        ended = [
+            dataclasses.replace(f, end_s=now_s) if f.active(now_s) else f
+            for f in self._injected
+            if f.start_s < now_s
+        ]
+        try:
+            entries = yaml.safe_load(text) if text.strip() else []
+        except yaml.YAMLError as error:
+            problem = str(error).splitlines()[0]
+            raise ConfigError(self._source, INJECT_FAULTS.name, f'not YAML: {problem}') from None
+        if entries is None:
+            entries = []
+        if isinstance(entries, list):
+            entries = [{'start_s': 0.0, **e} if isinstance(e, dict) else e for e in entries]
+        parsed = faults_from_parameters(entries, source=self._source, key=INJECT_FAULTS.name)
+        return ended + [
+            dataclasses.replace(f, start_s=f.start_s + now_s, end_s=f.end_s + now_s)
+            for f in parsed
+        ]
+
+    def _inject(self, text: str, now_ns: int) -> None:
+        """``inject_faults`` given at start: injected at ``now_ns`` beside the timed ones."""
+        self._injected = self._injection(text, now_ns)
+        self._set_faults(self._scheduled + self._injected, now_ns)
 
     # -- status ----------------------------------------------------------------------
     def _status(self) -> Status:
