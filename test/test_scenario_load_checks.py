@@ -81,11 +81,6 @@ def test_the_harness_refuses_it_before_it_runs(tmp_path: Path) -> None:
     assert not (tmp_path / 'rig' / 'run').exists()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason='testing/harness.py run_rig must call scenario.check_setpoints after it applies '
-    'its reference=/overrides=/duration_s= arguments (owner of harness.py)',
-)
 def test_the_harness_refuses_a_reference_argument_beyond_the_stroke(tmp_path: Path) -> None:
     from pneumatic_rig.testing.harness import run_rig
 

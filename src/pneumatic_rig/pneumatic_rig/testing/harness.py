@@ -491,6 +491,7 @@ def run_rig(
     """
     from pneumatic_rig.analysis.bag import CUSTOM_AIR
     from pneumatic_rig.configuration.params_file import node_parameters
+    from pneumatic_rig.configuration.scenario import check_setpoints
     from pneumatic_rig.runtime.environment import domain_id_or_default
     from pneumatic_rig.runtime.graph_runner import bag_custom_data
 
@@ -520,6 +521,14 @@ def run_rig(
     # on top of the rig file's controller section (a node ignores what it does not declare)
     if controller_parameters:
         nodes['controller'].update(_prefixed(controller_parameters, ''))
+    if reference or overrides or duration_s is not None or controller_parameters:
+        # the arguments changed what load_scenario checked: the reference within the stroke
+        check_setpoints(
+            nodes,
+            mode=sc.mode,
+            duration_s=sc.duration_s,
+            source=f'{sc.path} (with the run_rig arguments)',
+        )
     domain_id = domain_id_or_default(domain_id)
     bag = out_dir / 'run'  # RigRun.bag
     if bag.exists():
