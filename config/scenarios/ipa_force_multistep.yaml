@@ -35,7 +35,8 @@ scenario:
       # Force-loop PI, error in N. Gains not published; assumed: F changes by ~450 N per unit u
       # around the working point (above), so Kp 0.002 u/N is a loop gain of ~1 and Ki 0.05
       # u/(N s) an integral time of 0.04 s, a few times the chamber's filling time. Kp 0.001-0.005
-      # and Ki 0.02-0.1 give the same mean error (7.2 N); Ki 0.2 starts to oscillate.
+      # and Ki 0.02-0.1 give the same raw mean error (7.2 N, the ripple; about 0.1 N on the
+      # PWM-period means the metrics take, docs/METRICS.md); Ki 0.2 starts to oscillate.
       pid.p: 0.002
       pid.i: 0.05
       pid.antiwindup: none
