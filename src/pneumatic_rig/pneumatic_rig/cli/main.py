@@ -19,7 +19,18 @@ EXIT_CONFIG = 2
 
 #: the subcommands, in the order ``--help`` lists them; each one a module of this package
 #: with ``HELP`` (and optionally ``DESCRIPTION``), ``add_arguments(parser)`` and ``main(args)``
-VERBS = ('simulate', 'run', 'metrics', 'plot', 'compare', 'validate', 'demo', 'record')
+VERBS = (
+    'simulate',
+    'run',
+    'metrics',
+    'plot',
+    'compare',
+    'validate',
+    'demo',
+    'record',
+    'replay',
+    'identify',
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
