@@ -1,10 +1,18 @@
-"""The four nodes as separate processes in real time (as ros2 run starts them); the loop closes.
+"""The four nodes as separate processes (as ros2 run starts them) run a scenario as simulate does.
 
-Only what holds on any machine is asserted: every node ran as its own process, exited with 0
-and left nothing behind, the encoder, duty and gate streams were recorded, and the loop closed
-(the final position). Rates and latencies depend on the machine:
-bench/bench_realtime_latency.py reports them (encoder rate, controller samples against the
-expected ones, gate timing).
+Every node runs as its own process, exits with 0 and leaves nothing behind, and the run
+starts as `simulate`'s: at t = 0, the plant in its initial state.
+
+`pneumatic-rig run` (no ``--in-process``) starts the four nodes as processes with
+``wait_for_start``: the plant holds its initial state and the reference is silent until the
+whole loop is matched and the run's ``start`` is sent. Before that start existed the plant
+integrated from its own process start while the others came up, the de-energised valves
+vented both chambers, and the bag began seconds late with the piston 59 mm off (overshoot
+32.5 % against 4.3 %). These tests hold a processes run to what the middleware-free loop
+gives for the same scenario, within the bounds the in-process graph meets (docs/METRICS.md):
+steady-state error within 0.05 mm, maximum error within 10 %, overshoot within 1 percentage
+point, chamber pressures within 0.1 bar. Nothing here depends on how fast the machine is:
+the processes run on the wall clock, and what is compared is the physics of the run.
 """
 
 from __future__ import annotations
@@ -15,26 +23,42 @@ from pathlib import Path
 import numpy as np
 import pytest
 from pneumatic_rig.analysis.bag import read_bag
+from pneumatic_rig.analysis.metrics import compute_metrics
+from pneumatic_rig.analysis.run_data import RunData
 from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.runtime import graph_runner, processes
+from pneumatic_rig.runtime.simulation import simulate_scenario
 
 #: wall-clock runs of several processes: `make test` runs them alone, after the parallel part
 pytestmark = pytest.mark.realtime
 
+#: scenario -> duration [s]: the step at 3 s and 5 s of settling; half the 20 s sine period
+DURATIONS_S = {'laship_step_10mm': 8.0, 'laship_sine_8mm': 10.0}
+BAR_PA = 1.0e5
+#: pressure means compared over windows this long [s] (a PWM period is 33 ms: the windows
+#: average the valves' ripple, whose phase a wall-clock run shifts by its scheduling jitter)
+WINDOW_S = 0.5
+
+
+def _window_means(run: RunData, name: str, duration_s: float) -> np.ndarray:
+    series = getattr(run, name)
+    t = series.t - run.start_time_s()
+    edges = np.arange(0.0, duration_s - WINDOW_S / 2, WINDOW_S)
+    return np.array([np.mean(series.y[(t >= a) & (t < a + WINDOW_S)]) for a in edges])
+
 
 @pytest.mark.slow
-def test_separate_processes_close_the_loop_in_real_time(
-    tmp_path: Path, ros_domain_id: int, monkeypatch: pytest.MonkeyPatch
+@pytest.mark.parametrize('name', sorted(DURATIONS_S))
+def test_separate_processes_agree_with_simulate(
+    name: str, tmp_path: Path, ros_domain_id: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    scenario = load_scenario('laship_step_10mm')
-    scenario.duration_s = 6.0  # from discovery: the step at 0.5 s, then the loop settles
-    scenario.nodes['reference'].update(
-        {'reference.step_time_s': 0.5, 'reference.final_value': 0.075}
-    )
+    scenario = load_scenario(name)
+    scenario.duration_s = DURATIONS_S[name]
+    simulated = simulate_scenario(scenario)
     started: list[processes.NodeProcesses] = []
     original = processes.NodeProcesses.__init__
 
-    def spy(self, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
+    def spy(self, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202 - a pass-through
         started.append(self)
         original(self, *args, **kwargs)
 
@@ -45,20 +69,46 @@ def test_separate_processes_close_the_loop_in_real_time(
         realtime=True,
         in_process=False,
         progress=False,
-        namespace='/rt',
+        namespace='/rt',  # a namespaced rig: the start and every topic under it
         domain_id=ros_domain_id,
         startup_timeout_s=60.0,  # generous for a loaded 2-core machine: not a figure
     )
-    run = read_bag(bag, namespace='/rt')
-    # every node ran as its own process and none is left behind
+    recorded = read_bag(bag, namespace='/rt')
+    # every node ran as its own process, exited cleanly on SIGINT, and none is left behind
     procs = {name: proc for group in started for name, proc in group.procs.items()}
-    assert sum(len(group.procs) for group in started) == 4  # one process each
+    assert sum(len(group.procs) for group in started) == 4
     assert set(procs) == {'plant_simulator', 'valve_driver', 'controller', 'reference'}
-    for name, proc in procs.items():
-        assert proc.poll() == 0, (name, proc.poll())  # SIGINT: a clean exit
+    for node, proc in procs.items():
+        assert proc.poll() == 0, (node, proc.poll())
         with pytest.raises(ProcessLookupError):
             os.kill(proc.pid, 0)
-    # each stream was recorded; how many messages a second is bench_realtime_latency's figure
-    assert len(run.encoder_position.t) > 0 and len(run.duty_b.t) > 0 and len(run.gate_b.t) > 0
-    final = run.piston_position.y[run.piston_position.t > run.piston_position.t[-1] - 0.5]
-    assert np.max(np.abs(final - 0.075)) < 5e-4, final[-5:]
+    # the bag covers the scenario from its start: the first samples are the initial state
+    x0 = scenario.nodes['plant_simulator']['initial.position_m']
+    assert abs(recorded.piston_position.y[0] - x0) < 1e-6
+    assert recorded.duration_s() == pytest.approx(scenario.duration_s, abs=0.05)
+    p0 = simulated.pressure_a.y[0]
+    assert abs(recorded.pressure_a.y[0] - p0) < 0.01 * BAR_PA
+    # the reference changes at the scenario's times (to the first sample after them)
+    setpoint_t = recorded.setpoint.t - recorded.start_time_s()
+    changes = setpoint_t[1:][np.diff(recorded.setpoint.y) != 0]
+    expected = simulated.setpoint.t[1:][np.diff(simulated.setpoint.y) != 0]
+    if name == 'laship_step_10mm':
+        assert changes[0] == pytest.approx(expected[0], abs=0.01)
+    sim, rec = compute_metrics(simulated), compute_metrics(recorded)
+    assert abs(rec['max_abs_error_m'] - sim['max_abs_error_m']) <= 0.1 * sim['max_abs_error_m']
+    if sim['steady_state_error_m'] is not None:
+        assert abs(rec['steady_state_error_m'] - sim['steady_state_error_m']) <= 0.05e-3
+    if sim['overshoot_percent'] is not None:
+        assert abs(rec['overshoot_percent'] - sim['overshoot_percent']) <= 1.0
+    for key in (
+        'pressure_a_min_pa',
+        'pressure_a_max_pa',
+        'pressure_b_min_pa',
+        'pressure_b_max_pa',
+    ):
+        assert abs(rec[key] - sim[key]) <= 0.1 * BAR_PA, key
+    for chamber in ('pressure_a', 'pressure_b'):
+        difference = _window_means(recorded, chamber, scenario.duration_s) - _window_means(
+            simulated, chamber, scenario.duration_s
+        )
+        assert np.max(np.abs(difference)) <= 0.1 * BAR_PA, (chamber, difference / BAR_PA)
