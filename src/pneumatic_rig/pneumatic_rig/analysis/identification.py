@@ -722,7 +722,9 @@ def identify(
         jac=jac,
         bounds=(low, high),
         method='trf',
-        x_scale=1.0,
+        # the first trust region: 10 % of each scale (with 1, 100 %, the first steps left the
+        # basin: friction to 10 % of itself, a dead volume to a tenth)
+        x_scale=0.1,
         xtol=1e-6,
         ftol=1e-8,
         gtol=1e-8,

@@ -1,0 +1,188 @@
+"""``pneumatic-rig replay``: a bag's gate edges through the plant reproduce its readings.
+
+The bag is the calibration scenario ``laship_identification`` from ``simulate`` with the
+shipped rig (sensor noise on); replayed with the same rig, the readings must agree within the
+noise (issue 16: position RMS below 2 x the rig file's noise std).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pneumatic_rig.analysis.bag import BagError, read_bag, write_bag
+from pneumatic_rig.analysis.identification import (
+    MAX_GATE_START_S,
+    channel_sigmas,
+    recording_from_run,
+    replay_recording,
+)
+from pneumatic_rig.analysis.run_data import RunData, TimeSeries
+from pneumatic_rig.cli.main import main
+from pneumatic_rig.configuration.rig_file import load_rig_file, resolve_rig_file
+from pneumatic_rig.configuration.scenario import load_scenario
+from pneumatic_rig.runtime.simulation import simulate_scenario
+from pneumatic_rig_model.plant import Plant, advance_sampled
+from pneumatic_rig_model.plant_parameters import PlantParameters
+from pneumatic_rig_model.replay import GateSchedule
+
+pytestmark = pytest.mark.xdist_group('replay')
+
+
+@pytest.fixture(scope='module')
+def laship_plant() -> dict:
+    return load_rig_file(resolve_rig_file('laship'))['plant_simulator']
+
+
+@pytest.fixture(scope='module')
+def laship_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp('replay') / 'run'
+    write_bag(out, simulate_scenario(load_scenario('laship_identification')))
+    return out
+
+
+@pytest.fixture(scope='module')
+def laship_run(laship_bag: Path) -> RunData:
+    return read_bag(laship_bag)
+
+
+def _without(run: RunData, **changes: TimeSeries) -> RunData:
+    return dataclasses.replace(run, **changes)
+
+
+def test_replay_of_a_simulate_bag_reproduces_its_readings_within_the_noise(
+    laship_run: RunData, laship_plant: dict
+) -> None:
+    recording = recording_from_run(laship_run, name='run', plant=laship_plant, source='laship')
+    result = replay_recording(recording, laship_plant, source='laship')
+    sigma = channel_sigmas(laship_plant, source='laship')
+    s = result.summary
+    assert s['rms_position_error_m'] < 2.0 * sigma['position']  # the issue's bound (20 um)
+    assert s['rms_pressure_a_error_pa'] < 2.0 * sigma['pressure_a']
+    assert s['rms_pressure_b_error_pa'] < 2.0 * sigma['pressure_b']
+    assert s['duration_s'] == pytest.approx(15.0, abs=2e-3)
+    assert s['gate_edges'] > 20  # steps in both directions
+
+
+def test_a_real_rig_bag_without_ground_truth_and_on_epoch_time_replays_alike(
+    laship_run: RunData, laship_plant: dict
+) -> None:
+    epoch = 1.7e9  # a real rig's bag is stamped with the wall clock
+    shifted = {
+        name: TimeSeries(ts.t + epoch, ts.y)
+        for name, ts in laship_run.series().items()
+        if not name.startswith('piston_')
+    }
+    real = RunData(**shifted, scenario='real rig')
+    recording = recording_from_run(real, name='real', plant=laship_plant, source='laship')
+    result = replay_recording(recording, laship_plant, source='laship')
+    reference = replay_recording(
+        recording_from_run(laship_run, name='run', plant=laship_plant, source='laship'),
+        laship_plant,
+        source='laship',
+    )
+    assert result.summary['rms_position_error_m'] == pytest.approx(
+        reference.summary['rms_position_error_m'], rel=1e-3
+    )
+
+
+def test_the_batch_kernel_gives_each_candidate_what_the_plant_alone_gives(
+    laship_run: RunData, laship_plant: dict
+) -> None:
+    recording = recording_from_run(laship_run, name='run', plant=laship_plant, source='laship')
+    from pneumatic_rig.analysis.identification import _replay_for
+
+    replay = _replay_for(recording, laship_plant, 'laship')
+    base = PlantParameters.from_parameters(laship_plant, source='laship')
+    candidates = [
+        dataclasses.replace(base, moving_mass_kg=m, external_force_n=f)
+        for m, f in ((2.16, 0.0), (3.0, 20.0), (1.5, -30.0))
+    ]
+    batch = replay.states(candidates)
+    for k, p in enumerate(candidates):
+        plant = Plant(p)
+        state = replay.initial_state(p)
+        out = np.zeros((len(recording.sample_time_s), 5))
+        advance_sampled(
+            state,
+            plant.packed_parameters,
+            replay.schedule.end_s,
+            replay.schedule.gate_a,
+            replay.schedule.gate_b,
+            replay.sample_time_s,
+            p.integration_step_s,
+            out,
+        )
+        assert np.array_equal(batch[k], out)
+    assert not np.array_equal(batch[0], batch[1])
+
+
+def test_gate_schedule_holds_off_before_the_first_message_and_merges_repeats() -> None:
+    schedule = GateSchedule.from_edges(
+        np.array([1.0, 2.0, 2.5, 3.0]),
+        np.array([True, True, False, True]),
+        np.array([2.0]),
+        np.array([True]),
+        start_s=0.5,
+        end_s=4.0,
+    )
+    # plant time from 0.5 s: a off until 1.0, on to 2.5 (2.0 repeats), off to 3.0, on to the end
+    assert schedule.end_s.tolist() == [0.5, 1.5, 2.0, 2.5, 3.5]
+    assert schedule.gate_a.tolist() == [False, True, True, False, True]
+    assert schedule.gate_b.tolist() == [False, False, True, True, True]
+    assert schedule.edges == 4
+
+
+def test_cli_replay_writes_replay_json_plots_and_the_table(
+    laship_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(['replay', str(laship_bag), '--rig', 'laship', '--out', str(tmp_path)]) == 0
+    data = json.loads((tmp_path / 'replay.json').read_text())
+    for key in (
+        'rms_position_error_m',
+        'max_position_error_m',
+        'rms_pressure_a_error_pa',
+        'rms_pressure_b_error_pa',
+        'duration_s',
+    ):
+        assert isinstance(data[key], float)
+    assert (tmp_path / 'replay_position.png').stat().st_size > 10_000
+    assert (tmp_path / 'replay_pressures.png').is_file()
+    out = capsys.readouterr().out
+    assert 'rms_position_error_m' in out and 'replay.json' in out
+
+
+@pytest.mark.parametrize(
+    ('change', 'topic', 'words'),
+    [
+        ('no gate a', 'valve_a/gate', 'no messages'),
+        ('late gate b', 'valve_b/gate', 'too sparse'),
+    ],
+)
+def test_a_bag_whose_gates_are_missing_or_too_sparse_is_one_line_naming_the_topic(
+    laship_run: RunData,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    change: str,
+    topic: str,
+    words: str,
+) -> None:
+    if change == 'no gate a':
+        broken = _without(laship_run, gate_a=TimeSeries.empty(boolean=True))
+    else:
+        late = laship_run.gate_b.t > MAX_GATE_START_S + 0.1
+        broken = _without(
+            laship_run, gate_b=TimeSeries(laship_run.gate_b.t[late], laship_run.gate_b.y[late])
+        )
+    bag = tmp_path / 'broken'
+    write_bag(bag, broken)
+    status = main(['replay', str(bag), '--rig', 'laship', '--out', str(tmp_path / 'out')])
+    err = capsys.readouterr().err.strip()
+    assert status == 2
+    assert len(err.splitlines()) == 1
+    assert topic in err and words in err and 'broken' in err
+    with pytest.raises(BagError, match=topic):
+        recording_from_run(broken, name='broken', plant={}, source='x')
