@@ -162,8 +162,11 @@ def test_reset_puts_the_plant_back_in_its_initial_state_and_restarts_the_referen
     response = rig.call(rig.reset_plant)
     assert response.success and 'initial state' in response.message
     rig.run_to(0.301)
-    after = [m for m in rig.states if m.header.stamp.nanosec == 301 * MS]
-    assert [m.position[0] for m in after] == [x0]  # the sample after the reset
+    (after,) = [m for m in rig.states if m.header.stamp.nanosec == 301 * MS]
+    # 1 ms after the reset: back at the initial position (it moved > 0.1 mm before)
+    assert abs(after.position[0] - x0) < 1e-5
+    # and valve a still energised: its driver sent no new edge, the valve stays as it set it
+    assert after.position[1] == 1.0
     assert rig.plant.resets == 1
     assert rig.status('plant_simulator: plant').values  # still reporting after the reset
     assert rig.call(rig.reset_reference).success

@@ -244,7 +244,8 @@ WAIT_FOR_START = b(
     'Real time: hold until a message on start (std_msgs/Header, t = 0 at its stamp; a zero '
     'stamp: when received): the plant publishes its initial state without integrating, the '
     'reference publishes nothing. pneumatic-rig run sets it and sends start once the whole '
-    'graph is matched; by hand: ros2 topic pub --once /start std_msgs/msg/Header. Ignored '
+    'graph is matched; by hand: ros2 topic pub --once -w 2 --qos-durability transient_local '
+    '/start std_msgs/msg/Header. Ignored '
     "under use_sim_time (t = 0 is the clock owner's first /clock)",
     False,
 )

@@ -669,7 +669,7 @@ class PlantSimulator(Node):
     @guarded('clock reset')
     def _on_clock_reset(self, now_ns: int) -> None:
         """Sim time went back: every cylinder restarts from its initial state at ``now_ns``."""
-        self._restart(now_ns)
+        self._restart(now_ns, keep_gates=False)
         self.get_logger().warning(
             f'clock jumped back to {now_ns * 1e-9:.6f} s: plant restarted from its initial state'
         )
@@ -679,7 +679,7 @@ class PlantSimulator(Node):
         self.callback_count += 1
         try:
             now_ns = self._now_ns()
-            self._restart(now_ns)
+            self._restart(now_ns, keep_gates=True)
         except Exception as error:  # noqa: BLE001 - reported (strict: raised); the client told
             response.success = False
             response.message = f'reset failed: {error}'
@@ -693,15 +693,23 @@ class PlantSimulator(Node):
         self.get_logger().info(f'reset: {response.message}')
         return response
 
-    def _restart(self, now_ns: int) -> None:
-        """Every cylinder in its initial state at ``now_ns``, the faults timed from then."""
+    def _restart(self, now_ns: int, *, keep_gates: bool) -> None:
+        """Every cylinder in its initial state at ``now_ns``, the faults timed from then.
+
+        ``keep_gates``: the valves stay as their live drivers last set them (a reset service:
+        the driver sends gates only at edges, and a saturated duty has none); otherwise off
+        (a clock reset: the drivers reset too and send both gates off).
+        """
         self.resets += 1
         self._origin_ns = now_ns
         self._set_time(now_ns)
         self._ticks.restart()
         self._last_sample_ns = None
-        self._gates[:] = False
-        self._gate_heard[:] = False
+        if keep_gates:
+            self._gates[:] = self._gate_heard & self._driver_alive
+        else:
+            self._gates[:] = False
+            self._gate_heard[:] = False
         self._injected = []  # a reset clears the injected faults
         self._set_faults(self._scheduled, now_ns)
         self.array.reset()
@@ -794,7 +802,7 @@ class PlantSimulator(Node):
         now_ns = self._now_ns()
         try:
             scheduled = faults_from_arrays(would_be, source=self._source)
-            new = self._injection(injected[-1].value, now_ns) if injected else list(self._injected)
+            new = self._injection(injected[-1].value, now_ns) if injected else self._injected
         except (ConfigError, TypeError, ValueError) as error:
             return SetParametersResult(successful=False, reason=str(error))
         try:
@@ -806,7 +814,8 @@ class PlantSimulator(Node):
         self._fault_flat = would_be
         self._scheduled, self._injected = scheduled, new
         self.get_logger().info(
-            f'faults: {len(scheduled)} timed, {len(new)} injected, set at '
+            f'faults: {len(scheduled)} timed, '
+            f'{sum(f.end_s > (now_ns - self._origin_ns) / 1e9 for f in new)} injected, set at '
             f'{(now_ns - self._origin_ns) / 1e9:.6f} s'
         )
         return SetParametersResult(successful=True)
