@@ -102,7 +102,8 @@ class Reference(Node):
             period_s=self.get_parameter('diagnostics_period_s').value,
             depth=self.get_parameter('qos_depth').value,
         )
-        self.get_logger().info(f'reference: {self.profile!r}')
+        waiting = ', waiting for start' if self._holding else ''
+        self.get_logger().info(f'reference: {self.profile!r}{waiting}')
 
     @guarded('reference')
     def _on_timer(self) -> None:
