@@ -37,23 +37,24 @@ DEVIATIONS: dict[tuple[str, str], str] = {
         "Fig. 7's own 0-5 s axis. A second-order response with Table II's 35.3 % overshoot "
         '(damping ratio 0.315) and 0.2083 s peak time (damped frequency 15.1 rad/s) settles '
         'into the 2 % band in 4 / (damping ratio x natural frequency) = 0.80 s; to need 5.8 s '
-        'its decay rate would be 0.69 1/s, damping ratio 0.046, and it would overshoot 86 %. '
+        'its decay rate would be 0.69 1/s, damping ratio 0.046, and it would overshoot 87 %. '
         'Ours settles as that estimate says. (2) Measured in this model (step 0.1 m, band '
-        '2 mm; base: Kp 70, Ki 250, 36.7 % overshoot, 0.93 s): the overshoot is the integral '
-        'wound up during the flow-limited rise, and the same integral pulls the piston back '
-        'into the band. Every gain pair that keeps 28-50 % overshoot (Kp 30-150, Ki 150-400) '
-        'settles in 0.61-1.13 s; lower Ki settles later only by giving up the overshoot '
-        '(Ki 100: 16 %, 1.5 s; Ki 20: 6.8 %, 2.5 s; Kp 30, Ki 5: 4.0 %, 5.6 s with a 1.2 % '
-        "error left 9 s after the step, against Table II's 0.01 %). Static friction 50 -> 400 "
-        'N (over half the 754 N the cap side pushes at 0.6 MPa gauge) moves settling from '
-        '0.93 to 1.38 s only; viscous friction 0-500 N s/m: 0.90-1.07 s. A heavier load '
-        'settles in 0.88-0.98 s up to 4.25 kg; from 4.5 kg (or with ten times the dead '
-        'volumes) the loop is a +-27 mm limit cycle that never settles: no mass lies between '
-        'settled within 1 s and never. Valve orifices of 1.5-3 mm settle in 0.81-1.38 s but '
-        "move the rise time off Table II's (0.31-0.075 s). (3) Only a band 10-20 times "
-        'narrower than the usual 2 % puts ours in the seconds (ground-truth position: 0.2 % '
-        '-> 2.0 s, 0.1 % -> 8.8 s, where sub-count hunting decides it); the paper names no '
-        'band. So 5.8 s is kept as the paper states it, and reported off.'
+        '2 mm, Kp 70 and Ki 250 unless named): the overshoot is the integral wound up during '
+        'the flow-limited rise, and the same integral pulls the piston back into the band. '
+        'Every gain pair that keeps 28-50 % overshoot (Kp 30-150, Ki 150-400) settles in '
+        '0.61-1.13 s; lower Ki settles later only by giving up the overshoot (Ki 100: 16 %, '
+        '1.5 s; Ki 20: 6.7 %, 2.5 s; Kp 30, Ki 5: 4.0 %, 5.5 s with a 1.2 % error left 9 s '
+        "after the step, against Table II's 0.01 %). Static friction 50 -> 400 N (over half "
+        'the 754 N the cap side pushes at 0.6 MPa gauge) moves settling from 0.93 to 1.46 s '
+        'only; viscous friction 0-500 N s/m: 0.91-1.07 s. A load of 0.5-3 kg settles in '
+        '0.93-0.94 s; from about 3.5 kg the loop may instead lock into a +-26-28 mm limit '
+        'cycle that never settles (so does one with ten times the dead volumes): it settles '
+        'within about 1 s or never, no load gives a slowly decaying ring. Orifices of 1.5-3 mm '
+        "settle in 0.81-1.38 s but move the rise time off Table II's (0.31-0.075 s). (3) "
+        'Only a band 10-20 times narrower than the usual 2 % puts ours in the seconds '
+        '(ground-truth position: 0.2 % -> 2.0 s, 0.1 % -> 8.7 s, where hunting below one '
+        'encoder count decides it); the paper names no band. So 5.8 s is kept as the paper '
+        'states it, and reported off.'
     ),
 }
 
