@@ -117,7 +117,7 @@ def test_simulate_writes_bag_metrics_and_plots_and_the_same_seed_gives_the_same_
         assert (outputs[0] / png).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     first, second = (read_bag(out / 'run') for out in outputs)
     assert first.equals(second)
-    assert len(first.encoder_position) == 15001  # 1 kHz sensors over 15 s
+    assert len(first.encoder_position) == 15000  # 1 kHz sensors from 1 ms to 15 s, as the graph
     # `pneumatic-rig metrics BAG` reproduces metrics.json (all but the wall time)
     result = subprocess.run(
         [sys.executable, '-m', 'pneumatic_rig.cli.main', 'metrics', str(outputs[0] / 'run')],

@@ -13,7 +13,8 @@ Three ways, all over real rclpy/Fast DDS on this host:
 
 The scenario's faults reach the plant_simulator as its ``faults.*`` parameters; the bag's
 metadata (``custom_data``) lists them (``pneumatic_rig.faults``, JSON) and the starts and
-ends the plant actually applied (``pneumatic_rig.fault_events``, JSON, plant time [s]).
+ends the plant actually applied (``pneumatic_rig.fault_events``, JSON, plant time [s]: the
+recorder keeps what the plant published on ``fault_events``, in every mode).
 
 The bag is ``out_dir/run`` (rosbag2, MCAP); metrics and plots are the caller's.
 
@@ -35,7 +36,6 @@ from typing import Any
 from pneumatic_rig.analysis import topics as tp
 from pneumatic_rig.analysis.bag import (
     CUSTOM_AIR,
-    CUSTOM_FAULT_EVENTS,
     CUSTOM_FAULTS,
     CUSTOM_MODE,
     CUSTOM_SCENARIO,
@@ -124,13 +124,8 @@ def run_scenario_graph(
             ) as lockstep:
                 stats = lockstep.run(scenario.duration_s, progress=update)
                 air = next(iter(stats.per_rig.values()))['air_consumption_kg']
-                for recorder, rig in zip(lockstep.recorders, lockstep.rigs, strict=True):
+                for recorder in lockstep.recorders:
                     recorder.set_custom_data(CUSTOM_AIR, repr(float(air)))
-                    if rig.plant_simulator is not None and rig.plant_simulator.fault_events:
-                        recorder.set_custom_data(
-                            CUSTOM_FAULT_EVENTS,
-                            json.dumps(rig.plant_simulator.fault_events),
-                        )
         finally:
             close()
         return bag
@@ -222,10 +217,6 @@ def _run_in_process_realtime(
         finally:
             close()
         recorder.set_custom_data(CUSTOM_AIR, repr(rig['plant_simulator'].supply_air_mass_kg))
-        if rig['plant_simulator'].fault_events:
-            recorder.set_custom_data(
-                CUSTOM_FAULT_EVENTS, json.dumps(rig['plant_simulator'].fault_events)
-            )
         ex.shutdown()
     finally:
         if recorder is not None:
