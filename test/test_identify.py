@@ -10,6 +10,7 @@ from the shipped rig. A third bag has a leak (a fault) the model does not have.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -118,7 +119,7 @@ def test_the_written_rig_holds_the_fitted_values_commented_and_the_rest_unchange
         assert plant[key] == pytest.approx(fitted, rel=1e-5)
         assert isinstance(plant[key], float)
     for k in changed:
-        assert '# identified from run: ' in lines[k] and ' +- ' in lines[k]
+        assert re.search(r'# identified from truth\d*/run: [-+.\de]+ \+- ', lines[k]), lines[k]
         assert '(was ' in lines[k]  # the old value and its comment stay
     report = (truth_fit / 'report.md').read_text()
     assert 'Correlations' in report and 'Where the residuals are' in report

@@ -237,7 +237,7 @@ def report_markdown(
         '## Correlations',
         '',
     ]
-    names = [f'`{k.name.split(".")[-1]}`' for k in ident.keys]
+    names = [f'`{k.flat}`' + (f'[{k.index}]' if k.index is not None else '') for k in ident.keys]
     lines.append('| | ' + ' | '.join(names) + ' |')
     lines.append('|---' * (len(names) + 1) + '|')
     for name, row in zip(names, ident.correlation, strict=True):

@@ -47,7 +47,9 @@ def load_recording(args: argparse.Namespace) -> tuple[Any, dict[str, Any], str, 
     check_rig(nodes, source=source)
     plant = nodes['plant_simulator']
     run = read_bag(args.bag, namespace=args.namespace)
-    name = args.bag.name or str(args.bag)
+    bag = args.bag.resolve()
+    # our runs keep their bag in DIR/run: name it DIR/run, not just run
+    name = f'{bag.parent.name}/{bag.name}' if bag.name == 'run' else bag.name
     return recording_from_run(run, name=name, plant=plant, source=source), plant, source, rig_path
 
 
