@@ -35,7 +35,13 @@ clipped) and a non-finite reading are rejected with a throttled warning naming t
 the last valid value kept. A reading stamped before the latest one (late, out of order) is
 dropped. A reading after more than ``reading_timeout_s`` without one (a sensor or plant
 that stopped) restarts the PID instead of integrating the gap. A backward jump of the
-clock (sim time reset) restarts the controller likewise (the last setpoint is kept).
+clock (sim time reset), and the service ``~/reset`` (``std_srvs/srv/Trigger``), restart the
+controller likewise (the last setpoint is kept).
+
+``/diagnostics`` every ``diagnostics_period_s`` (task ``control``): WARN when, since the last
+status, samples were missed, inputs rejected, the PID restarted for want of readings, or u
+was saturated at +-1 in more than half of the samples; OK otherwise (controlling, or waiting
+for a setpoint); figures: mode, gains, last u and error, counts (docs/DIAGNOSTICS.md).
 """
 
 from __future__ import annotations
@@ -53,12 +59,14 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
 
 from ..configuration.node_parameters import CONTROLLER_PARAMETERS as SPECS
 from ..configuration.node_parameters import PID_SPECS
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
 from .common import fast_now_ns, on_clock_reset, run_node, stamp_ns
+from .diagnostics import OK, WARN, NodeDiagnostics, Status
 from .node_statistics import NodeStatistics, SampleTiming
 from .qos import rig_qos
 
@@ -110,6 +118,8 @@ class Controller(Node):
         self.restarts = 0
         self.resets = 0
         self.last_error = math.nan
+        self.last_effort = math.nan
+        self.saturated_samples = 0  # samples with u at -1 or +1
         self._timing = SampleTiming()  # the longest run of missed samples, late samples
         self.statistics = NodeStatistics(
             self,
@@ -177,6 +187,16 @@ class Controller(Node):
             self.create_timer(self._period_s, self._on_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        # samples, missed, rejected, restarts, saturated at the last status
+        self._reported = (0, 0, 0, 0, 0)
+        self.diagnostics = NodeDiagnostics(
+            self,
+            'control',
+            self._status,
+            period_s=self.get_parameter('diagnostics_period_s').value,
+            depth=self.get_parameter('qos_depth').value,
+        )
         self.get_logger().info(
             f'{self.mode} control, {parameters.duty_cycle_law} law, sample period '
             f'{parameters.sample_period_s} s ({trigger}-triggered)'
@@ -336,13 +356,76 @@ class Controller(Node):
     @guarded('clock reset')
     def _on_clock_reset(self, now_ns: int) -> None:
         """Sim time went back: restart as if created at ``now_ns`` (the setpoint is kept)."""
+        self._reset()
+        self.get_logger().warning(
+            f'clock jumped back to {now_ns * 1e-9:.6f} s: controller restarted'
+        )
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        """``~/reset``: the PID and the sample grid restart (the last setpoint is kept)."""
+        self.callback_count += 1
+        self._reset()
+        response.success = True
+        response.message = 'controller restarted (integrator cleared; the setpoint kept)'
+        self.get_logger().info(f'reset: {response.message}')
+        return response
+
+    def _reset(self) -> None:
         self.resets += 1
         self._restart()
         self._x_ns = self._pa_ns = self._pb_ns = -1
         self._sp_prev = self._sp
         self._sp_ns = -1
-        self.get_logger().warning(
-            f'clock jumped back to {now_ns * 1e-9:.6f} s: controller restarted'
+
+    def _status(self) -> Status:
+        """The controller's ``/diagnostics`` status (levels: the module docstring)."""
+        rejected = sum(self.rejected.values())
+        now = (
+            self.sample_count,
+            self.missed_deadlines,
+            rejected,
+            self.restarts,
+            self.saturated_samples,
+        )
+        samples, missed, new_rejected, restarts, saturated = (
+            max(0, a - b) for a, b in zip(now, self._reported, strict=True)
+        )
+        self._reported = now
+        warnings = []
+        if missed:
+            warnings.append(f'{missed} samples missed')
+        if new_rejected:
+            warnings.append(f'{new_rejected} inputs rejected')
+        if restarts:
+            warnings.append('restarted: no readings')
+        if samples and saturated * 2 > samples:
+            warnings.append(f'saturated (u at +-1) in {saturated} of {samples} samples')
+        if warnings:
+            level, message = WARN, '; '.join(warnings)
+        elif self._sp is None:
+            level, message = OK, 'waiting for a setpoint'
+        else:
+            level, message = OK, f'{self.mode} control'
+        return Status(
+            level,
+            message,
+            {
+                'mode': self.mode,
+                'sample_period_s': self._period_s,
+                'pid_p': self.core.pid.gains.p,
+                'pid_i': self.core.pid.gains.i,
+                'pid_d': self.core.pid.gains.d,
+                'setpoint': self._sp if self._sp is not None else 'none',
+                'last_error': self.last_error,
+                'last_effort': self.last_effort,
+                'samples': self.sample_count,
+                'missed_samples': self.missed_deadlines,
+                'saturated_samples': self.saturated_samples,
+                'rejected': rejected,
+                'restarts': self.restarts,
+                'resets': self.resets,
+                'callback_errors': self.callback_errors.count,
+            },
         )
 
     # -- the sample ------------------------------------------------------------------
@@ -382,6 +465,9 @@ class Controller(Node):
                 else self.core.measured_value(self._x, self._pa, self._pb)
             )
         self.sample_count += 1
+        self.last_effort = u
+        if u <= -1.0 or u >= 1.0:
+            self.saturated_samples += 1
         # the duty cycles first: they are on the loop's critical path, the effort is for the record
         self._msg_a.data = duty_a
         self._pub_a.publish(self._msg_a)

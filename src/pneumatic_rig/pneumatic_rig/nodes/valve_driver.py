@@ -39,8 +39,13 @@ register latched at each period start; LASHIP period 0.033 s):
   throttled warning naming the topic; the last valid duty stays in the register, and a
   rejected command does not count as a command for the fail-safe (a controller sending
   only garbage is a dead controller).
-* A backward jump of the clock (sim time reset) restarts the driver as if it had just
-  been created at the new time: PWMs reset (gates off), waiting for commands.
+* A backward jump of the clock (sim time reset), and the service ``~/reset``
+  (``std_srvs/srv/Trigger``), restart the driver as if it had just been created at that
+  time: PWMs reset (gates off), waiting for commands.
+* ``/diagnostics`` every ``diagnostics_period_s`` (task ``valves``): ERROR while failed safe
+  after commands stopped; WARN when commands were rejected or PWM time skipped since the
+  last status, or two controllers command a valve; OK otherwise (driving, or waiting for
+  the first command); figures: PWM period, duties, gates (docs/DIAGNOSTICS.md).
 
 PWM time is the node's ROS time minus the time the node started (0 under sim time).
 ``pwm.period_s`` and ``command_timeout_s`` change at run time (validated; a new period
@@ -58,11 +63,13 @@ from pneumatic_rig_model.pwm import Pwm
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Bool, Float64
+from std_srvs.srv import Trigger
 
 from ..configuration.node_parameters import VALVE_DRIVER_PARAMETERS as SPECS
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
 from .common import fast_now_ns, on_clock_reset, run_node
+from .diagnostics import ERROR, OK, WARN, NodeDiagnostics, Status
 from .node_statistics import NodeStatistics
 from .qos import gate_qos, rig_qos
 
@@ -97,6 +104,7 @@ class ValveDriver(Node):
         self.failsafe_active = False
         self.failsafe_count = 0
         self.rejected = {v: 0 for v in VALVES}
+        self._rejection_warned_ns: dict[str, int | None] = {v: None for v in VALVES}
         self.resets = 0
         self.skips = 0  # jumps or stalls the PWMs resumed after
         self.skipped_s = 0.0  # PWM time skipped by them [s]
@@ -130,6 +138,16 @@ class ValveDriver(Node):
         self._watchdog = self.create_timer(self._timeout_s, self._on_watchdog)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.commands_received = 0  # valid duty commands since the start or the last reset
+        self._reported = (0, 0)  # rejected commands and skips at the last status
+        self.diagnostics = NodeDiagnostics(
+            self,
+            'valves',
+            self._status,
+            period_s=self.get_parameter('diagnostics_period_s').value,
+            depth=depth,
+        )
         self.get_logger().info(
             f'PWM period {period} s, fail-safe after {self._timeout_s} s without a command, '
             f'gate liveliness lease {lease_s} s'
@@ -211,29 +229,31 @@ class ValveDriver(Node):
     # -- callbacks -------------------------------------------------------------------
     def _on_duty_a(self, msg: Float64) -> None:
         duty = msg.data
-        if not 0.0 <= duty <= 1.0:  # NaN fails both comparisons
-            self.callback_count += 1
-            self.rejected['a'] += 1
-            self.get_logger().warning(  # one call site per topic: throttled per topic
-                f'valve_a/duty_cycle: {duty!r} rejected (a duty cycle is in [0, 1]); keeping '
-                f'{self.pwm["a"].duty_cycle!r}',
-                throttle_duration_sec=1.0,
-            )
-            return
-        self._on_duty('a', duty)
+        if 0.0 <= duty <= 1.0:  # NaN fails both comparisons
+            self._on_duty('a', duty)
+        else:
+            self._reject('a', duty)
 
     def _on_duty_b(self, msg: Float64) -> None:
         duty = msg.data
-        if not 0.0 <= duty <= 1.0:
-            self.callback_count += 1
-            self.rejected['b'] += 1
-            self.get_logger().warning(
-                f'valve_b/duty_cycle: {duty!r} rejected (a duty cycle is in [0, 1]); keeping '
-                f'{self.pwm["b"].duty_cycle!r}',
-                throttle_duration_sec=1.0,
-            )
+        if 0.0 <= duty <= 1.0:
+            self._on_duty('b', duty)
+        else:
+            self._reject('b', duty)
+
+    def _reject(self, valve: str, duty: float) -> None:
+        """A duty cycle outside [0, 1] or not finite: counted, warned (at most 1/s per valve)."""
+        self.callback_count += 1
+        self.rejected[valve] += 1
+        now_ns = self._clock_ns()
+        last = self._rejection_warned_ns[valve]
+        if last is not None and 0 <= now_ns - last < 1_000_000_000:
             return
-        self._on_duty('b', duty)
+        self._rejection_warned_ns[valve] = now_ns
+        self.get_logger().warning(
+            f'valve_{valve}/duty_cycle: {duty!r} rejected (a duty cycle is in [0, 1]); keeping '
+            f'{self.pwm[valve].duty_cycle!r}'
+        )
 
     @guarded('valve_{0}/duty_cycle')
     def _on_duty(self, valve: str, duty: float) -> None:
@@ -245,6 +265,7 @@ class ValveDriver(Node):
         if self._gate_readers[valve] is None:  # the first command since the start
             self._publish_states()
         commands = self._commands[valve] = self._commands[valve] + 1
+        self.commands_received += 1
         if commands % READER_LOOKUP_EVERY == 1:
             self._look_up_peers(valve)
         self.pwm[valve].set_duty_cycle(duty)
@@ -352,11 +373,26 @@ class ValveDriver(Node):
 
     @guarded('clock reset')
     def _on_clock_reset(self, now_ns: int) -> None:
-        """Sim time went back: restart as if created at ``now_ns``.
+        """Sim time went back: restart as if created at ``now_ns``."""
+        self._restart(now_ns)
+        self.get_logger().warning(
+            f'clock jumped back to {now_ns * 1e-9:.6f} s: PWM restarted, valves de-energised'
+        )
 
-        The gates go off, and the driver waits for commands.
-        """
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        """``~/reset``: restart as if created now (gates off, waiting for commands)."""
+        self.callback_count += 1
+        now_ns = self._clock_ns()
+        self._restart(now_ns)
+        response.success = True
+        response.message = f'PWM restarted at {now_ns * 1e-9:.6f} s, valves de-energised'
+        self.get_logger().info(f'reset: {response.message}')
+        return response
+
+    def _restart(self, now_ns: int) -> None:
+        """As if created at ``now_ns``: the gates go off, and the driver waits for commands."""
         self.resets += 1
+        self.commands_received = 0
         self._origin_ns = now_ns
         for valve in VALVES:
             pwm = self.pwm[valve]
@@ -368,8 +404,49 @@ class ValveDriver(Node):
         self._publish_states()  # both off, whatever they were
         self.failsafe_active = False
         self._arm_watchdog(now_ns)
-        self.get_logger().warning(
-            f'clock jumped back to {now_ns * 1e-9:.6f} s: PWM restarted, valves de-energised'
+
+    def _status(self) -> Status:
+        """The driver's ``/diagnostics`` status (levels: the module docstring)."""
+        rejected, skips = sum(self.rejected.values()), self.skips
+        rejected_before, skips_before = self._reported
+        self._reported = (rejected, skips)
+        new_rejected = rejected - rejected_before
+        warnings = []
+        if new_rejected:
+            warnings.append(f'{new_rejected} duty commands rejected (outside [0, 1])')
+        if skips > skips_before:
+            warnings.append('PWM edges skipped (clock jump or stall)')
+        if any(self._many_commanders.values()):
+            warnings.append('more than one controller commands a valve')
+        waiting = self.commands_received == 0
+        if self.failsafe_active and not waiting:
+            level, message = ERROR, 'fail-safe: no duty commands, both valves de-energised'
+        elif warnings:
+            level, message = WARN, '; '.join(warnings)
+        else:
+            level = OK
+            message = (
+                'waiting for duty commands (valves de-energised)' if waiting else 'driving valves'
+            )
+        if level == ERROR and warnings:
+            message += '; ' + '; '.join(warnings)
+        return Status(
+            level,
+            message,
+            {
+                'pwm_period_s': self.pwm['a'].period_s,
+                'duty_a': self.pwm['a'].duty_cycle,
+                'duty_b': self.pwm['b'].duty_cycle,
+                'gate_a': self.pwm['a'].gate,
+                'gate_b': self.pwm['b'].gate,
+                'failsafe_active': self.failsafe_active,
+                'failsafe_count': self.failsafe_count,
+                'rejected_a': self.rejected['a'],
+                'rejected_b': self.rejected['b'],
+                'skipped_s': self.skipped_s,
+                'resets': self.resets,
+                'callback_errors': self.callback_errors.count,
+            },
         )
 
     def _figures(self) -> dict[str, Any]:
