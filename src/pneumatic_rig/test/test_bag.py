@@ -154,7 +154,7 @@ def test_topics_types_and_counts_are_exact(tmp_path: Path, storage: str) -> None
     run = make_run()
     write_bag(tmp_path / 'bag', run, namespace='/rig1', storage=storage)
     meta = metadata(tmp_path / 'bag')
-    assert meta['version'] == 8
+    assert meta['version'] == 9
     assert meta['storage_identifier'] == storage
     topics = {
         t['topic_metadata']['name']: (t['topic_metadata']['type'], t['message_count'])

@@ -1,8 +1,9 @@
 """Write and read rosbag2 bags of a rig run, without rclpy.
 
 Message types and CDR come from the rosbags typestore of ROS 2 Jazzy
-(``Stores.ROS2_JAZZY``); the bag is a rosbag2 directory (metadata version 8,
-the one ROS 2 Jazzy writes) with MCAP storage by default, sqlite3 on request.
+(``Stores.ROS2_JAZZY``); the bag is a rosbag2 directory as ROS 2 Jazzy's
+rosbag2 writes it (metadata version 9, ``ros_distro: jazzy``, see
+:class:`BagWriter`) with MCAP storage by default, sqlite3 on request.
 
 Writing: one message object per topic is reused and patched field by field,
 and every message is serialised by the typestore's generated CDR serialiser
@@ -44,10 +45,25 @@ from pneumatic_rig.analysis.run_data import SIGNAL_TOPICS, RunData, TimeSeries
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
-__all__ = ['BAG_VERSION', 'BagError', 'detect_namespace', 'read_bag', 'write_bag']
+__all__ = [
+    'BAG_VERSION',
+    'ROS_DISTRO',
+    'BagError',
+    'BagWriter',
+    'detect_namespace',
+    'jazzy_metadata',
+    'read_bag',
+    'write_bag',
+]
 
-#: rosbag2 metadata version of ROS 2 Jazzy.
-BAG_VERSION = 8
+#: rosbag2 metadata version of ROS 2 Jazzy (rosbag2_storage's ``BagMetadata``: ``int version =
+#: 9``): QoS profiles as a YAML list with policy names, ``type_description_hash``, ``ros_distro``.
+BAG_VERSION = 9
+#: ``ros_distro`` of our bags: rosbag2's writer stores ``$ROS_DISTRO``; the bags hold Jazzy's
+#: message definitions and type hashes (rosbags' ``Stores.ROS2_JAZZY``).
+ROS_DISTRO = 'jazzy'
+#: The top-level key of ``metadata.yaml``.
+METADATA_KEY = 'rosbag2_bagfile_information'
 
 #: custom_data keys of our bags (rosbag2 metadata ``custom_data``).
 CUSTOM_SCENARIO = 'pneumatic_rig.scenario'
@@ -68,6 +84,49 @@ _INFINITE = QosTime(9223372036, 854775807)
 
 class BagError(RuntimeError):
     """A bag that cannot be written or read; the message names the path."""
+
+
+def jazzy_metadata(text: str) -> str:
+    """rosbags' bag metadata (YAML) with rosbag2's ``ros_distro``, :data:`ROS_DISTRO`.
+
+    ``text`` is a whole ``metadata.yaml`` (the :data:`METADATA_KEY` mapping) or that mapping
+    alone (the copy the storage keeps: MCAP's ``rosbag2`` metadata record, sqlite3's
+    ``metadata`` table). Nothing else changes.
+    """
+    data = yaml.safe_load(text)
+    info = data[METADATA_KEY] if METADATA_KEY in data else data
+    info['ros_distro'] = ROS_DISTRO
+    return yaml.safe_dump(data, default_flow_style=False, sort_keys=True, width=1_000)
+
+
+class BagWriter(Writer):
+    """rosbags' :class:`~rosbags.rosbag2.Writer` writing the bag as ROS 2 Jazzy's rosbag2 does.
+
+    rosbags writes metadata version 9 (:data:`BAG_VERSION`) in rosbag2's layout (QoS
+    profiles, ``type_description_hash``, ``files``, ``custom_data``) but always puts
+    ``ros_distro: rosbags``, which it cannot be told otherwise; at :meth:`close` this writer
+    sets :data:`ROS_DISTRO` in ``metadata.yaml`` and in the storage's copy of it, with
+    :func:`jazzy_metadata`. Everything else (messages, connections, the rest of the
+    metadata) is rosbags' own.
+    """
+
+    def __init__(self, path: Path | str, *, storage_plugin: StoragePlugin) -> None:
+        super().__init__(path, version=BAG_VERSION, storage_plugin=storage_plugin)
+
+    def close(self) -> None:
+        """Close the storage and write ``metadata.yaml`` (rosbags), with :data:`ROS_DISTRO`."""
+        storage = self.storage
+        if storage is not None:
+            close_storage = storage.close
+
+            def close_with_distro(version: int, metadata: str) -> None:
+                close_storage(version, jazzy_metadata(metadata).strip())
+
+            storage.close = close_with_distro  # type: ignore[method-assign]
+        super().close()
+        tmp = self.metapath.with_suffix('.yaml.tmp')
+        tmp.write_text(jazzy_metadata(self.metapath.read_text('utf8')), 'utf8')
+        tmp.replace(self.metapath)
 
 
 def _qos(depth: int) -> Qos:
@@ -378,7 +437,7 @@ def write_bag(
     blob = memoryview(b''.join(b.data for b in batches))
 
     try:
-        writer = Writer(path, version=BAG_VERSION, storage_plugin=plugin)
+        writer = BagWriter(path, storage_plugin=plugin)
         writer.set_custom_data(CUSTOM_SCENARIO, run.scenario)
         writer.set_custom_data(CUSTOM_MODE, run.mode)
         if run.air_consumption_kg is not None:

@@ -2,8 +2,9 @@
 
 :class:`Recorder` subscribes with ``raw=True`` to every topic of the topic table under a
 namespace (``/clock`` absolute), or to the topics it is given, and writes the serialized
-CDR bytes, as they came off the middleware, straight into a :class:`rosbags.rosbag2.Writer`
-(rosbag2 metadata version 8 = ROS 2 Jazzy, MCAP storage by default, sqlite3 on request).
+CDR bytes, as they came off the middleware, straight into rosbags' writer
+(:class:`~pneumatic_rig.analysis.bag.BagWriter`: the bag as ROS 2 Jazzy's rosbag2 writes it,
+metadata version 9; MCAP storage by default, sqlite3 on request).
 Connections are registered with their message definitions (rosbags' Jazzy typestore, or
 built from the rclpy message class for types it does not know), so ``ros2 bag``, rosbags,
 the mcap library and our :func:`~pneumatic_rig.analysis.bag.read_bag` decode the bag. Log
@@ -57,12 +58,12 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import StoragePlugin
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from std_msgs.msg import String
 
 from pneumatic_rig.analysis import topics as tp
-from pneumatic_rig.analysis.bag import CUSTOM_FAULT_EVENTS
+from pneumatic_rig.analysis.bag import CUSTOM_FAULT_EVENTS, BagWriter
 from pneumatic_rig.analysis.bag_recovery import is_disk_full
 from pneumatic_rig.nodes.common import fast_now_ns
 from pneumatic_rig.nodes.qos import DEFAULT_QOS_DEPTH, FAULT_EVENTS_DEPTH, latched_qos, rig_qos
@@ -79,7 +80,6 @@ __all__ = [
 _STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 _INFINITE = QosTime(9223372036, 854775807)
 _INFINITE_NS = 9223372036854775807
-BAG_VERSION = 8
 #: What a bag write raises when the disk is full (or fails otherwise): the OS's error (MCAP
 #: and the metadata) or sqlite's (sqlite3 storage).
 WRITE_ERRORS = (OSError, sqlite3.Error)
@@ -252,7 +252,7 @@ class Recorder:
         self.typestore = get_typestore(Stores.ROS2_JAZZY)
         if storage not in _STORAGES:
             raise ValueError(f'storage must be one of {sorted(_STORAGES)}, got {storage!r}')
-        self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=_STORAGES[storage])
+        self._writer = BagWriter(self.path, storage_plugin=_STORAGES[storage])
         for key, value in (custom_data or {}).items():
             self._writer.set_custom_data(key, str(value))
         self._writer.open()
@@ -296,21 +296,28 @@ class Recorder:
         transient_local: bool = False,
         depth: int | None = None,
         offered: list[Qos] | None = None,
+        type_hash: str | None = None,
     ) -> None:
         """Add the connection of the absolute topic ``name`` to the bag and subscribe to it.
 
         ``offered``: the publishers' QoS profiles as the bag records them (default: the
-        subscription's). Raises ``ImportError``/``AttributeError`` for a type without a
-        Python message class here, rosbags' errors for a definition it cannot parse.
+        subscription's). ``type_hash``: the publishers' type description hash (``RIHS01_...``)
+        for the bag's ``type_description_hash`` (default: the typestore's hash of the message
+        definition, the same for the rig's types). Raises ``ImportError``/``AttributeError`` for
+        a type without a Python message class here, rosbags' errors for a definition it cannot
+        parse.
         """
         cls = message_class(msgtype)
         if msgtype not in self.typestore.fielddefs:
             _register(self.typestore, msgtype)
         depth = self.qos_depth if depth is None else depth
+        msgdef = self.typestore.generate_msgdef(msgtype, ros_version=2)[0] if type_hash else None
         connection = self._writer.add_connection(
             name,
             msgtype,
             typestore=self.typestore,
+            msgdef=msgdef,
+            rihs01=type_hash,
             offered_qos_profiles=offered
             or [_bag_qos(reliable, depth, transient_local=transient_local)],
         )
@@ -565,6 +572,16 @@ class GraphRecorder(Recorder):
         )
         return reliable, transient, [_qos_from_rclpy(i.qos_profile) for i in infos]
 
+    def _publisher_type_hash(self, name: str) -> str | None:
+        """The type description hash the publishers of ``name`` give, as ``ros2 bag record``
+        stores it (the one hash they all give; ``None`` if none gives one or they differ)."""
+        hashes = {
+            str(i.topic_type_hash)
+            for i in self.node.get_publishers_info_by_topic(name)
+            if getattr(i.topic_type_hash, 'version', 0) > 0
+        }
+        return hashes.pop() if len(hashes) == 1 else None
+
     def discover(self) -> list[str]:
         """Subscribe to the matching topics that appeared since the last call; return their names.
 
@@ -601,6 +618,7 @@ class GraphRecorder(Recorder):
                     transient_local=transient,
                     depth=self.qos_depth,
                     offered=offered,
+                    type_hash=self._publisher_type_hash(name),
                 )
             except Exception as error:  # noqa: BLE001 - an unknown type is skipped, not fatal
                 self.skipped[name] = f'{type(error).__name__}: {error}'
