@@ -126,8 +126,9 @@ def test_the_written_rig_holds_the_fitted_values_commented_and_the_rest_unchange
     assert (truth_fit / 'fit_residuals.png').stat().st_size > 10_000
 
 
+@pytest.mark.xdist_group('replay')  # beside test_replay.py's worker, which finishes first
 def test_a_bag_with_a_leak_fits_worse_and_the_report_shows_where(
-    tmp_path_factory: pytest.TempPathFactory, truth_fit: Path
+    tmp_path_factory: pytest.TempPathFactory,
 ) -> None:
     directory = tmp_path_factory.mktemp('leak')
     bag = _bag(directory, {}, faults=[LEAK])
@@ -142,9 +143,10 @@ def test_a_bag_with_a_leak_fits_worse_and_the_report_shows_where(
         SHIPPED,
         source='laship',
     )
-    result = identify(recording, SHIPPED, keys, source='laship', max_evaluations=20)
-    healthy = json.loads((truth_fit / 'identification.json').read_text())
-    assert result.normalised_rms_after > 2.0 * healthy['normalised_residual_rms_after']
+    result = identify(recording, SHIPPED, keys, source='laship', max_evaluations=10)
+    # a healthy bag fits down to the sensor noise, normalised RMS 0.73 (below 1: the sensors'
+    # filters take part of the rig file's noise std), whatever the hidden truth
+    assert result.normalised_rms_after > 2.0, result.normalised_rms_after
     worst = result.windows[0]
     # the leak empties chamber a: its pressure is where the model misses most
     assert worst['rms_pressure_a_pa'] > worst['rms_pressure_b_pa']

@@ -53,6 +53,22 @@ def _without(run: RunData, **changes: TimeSeries) -> RunData:
     return dataclasses.replace(run, **changes)
 
 
+def _first(run: RunData, seconds: float) -> RunData:
+    """The run's first ``seconds`` (short bags: the bag I/O is most of these tests' time)."""
+    series = {
+        name: TimeSeries(ts.t[ts.t < seconds], ts.y[ts.t < seconds])
+        for name, ts in run.series().items()
+    }
+    return dataclasses.replace(run, **series)
+
+
+@pytest.fixture(scope='module')
+def short_bag(laship_run: RunData, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp('short') / 'run'
+    write_bag(out, _first(laship_run, 3.0))
+    return out
+
+
 def test_replay_of_a_simulate_bag_reproduces_its_readings_within_the_noise(
     laship_run: RunData, laship_plant: dict
 ) -> None:
@@ -137,9 +153,9 @@ def test_gate_schedule_holds_off_before_the_first_message_and_merges_repeats() -
 
 
 def test_cli_replay_writes_replay_json_plots_and_the_table(
-    laship_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    short_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert main(['replay', str(laship_bag), '--rig', 'laship', '--out', str(tmp_path)]) == 0
+    assert main(['replay', str(short_bag), '--rig', 'laship', '--out', str(tmp_path)]) == 0
     data = json.loads((tmp_path / 'replay.json').read_text())
     for key in (
         'rms_position_error_m',
@@ -170,13 +186,12 @@ def test_a_bag_whose_gates_are_missing_or_too_sparse_is_one_line_naming_the_topi
     topic: str,
     words: str,
 ) -> None:
+    short = _first(laship_run, 2.0)
     if change == 'no gate a':
-        broken = _without(laship_run, gate_a=TimeSeries.empty(boolean=True))
+        broken = _without(short, gate_a=TimeSeries.empty(boolean=True))
     else:
-        late = laship_run.gate_b.t > MAX_GATE_START_S + 0.1
-        broken = _without(
-            laship_run, gate_b=TimeSeries(laship_run.gate_b.t[late], laship_run.gate_b.y[late])
-        )
+        late = short.gate_b.t > MAX_GATE_START_S + 0.1
+        broken = _without(short, gate_b=TimeSeries(short.gate_b.t[late], short.gate_b.y[late]))
     bag = tmp_path / 'broken'
     write_bag(bag, broken)
     status = main(['replay', str(bag), '--rig', 'laship', '--out', str(tmp_path / 'out')])

@@ -725,8 +725,10 @@ def identify(
         # the first trust region: 10 % of each scale (with 1, 100 %, the first steps left the
         # basin: friction to 10 % of itself, a dead volume to a tenth)
         x_scale=0.1,
-        xtol=1e-6,
-        ftol=1e-8,
+        # stop when a step changes no value by more than ~1e-5 of its scale, or the cost by
+        # 1e-6 of itself: far below the noise-limited std of a determined value (>= 1e-4)
+        xtol=1e-5,
+        ftol=1e-6,
         gtol=1e-8,
         max_nfev=max_evaluations,
     )
