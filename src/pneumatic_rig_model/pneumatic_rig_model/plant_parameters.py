@@ -11,6 +11,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from .cylinder_geometry import with_datasheet_geometry
 from .errors import ConfigError
 from .parameter_reader import ParameterReader
 
@@ -144,6 +145,8 @@ class PlantParameters:
 
         Raises :class:`ConfigError` naming the key.
         """
+        # a cylinder given by its datasheet (bore, rod, end volumes, tubes) -> the plant's keys
+        params = with_datasheet_geometry(params, source=source)
         reader = ParameterReader(params, source=source)
         plant = _read_plant(reader)
         reader.refuse_unknown(
@@ -282,12 +285,33 @@ def _read_plant(reader: ParameterReader) -> PlantParameters:
     load = reader.child('load.')
     init = reader.child('initial.')
     position = init.number('position_m', minimum=0.0, maximum=cylinder.stroke_m, unit='m')
-    pressure_a = init.number(
-        'pressure_a_pa', minimum=ambient, maximum=supply, unit='Pa (absolute)'
-    )
-    pressure_b = init.number(
-        'pressure_b_pa', minimum=ambient, maximum=supply, unit='Pa (absolute)'
-    )
+    moving_mass = load.number('moving_mass_kg', positive=True, unit='kg')
+    external_force = load.number('external_force_n', 0.0, unit='N')
+    if init.boolean('equilibrium', False):
+        for key in ('pressure_a_pa', 'pressure_b_pa'):
+            if init.has(key):
+                raise ConfigError(
+                    reader.source,
+                    f'initial.{key}',
+                    'given together with initial.equilibrium: true, which computes it; '
+                    'give one of them',
+                )
+        pressure_a, pressure_b = equilibrium_pressures(
+            cylinder,
+            supply_pa=supply,
+            ambient_pa=ambient,
+            external_force_n=external_force,
+            static_friction_n=(fr.static_positive_n, fr.static_negative_n),
+            wiring=wiring,
+            source=reader.source,
+        )
+    else:
+        pressure_a = init.number(
+            'pressure_a_pa', minimum=ambient, maximum=supply, unit='Pa (absolute)'
+        )
+        pressure_b = init.number(
+            'pressure_b_pa', minimum=ambient, maximum=supply, unit='Pa (absolute)'
+        )
     step = reader.number('integration_step_s', positive=True, maximum=1.0e-3, unit='s')
     return PlantParameters(
         cylinder=cylinder,
@@ -297,8 +321,8 @@ def _read_plant(reader: ParameterReader) -> PlantParameters:
         flow_control_a=_read_flow_control(reader.child('flow_control_a.'), flow_law),
         flow_control_b=_read_flow_control(reader.child('flow_control_b.'), flow_law),
         friction=fr,
-        moving_mass_kg=load.number('moving_mass_kg', positive=True, unit='kg'),
-        external_force_n=load.number('external_force_n', 0.0, unit='N'),
+        moving_mass_kg=moving_mass,
+        external_force_n=external_force,
         supply_pressure_pa=supply,
         ambient_pressure_pa=ambient,
         wiring=wiring,
@@ -309,3 +333,49 @@ def _read_plant(reader: ParameterReader) -> PlantParameters:
         initial_pressure_a_pa=pressure_a,
         initial_pressure_b_pa=pressure_b,
     )
+
+
+def equilibrium_pressures(
+    cylinder: CylinderParameters,
+    *,
+    supply_pa: float,
+    ambient_pa: float,
+    external_force_n: float,
+    static_friction_n: tuple[float, float],
+    wiring: str,
+    source: str,
+) -> tuple[float, float]:
+    """Chamber pressures (absolute) that hold the piston at rest: ``initial.equilibrium``.
+
+    The valves' states at u = 0 connect the chambers to the supply (the LASHIP law: both
+    valves energised; the IPA wiring: chamber b at the supply), so the chamber that needs the
+    higher pressure starts AT the supply and the other at the pressure that makes the net
+    force zero, ``(p_a - p_0) A_a - (p_b - p_0) A_b - F_ext = 0`` (``F_ext`` against +x).
+    With ``inlet_outlet_chamber_a`` chamber b is always at the supply. Where the balancing
+    pressure lies outside [ambient, supply], it is clamped there and the piston starts stuck
+    if the static friction (``friction.static_*_n``) holds the rest of the force; else there
+    is no rest state and the key ``initial.equilibrium`` is refused.
+    """
+    area_a, area_b = cylinder.piston_area_a_m2, cylinder.piston_area_b_m2
+    gauge = supply_pa - ambient_pa
+
+    def clamp(value: float) -> float:
+        return min(max(value, 0.0), gauge)
+
+    # first choice: chamber b at the supply, chamber a balancing it
+    gauge_a = (gauge * area_b + external_force_n) / area_a
+    if wiring == 'inlet_outlet_chamber_a' or gauge_a <= gauge:
+        gauge_a, gauge_b = clamp(gauge_a), gauge
+    else:  # chamber a at the supply, chamber b balancing it
+        gauge_a, gauge_b = gauge, clamp((gauge * area_a - external_force_n) / area_b)
+    residual = gauge_a * area_a - gauge_b * area_b - external_force_n  # net force in +x
+    holding = static_friction_n[0] if residual > 0.0 else static_friction_n[1]
+    if abs(residual) > holding * (1.0 - 1e-9) + 1e-9:
+        raise ConfigError(
+            source,
+            'initial.equilibrium',
+            f'no chamber pressures between ambient and supply hold the piston at rest: '
+            f'{residual:+.1f} N remain against a static friction of {holding:.1f} N '
+            '(load.external_force_n too large for the supply and the areas)',
+        )
+    return ambient_pa + gauge_a, ambient_pa + gauge_b

@@ -28,6 +28,7 @@ VERBS = (
     'validate',
     'demo',
     'record',
+    'rig',
     'replay',
     'identify',
 )

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from pneumatic_rig_model.controller import CONTROLLER_MODES, SAMPLE_TRIGGERS
+from pneumatic_rig_model.cylinder_geometry import ROD_SIDES
 from pneumatic_rig_model.duty_cycle import DUTY_CYCLE_LAWS
 from pneumatic_rig_model.faults import PLANT_FAULTS, SENSOR_FAULTS
 from pneumatic_rig_model.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_SOURCES
@@ -361,6 +362,52 @@ SHARED_PARAMETERS: tuple[ParameterSpec, ...] = (
     d('cylinder.piston_area_b_m2', 'Piston area on the side of chamber b [m^2]', minimum=0.0),
     d('cylinder.dead_volume_a_m3', 'Dead volume of chamber a at x = 0 [m^3]', minimum=0.0),
     d('cylinder.dead_volume_b_m3', 'Dead volume of chamber b at x = L [m^3]', minimum=0.0),
+    # the datasheet form of the geometry (pneumatic_rig_model.cylinder_geometry): the core
+    # derives the areas and dead volumes above from these; one form per quantity
+    d(
+        'cylinder.bore_m',
+        'Bore (piston diameter) D [m]; gives both piston areas (instead of '
+        'cylinder.piston_area_*_m2)',
+        minimum=0.0,
+    ),
+    d(
+        'cylinder.rod_diameter_m',
+        'Rod diameter d [m] (0: rodless); with cylinder.bore_m',
+        minimum=0.0,
+    ),
+    d(
+        'cylinder.second_rod_diameter_m',
+        'Double-rod cylinder: the rod in the other chamber [m] (default 0: single rod)',
+        minimum=0.0,
+    ),
+    s(
+        'cylinder.rod_side',
+        'The chamber the rod passes through (b: x = 0 retracted, x > 0 extends the rod; '
+        'a: x = 0 extended, x > 0 retracts it)',
+        choices=ROD_SIDES,
+    ),
+    *(
+        spec
+        for chamber, end in (('a', 'x = 0'), ('b', 'x = L'))
+        for spec in (
+            d(
+                f'cylinder.end_volume_{chamber}_m3',
+                f'Volume left in chamber {chamber} at {end} inside the cylinder (cushion, '
+                f'port) [m^3]; with the tube gives cylinder.dead_volume_{chamber}_m3',
+                minimum=0.0,
+            ),
+            d(
+                f'cylinder.tube_{chamber}.inner_diameter_m',
+                f'Inner diameter of the tube from valve {chamber} to its port [m]',
+                minimum=0.0,
+            ),
+            d(
+                f'cylinder.tube_{chamber}.length_m',
+                f'Length of the tube from valve {chamber} to its port [m]',
+                minimum=0.0,
+            ),
+        )
+    ),
     d(
         'supply_pressure_pa',
         'Supply pressure, absolute [Pa]; also published on supply/pressure',
@@ -435,6 +482,13 @@ PLANT_SPECS: tuple[ParameterSpec, ...] = (
     ),
     # the core bounds the initial state by the stroke and by [ambient, supply]
     d('initial.position_m', 'Initial piston position [m]', minimum=0.0),
+    b(
+        'initial.equilibrium',
+        'Start at rest: the plant computes chamber pressures of zero net force at '
+        'initial.position_m (the chamber needing more at the supply, the valves at u = 0), '
+        'instead of initial.pressure_*_pa',
+        False,
+    ),
     d('initial.pressure_a_pa', 'Initial pressure of chamber a, absolute [Pa]', minimum=0.0),
     d('initial.pressure_b_pa', 'Initial pressure of chamber b, absolute [Pa]', minimum=0.0),
     d(

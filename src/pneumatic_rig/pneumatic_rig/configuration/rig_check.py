@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from pneumatic_rig_model.controller import ControllerParameters
+from pneumatic_rig_model.cylinder_geometry import with_datasheet_geometry
 from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.faults import faults_from_arrays
 from pneumatic_rig_model.parameter_reader import UNKNOWN_KEY, ParameterReader
@@ -75,7 +76,16 @@ def _check_node_values(node: str, params: Mapping[str, Any], source: str) -> Non
 def check_rig(
     nodes: Mapping[str, Mapping[str, Any]], *, source: str, with_reference: bool = False
 ) -> None:
-    """Raise :class:`ConfigError` for the first problem in a rig's node sections."""
+    """Raise :class:`ConfigError` for the first problem in a rig's node sections.
+
+    A cylinder given by its datasheet (``cylinder.bore_m``, ...) is checked as given (the
+    keys), then with the areas and dead volumes derived from it, as the readers use them.
+    """
+    for node in NODE_PARAMETERS:
+        _check_node_keys(node, nodes.get(node, {}), source)
+    nodes = {
+        node: with_datasheet_geometry(values, source=source) for node, values in nodes.items()
+    }
     for node in NODE_PARAMETERS:
         _check_node_keys(node, nodes.get(node, {}), source)
     plant = nodes['plant_simulator']

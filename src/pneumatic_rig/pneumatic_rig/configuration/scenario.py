@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pneumatic_rig_model.cylinder_geometry import with_datasheet_geometry
 from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.faults import Fault, faults_from_parameters, faults_to_parameters
 from pneumatic_rig_model.parameter_reader import ParameterReader
@@ -169,6 +170,13 @@ def load_scenario(name_or_path: str) -> Scenario:
         flat = flatten(values, source=source)
         check_groups(flat, node, source=source, where=f'{where}.')
         nodes[node].update(flat)
+    # a cylinder given by its datasheet: every node sees the derived areas and dead volumes
+    # (the nodes' params files then hold one form; pneumatic_rig_model.cylinder_geometry)
+    geometry_source = (
+        f'{rig_path} (with the overrides of {source})' if overrides else str(rig_path)
+    )
+    for node in list(nodes):
+        nodes[node] = with_datasheet_geometry(nodes[node], source=geometry_source)
     reference_tree = body.get('reference')
     if not isinstance(reference_tree, Mapping):
         raise ConfigError(

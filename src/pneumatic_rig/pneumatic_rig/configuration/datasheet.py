@@ -1,0 +1,768 @@
+"""A rig's figures in datasheet terms (``pneumatic-rig rig info``) and a new rig file from a
+datasheet (``pneumatic-rig rig new``). ROS-free.
+
+The figures (:func:`rig_figures`), each with the rule it comes from:
+
+* areas and dead volumes (from the datasheet keys: :mod:`pneumatic_rig_model.cylinder_geometry`);
+* the force at supply in +x and -x: ``(p_s - p_0) A_a`` and ``(p_s - p_0) A_b`` (the other
+  chamber exhausted);
+* the largest speed the valves allow: the smaller of (1) the choked supply flow into the
+  driving chamber at the pressure the load and the sliding friction need,
+  ``v = R T q / (p A)`` (``dp/dt = 0`` in the chamber equation), and (2) the choked exhaust
+  of the other chamber, ``v = R T q_exhaust / (p A)`` with ``q_exhaust = g p`` (so
+  ``v = R T g / A``), through the valve's exhaust path, or the flow-control valve's path
+  out of the chamber where it is smaller; ``q = g p_up`` is the choked mass flow, with
+  ``g = C rho_0 sqrt(T_0 / T)`` (ISO 6358) or ``g = Cf pi/4 d^2 C_1 / sqrt(T)`` (orifice,
+  ``C_1 = sqrt(k / R (2 / (k + 1))^((k + 1) / (k - 1)))``);
+* the pneumatic stiffness at mid-stroke: ``k = n p A^2 / V`` per chamber (n the polytropic
+  index), both chambers together, at the rest pressures of ``initial.equilibrium``; the
+  natural frequency ``f_n = sqrt(k / M) / (2 pi)``;
+* the chamber filling time constant: the time the choked supply flow takes to raise the
+  mid-stroke chamber from ambient to supply at fixed volume,
+  ``tau = V (p_s - p_0) / (n R T g p_s)``;
+* the PWM period against the natural period ``1 / f_n`` and against ``tau``;
+* the static friction as a share of the force at supply;
+* warnings where a combination is implausible.
+
+The starting tuning (:func:`starting_tuning`) is written down in ``docs/YOUR_CYLINDER.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pneumatic_rig_model.cylinder_geometry import circle_area, read_datasheet_cylinder
+from pneumatic_rig_model.errors import ConfigError
+from pneumatic_rig_model.plant_parameters import PlantParameters, equilibrium_pressures
+
+__all__ = [
+    'LIKE_RIGS',
+    'Figure',
+    'RigFigures',
+    'choked_gain',
+    'format_figures',
+    'new_rig_text',
+    'rig_figures',
+    'starting_tuning',
+]
+
+#: Warn where the PWM period exceeds this share of the natural period (the mass no longer
+#: filters the PWM pulses: the piston follows each one).
+PWM_SHARE_OF_NATURAL_PERIOD = 0.25
+#: Warn where the static friction exceeds this share of the force at supply.
+FRICTION_SHARE = 0.20
+
+
+@dataclass(frozen=True)
+class Figure:
+    """One figure: SI value and unit, the datasheet's value and unit, the rule."""
+
+    name: str
+    value: float
+    unit: str
+    shown: float
+    shown_unit: str
+    rule: str
+
+
+@dataclass
+class RigFigures:
+    """The figures of one rig, by name, and the warnings."""
+
+    figures: dict[str, Figure] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    def add(
+        self, name: str, value: float, unit: str, scale: float, shown_unit: str, rule: str
+    ) -> None:
+        self.figures[name] = Figure(name, value, unit, value * scale, shown_unit, rule)
+
+    def __getitem__(self, name: str) -> float:
+        return self.figures[name].value
+
+
+def choked_gain(plant: PlantParameters, restriction_size: float) -> float:
+    """``g`` [kg/(s*Pa)] with ``q = g p_up`` the choked mass flow of a restriction of ``plant``.
+
+    ISO 6358: ``C rho_0 sqrt(T_0 / T)``; orifice: ``Cf Av C_1 / sqrt(T)`` (the size is
+    ``Cf Av`` there).
+    """
+    g = plant.gas
+    if plant.flow_law == 'iso6358':
+        return (
+            restriction_size
+            * g.reference_density_kg_per_m3
+            * math.sqrt(g.reference_temperature_k / g.temperature_k)
+        )
+    k, r = g.heat_capacity_ratio, g.gas_constant_j_per_kg_k
+    c1 = math.sqrt(k / r * (2.0 / (k + 1.0)) ** ((k + 1.0) / (k - 1.0)))
+    return restriction_size * c1 / math.sqrt(g.temperature_k)
+
+
+def largest_speeds(plant: PlantParameters) -> tuple[float, float]:
+    """The largest speeds [m/s] in +x and -x the valves allow (module docstring, rule 3)."""
+    c, fr = plant.cylinder, plant.friction
+    p0, ps = plant.ambient_pressure_pa, plant.supply_pressure_pa
+    rt = plant.gas.gas_constant_j_per_kg_k * plant.gas.temperature_k
+    inlet_outlet = plant.wiring == 'inlet_outlet_chamber_a'
+    speeds = []
+    for sign in (+1, -1):
+        coulomb = (fr.curve_positive if sign > 0 else fr.curve_negative)[0]
+        load = max(0.0, sign * plant.external_force_n) + coulomb
+        if inlet_outlet:
+            # chamber b always at the supply: +x fills a through valve a's supply path
+            # against b; -x exhausts a through valve b's exhaust path
+            if sign > 0:
+                p_in = min(ps, p0 + ((ps - p0) * c.piston_area_b_m2 + load) / c.piston_area_a_m2)
+                g = choked_gain(plant, plant.valve_a.supply_path.size_12)
+                speeds.append(rt * g * ps / (p_in * c.piston_area_a_m2))
+            else:
+                g = choked_gain(plant, plant.valve_b.exhaust_path.size_12)
+                speeds.append(rt * g / c.piston_area_a_m2)
+            continue
+        if sign > 0:
+            area_in, area_out = c.piston_area_a_m2, c.piston_area_b_m2
+            valve_in, valve_out, fcv_out = plant.valve_a, plant.valve_b, plant.flow_control_b
+        else:
+            area_in, area_out = c.piston_area_b_m2, c.piston_area_a_m2
+            valve_in, valve_out, fcv_out = plant.valve_b, plant.valve_a, plant.flow_control_a
+        p_in = min(ps, p0 + load / area_in)
+        fill = rt * choked_gain(plant, valve_in.supply_path.size_12) * ps / (p_in * area_in)
+        exhaust_size = valve_out.exhaust_path.size_12
+        if fcv_out.enabled:  # its path out of the chamber (port 2 -> 1) in series: the smaller
+            exhaust_size = min(exhaust_size, fcv_out.path.size_21)
+        exhaust = rt * choked_gain(plant, exhaust_size) / area_out
+        speeds.append(min(fill, exhaust))
+    return speeds[0], speeds[1]
+
+
+def _plant(nodes: Mapping[str, Mapping[str, Any]], source: str) -> PlantParameters:
+    params = dict(nodes['plant_simulator'])
+    return PlantParameters.from_parameters(params, source=source)
+
+
+def rig_figures(nodes: Mapping[str, Mapping[str, Any]], *, source: str) -> RigFigures:
+    """The figures of a rig (its node sections as :func:`load_rig_file` gives them)."""
+    plant = _plant(nodes, source)
+    sheet = read_datasheet_cylinder(nodes['plant_simulator'], source=source)
+    c, gas = plant.cylinder, plant.gas
+    p0, ps = plant.ambient_pressure_pa, plant.supply_pressure_pa
+    gauge = ps - p0
+    rt = gas.gas_constant_j_per_kg_k * gas.temperature_k
+    n = gas.polytropic_index
+    out = RigFigures()
+    derived = 'derived from cylinder.bore_m and the rods' if sheet.areas_m2 else 'as given'
+    out.add('area_a', c.piston_area_a_m2, 'm^2', 1e6, 'mm^2', f'A_a, {derived}')
+    out.add('area_b', c.piston_area_b_m2, 'm^2', 1e6, 'mm^2', f'A_b, {derived}')
+    for chamber, volume, dead in (
+        ('a', sheet.dead_volumes_m3[0], c.dead_volume_a_m3),
+        ('b', sheet.dead_volumes_m3[1], c.dead_volume_b_m3),
+    ):
+        rule = 'end volume + tube' if volume is not None else 'as given'
+        out.add(f'dead_volume_{chamber}', dead, 'm^3', 1e6, 'cm^3', f'V_{chamber}0, {rule}')
+    out.add('swept_volume_a', c.piston_area_a_m2 * c.stroke_m, 'm^3', 1e6, 'cm^3', 'A_a L')
+    out.add('swept_volume_b', c.piston_area_b_m2 * c.stroke_m, 'm^3', 1e6, 'cm^3', 'A_b L')
+    out.add('supply_gauge', gauge, 'Pa', 1e-5, 'bar g', 'p_s - p_0')
+    force_pos = gauge * c.piston_area_a_m2
+    force_neg = gauge * c.piston_area_b_m2
+    out.add('force_positive', force_pos, 'N', 1.0, 'N', '+x: (p_s - p_0) A_a, b exhausted')
+    out.add('force_negative', force_neg, 'N', 1.0, 'N', '-x: (p_s - p_0) A_b, a exhausted')
+    fr = plant.friction
+    speed_pos, speed_neg = largest_speeds(plant)
+    out.add(
+        'speed_max_positive',
+        speed_pos,
+        'm/s',
+        1e3,
+        'mm/s',
+        '+x: min(choked supply into a at the pressure load + Coulomb friction need, '
+        'choked exhaust of b), v = R T q / (p A)',
+    )
+    out.add(
+        'speed_max_negative',
+        speed_neg,
+        'm/s',
+        1e3,
+        'mm/s',
+        '-x: as +x with the chambers exchanged',
+    )
+    # stiffness at mid-stroke, rest pressures
+    mid = 0.5 * c.stroke_m
+    pa, pb = equilibrium_pressures(
+        c,
+        supply_pa=ps,
+        ambient_pa=p0,
+        external_force_n=plant.external_force_n,
+        static_friction_n=(fr.static_positive_n, fr.static_negative_n),
+        wiring=plant.wiring,
+        source=source,
+    )
+    va = c.dead_volume_a_m3 + c.piston_area_a_m2 * mid
+    vb = c.dead_volume_b_m3 + c.piston_area_b_m2 * (c.stroke_m - mid)
+    ka = n * pa * c.piston_area_a_m2**2 / va
+    kb = n * pb * c.piston_area_b_m2**2 / vb
+    stiffness = ka + kb
+    out.add('stiffness_a', ka, 'N/m', 1e-3, 'N/mm', 'n p_a A_a^2 / V_a at mid-stroke, at rest')
+    out.add('stiffness_b', kb, 'N/m', 1e-3, 'N/mm', 'n p_b A_b^2 / V_b at mid-stroke, at rest')
+    out.add('stiffness', stiffness, 'N/m', 1e-3, 'N/mm', 'both chambers together')
+    fn = math.sqrt(stiffness / plant.moving_mass_kg) / (2.0 * math.pi)
+    out.add('natural_frequency', fn, 'Hz', 1.0, 'Hz', 'sqrt(k / M) / (2 pi)')
+    out.add('natural_period', 1.0 / fn, 's', 1e3, 'ms', '1 / f_n')
+    gain_a = choked_gain(plant, plant.valve_a.supply_path.size_12)
+    tau = va * gauge / (n * rt * gain_a * ps)
+    out.add(
+        'filling_time_constant',
+        tau,
+        's',
+        1e3,
+        'ms',
+        'chamber a at mid-stroke, ambient to supply at the choked supply flow: '
+        'V (p_s - p_0) / (n R T g p_s)',
+    )
+    period = float(nodes['valve_driver'].get('pwm.period_s', 0.033))
+    out.add('pwm_period', period, 's', 1e3, 'ms', 'pwm.period_s')
+    out.add('pwm_per_natural_period', period * fn, '-', 1.0, '-', 'T_pwm f_n')
+    out.add('pwm_per_filling_time', period / tau, '-', 1.0, '-', 'T_pwm / tau')
+    share = max(fr.static_positive_n / force_pos, fr.static_negative_n / force_neg)
+    out.add(
+        'static_friction_share',
+        share,
+        '-',
+        100.0,
+        '%',
+        'max(F_S+ / F(+x), F_S- / F(-x))',
+    )
+    # warnings
+    if period * fn > PWM_SHARE_OF_NATURAL_PERIOD:
+        out.warnings.append(
+            f'PWM period {period * 1e3:.1f} ms is longer than a quarter of the natural period '
+            f'({0.25e3 / fn:.1f} ms): the piston follows the single pulses (a PWM ripple, '
+            'possibly a limit cycle) unless friction or a flow-control valve damps it'
+        )
+    if share > FRICTION_SHARE:
+        out.warnings.append(
+            f'static friction is {share:.0%} of the force at supply (more than 20 %): '
+            'stick-slip and a large steady-state error are likely'
+        )
+    for chamber, dead, swept in (
+        ('a', c.dead_volume_a_m3, c.piston_area_a_m2 * c.stroke_m),
+        ('b', c.dead_volume_b_m3, c.piston_area_b_m2 * c.stroke_m),
+    ):
+        if dead > swept:
+            out.warnings.append(
+                f'dead volume of chamber {chamber} ({dead * 1e6:.1f} cm^3) is larger than its '
+                f'swept volume ({swept * 1e6:.1f} cm^3): a long tube or a wrong unit?'
+            )
+    if plant.external_force_n and abs(plant.external_force_n) > 0.5 * min(force_pos, force_neg):
+        out.warnings.append(
+            'the external force is more than half the force at supply: little is left to '
+            'accelerate and hold'
+        )
+    return out
+
+
+def format_figures(figures: RigFigures, title: str) -> str:
+    """The figures as text: name, SI value, datasheet value, rule; then the warnings."""
+    lines = [title]
+    for f in figures.figures.values():
+        si = f'{f.value:.4g} {f.unit}'
+        shown = f'{f.shown:.4g} {f.shown_unit}'
+        lines.append(f'  {f.name:24s} {si:>16s} {shown:>16s}   {f.rule}')
+    if figures.warnings:
+        lines.append('warnings:')
+        lines.extend(f'  - {text}' for text in figures.warnings)
+    else:
+        lines.append('warnings: none')
+    return '\n'.join(lines)
+
+
+# ------------------------------------------------------------------------- rig new
+
+
+@dataclass(frozen=True)
+class LikeRig:
+    """A shipped rig a new one is like: its file and its cylinder's datasheet figures."""
+
+    name: str
+    bore_m: float
+    rod_diameter_m: float
+    why: str
+
+
+#: The shipped rigs' cylinders in datasheet terms (their files give areas).
+LIKE_RIGS = {
+    'laship': LikeRig(
+        'laship',
+        0.125,
+        0.032,
+        'Festo DNG-125-160 (config/laship.yaml); rod 32 mm, the DNG-125 rod, whose annulus '
+        "pi/4 (125^2 - 32^2) mm^2 = 1.147e-2 m^2 is P2 Table 2's A = 1.15e-2 m^2",
+    ),
+    'ipa': LikeRig('ipa', 0.040, 0.016, 'P1 Table I: bore 40 mm, rod 16 mm (config/ipa.yaml)'),
+}
+
+
+def _like_rig_nodes(like: str) -> tuple[dict[str, dict[str, Any]], Path]:
+    from pneumatic_rig.configuration.rig_file import load_rig_file, resolve_rig_file
+
+    path = resolve_rig_file(like)
+    return load_rig_file(path), path
+
+
+def _stiffness_frequency(
+    area_a: float,
+    area_b: float,
+    dead_a: float,
+    dead_b: float,
+    stroke: float,
+    pressures: tuple[float, float],
+    n: float,
+    mass: float,
+) -> float:
+    mid = 0.5 * stroke
+    k = n * pressures[0] * area_a**2 / (dead_a + area_a * mid) + n * pressures[1] * area_b**2 / (
+        dead_b + area_b * (stroke - mid)
+    )
+    return math.sqrt(k / mass) / (2.0 * math.pi)
+
+
+@dataclass(frozen=True)
+class Tuning:
+    """A starting tuning and the reason of each value."""
+
+    pwm_period_s: float
+    p: float
+    i: float
+    d: float
+    reasons: dict[str, str]
+
+
+def starting_tuning(
+    *,
+    natural_frequency_hz: float,
+    like_natural_frequency_hz: float,
+    like_pwm_period_s: float,
+    like_p: float,
+    like_i: float,
+    like_d: float,
+    speed_m_per_s: float,
+    like_speed_m_per_s: float,
+) -> Tuning:
+    """The starting tuning rule (docs/YOUR_CYLINDER.md, "The starting tuning").
+
+    1. PWM period: the like-rig's, but at most a quarter of the natural period
+       (``T_pwm <= 1 / (4 f_n)``, so the mass filters the pulses), rounded down to 1 ms and
+       not below 5 ms (some 2-3 switching times of a fast solenoid valve).
+    2. P: the valves turn u into a speed (``v ~ u v_max``), so the P loop's crossover is
+       ``omega_c = P v_max``. It keeps the like-rig's ratio ``omega_c / omega_n``
+       (``P = P_like (v_like / v) (f_n / f_n,like)``), and at most the like-rig's
+       ``omega_c T_pwm`` (the PWM delays the command by up to a period).
+    3. I and D keep the like-rig's integral and derivative times relative to the natural
+       period: ``I = P (I_like / P_like) (f_n / f_n,like)``,
+       ``D = P (D_like / P_like) (f_n,like / f_n)``.
+    """
+    period = min(like_pwm_period_s, PWM_SHARE_OF_NATURAL_PERIOD / natural_frequency_hz)
+    period = max(5.0e-3, math.floor(period * 1e3 + 1e-9) / 1e3)
+    ratio = natural_frequency_hz / like_natural_frequency_hz
+    p = like_p * (like_speed_m_per_s / speed_m_per_s) * ratio
+    p_pwm = like_p * (like_speed_m_per_s / speed_m_per_s) * (like_pwm_period_s / period)
+    p = min(p, p_pwm)
+    i = p * (like_i / like_p) * ratio
+    d = p * (like_d / like_p) / ratio
+    reasons = {
+        'period': (
+            f'derived: min(like-rig {like_pwm_period_s * 1e3:.0f} ms, 1 / (4 f_n) = '
+            f'{0.25e3 / natural_frequency_hz:.1f} ms) rounded down to 1 ms, >= 5 ms'
+        ),
+        'p': (
+            f'derived: like-rig P {like_p:g} x v_max ratio {like_speed_m_per_s:.3g}/'
+            f'{speed_m_per_s:.3g} m/s x f_n ratio {natural_frequency_hz:.3g}/'
+            f"{like_natural_frequency_hz:.3g} Hz (at most the like-rig's omega_c T_pwm)"
+        ),
+        'i': f'derived: like-rig I/P ({like_i:g}/{like_p:g}) x P x f_n ratio',
+        'd': f'derived: like-rig D/P ({like_d:g}/{like_p:g}) x P / f_n ratio',
+    }
+    return Tuning(period, p, i, d, reasons)
+
+
+@dataclass(frozen=True)
+class Datasheet:
+    """What ``rig new`` is given (SI units; None: derived by the rule written beside it)."""
+
+    like: str
+    bore_m: float
+    rod_diameter_m: float
+    stroke_m: float
+    moving_mass_kg: float
+    supply_gauge_pa: float
+    second_rod_diameter_m: float = 0.0
+    rod_side: str = 'b'
+    end_volume_a_m3: float | None = None
+    end_volume_b_m3: float | None = None
+    tube_inner_diameter_m: float = 4.0e-3
+    tube_length_m: float = 0.3
+    external_force_n: float = 0.0
+    position_m: float | None = None
+    static_friction_n: float | None = None
+    description: str = ''
+
+
+def _number(value: float) -> str:
+    """A float as rcl reads a double (never an integer)."""
+    text = f'{value:.6g}'
+    if not any(ch in text for ch in '.en'):
+        text += '.0'
+    return text
+
+
+def _value(value: Any) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return _number(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(_value(v) for v in value) + ']'
+    return str(value)
+
+
+def _emit(section: str, entries: Sequence[tuple[str, Any, str]]) -> list[str]:
+    """YAML lines of one node section, nested by the dotted keys, each with its comment."""
+    lines = [f'{section}:', '  ros__parameters:']
+    open_path: list[str] = []
+    for key, value, comment in entries:
+        if key.startswith('#'):
+            lines.append(' ' * (4 + 2 * len(open_path)) + key)
+            continue
+        parts = key.split('.')
+        groups = parts[:-1]
+        common = 0
+        while common < min(len(groups), len(open_path)) and groups[common] == open_path[common]:
+            common += 1
+        open_path = open_path[:common]
+        for group in groups[common:]:
+            lines.append(' ' * (4 + 2 * len(open_path)) + f'{group}:')
+            open_path.append(group)
+        text = ' ' * (4 + 2 * len(open_path)) + f'{parts[-1]}: {_value(value)}'
+        lines.append(f'{text:44s} # {comment}' if comment else text)
+    return lines
+
+
+_COPIED_PLANT_PREFIXES = (
+    'integration_step_s',
+    'publish_rate_hz',
+    'seed',
+    'gas.',
+    'pneumatics.',
+    'valve_a.',
+    'valve_b.',
+    'flow_control_a.',
+    'flow_control_b.',
+    'sensors.',
+)
+
+
+def _like_comments(path: Path) -> dict[str, str]:
+    """The comment beside each value of a rig file, by its flat key (plant and controller)."""
+    comments: dict[str, str] = {}
+    stack: list[tuple[int, str]] = []
+    for raw in path.read_text(encoding='utf-8').splitlines():
+        stripped = raw.strip()
+        if not stripped or stripped.startswith('#') or ':' not in stripped:
+            continue
+        indent = len(raw) - len(raw.lstrip())
+        key, _, rest = stripped.partition(':')
+        while stack and stack[-1][0] >= indent:
+            stack.pop()
+        value, _, comment = rest.partition(' #')
+        if value.strip() == '':
+            stack.append((indent, key))
+            continue
+        names = [name for _, name in stack if name not in ('ros__parameters',)]
+        flat = '.'.join([*names[1:], key]) if names else key
+        if comment.strip():
+            comments.setdefault(flat, comment.strip())
+    return comments
+
+
+def _scaled(value: float, factor: float) -> float:
+    return float(f'{value * factor:.3g}')
+
+
+def new_rig_text(sheet: Datasheet) -> str:
+    """A complete, commented rig file for the cylinder of ``sheet``, like ``sheet.like``."""
+    if sheet.like not in LIKE_RIGS:
+        raise ConfigError('--like', 'like', f'expected one of {", ".join(LIKE_RIGS)}')
+    like = LIKE_RIGS[sheet.like]
+    like_nodes, like_path = _like_rig_nodes(sheet.like)
+    like_source = f'config/{like_path.name}'
+    comments = _like_comments(like_path)
+    like_plant_flat = like_nodes['plant_simulator']
+    like_plant = PlantParameters.from_parameters(like_plant_flat, source=str(like_path))
+    if not 0.0 < sheet.rod_diameter_m < sheet.bore_m and sheet.rod_diameter_m != 0.0:
+        raise ConfigError(
+            '--rod', 'rod', f'a rod of {sheet.rod_diameter_m} m does not fit the bore'
+        )
+    ambient = like_plant.ambient_pressure_pa
+    supply = ambient + sheet.supply_gauge_pa
+    # geometry
+    area_rod = circle_area(sheet.bore_m) - circle_area(sheet.rod_diameter_m)
+    area_other = circle_area(sheet.bore_m) - circle_area(sheet.second_rod_diameter_m)
+    area_a, area_b = (area_rod, area_other) if sheet.rod_side == 'a' else (area_other, area_rod)
+    like_c = like_plant.cylinder
+    dead_length = 0.5 * (
+        like_c.dead_volume_a_m3 / like_c.piston_area_a_m2
+        + like_c.dead_volume_b_m3 / like_c.piston_area_b_m2
+    )
+    ends = []
+    end_reasons = []
+    for chamber, given, area in (
+        ('a', sheet.end_volume_a_m3, area_a),
+        ('b', sheet.end_volume_b_m3, area_b),
+    ):
+        if given is not None:
+            ends.append(given)
+            end_reasons.append('given (--end-volume-' + chamber + ')')
+        else:
+            ends.append(float(f'{area * dead_length:.3g}'))
+            end_reasons.append(
+                f"assumed: A_{chamber} x {dead_length * 1e3:.2f} mm, the like-rig's dead "
+                f'volume per area ({like_source}: V_0 / A); measure it (docs/YOUR_CYLINDER.md)'
+            )
+    # friction: scaled with the seal perimeter (piston seal pi D + rod seals pi d)
+    perimeter = sheet.bore_m + sheet.rod_diameter_m + sheet.second_rod_diameter_m
+    like_perimeter = like.bore_m + like.rod_diameter_m
+    scale = perimeter / like_perimeter
+    fr = like_plant.friction
+    friction_rule = (
+        f'assumed: {like_source} x {scale:.3f}, the seal perimeter ratio (D + d) / '
+        f'(D_like + d_like) = {perimeter * 1e3:.0f} / {like_perimeter * 1e3:.0f} mm'
+    )
+    static_pos = _scaled(fr.static_positive_n, scale)
+    static_neg = _scaled(fr.static_negative_n, scale)
+    static_rule = friction_rule
+    if sheet.static_friction_n is not None:
+        static_pos = static_neg = sheet.static_friction_n
+        static_rule = 'given (--static-friction)'
+    position = 0.5 * sheet.stroke_m if sheet.position_m is None else sheet.position_m
+    # the plant's flat section, for the figures
+    plant_flat: dict[str, Any] = {
+        key: value
+        for key, value in like_plant_flat.items()
+        if key.startswith(_COPIED_PLANT_PREFIXES)
+    }
+    geometry = {
+        'cylinder.bore_m': sheet.bore_m,
+        'cylinder.rod_diameter_m': sheet.rod_diameter_m,
+        'cylinder.second_rod_diameter_m': sheet.second_rod_diameter_m,
+        'cylinder.rod_side': sheet.rod_side,
+        'cylinder.stroke_m': sheet.stroke_m,
+        'cylinder.end_volume_a_m3': ends[0],
+        'cylinder.end_volume_b_m3': ends[1],
+        'cylinder.tube_a.inner_diameter_m': sheet.tube_inner_diameter_m,
+        'cylinder.tube_a.length_m': sheet.tube_length_m,
+        'cylinder.tube_b.inner_diameter_m': sheet.tube_inner_diameter_m,
+        'cylinder.tube_b.length_m': sheet.tube_length_m,
+        'supply_pressure_pa': supply,
+        'ambient_pressure_pa': ambient,
+    }
+    friction = {
+        'friction.static_positive_n': static_pos,
+        'friction.static_negative_n': static_neg,
+        'friction.limit_speed_positive_m_per_s': fr.limit_speed_positive_m_per_s,
+        'friction.limit_speed_negative_m_per_s': fr.limit_speed_negative_m_per_s,
+        'friction.stick_speed_ratio': fr.stick_speed_ratio,
+        'friction.curve_positive_coefficients': [_scaled(v, scale) for v in fr.curve_positive],
+        'friction.curve_negative_coefficients': [_scaled(v, scale) for v in fr.curve_negative],
+    }
+    plant_flat.update(geometry)
+    plant_flat.update(friction)
+    plant_flat.update(
+        {
+            'load.moving_mass_kg': sheet.moving_mass_kg,
+            'load.external_force_n': sheet.external_force_n,
+            'initial.position_m': position,
+            'initial.equilibrium': True,
+        }
+    )
+    like_driver = like_nodes['valve_driver']
+    like_controller = like_nodes['controller']
+    new_nodes = {'plant_simulator': plant_flat, 'valve_driver': dict(like_driver)}
+    figures = rig_figures(new_nodes, source='<rig new>')
+    like_figures = rig_figures(like_nodes, source=str(like_path))
+
+    def speed(f: RigFigures) -> float:
+        return min(f['speed_max_positive'], f['speed_max_negative'])
+
+    tuning = starting_tuning(
+        natural_frequency_hz=figures['natural_frequency'],
+        like_natural_frequency_hz=like_figures['natural_frequency'],
+        like_pwm_period_s=float(like_driver['pwm.period_s']),
+        like_p=float(like_controller['pid.p']),
+        like_i=float(like_controller['pid.i']),
+        like_d=float(like_controller['pid.d']),
+        speed_m_per_s=speed(figures),
+        like_speed_m_per_s=speed(like_figures),
+    )
+    rod_text = (
+        'x = 0 is the retracted end (the piston at the cap), x > 0 extends the rod'
+        if sheet.rod_side == 'b'
+        else 'x = 0 is the extended end (the piston at the rod-end cap), x > 0 retracts the rod'
+    )
+    fig = figures.figures
+    header = [
+        f'# {sheet.description or "A cylinder from its datasheet"}: written by '
+        f'`pneumatic-rig rig new --like {sheet.like}`.',
+        '# ROS 2 parameter file; SI units, absolute pressures (the supply is given as gauge).',
+        '# Every value says where it comes from: given (the datasheet), derived: (the rule),',
+        f'# assumed: (the rule; measure it), or copied from the like-rig {like_source} (its',
+        '# source is written there). `pneumatic-rig rig info FILE` prints the figures.',
+        '#',
+        '# SIGN CONVENTION: chamber a grows with x. x = 0 at the a-side end of the stroke,',
+        f'# x > 0 towards the b-side end, up to the stroke. Chamber {sheet.rod_side} is the rod '
+        f'side, so {rod_text}.',
+        '#',
+        f'# Derived figures (rig info): A_a = {fig["area_a"].shown:.1f} mm^2, A_b = '
+        f'{fig["area_b"].shown:.1f} mm^2, V_a0 = {fig["dead_volume_a"].shown:.2f} cm^3, '
+        f'V_b0 = {fig["dead_volume_b"].shown:.2f} cm^3,',
+        f'# force at supply {fig["force_positive"].value:.0f} N (+x) / '
+        f'{fig["force_negative"].value:.0f} N (-x), natural frequency at mid-stroke '
+        f'{fig["natural_frequency"].value:.1f} Hz, largest speed '
+        f'{speed(figures) * 1e3:.0f} mm/s.',
+    ]
+    like_text = f'as {like_source}'
+
+    def copied(key: str) -> str:
+        why = comments.get(key, '')
+        return f'copied: {like_text}' + (f' ({why})' if why else '')
+
+    shared = [
+        ('cylinder.bore_m', sheet.bore_m, 'given: datasheet bore D'),
+        ('cylinder.rod_diameter_m', sheet.rod_diameter_m, 'given: datasheet rod diameter d'),
+        (
+            'cylinder.second_rod_diameter_m',
+            sheet.second_rod_diameter_m,
+            "given: a double-rod cylinder's second rod (0: single rod)",
+        ),
+        ('cylinder.rod_side', sheet.rod_side, f'given: chamber {sheet.rod_side} holds the rod'),
+        ('cylinder.stroke_m', sheet.stroke_m, 'given: datasheet stroke L'),
+        ('cylinder.end_volume_a_m3', ends[0], end_reasons[0]),
+        ('cylinder.end_volume_b_m3', ends[1], end_reasons[1]),
+        (
+            'cylinder.tube_a.inner_diameter_m',
+            sheet.tube_inner_diameter_m,
+            "assumed: 6 x 1 mm tube (the valves' QS-6 push-in fittings), unless given",
+        ),
+        (
+            'cylinder.tube_a.length_m',
+            sheet.tube_length_m,
+            'assumed: valve 0.3 m from the port, unless given',
+        ),
+        ('cylinder.tube_b.inner_diameter_m', sheet.tube_inner_diameter_m, 'as tube_a'),
+        ('cylinder.tube_b.length_m', sheet.tube_length_m, 'as tube_a'),
+        (
+            'supply_pressure_pa',
+            supply,
+            f'given: {sheet.supply_gauge_pa / 1e5:g} bar gauge + ambient',
+        ),
+        ('ambient_pressure_pa', ambient, copied('ambient_pressure_pa')),
+    ]
+    plant_entries: list[tuple[str, Any, str]] = []
+    for key, value in like_plant_flat.items():
+        if key.startswith(_COPIED_PLANT_PREFIXES):
+            plant_entries.append((key, value, copied(key)))
+    plant_entries += [
+        ('load.moving_mass_kg', sheet.moving_mass_kg, 'given: piston, rod and load'),
+        (
+            'load.external_force_n',
+            sheet.external_force_n,
+            'given' if sheet.external_force_n else 'assumed: unloaded (against +x)',
+        ),
+        ('friction.static_positive_n', static_pos, static_rule),
+        ('friction.static_negative_n', static_neg, static_rule),
+        (
+            'friction.limit_speed_positive_m_per_s',
+            fr.limit_speed_positive_m_per_s,
+            f'assumed: as {like_source} (a few mm/s)',
+        ),
+        ('friction.limit_speed_negative_m_per_s', fr.limit_speed_negative_m_per_s, 'as above'),
+        ('friction.stick_speed_ratio', fr.stick_speed_ratio, f'as {like_source}'),
+        (
+            'friction.curve_positive_coefficients',
+            friction['friction.curve_positive_coefficients'],
+            friction_rule,
+        ),
+        (
+            'friction.curve_negative_coefficients',
+            friction['friction.curve_negative_coefficients'],
+            'as above',
+        ),
+        (
+            'initial.position_m',
+            position,
+            'given (--position)' if sheet.position_m is not None else 'assumed: mid-stroke',
+        ),
+        (
+            'initial.equilibrium',
+            True,
+            'the plant computes chamber pressures of zero net force here: at rest at t = 0',
+        ),
+    ]
+    plant_entries.sort(key=lambda entry: _plant_order(entry[0]))
+    driver_entries: list[tuple[str, Any, str]] = []
+    for key, value in like_driver.items():
+        if key == 'pwm.period_s':
+            driver_entries.append((key, tuning.pwm_period_s, tuning.reasons['period']))
+        elif key.startswith(('pwm.', 'command_timeout_s')):
+            driver_entries.append((key, value, copied(key)))
+    controller_entries: list[tuple[str, Any, str]] = []
+    for key, value in like_controller.items():
+        if key.startswith(('cylinder.', 'supply_pressure_pa', 'ambient_pressure_pa')):
+            continue
+        if key in ('pid.p', 'pid.i', 'pid.d'):
+            tuned = {'pid.p': tuning.p, 'pid.i': tuning.i, 'pid.d': tuning.d}[key]
+            controller_entries.append(
+                (key, float(f'{tuned:.3g}'), tuning.reasons[key.split('.')[1]])
+            )
+        else:
+            controller_entries.append((key, value, copied(key)))
+    lines = [
+        *header,
+        *_emit('/**', shared),
+        '',
+        *_emit('plant_simulator', plant_entries),
+        '',
+        *_emit('valve_driver', driver_entries),
+        '',
+        *_emit('controller', controller_entries),
+    ]
+    return '\n'.join(lines) + '\n'
+
+
+_PLANT_ORDER = (
+    'integration_step_s',
+    'publish_rate_hz',
+    'seed',
+    'gas.',
+    'load.',
+    'pneumatics.',
+    'valve_a.',
+    'valve_b.',
+    'flow_control_a.',
+    'flow_control_b.',
+    'friction.',
+    'initial.',
+    'sensors.',
+)
+
+
+def _plant_order(key: str) -> int:
+    for index, prefix in enumerate(_PLANT_ORDER):
+        if key.startswith(prefix):
+            return index
+    return len(_PLANT_ORDER)
