@@ -341,50 +341,51 @@ class Tuning:
     reasons: dict[str, str]
 
 
+#: The error band [m] within which the P term alone must pull the piston off its static
+#: friction (rule 2 of :func:`starting_tuning`): 30 um, 1.5 x the 20 um rms noise of the
+#: copied LASHIP position transducer, so the noise alone does not break the piston loose.
+FRICTION_BAND_M = 3.0e-5
+
+
 def starting_tuning(
     *,
     natural_frequency_hz: float,
-    like_natural_frequency_hz: float,
     like_pwm_period_s: float,
     like_p: float,
     like_i: float,
-    like_d: float,
-    speed_m_per_s: float,
-    like_speed_m_per_s: float,
+    static_friction_n: float,
+    force_n: float,
 ) -> Tuning:
     """The starting tuning rule (docs/YOUR_CYLINDER.md, "The starting tuning").
 
-    1. PWM period: the like-rig's, but at most a quarter of the natural period
-       (``T_pwm <= 1 / (4 f_n)``, so the mass filters the pulses), rounded down to 1 ms and
-       not below 5 ms (some 2-3 switching times of a fast solenoid valve).
-    2. P: the valves turn u into a speed (``v ~ u v_max``), so the P loop's crossover is
-       ``omega_c = P v_max``. It keeps the like-rig's ratio ``omega_c / omega_n``
-       (``P = P_like (v_like / v) (f_n / f_n,like)``), and at most the like-rig's
-       ``omega_c T_pwm`` (the PWM delays the command by up to a period).
-    3. I and D keep the like-rig's integral and derivative times relative to the natural
-       period: ``I = P (I_like / P_like) (f_n / f_n,like)``,
-       ``D = P (D_like / P_like) (f_n,like / f_n)``.
+    1. PWM period: the like-rig's, but at most an eighth of the natural period
+       (``T_pwm <= 1 / (8 f_n)``: half the limit ``rig info`` warns at, so the mass filters
+       the pulses), rounded down to 1 ms and not below 5 ms (some 2-3 switching times of a
+       fast solenoid valve).
+    2. P: the P term alone overcomes the static friction at an error of
+       :data:`FRICTION_BAND_M`: ``P = F_S / (F e_f)`` (u = 1 gives about the force at
+       supply F).
+    3. I: the like-rig's integral time, ``I = P (I_like / P_like)``.
+    4. D: a derivative time of ``1 / omega_n``, ``D = P / (2 pi f_n)``: the damping of the
+       pneumatic spring.
     """
-    period = min(like_pwm_period_s, PWM_SHARE_OF_NATURAL_PERIOD / natural_frequency_hz)
+    period = min(like_pwm_period_s, 0.125 / natural_frequency_hz)
     period = max(5.0e-3, math.floor(period * 1e3 + 1e-9) / 1e3)
-    ratio = natural_frequency_hz / like_natural_frequency_hz
-    p = like_p * (like_speed_m_per_s / speed_m_per_s) * ratio
-    p_pwm = like_p * (like_speed_m_per_s / speed_m_per_s) * (like_pwm_period_s / period)
-    p = min(p, p_pwm)
-    i = p * (like_i / like_p) * ratio
-    d = p * (like_d / like_p) / ratio
+    p = static_friction_n / (force_n * FRICTION_BAND_M)
+    i = p * like_i / like_p
+    d = p / (2.0 * math.pi * natural_frequency_hz)
     reasons = {
         'period': (
-            f'derived: min(like-rig {like_pwm_period_s * 1e3:.0f} ms, 1 / (4 f_n) = '
-            f'{0.25e3 / natural_frequency_hz:.1f} ms) rounded down to 1 ms, >= 5 ms'
+            f'derived: min(like-rig {like_pwm_period_s * 1e3:.0f} ms, 1 / (8 f_n) = '
+            f'{0.125e3 / natural_frequency_hz:.1f} ms) rounded down to 1 ms, >= 5 ms'
         ),
         'p': (
-            f'derived: like-rig P {like_p:g} x v_max ratio {like_speed_m_per_s:.3g}/'
-            f'{speed_m_per_s:.3g} m/s x f_n ratio {natural_frequency_hz:.3g}/'
-            f"{like_natural_frequency_hz:.3g} Hz (at most the like-rig's omega_c T_pwm)"
+            f'derived: F_S / (F e_f) = {static_friction_n:.3g} N / ({force_n:.0f} N x '
+            f'{FRICTION_BAND_M * 1e6:.0f} um): the P term breaks the static friction loose '
+            f'at {FRICTION_BAND_M * 1e6:.0f} um'
         ),
-        'i': f'derived: like-rig I/P ({like_i:g}/{like_p:g}) x P x f_n ratio',
-        'd': f'derived: like-rig D/P ({like_d:g}/{like_p:g}) x P / f_n ratio',
+        'i': f"derived: P x the like-rig's I / P ({like_i:g} / {like_p:g} 1/s)",
+        'd': f'derived: P / (2 pi f_n), f_n = {natural_frequency_hz:.3g} Hz at mid-stroke',
     }
     return Tuning(period, p, i, d, reasons)
 
@@ -580,6 +581,18 @@ def new_rig_text(sheet: Datasheet) -> str:
         'friction.curve_positive_coefficients': [_scaled(v, scale) for v in fr.curve_positive],
         'friction.curve_negative_coefficients': [_scaled(v, scale) for v in fr.curve_negative],
     }
+    # flow-control valves (meter-out needle valves): set for the like-rig's piston speed, so
+    # their conductances scale with the piston area
+    area_scale = (
+        0.5 * (area_a + area_b) / (0.5 * (like_c.piston_area_a_m2 + like_c.piston_area_b_m2))
+    )
+    fcv_rule = (
+        f'derived: {like_source} x {area_scale:.4f}, the piston area ratio: the needle valve '
+        "set for the like-rig's piston speed"
+    )
+    for key in list(plant_flat):
+        if key.startswith('flow_control_') and key.endswith('_conductance_m3_per_s_pa'):
+            plant_flat[key] = float(f'{plant_flat[key] * area_scale:.3g}')
     plant_flat.update(geometry)
     plant_flat.update(friction)
     plant_flat.update(
@@ -594,20 +607,17 @@ def new_rig_text(sheet: Datasheet) -> str:
     like_controller = like_nodes['controller']
     new_nodes = {'plant_simulator': plant_flat, 'valve_driver': dict(like_driver)}
     figures = rig_figures(new_nodes, source='<rig new>')
-    like_figures = rig_figures(like_nodes, source=str(like_path))
 
     def speed(f: RigFigures) -> float:
         return min(f['speed_max_positive'], f['speed_max_negative'])
 
     tuning = starting_tuning(
         natural_frequency_hz=figures['natural_frequency'],
-        like_natural_frequency_hz=like_figures['natural_frequency'],
         like_pwm_period_s=float(like_driver['pwm.period_s']),
         like_p=float(like_controller['pid.p']),
         like_i=float(like_controller['pid.i']),
-        like_d=float(like_controller['pid.d']),
-        speed_m_per_s=speed(figures),
-        like_speed_m_per_s=speed(like_figures),
+        static_friction_n=max(static_pos, static_neg),
+        force_n=min(figures['force_positive'], figures['force_negative']),
     )
     rod_text = (
         'x = 0 is the retracted end (the piston at the cap), x > 0 extends the rod'
@@ -674,7 +684,9 @@ def new_rig_text(sheet: Datasheet) -> str:
     ]
     plant_entries: list[tuple[str, Any, str]] = []
     for key, value in like_plant_flat.items():
-        if key.startswith(_COPIED_PLANT_PREFIXES):
+        if key.startswith('flow_control_') and key.endswith('_conductance_m3_per_s_pa'):
+            plant_entries.append((key, plant_flat[key], fcv_rule))
+        elif key.startswith(_COPIED_PLANT_PREFIXES):
             plant_entries.append((key, value, copied(key)))
     plant_entries += [
         ('load.moving_mass_kg', sheet.moving_mass_kg, 'given: piston, rod and load'),

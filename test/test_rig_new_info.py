@@ -1,0 +1,151 @@
+"""`pneumatic-rig rig new` and `rig info` (issue 15), and the DSNU-25-200 example's step."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pneumatic_rig.configuration.rig_file import config_directory, load_rig_file
+from pneumatic_rig.configuration.scenario import load_scenario
+from pneumatic_rig_model.plant import Plant
+from pneumatic_rig_model.plant_parameters import PlantParameters
+
+EXAMPLE = config_directory() / 'examples' / 'dsnu_25_200.yaml'
+NEW = [
+    '--like',
+    'laship',
+    '--bore',
+    '0.025',
+    '--rod',
+    '0.010',
+    '--stroke',
+    '0.200',
+    '--mass',
+    '1.0',
+    '--supply-gauge',
+    '6.0e5',
+]
+
+
+def cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, '-m', 'pneumatic_rig.cli.main', *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+
+
+def test_rig_new_writes_the_shipped_example(tmp_path: Path) -> None:
+    out = tmp_path / 'dsnu.yaml'
+    done = cli(
+        'rig',
+        'new',
+        str(out),
+        *NEW,
+        '--description',
+        'Festo DSNU-25-200-style cylinder (the docs/YOUR_CYLINDER.md example)',
+    )
+    assert done.returncode == 0, done.stderr
+    assert out.read_text() == EXAMPLE.read_text()
+    # every value line says where it comes from
+    for line in out.read_text().splitlines():
+        if ':' in line and not line.strip().startswith('#') and line.split(':', 1)[1].strip():
+            if 'ros__parameters' in line:
+                continue
+            assert '#' in line, line
+            comment = line.split('#', 1)[1]
+            assert any(
+                w in comment
+                for w in ('given', 'derived:', 'assumed:', 'copied:', 'as ', 'the plant computes')
+            ), line
+    assert 'SIGN CONVENTION' in out.read_text()
+
+
+def test_rig_new_refuses_an_existing_file_and_bad_values(tmp_path: Path) -> None:
+    out = tmp_path / 'x.yaml'
+    out.write_text('')
+    done = cli('rig', 'new', str(out), *NEW)
+    assert done.returncode == 2 and str(out) in done.stderr
+    bad = cli('rig', 'new', str(tmp_path / 'y.yaml'), *NEW[:-2], '--supply-gauge', '-1')
+    assert bad.returncode == 2 and '--supply-gauge' in bad.stderr
+
+
+def test_rig_new_help_lists_units() -> None:
+    done = cli('rig', 'new', '--help')
+    for option in ('--bore', '--rod', '--stroke', '--mass', '--supply-gauge', '--tube-length'):
+        assert option in done.stdout
+    assert '[m]' in done.stdout and '[kg]' in done.stdout and '[Pa]' in done.stdout
+
+
+@pytest.mark.parametrize('rig', ['laship', 'ipa', str(EXAMPLE)])
+def test_rig_info_prints_si_and_datasheet_units(rig: str) -> None:
+    done = cli('rig', 'info', rig)
+    assert done.returncode == 0, done.stderr
+    for word in ('mm^2', 'cm^3', 'bar g', ' N ', 'Hz', 'ms', '%', 'warnings'):
+        assert word in done.stdout
+
+
+def test_rig_info_bad_file_is_one_line(tmp_path: Path) -> None:
+    bad = tmp_path / 'bad.yaml'
+    text = EXAMPLE.read_text().replace(
+        '      bore_m: 0.025', '      bore_m: 0.025\n      piston_area_a_m2: 4.9e-4', 1
+    )
+    bad.write_text(text)
+    done = cli('rig', 'info', str(bad))
+    assert done.returncode == 2
+    assert done.stderr.count('\n') == 1
+    assert 'cylinder.piston_area_a_m2' in done.stderr and 'cylinder.bore_m' in done.stderr
+
+
+def test_example_starts_at_rest_in_the_plant() -> None:
+    # open valves as at u = 0 of the LASHIP law are not applied here: the plant alone, valves
+    # de-energised (as until the first PWM period), friction holding: the piston stays put
+    params = PlantParameters.from_parameters(
+        load_rig_file(EXAMPLE)['plant_simulator'], source=str(EXAMPLE)
+    )
+    plant = Plant(params)
+    plant.advance(0.005, False, False)
+    assert abs(plant.state().position_m - 0.1) < 1e-6
+
+
+def _steady(metrics: dict) -> float:
+    return metrics['steady_state_error_m']
+
+
+def test_example_step_settles_in_simulate(tmp_path: Path) -> None:
+    done = cli(
+        'simulate', 'dsnu_25_200_step_20mm', '--out', str(tmp_path), '--no-plots', '--quiet'
+    )
+    assert done.returncode == 0, done.stderr
+    metrics = json.loads((tmp_path / 'metrics.json').read_text())
+    assert _steady(metrics) < 3.0e-4
+    assert metrics['overshoot_percent'] < 20.0
+
+
+def test_example_step_settles_through_the_graph(tmp_path: Path) -> None:
+    done = cli(
+        'run',
+        'dsnu_25_200_step_20mm',
+        '--in-process',
+        '--out',
+        str(tmp_path),
+        '--no-plots',
+        '--quiet',
+    )
+    assert done.returncode == 0, done.stderr
+    metrics = json.loads((tmp_path / 'metrics.json').read_text())
+    assert _steady(metrics) < 3.0e-4
+
+
+def test_example_scenario_resolves_its_rig_relative_to_the_scenario() -> None:
+    scenario = load_scenario('dsnu_25_200_step_20mm')
+    assert scenario.rig_path.resolve() == EXAMPLE.resolve()
+    assert np.isclose(
+        scenario.nodes['controller']['cylinder.piston_area_a_m2'], np.pi / 4 * 0.025**2
+    )
