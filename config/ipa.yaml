@@ -8,7 +8,8 @@
 # so that the simulated step reproduces P1 Fig. 7 / Table II (scenario ipa_step).
 #
 # Letters. Chamber a = P1's chamber 2 = the CAP side: full bore, it grows with x, so x > 0 is
-# extension (our x runs from the cap end, 0 .. 0.2 m). It is the regulated chamber of the
+# extension (our x runs from the cap end, 0 .. 0.2 m). SIGN CONVENTION (docs/YOUR_CYLINDER.md): x = 0
+# at the cap end, x > 0 extends the rod, chamber a (cap) grows with x. It is the regulated chamber of the
 # hardware and the one with the pressure sensor. Chamber b = P1's chamber 1 = the ROD side
 # (annulus), held at the supply pressure in the hardware. Valve a = P1's valve 1 (the inlet of
 # chamber 2), valve b = P1's valve 2 (its outlet).

@@ -4,6 +4,8 @@
 # SI units, absolute pressures. Every value names its source, or says `assumed:` and why.
 # Letters: valve a = fast-switching valve 1V1 ("valve A"), valve b = 1V2 ("valve B");
 # chamber a = chamber A (grows with x), chamber b = chamber B.
+# SIGN CONVENTION (docs/YOUR_CYLINDER.md): x = 0 at the end of the stroke where chamber A is
+# smallest, x > 0 towards the other end; chamber A grows with x (a symmetric cylinder: A_A = A_B).
 /**:
   ros__parameters:
     cylinder:
