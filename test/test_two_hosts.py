@@ -37,9 +37,10 @@ import pytest
 CYLINDERS = 3
 #: Each cylinder steps from 0.070 m to its own target (laship_step_10mm's rig and gains).
 TARGETS = (0.080, 0.077, 0.074)
-STEP_TIME_S = 1.0
-#: Recorded after the start [s]: the step at 1 s is within 1 mm 0.7 s later (simulate).
-RUN_S = 4.0
+STEP_TIME_S = 0.5
+#: Recorded after the start [s]: a step is within 1 mm 0.7 s later (simulate), the margin is
+#: for a loaded machine (the plant then samples at a fraction of its 1 kHz).
+RUN_S = 4.5
 #: Final position error allowed [m].
 ERROR_LIMIT_M = 1e-3
 #: Every wait (start-up, matching, exit) is bounded by this [s]; none of them is a figure.
@@ -57,8 +58,6 @@ PLANT_TOPICS = (
     'supply/pressure',
     'piston/state',
 )
-
-pytestmark = [pytest.mark.realtime, pytest.mark.slow]
 
 
 # --------------------------------------------------------------------- host B's recorder
@@ -264,6 +263,19 @@ def _messages(stats: list[dict[str, Any]], recording: dict[str, Any]) -> dict[st
     return out
 
 
+def test_without_root_no_namespace_is_made_and_the_error_says_why(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from pneumatic_rig.runtime import netns
+
+    monkeypatch.setattr(netns.os, 'geteuid', lambda: 1000)
+    with pytest.raises(netns.NamespaceError, match='need root'):
+        netns.HostPair(f'prig{os.getpid()}-user')
+    assert not netns.namespace_exists(f'prig{os.getpid()}-user-a')
+
+
+@pytest.mark.realtime
+@pytest.mark.slow
 def test_the_plant_on_one_host_and_the_controllers_on_another(
     tmp_path: Path, ros_domain_id: int
 ) -> None:
@@ -276,6 +288,8 @@ def test_the_plant_on_one_host_and_the_controllers_on_another(
         dds_environment,
         host_transmit_counters,
         namespace_exists,
+        network_namespace,
+        udp_addresses,
     )
     from pneumatic_rig.runtime.processes import read_stats
 
@@ -358,6 +372,9 @@ def test_the_plant_on_one_host_and_the_controllers_on_another(
         )
         t0_ns = int(log(recorder_log).split('started ')[1].split()[0])
         shm = {label: _shm_mappings(p.pid) for label, p in procs.items()}
+        where = {label: network_namespace(p.pid) for label, p in procs.items()}
+        bound = {label: sorted(udp_addresses(p.pid)) for label, p in procs.items()}
+        hosts = {label: commands[label][0] for label in procs}
         _wait(lambda: time.time_ns() > t0_ns + RUN_S * 1e9, RUN_S + 5.0, 'no end', alive)
         alive()
         # the nodes stop first (they linger until the recorder acknowledged what they sent)
@@ -400,6 +417,7 @@ def test_the_plant_on_one_host_and_the_controllers_on_another(
         ns: {k: udp_after[ns][k] - v for k, v in counters.items() if udp_after[ns][k] - v}
         for ns, counters in udp_before.items()
     }
+    report['udp_bound'] = bound
     report['loops'] = {
         f'/rig{k + 1}': _final_error(bag, f'/rig{k + 1}', target)
         for k, target in enumerate(TARGETS)
@@ -411,6 +429,12 @@ def test_the_plant_on_one_host_and_the_controllers_on_another(
     assert host_after.keys() == host_before.keys()
     sent = {name: d for name, d in report['host_tx'].items() if d['tx_packets'] or d['tx_bytes']}
     assert not sent, f"this machine's own interfaces sent packets during the test: {sent}"
+    # every rig process in a namespace of its host, its UDP sockets on that host's addresses
+    assert network_namespace() not in where.values(), where
+    assert where['plant (host A)'] != where['rig nodes (host B)'] == where[recorder_log], where
+    for label, addresses in bound.items():
+        allowed = {'0.0.0.0', '127.0.0.1', hosts[label].address, '239.255.0.1'}
+        assert set(addresses) <= allowed, (label, addresses)
     # no shared memory: every message between the hosts crossed the veth
     assert shm == dict.fromkeys(procs, []), shm
     plant_messages = sum(

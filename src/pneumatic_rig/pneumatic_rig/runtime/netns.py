@@ -39,7 +39,9 @@ __all__ = [
     'dds_environment',
     'host_transmit_counters',
     'namespace_exists',
+    'network_namespace',
     'socket_buffer_limit',
+    'udp_addresses',
 ]
 
 #: TEST-NET-2 (RFC 5737): documentation addresses, never routed anywhere.
@@ -232,6 +234,24 @@ class HostPair:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def network_namespace(pid: int | str = 'self') -> str:
+    """The network namespace of process ``pid`` (``/proc/PID/ns/net``: ``net:[4026531840]``)."""
+    return os.readlink(f'/proc/{pid}/ns/net')
+
+
+def udp_addresses(pid: int) -> set[str]:
+    """The local IPv4 addresses of the UDP sockets in process ``pid``'s network namespace.
+
+    From ``/proc/PID/net/udp`` (the namespace's view): the addresses sockets are bound to
+    (``0.0.0.0`` for any address of that namespace).
+    """
+    out = set()
+    for line in Path(f'/proc/{pid}/net/udp').read_text().splitlines()[1:]:
+        local = line.split()[1].split(':')[0]
+        out.add('.'.join(str(b) for b in reversed(bytes.fromhex(local))))
+    return out
 
 
 def namespace_exists(name: str) -> bool:
