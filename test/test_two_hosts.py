@@ -12,8 +12,10 @@ namespaces share ``/dev/shm``, so shared memory would carry the messages past th
 discovery ``SUBNET`` on the link with the other host as ``ROS_STATIC_PEERS``.
 
 What it shows: every loop closes across the link (each cylinder within 1 mm of its own
-target after its step, in the bag), no message is lost (the nodes' own counts against the
-recorder's, as the soak counts them), the messages crossed the veth (its packet counters
+target after its step, in the bag), no message is lost (the DDS sequence numbers of what
+the recorder got, without a gap from its first message to the publisher's last, against
+the nodes' own counts; docs/DISTRIBUTED.md says why not the soak's count), the messages
+crossed the veth (its packet counters
 on both ends moved, by at least the number of plant messages delivered to host B), no
 process of the rig maps anything of ``/dev/shm``, the machine's own interfaces sent nothing
 during the test (their transmit counters), and the namespaces are gone afterwards, also
