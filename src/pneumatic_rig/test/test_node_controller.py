@@ -186,3 +186,14 @@ def test_a_late_first_reading_does_not_leave_the_sample_grid_on_the_slot_boundar
         reading(t_us * 1000, 0.070)
     assert len(out['control_effort']) == 8
     assert node.missed_deadlines == 0
+
+
+def test_a_rig_file_in_datasheet_terms_gives_the_controller_its_piston_areas(ros) -> None:  # noqa: ANN001
+    # config/examples/dsnu_25_200.yaml gives bore and rod, not areas (docs/YOUR_CYLINDER.md):
+    # started on it with --params-file, the force estimate uses pi/4 D^2 and pi/4 (D^2 - d^2)
+    example = LASHIP.parent / 'examples' / 'dsnu_25_200.yaml'
+    h = ros(args=['--ros-args', '--params-file', str(example)])
+    node = h.add(Controller(context=h.context))
+    bore, rod = 0.025, 0.010
+    assert node.core.parameters.area_a_m2 == pytest.approx(math.pi / 4 * bore**2)
+    assert node.core.parameters.area_b_m2 == pytest.approx(math.pi / 4 * (bore**2 - rod**2))

@@ -713,6 +713,16 @@ CONTROLLER_PARAMETERS: tuple[ParameterSpec, ...] = (
     ),
     _shared('cylinder.piston_area_a_m2', 'Piston area a, for the force estimate [m^2]'),
     _shared('cylinder.piston_area_b_m2', 'Piston area b, for the force estimate [m^2]'),
+    # a rig file in datasheet terms: the areas above derived from these, as the plant does
+    *(
+        by_name(SHARED_PARAMETERS)[name]
+        for name in (
+            'cylinder.bore_m',
+            'cylinder.rod_diameter_m',
+            'cylinder.second_rod_diameter_m',
+            'cylinder.rod_side',
+        )
+    ),
     _shared('ambient_pressure_pa', 'Ambient pressure, absolute, for the force estimate [Pa]'),
     _shared(
         'cylinder.stroke_m',

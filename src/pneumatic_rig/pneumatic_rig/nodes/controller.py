@@ -52,6 +52,7 @@ from typing import Any
 
 from pneumatic_rig_model.closed_loop import GRID_SETTLE_SAMPLES, SampleGrid
 from pneumatic_rig_model.controller import ControllerParameters, RigController
+from pneumatic_rig_model.cylinder_geometry import with_datasheet_geometry
 from pneumatic_rig_model.duty_cycle import duty_cycle_law
 from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.pid import GainError, SignalBounds
@@ -83,8 +84,13 @@ _CORE_KEYS = P.names(PID_SPECS) | {
 
 
 def controller_parameters(flat: dict[str, Any], *, source: str) -> ControllerParameters:
-    """ControllerParameters from the node's flat parameters (open_loop read as position)."""
-    core = {k: v for k, v in flat.items() if k in _CORE_KEYS}
+    """ControllerParameters from the node's flat parameters (open_loop read as position).
+
+    A rig file in datasheet terms (``cylinder.bore_m``, ...) gives the areas as the plant
+    derives them (:func:`~pneumatic_rig_model.cylinder_geometry.with_datasheet_geometry`).
+    """
+    geometry = with_datasheet_geometry(flat, source=source)
+    core = {k: v for k, v in geometry.items() if k in _CORE_KEYS}
     if core.get('mode') == 'open_loop':
         core['mode'] = 'position'
     return ControllerParameters.from_parameters(core, source=source)
