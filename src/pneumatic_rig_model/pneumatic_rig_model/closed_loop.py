@@ -40,8 +40,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import closed_loop_kernel as kernel
 from .controller import RigController
+from .duty_cycle import ipa_duty_cycles, laship_duty_cycles, symmetric_duty_cycles
 from .faults import PLANT_FAULTS, SENSOR_FAULTS, Fault, SensorFaults, apply_plant_faults
+from .pid import Pid
 from .plant import (
     S_FORCE,
     S_POSITION,
@@ -51,10 +54,12 @@ from .plant import (
     S_VELOCITY,
     Plant,
     PlantArray,
+    pack_parameters,
 )
+from .plant_parameters import PlantParameters
 from .pwm import Pwm
-from .reference import Profile
-from .sensors import SensorSuite
+from .reference import MultiStep, Profile, Step
+from .sensors import FilteredTransducer, QuantisingEncoder, SensorSuite
 
 #: Samples after a (re)start during which the controller's sample grid may still move earlier
 #: (the controller node's ``trigger: sensor``).
@@ -64,6 +69,10 @@ GRID_SETTLE_SAMPLES = 20
 MAX_EDGES_PER_CALLBACK = 3
 CHANNELS = ('position', 'pressure_a', 'pressure_b')
 VALVES = ('a', 'b')
+#: ``ClosedLoop.run(engine=...)``: the compiled timeline where it covers the loop, else Python
+#: (``auto``); or one of them (``compiled`` raises where the kernel does not cover the loop).
+ENGINES = ('auto', 'compiled', 'python')
+_LAW_CODES = {laship_duty_cycles: 0, ipa_duty_cycles: 1, symmetric_duty_cycles: 2}
 
 
 def timer_period_ns(period_s: float) -> int:
@@ -186,13 +195,27 @@ class ClosedLoop:
         self.setpoint_range = setpoint_range
 
     def run(
-        self, duration_s: float, *, progress: Callable[[float], None] | None = None
+        self,
+        duration_s: float,
+        *,
+        progress: Callable[[float], None] | None = None,
+        engine: str = 'auto',
     ) -> LoopRecord:
         """Simulate ``duration_s`` [s] from the plant's initial state.
 
-        ``progress(t_s)`` is called about every 50 ms of simulated time.
+        ``progress(t_s)`` is called about every 50 ms of simulated time. ``engine``: one of
+        :data:`ENGINES`; both engines give the same record, value for value.
         """
-        return _Run(self).run(round(duration_s * 1e9), progress)
+        if engine not in ENGINES:
+            raise ValueError(f'engine must be one of {ENGINES}, got {engine!r}')
+        run = _Run(self)
+        end_ns = round(duration_s * 1e9)
+        reason = run.not_compiled_because()
+        if engine == 'compiled' and reason:
+            raise ValueError(f'the compiled engine does not cover this loop: {reason}')
+        if engine == 'python' or reason:
+            return run.run(end_ns, progress)
+        return run.run_compiled(end_ns, progress)
 
 
 class _Run:
@@ -274,35 +297,45 @@ class _Run:
         self.gate_msgs: dict[str, list[tuple[int, bool]]] = {v: [] for v in VALVES}
 
     # -- plant -----------------------------------------------------------------------
-    def apply_faults(self, t_ns: int, *, force: bool = False) -> None:
-        active = tuple(
+    def fault_step(
+        self, t_ns: int, active: tuple[int, ...], active_plant: tuple[int, ...], *, force: bool
+    ) -> tuple[tuple[int, ...], list[dict], tuple[int, ...], PlantParameters | None]:
+        """The faults at ``t_ns`` after ``active`` / ``active_plant``: the new active set, its
+        fault events, the active plant faults and the plant parameters if they change."""
+        now_active = tuple(
             k
             for k, (start, end) in enumerate(self.fault_ns)
             if start <= t_ns and (end is None or t_ns < end)
         )
-        if active != self.active:
-            for k in sorted(set(active) ^ set(self.active)):
+        events = []
+        if now_active != active:
+            for k in sorted(set(now_active) ^ set(active)):
                 f = self.faults[k]
-                self.fault_events.append(
+                events.append(
                     {
                         't_s': t_ns / 1e9,
-                        'event': 'start' if k in active else 'end',
+                        'event': 'start' if k in now_active else 'end',
                         'kind': f.kind,
                         'target': f.target,
                         'value': f.value,
                     }
                 )
-            self.active = active
-        plant_active = tuple(k for k in active if self.faults[k].kind in PLANT_FAULTS)
-        if plant_active == self.active_plant and not force:
-            return
-        self.active_plant = plant_active
+        plant_active = tuple(k for k in now_active if self.faults[k].kind in PLANT_FAULTS)
+        if plant_active == active_plant and not force:
+            return now_active, events, active_plant, None
         always = [
             dataclasses.replace(self.faults[k], start_s=0.0, end_s=math.inf) for k in plant_active
         ]
-        parameters = apply_plant_faults(self.nominal, always, 0.0)
-        for plant in self.array.plants:
-            plant.set_parameters(parameters)
+        return now_active, events, plant_active, apply_plant_faults(self.nominal, always, 0.0)
+
+    def apply_faults(self, t_ns: int, *, force: bool = False) -> None:
+        self.active, events, self.active_plant, parameters = self.fault_step(
+            t_ns, self.active, self.active_plant, force=force
+        )
+        self.fault_events.extend(events)
+        if parameters is not None:
+            for plant in self.array.plants:
+                plant.set_parameters(parameters)
 
     def integrate(self, t_ns: int) -> None:
         if t_ns <= self.last_ns:
@@ -573,6 +606,303 @@ class _Run:
             progress(end_ns / 1e9)
         return self.record(np.array(instants, dtype=np.int64))
 
+    # -- the compiled engine ---------------------------------------------------------
+    def not_compiled_because(self) -> str:
+        """Why the kernel cannot run this loop ('' if it can)."""
+        loop, sensors = self.loop, self.sensors
+        if self.faulted:
+            return 'sensor faults'
+        if len(self.array.plants) != 1:
+            return 'more than one cylinder'
+        if type(sensors.position) not in (QuantisingEncoder, FilteredTransducer) or any(
+            type(t) is not FilteredTransducer for t in (sensors.pressure_a, sensors.pressure_b)
+        ):
+            return 'sensor types'
+        if any(type(p) is not Pwm or p.period_s != p._period for p in self.pwm.values()):
+            return 'PWM generators'
+        core = self.core
+        if core is None:
+            if loop.open_loop_law not in _LAW_CODES:
+                return 'an open-loop law that is not one of the named duty-cycle laws'
+        elif (
+            type(core) is not RigController
+            or type(core.pid) is not Pid
+            or core._law not in _LAW_CODES
+            or core.mode not in ('position', 'force')
+        ):
+            return 'a controller other than RigController with Pid and a named law'
+        return ''
+
+    def _fault_schedule(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[list[dict]]]:
+        """Each plant-fault change instant, the packed parameters and supply pressure from it
+        on, and its fault events (as :meth:`advance_to` would apply them)."""
+        active, active_plant = self.active, self.active_plant
+        parameters = self.array.plants[0].parameters
+        packed = self.array.packed[0].copy()
+        rows, supplies, events = [], [], []
+        for t_change in self.changes_ns:
+            active, new_events, active_plant, changed = self.fault_step(
+                t_change, active, active_plant, force=False
+            )
+            if changed is not None:
+                parameters = changed
+                packed = pack_parameters(parameters)
+            rows.append(packed)
+            supplies.append(float(parameters.supply_pressure_pa))
+            events.append((new_events, parameters))
+        width = self.array.packed.shape[1]
+        table = np.array(rows, dtype=np.float64).reshape(len(rows), width)
+        return (
+            np.array(self.changes_ns, dtype=np.int64),
+            table,
+            np.array(supplies, dtype=np.float64),
+            events,
+        )
+
+    def _reference_values(self, period_ns: int, end_ns: int) -> np.ndarray:
+        """The profile at every reference tick up to ``end_ns``, as ``reference_tick``
+        evaluates it."""
+        count = end_ns // period_ns
+        t_s = np.arange(1, count + 1, dtype=np.int64) * period_ns * 1e-9
+        reference = self.loop.reference
+        if type(reference) in (Step, MultiStep):  # selections of stored values: exact
+            return np.asarray(reference.values(t_s), dtype=np.float64)
+        value = reference.value
+        return np.array([value(t) for t in t_s.tolist()], dtype=np.float64)
+
+    @staticmethod
+    def _filter_arrays(sensor: object) -> tuple[np.ndarray, ...]:
+        if isinstance(sensor, FilteredTransducer) and sensor.filtered:
+            z = np.zeros(len(sensor._b) - 1)
+            if sensor._z is not None:
+                z[:] = sensor._z
+            return (
+                np.ascontiguousarray(sensor._b),
+                np.ascontiguousarray(sensor._a),
+                z,
+                np.ascontiguousarray(sensor._steady_state, dtype=np.float64),
+            )
+        dummy = np.zeros(2)
+        return dummy, dummy, np.zeros(1), np.zeros(1)
+
+    def run_compiled(self, end_ns: int, progress: Callable[[float], None] | None) -> LoopRecord:
+        """:meth:`run` on the compiled timeline (:mod:`.closed_loop_kernel`)."""
+        k = kernel
+        loop, sensors = self.loop, self.sensors
+        plant_period = timer_period_ns(1.0 / sensors.sample_rate_hz)
+        reference_period = timer_period_ns(1.0 / loop.reference_rate_hz)
+        control_period = timer_period_ns(self.period_s) if loop.trigger == 'timer' else k.NONE_NS
+        changes, table, supplies, change_events = self._fault_schedule()
+        ref_values = self._reference_values(reference_period, end_ns)
+        reads = end_ns // plant_period
+        noises = []
+        for sensor in (sensors.position, sensors.pressure_a, sensors.pressure_b):
+            if isinstance(sensor, FilteredTransducer):
+                noises.append(np.ascontiguousarray(sensor._noise_block(reads), dtype=np.float64))
+            else:
+                noises.append(np.zeros(1))
+        filters = [
+            self._filter_arrays(t)
+            for t in (sensors.position, sensors.pressure_a, sensors.pressure_b)
+        ]
+        st = np.zeros(k.INT_STATE_SIZE, dtype=np.int64)
+        fs = np.zeros(k.FLOAT_STATE_SIZE, dtype=np.float64)
+        pwm = np.zeros((2, k.PWM_SIZE), dtype=np.float64)
+        # -- state in --
+        st[k.I_LAST_NS] = self.last_ns
+        st[k.I_NEXT_PLANT] = plant_period
+        st[k.I_NEXT_REF] = reference_period
+        st[k.I_NEXT_CTRL] = control_period
+        st[k.I_X_NS] = self.x_ns
+        st[k.I_PA_NS] = self.pa_ns
+        st[k.I_PB_NS] = self.pb_ns
+        st[k.I_SP_NS] = self.sp_ns
+        st[k.I_EDGE_DUE] = st[k.I_EDGE_DUE + 1] = k.NONE_NS
+        st[k.I_WATCHDOG_DUE] = k.NONE_NS if self.watchdog_due is None else self.watchdog_due
+        st[k.I_GATE] = int(bool(self.gates[0, 0]))
+        st[k.I_GATE + 1] = int(bool(self.gates[0, 1]))
+        st[k.C_PLANT_PERIOD] = plant_period
+        st[k.C_REF_PERIOD] = reference_period
+        st[k.C_CTRL_PERIOD] = control_period
+        st[k.C_REPEAT_NS] = self.repeat_ns
+        st[k.C_PERIOD_NS] = self.period_ns
+        st[k.C_TIMEOUT_NS] = self.timeout_ns
+        st[k.C_COMMAND_TIMEOUT_NS] = self.command_timeout_ns
+        st[k.C_TRIGGER] = 0 if loop.trigger == 'sensor' else 1
+        st[k.C_MODE] = {'position': 0, 'force': 1, 'open_loop': 2}[self.mode]
+        core = self.core
+        law = loop.open_loop_law if core is None else core._law
+        st[k.C_LAW] = _LAW_CODES[law]
+        position = sensors.position
+        st[k.C_POSITION_KIND] = 0 if isinstance(position, QuantisingEncoder) else 1
+        for which, sensor in enumerate((position, sensors.pressure_a, sensors.pressure_b)):
+            filtered = isinstance(sensor, FilteredTransducer) and sensor.filtered
+            st[k.C_FILTERED + which] = int(filtered)
+            st[k.I_ZINIT + which] = int(filtered and sensor._z is not None)
+        fs[k.F_SUPPLY] = float(self.array.plants[0].parameters.supply_pressure_pa)
+        fs[k.G_PERIOD_S] = self.period_s
+        fs[k.G_SP_LOW], fs[k.G_SP_HIGH] = (float(v) for v in loop.setpoint_range)
+        fs[k.G_PITCH] = position.pitch_m if isinstance(position, QuantisingEncoder) else 1.0
+        fs[k.G_STEP_S] = self.array.step_s
+        if core is not None:
+            pid = core.pid
+            fs[k.G_P], fs[k.G_I], fs[k.G_D] = pid._p, pid._i, pid._d
+            fs[k.G_U_MIN], fs[k.G_U_MAX] = pid._u_min, pid._u_max
+            fs[k.G_I_MIN], fs[k.G_I_MAX] = pid._i_min, pid._i_max
+            fs[k.G_TT], fs[k.G_TF] = pid._tt, pid._tf
+            st[k.C_PID_MODE] = pid._mode
+            st[k.C_PID_ON_ERROR] = int(pid._on_error)
+            params = core.parameters
+            fs[k.G_AREA_A], fs[k.G_AREA_B] = params.area_a_m2, params.area_b_m2
+            fs[k.G_AMBIENT] = params.ambient_pressure_pa
+            fs[k.F_PID_INTEGRAL] = pid._integral
+            fs[k.F_PID_DERIVATIVE] = pid._derivative
+            fs[k.F_PID_X_PREV] = pid._x_prev
+            st[k.I_PID_HAS_PREV] = int(pid._has_prev)
+            fs[k.F_PID_COMMAND] = pid._command
+            fs[k.F_PID_ERROR] = pid._error
+            fs[k.F_PID_DT] = pid._dt
+            fs[k.F_LAST_U], fs[k.F_LAST_DA], fs[k.F_LAST_DB] = core.last_output
+        for v, valve in enumerate(VALVES):
+            g = self.pwm[valve]
+            row = pwm[v]
+            row[k.W_PERIOD], row[k.W_PENDING] = g._period, g._pending_period
+            row[k.W_MIN_PULSE], row[k.W_PHASE], row[k.W_ANCHOR] = g._min_pulse, g._phase, g._anchor
+            row[k.W_NEXT_START], row[k.W_T_OFF], row[k.W_T_NOW] = g._next_start, g._t_off, g._t_now
+            row[k.W_GATE] = float(g._gate)
+            row[k.W_DUTY], row[k.W_LATCHED] = g._duty, g._latched_duty
+            st[k.I_PWM_K + v] = g._k
+        # -- buffers (grown when the kernel says FULL) --
+        ticks = reads + 2
+        controls = 0 if control_period == k.NONE_NS else end_ns // control_period
+        sample_t = np.zeros(ticks, dtype=np.int64)
+        sample_f = np.zeros((ticks, 7))
+        setpoint_t = np.zeros(end_ns // reference_period + 2, dtype=np.int64)
+        setpoint_v = np.zeros(setpoint_t.shape[0])
+        outputs = (2 if self.mode == 'force' else 1) * ticks + controls + 4
+        out_t = np.zeros(outputs, dtype=np.int64)
+        out_f = np.zeros((outputs, 3))
+        gate_t = np.zeros((2, 1024), dtype=np.int64)
+        gate_v = np.zeros((2, 1024), dtype=np.bool_)
+        instants = np.zeros(ticks + setpoint_t.shape[0] + controls + 2048, dtype=np.int64)
+        s, pr = self.states[0], self.array.packed[0]
+        stop_ns = end_ns if progress is None else 0
+        while True:
+            status = k.run_timeline(
+                end_ns, stop_ns, st, fs, pwm, s, pr, changes, table, supplies, ref_values,
+                *noises[:1], noises[1], noises[2], *filters[0], *filters[1], *filters[2],
+                sample_t, sample_f, setpoint_t, setpoint_v, out_t, out_f, gate_t, gate_v,
+                instants,
+            )  # fmt: skip
+            if status == k.DONE:
+                break
+            if status == k.STOPPED:
+                progress(int(st[k.I_LAST_INSTANT]) / 1e9)
+                stop_ns += 50_000_000
+                continue
+            sample_t, sample_f = _grown(sample_t), _grown(sample_f)
+            setpoint_t, setpoint_v = _grown(setpoint_t), _grown(setpoint_v)
+            out_t, out_f = _grown(out_t), _grown(out_f)
+            gate_t, gate_v = _grown(gate_t, axis=1), _grown(gate_v, axis=1)
+            instants = _grown(instants)
+        if progress is not None:
+            progress(end_ns / 1e9)
+        # -- state out --
+        applied = int(st[k.I_CHANGE])
+        for new_events, _parameters in change_events[:applied]:
+            self.fault_events.extend(new_events)
+        if applied:
+            self.array.plants[0].parameters = change_events[applied - 1][1]
+        self.gates[0, 0], self.gates[0, 1] = bool(st[k.I_GATE]), bool(st[k.I_GATE + 1])
+        self.failed = bool(st[k.I_FAILED])
+        for which, sensor in enumerate((position, sensors.pressure_a, sensors.pressure_b)):
+            if isinstance(sensor, FilteredTransducer) and sensor.filtered:
+                sensor._z = filters[which][2].copy() if st[k.I_ZINIT + which] else None
+        if core is not None:
+            pid = core.pid
+            pid._integral = float(fs[k.F_PID_INTEGRAL])
+            pid._derivative = float(fs[k.F_PID_DERIVATIVE])
+            pid._x_prev = float(fs[k.F_PID_X_PREV])
+            pid._has_prev = bool(st[k.I_PID_HAS_PREV])
+            pid._command = float(fs[k.F_PID_COMMAND])
+            pid._error = float(fs[k.F_PID_ERROR])
+            pid._dt = float(fs[k.F_PID_DT])
+            core.last_output = (
+                float(fs[k.F_LAST_U]),
+                float(fs[k.F_LAST_DA]),
+                float(fs[k.F_LAST_DB]),
+            )
+        for v, valve in enumerate(VALVES):
+            g = self.pwm[valve]
+            row = pwm[v].tolist()
+            g._period, g._pending_period = row[k.W_PERIOD], row[k.W_PENDING]
+            g._anchor, g._next_start = row[k.W_ANCHOR], row[k.W_NEXT_START]
+            g._t_off, g._t_now = row[k.W_T_OFF], row[k.W_T_NOW]
+            g._gate = row[k.W_GATE] != 0.0
+            g._duty, g._latched_duty = row[k.W_DUTY], row[k.W_LATCHED]
+            g._k = int(st[k.I_PWM_K + v])
+        n_instants = int(st[k.I_N_INSTANTS])
+        instants_ns = np.concatenate(([0], instants[:n_instants]))
+        if instants_ns[-1] < end_ns:
+            instants_ns = np.append(instants_ns, end_ns)
+        return self._compiled_record(
+            st, sample_t, sample_f, setpoint_t, setpoint_v, out_t, out_f, gate_t, gate_v,
+            instants_ns.astype(np.int64),
+        )  # fmt: skip
+
+    def _compiled_record(
+        self,
+        st: np.ndarray,
+        sample_t: np.ndarray,
+        sample_f: np.ndarray,
+        setpoint_t: np.ndarray,
+        setpoint_v: np.ndarray,
+        out_t: np.ndarray,
+        out_f: np.ndarray,
+        gate_t: np.ndarray,
+        gate_v: np.ndarray,
+        instants: np.ndarray,
+    ) -> LoopRecord:
+        k = kernel
+        n = int(st[k.I_N_SAMPLES])
+        m = int(st[k.I_N_OUTPUTS])
+        q = int(st[k.I_N_SETPOINTS])
+        f = sample_f[:n]
+        gates = [
+            list(
+                zip(
+                    gate_t[v, : st[k.I_N_GATE + v]].tolist(),
+                    gate_v[v, : st[k.I_N_GATE + v]].tolist(),
+                    strict=True,
+                )
+            )
+            for v in range(2)
+        ]
+        self.loop.plant.state_vector[:] = self.states[0]
+        self.loop.plant.set_parameters(self.nominal)
+        return LoopRecord(
+            sensor_time_ns=sample_t[:n].copy(),
+            encoder_position_m=f[:, 0].copy(),
+            pressure_a_pa=f[:, 1].copy(),
+            pressure_b_pa=f[:, 2].copy(),
+            reading_valid=np.ones((n, 3), dtype=bool),
+            supply_pressure_pa=f[:, 3].copy(),
+            piston_position_m=f[:, 4].copy(),
+            piston_velocity_m_per_s=f[:, 5].copy(),
+            piston_force_n=f[:, 6].copy(),
+            setpoint_time_ns=setpoint_t[:q].copy(),
+            setpoint=setpoint_v[:q].copy(),
+            control_time_ns=out_t[:m].copy(),
+            control_effort=out_f[:m, 0].copy(),
+            duty_a=out_f[:m, 1].copy(),
+            duty_b=out_f[:m, 2].copy(),
+            gate_a=gates[0],
+            gate_b=gates[1],
+            instants_ns=instants,
+            air_consumption_kg=float(self.states[0, S_SUPPLY_MASS]),
+            fault_events=self.fault_events,
+        )
+
     def record(self, instants: np.ndarray) -> LoopRecord:
         n = len(self.samples)
         columns = list(zip(*self.samples, strict=True)) if n else [()] * 11
@@ -603,3 +933,10 @@ class _Run:
             air_consumption_kg=float(self.states[0, S_SUPPLY_MASS]),
             fault_events=self.fault_events,
         )
+
+
+def _grown(array: np.ndarray, axis: int = 0) -> np.ndarray:
+    """``array`` with its length along ``axis`` doubled (zeros appended)."""
+    shape = list(array.shape)
+    shape[axis] = array.shape[axis]
+    return np.concatenate((array, np.zeros(shape, dtype=array.dtype)), axis=axis)
