@@ -36,7 +36,7 @@
     supply_pressure_pa: 7.013e+5
     ambient_pressure_pa: 101325.0  # assumed: standard atmosphere (Table I leaves P_a's value blank)
 
-plant_simulator:
+/**/plant_simulator:
   ros__parameters:
     integration_step_s: 5.0e-5     # assumed: as LASHIP's (P1 names no step); the kernel sub-steps the pressures as the 1e-5 m^3 volumes need
     publish_rate_hz: 1000.0        # assumed: 1 kHz sensor sampling, the node suite's default
@@ -110,7 +110,7 @@ plant_simulator:
         filter_order: 1            # assumed: RC anti-aliasing filter before the PSoC ADC
         filter_cutoff_hz: 50.0     # assumed: well above the pressure dynamics of Fig. 7, below the 1 kHz sampling
 
-valve_driver:
+/**/valve_driver:
   ros__parameters:
     pwm:
       # assumed: P1 drives the valves by "PSoC PWM duty cycle" with no frequency. 50 Hz: the middle
@@ -122,7 +122,7 @@ valve_driver:
       min_pulse_width_s: 0.0       # assumed: ideal valves, as P1's model
     command_timeout_s: 0.5         # assumed: de-energise both valves after 25 PWM periods without a duty command
 
-controller:
+/**/controller:
   ros__parameters:
     sample_period_s: 0.001         # assumed: 1 kHz control interrupt on the PSoC (20 samples per PWM period)
     mode: position

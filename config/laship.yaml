@@ -21,7 +21,7 @@
     supply_pressure_pa: 7.0e+5
     ambient_pressure_pa: 101325.0  # assumed: standard atmosphere (the paper does not state it)
 
-plant_simulator:
+/**/plant_simulator:
   ros__parameters:
     integration_step_s: 5.0e-5     # P2: "integration step of 5x10^-5 s" (simulation and dSPACE)
     publish_rate_hz: 1000.0        # assumed: 1 kHz sensor sampling, as the node suite's default
@@ -118,14 +118,14 @@ plant_simulator:
         filter_order: 1            # P2: first-order filters
         filter_cutoff_hz: 100.0    # P2: 100 Hz
 
-valve_driver:
+/**/valve_driver:
   ros__parameters:
     pwm:
       period_s: 0.033              # P2: "A period of 0.033 s for the PWM signal"
       min_pulse_width_s: 0.0       # P2 applies none
     command_timeout_s: 0.5         # assumed: de-energise both valves after 15 PWM periods without a duty command
 
-controller:
+/**/controller:
   ros__parameters:
     sample_period_s: 0.001         # assumed: 1 kHz (P2's dSPACE ran the PID at the 5e-5 s step; 1 kHz is 33 samples per PWM period)
     mode: position

@@ -140,7 +140,7 @@ def _value(path: Path, leaf: tuple[str, ...]) -> float:
 )
 def test_a_missing_required_plant_key_is_named(key: str, tmp_path: Path) -> None:
     path = CONFIG / 'laship.yaml'
-    node = '/**' if key.startswith('cylinder.') else 'plant_simulator'
+    node = '/**' if key.startswith('cylinder.') else '/**/plant_simulator'
     with pytest.raises(ConfigError, match=f': {key.replace(".", "[.]")}: missing'):
         check_file(mutated(path, tmp_path, (node, *key.split('.')), KeyError))
 
@@ -149,10 +149,10 @@ def test_a_misspelt_key_is_named(tmp_path: Path) -> None:
     path = CONFIG / 'laship.yaml'
     with pytest.raises(ConfigError, match='friction[.]static_positve_n: unknown key'):
         check_file(
-            mutated(path, tmp_path, ('plant_simulator', 'friction', 'static_positve_n'), 100.0)
+            mutated(path, tmp_path, ('/**/plant_simulator', 'friction', 'static_positve_n'), 100.0)
         )
     with pytest.raises(ConfigError, match='plant_simulator[.]publish_rate: unknown key'):
-        check_file(mutated(path, tmp_path, ('plant_simulator', 'publish_rate'), 100.0))
+        check_file(mutated(path, tmp_path, ('/**/plant_simulator', 'publish_rate'), 100.0))
 
 
 def test_exponents_without_sign_are_numbers_as_rcl_reads_them(tmp_path: Path) -> None:
@@ -191,3 +191,13 @@ def test_a_broken_scenario_is_one_line_and_exit_status_2(tmp_path: Path) -> None
     assert result.returncode == 2
     assert result.stderr.strip().count('\n') == 0, result.stderr
     assert 'scenario.duration_s' in result.stderr and 'Traceback' not in result.stderr
+
+
+def test_a_node_with_two_sections_is_refused_naming_both_forms(tmp_path: Path) -> None:
+    path = tmp_path / 'two.yaml'
+    path.write_text(
+        (CONFIG / 'laship.yaml').read_text()
+        + '\nvalve_driver:\n  ros__parameters:\n    command_timeout_s: 0.2\n'
+    )
+    with pytest.raises(ConfigError, match='a second section for valve_driver'):
+        load_rig_file(path)

@@ -28,7 +28,7 @@
     supply_pressure_pa: 701325.0             # given: 6 bar gauge + ambient
     ambient_pressure_pa: 101325.0            # copied: as config/laship.yaml (assumed: standard atmosphere (the paper does not state it))
 
-plant_simulator:
+/**/plant_simulator:
   ros__parameters:
     integration_step_s: 5e-05                # copied: as config/laship.yaml (P2: "integration step of 5x10^-5 s" (simulation and dSPACE))
     publish_rate_hz: 1000.0                  # copied: as config/laship.yaml (assumed: 1 kHz sensor sampling, as the node suite's default)
@@ -100,14 +100,14 @@ plant_simulator:
         filter_order: 1                      # copied: as config/laship.yaml (P2: first-order filters)
         filter_cutoff_hz: 100.0              # copied: as config/laship.yaml (P2: 100 Hz)
 
-valve_driver:
+/**/valve_driver:
   ros__parameters:
     pwm:
       period_s: 0.009                        # derived: min(like-rig 33 ms, 1 / (8 f_n) = 9.1 ms) rounded down to 1 ms, >= 5 ms
       min_pulse_width_s: 0.0                 # copied: as config/laship.yaml (P2 applies none)
     command_timeout_s: 0.5                   # copied: as config/laship.yaml (assumed: de-energise both valves after 15 PWM periods without a duty command)
 
-controller:
+/**/controller:
   ros__parameters:
     sample_period_s: 0.001                   # copied: as config/laship.yaml (assumed: 1 kHz (P2's dSPACE ran the PID at the 5e-5 s step; 1 kHz is 33 samples per PWM period))
     mode: position                           # copied: as config/laship.yaml

@@ -197,3 +197,11 @@ def test_a_rig_file_in_datasheet_terms_gives_the_controller_its_piston_areas(ros
     bore, rod = 0.025, 0.010
     assert node.core.parameters.area_a_m2 == pytest.approx(math.pi / 4 * bore**2)
     assert node.core.parameters.area_b_m2 == pytest.approx(math.pi / 4 * (bore**2 - rod**2))
+
+
+def test_the_shipped_rig_file_configures_a_node_in_a_namespace(ros) -> None:  # noqa: ANN001
+    # its sections are /**/<node>: -r __ns:=/rig1 moves the rig and keeps its parameters
+    h = ros(args=['--ros-args', '--params-file', str(LASHIP), '-r', '__ns:=/rig1'])
+    node = h.add(Controller(context=h.context))
+    assert node.get_fully_qualified_name() == '/rig1/controller'
+    assert node.get_parameter('pid.p').value == 1000.0

@@ -25,7 +25,7 @@ from pneumatic_rig_model.errors import ConfigError
 __all__ = ['FittedValue', 'format_float', 'write_fitted_values']
 
 #: the sections a plant key is looked for in, in the loader's order of precedence
-SECTIONS = ('plant_simulator', '/**')
+SECTIONS = ('/**/plant_simulator', 'plant_simulator', '/**')
 
 
 @dataclass(frozen=True)

@@ -747,11 +747,11 @@ def new_rig_text(sheet: Datasheet) -> str:
         *header,
         *_emit('/**', shared),
         '',
-        *_emit('plant_simulator', plant_entries),
+        *_emit('/**/plant_simulator', plant_entries),
         '',
-        *_emit('valve_driver', driver_entries),
+        *_emit('/**/valve_driver', driver_entries),
         '',
-        *_emit('controller', controller_entries),
+        *_emit('/**/controller', controller_entries),
     ]
     return '\n'.join(lines) + '\n'
 

@@ -34,6 +34,9 @@ from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig.configuration.node_parameters import NODE_PARAMETERS, SHARED_PARAMETERS, names
 
 NODE_NAMES = ('plant_simulator', 'valve_driver', 'controller', 'reference')
+#: A section key ``/**/<node>`` is for that node in any namespace (rcl's wildcard), as the
+#: shipped rig files key their sections, so ``-r __ns:=/rig1`` keeps them.
+ANY_NAMESPACE = '/**/'
 #: The largest rig, scenario or parameter file read (1 MiB). A rig file is about 10 kB
 #: (``config/laship.yaml`` 9.6 kB, ``ipa.yaml`` 10.5 kB) and the params file of one rig
 #: about 4 kB, so this is room for some 250 rigs in one file. Beyond it a file is a mistake
@@ -212,7 +215,13 @@ def parse_parameter_tree(document: Any, *, source: str) -> dict[str, dict[str, A
             )
         flat = flatten(parameters, source=source)
         check_groups(flat, section_node(str(node)), source=source, where=f'{node}.')
-        sections[str(node)] = flat
+        # `/**/controller` (the controller in any namespace) is the controller's section
+        name = str(node).removeprefix(ANY_NAMESPACE)
+        if name in sections:
+            raise ConfigError(
+                source, str(node), f'a second section for {name} (give one of {name}, /**/{name})'
+            )
+        sections[name] = flat
     shared = sections.pop('/**', {})
     merged = {}
     for node in set(NODE_NAMES) | set(sections):
