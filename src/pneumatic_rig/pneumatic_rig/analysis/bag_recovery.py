@@ -295,8 +295,10 @@ def _rihs01(msgtype: str, msgdef: str) -> str:
 
 
 def _recover_mcap(bag: Path, storage_file: Path, out: Path | None) -> RecoveryReport:
-    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2 import StoragePlugin
     from rosbags.rosbag2.metadata import parse_qos
+
+    from pneumatic_rig.analysis.bag import BagWriter
 
     scan = scan_mcap(storage_file)
     if out is None:  # beside the bag first, then moved in: the bag is never half rewritten
@@ -307,7 +309,7 @@ def _recover_mcap(bag: Path, storage_file: Path, out: Path | None) -> RecoveryRe
         target = work / bag.name
     else:
         work = target = out
-    writer = Writer(target, version=8, storage_plugin=StoragePlugin.MCAP)
+    writer = BagWriter(target, storage_plugin=StoragePlugin.MCAP)  # as our bags: Jazzy's v9
     writer.set_custom_data(CUSTOM_RECOVERED, 'rebuilt from an unfinished recording')
     connections: dict[int, Any] = {}
     try:
@@ -401,6 +403,8 @@ def _recover_sqlite3(bag: Path, storage_file: Path, out: Path | None) -> Recover
     total = sum(counts.values())
     start = first if first is not None else 0
     duration = (last - first) if first is not None else 0
+    from pneumatic_rig.analysis.bag import ROS_DISTRO
+
     info = {
         'version': 8,
         'storage_identifier': 'sqlite3',
@@ -432,7 +436,9 @@ def _recover_sqlite3(bag: Path, storage_file: Path, out: Path | None) -> Recover
             }
         ],
         'custom_data': {CUSTOM_RECOVERED: 'rebuilt from an unfinished recording'},
-        'ros_distro': 'rosbags',
+        # version 8 keeps the QoS profiles as the storage holds them (a YAML string); Jazzy's
+        # rosbag2 reads version 8
+        'ros_distro': ROS_DISTRO,
     }
     tmp = target_dir / 'metadata.yaml.tmp'
     try:
