@@ -18,7 +18,11 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- rosbags, numba, tqdm: `pip install -r requirements.txt` subset (see README). -->
+  <exec_depend>python3-psutil</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- rosdep installs rosbags with pip (its key python3-rosbags-pip); the versions the tests
+       run with are pinned in requirements.txt (README, "With ROS 2"). -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

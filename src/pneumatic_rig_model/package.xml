@@ -9,6 +9,7 @@
 
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <!-- numba is not packaged by rosdep everywhere: `pip install numba==0.68.1` (see README). -->
 
   <test_depend>python3-pytest</test_depend>
