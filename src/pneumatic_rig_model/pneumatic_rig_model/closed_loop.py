@@ -25,6 +25,16 @@ messages, value for value, as the node graph (one core, two transports; the test
 * at one instant the timers run in the node graph's order: reference, plant, controller,
   driver (edge a, edge b, watchdog); a message is handled at the instant it is published.
 
+Two engines run this timeline (``ClosedLoop.run(engine=...)``): the Python callbacks of
+:class:`_Run` (the readable reference, and the engine for sensor faults or a controller other
+than :class:`RigController`), and the same callbacks compiled with numba
+(:mod:`.closed_loop_kernel`: the same order, the same float operations, no fastmath), which
+``auto`` picks wherever it covers the loop; ``test/test_closed_loop_engines.py`` holds the two
+to the same record, bit for bit. The kernel takes the reference values, the sensor noise and
+the plant parameters after each fault change precomputed (the noise is drawn for every plant
+tick of the run: a run whose plant fails early leaves the noise generators further on than the
+Python engine does; a run starts them again from the seed either way).
+
 Where the node graph differs, on purpose, from a loop without middleware: nothing. What the
 two bags still differ in is transport, not behaviour: ``/clock`` (the clock owner publishes
 every instant any timer was due; a ``simulate`` bag has one per sensor sample) and the
