@@ -212,22 +212,46 @@ def _median_step(t: NDArray[np.float64]) -> float:
     return float(np.median(steps)) if steps.size else math.inf
 
 
+Series = tuple[NDArray[np.float64], NDArray[np.float64]]
+"""A signal's (time, value) arrays."""
+Statistics = tuple[float, float, float, int]
+"""A difference's rms, maximum absolute value, mean and number of samples."""
+
+
 def _difference(
-    name: str,
-    unit: str,
-    a: tuple[NDArray[np.float64], NDArray[np.float64]],
-    b: tuple[NDArray[np.float64], NDArray[np.float64]],
-    window: tuple[float, float],
+    name: str, unit: str, a: Series, b: Series, window: tuple[float, float], *, held: bool
 ) -> SignalDifference:
-    """``b - a`` on a uniform grid over ``window`` and both series' spans (A's time)."""
-    (ta, ya), (tb, yb) = a, b
-    none = SignalDifference(name, unit, None, None, None, None, None, 0)
+    """``b - a`` over ``window`` and both series' spans (A's time).
+
+    Two sample-and-hold series (``held``) exactly, time-weighted between all their
+    changes; others on a uniform grid.
+    """
+    (ta, _), (tb, _) = a, b
     if ta.size == 0 or tb.size == 0:
-        return none
+        return SignalDifference(name, unit, None, None, None, None, None, 0)
     start = max(window[0], float(ta[0]), float(tb[0]))
-    end = min(window[1], float(ta[-1]), float(tb[-1]))
+    # a held value holds past its last sample
+    end = window[1] if held else min(window[1], float(ta[-1]), float(tb[-1]))
     if not end >= start:
-        return none
+        return SignalDifference(name, unit, None, None, None, None, None, 0)
+    rms, max_abs, mean, samples = (_held_statistics if held else _grid_statistics)(
+        a, b, start, end
+    )
+    return SignalDifference(
+        signal=name,
+        unit=unit,
+        rms=rms,
+        max_abs=max_abs,
+        mean=mean,
+        start_s=start,
+        end_s=end,
+        samples=samples,
+    )
+
+
+def _grid_statistics(a: Series, b: Series, start: float, end: float) -> Statistics:
+    """``b - a`` interpolated on a uniform grid over ``[start, end]``."""
+    (ta, ya), (tb, yb) = a, b
     step = min(_median_step(ta), _median_step(tb))
     span = end - start
     if not math.isfinite(step) or span <= 0.0:
@@ -236,34 +260,13 @@ def _difference(
         n = int(min(math.floor(span / step), MAX_GRID_POINTS - 1)) + 1
     grid = np.linspace(start, end, n) if n > 1 else np.array([start])
     diff = np.interp(grid, tb, yb) - np.interp(grid, ta, ya)
-    return SignalDifference(
-        signal=name,
-        unit=unit,
-        rms=float(np.sqrt(np.mean(diff**2))),
-        max_abs=float(np.max(np.abs(diff))),
-        mean=float(np.mean(diff)),
-        start_s=start,
-        end_s=end,
-        samples=int(grid.size),
-    )
+    rms = float(np.sqrt(np.mean(diff**2)))
+    return rms, float(np.max(np.abs(diff))), float(np.mean(diff)), int(grid.size)
 
 
-def _held_difference(
-    name: str,
-    unit: str,
-    a: tuple[NDArray[np.float64], NDArray[np.float64]],
-    b: tuple[NDArray[np.float64], NDArray[np.float64]],
-    window: tuple[float, float],
-) -> SignalDifference:
-    """``b - a`` of two sample-and-hold series, exact: time-weighted between all their changes."""
+def _held_statistics(a: Series, b: Series, start: float, end: float) -> Statistics:
+    """``b - a`` of two sample-and-hold series over ``[start, end]``, exact."""
     (ta, ya), (tb, yb) = a, b
-    none = SignalDifference(name, unit, None, None, None, None, None, 0)
-    if ta.size == 0 or tb.size == 0:
-        return none
-    start = max(window[0], float(ta[0]), float(tb[0]))
-    end = window[1]  # a held value holds past its last sample
-    if not end >= start:
-        return none
     inner = np.concatenate((ta, tb))
     points = np.unique(np.concatenate(([start], inner[(inner > start) & (inner < end)])))
 
@@ -279,16 +282,8 @@ def _held_difference(
         rms, mean = float(abs(diff[0])), float(diff[0])
     # an interval shorter than SIMULTANEOUS_S is two runs' change at the same instant
     lasting = weights >= SIMULTANEOUS_S
-    return SignalDifference(
-        signal=name,
-        unit=unit,
-        rms=rms,
-        max_abs=float(np.max(np.abs(diff[lasting]))) if lasting.any() else abs(float(diff[0])),
-        mean=mean,
-        start_s=start,
-        end_s=end,
-        samples=int(points.size),
-    )
+    max_abs = float(np.max(np.abs(diff[lasting]))) if lasting.any() else abs(float(diff[0]))
+    return rms, max_abs, mean, int(points.size)
 
 
 def compare_runs(
@@ -320,12 +315,13 @@ def compare_runs(
         overlap_start, min(run_a.end_time_s() - a0, run_b.end_time_s() - b0 - offset)
     )
     differences = [
-        (_held_difference if name == 'setpoint' else _difference)(
+        _difference(
             name,
             unit,
             (sa.t - a0, sa.y.astype(np.float64)),
             (sb.t - b0 - offset, sb.y.astype(np.float64)),
             (overlap_start, overlap_end),
+            held=name == 'setpoint',
         )
         for name, unit, sa, sb in _signals(run_a, run_b)
     ]
