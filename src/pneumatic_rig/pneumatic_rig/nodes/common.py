@@ -14,7 +14,7 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -43,6 +43,7 @@ __all__ = [
     'parameter_rules',
     'params_file_error',
     'reduce_timer_slack',
+    'reset_service',
     'run_node',
     'spin_node',
     'spin_nodes',
@@ -180,6 +181,25 @@ def on_clock_reset(node: Any, callback: Any) -> Any:
         min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=False
     )
     return clock.create_jump_callback(threshold, post_callback=post)
+
+
+def reset_service(node: Any, reset: Callable[[], str]) -> Any:
+    """The service ``~/reset`` (``std_srvs/srv/Trigger``) of ``node``, answered by ``reset``.
+
+    A call counts in ``node.callback_count``, then ``reset()`` restarts the node and returns
+    the answer's message (success), which is logged as ``reset: <message>``. Returns the
+    service.
+    """
+    from std_srvs.srv import Trigger
+
+    def on_reset(request: Trigger.Request, response: Trigger.Response) -> Any:
+        node.callback_count += 1
+        response.message = reset()
+        response.success = True
+        node.get_logger().info(f'reset: {response.message}')
+        return response
+
+    return node.create_service(Trigger, '~/reset', on_reset)
 
 
 # --------------------------------------------------------------------------- main()

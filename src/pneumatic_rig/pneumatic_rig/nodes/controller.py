@@ -60,13 +60,12 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64
-from std_srvs.srv import Trigger
 
 from ..configuration.node_parameters import CONTROLLER_PARAMETERS as SPECS
 from ..configuration.node_parameters import PID_SPECS
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
-from .common import fast_now_ns, on_clock_reset, run_node, stamp_ns
+from .common import fast_now_ns, on_clock_reset, reset_service, run_node, stamp_ns
 from .diagnostics import OK, WARN, NodeDiagnostics, Status
 from .node_statistics import NodeStatistics, SampleTiming
 from .qos import rig_qos
@@ -193,7 +192,7 @@ class Controller(Node):
             self.create_timer(self._period_s, self._on_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
-        self.create_service(Trigger, '~/reset', self._on_reset)
+        reset_service(self, self._on_reset)
         # samples, missed, rejected, restarts, saturated at the last status
         self._reported = (0, 0, 0, 0, 0)
         self.diagnostics = NodeDiagnostics(
@@ -367,14 +366,10 @@ class Controller(Node):
             f'clock jumped back to {now_ns * 1e-9:.6f} s: controller restarted'
         )
 
-    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+    def _on_reset(self) -> str:
         """``~/reset``: the PID and the sample grid restart (the last setpoint is kept)."""
-        self.callback_count += 1
         self._reset()
-        response.success = True
-        response.message = 'controller restarted (integrator cleared; the setpoint kept)'
-        self.get_logger().info(f'reset: {response.message}')
-        return response
+        return 'controller restarted (integrator cleared; the setpoint kept)'
 
     def _reset(self) -> None:
         self.resets += 1

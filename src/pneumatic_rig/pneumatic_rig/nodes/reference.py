@@ -32,13 +32,12 @@ from pneumatic_rig_model.reference import PROFILE_KINDS, Profile, reference_from
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Float64, Header
-from std_srvs.srv import Trigger
 
 from ..configuration.node_parameters import REFERENCE_PARAMETERS as SPECS
 from ..configuration.node_parameters import REFERENCE_SPECS
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
-from .common import fast_now_ns, on_clock_reset, run_node, stamp_ns
+from .common import fast_now_ns, on_clock_reset, reset_service, run_node, stamp_ns
 from .diagnostics import OK, WARN, NodeDiagnostics, Status
 from .node_statistics import NodeStatistics
 from .qos import latched_qos, rig_qos
@@ -94,7 +93,7 @@ class Reference(Node):
         self.create_timer(1.0 / self.get_parameter('publish_rate_hz').value, self._on_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
-        self.create_service(Trigger, '~/reset', self._on_reset)
+        reset_service(self, self._on_reset)
         self.diagnostics = NodeDiagnostics(
             self,
             'reference',
@@ -138,15 +137,11 @@ class Reference(Node):
         self._restart(now_ns)
         self.get_logger().warning(f'clock jumped back to {now_ns * 1e-9:.6f} s: profile restarted')
 
-    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+    def _on_reset(self) -> str:
         """``~/reset``: the profile restarts now (t = 0 now)."""
-        self.callback_count += 1
         now_ns = self._clock_ns()
         self._restart(now_ns)
-        response.success = True
-        response.message = f'profile restarted at {now_ns * 1e-9:.6f} s'
-        self.get_logger().info(f'reset: {response.message}')
-        return response
+        return f'profile restarted at {now_ns * 1e-9:.6f} s'
 
     def _restart(self, now_ns: int) -> None:
         self.resets += 1

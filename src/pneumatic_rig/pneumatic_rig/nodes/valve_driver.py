@@ -63,12 +63,11 @@ from pneumatic_rig_model.pwm import Pwm
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Bool, Float64
-from std_srvs.srv import Trigger
 
 from ..configuration.node_parameters import VALVE_DRIVER_PARAMETERS as SPECS
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
-from .common import fast_now_ns, on_clock_reset, run_node
+from .common import fast_now_ns, on_clock_reset, reset_service, run_node
 from .diagnostics import ERROR, OK, WARN, NodeDiagnostics, Status
 from .node_statistics import NodeStatistics
 from .qos import gate_qos, rig_qos
@@ -138,7 +137,7 @@ class ValveDriver(Node):
         self._watchdog = self.create_timer(self._timeout_s, self._on_watchdog)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
-        self.create_service(Trigger, '~/reset', self._on_reset)
+        reset_service(self, self._on_reset)
         self.commands_received = 0  # valid duty commands since the start or the last reset
         self._reported = (0, 0)  # rejected commands and skips at the last status
         self.diagnostics = NodeDiagnostics(
@@ -379,15 +378,11 @@ class ValveDriver(Node):
             f'clock jumped back to {now_ns * 1e-9:.6f} s: PWM restarted, valves de-energised'
         )
 
-    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+    def _on_reset(self) -> str:
         """``~/reset``: restart as if created now (gates off, waiting for commands)."""
-        self.callback_count += 1
         now_ns = self._clock_ns()
         self._restart(now_ns)
-        response.success = True
-        response.message = f'PWM restarted at {now_ns * 1e-9:.6f} s, valves de-energised'
-        self.get_logger().info(f'reset: {response.message}')
-        return response
+        return f'PWM restarted at {now_ns * 1e-9:.6f} s, valves de-energised'
 
     def _restart(self, now_ns: int) -> None:
         """As if created at ``now_ns``: the gates go off, and the driver waits for commands."""
