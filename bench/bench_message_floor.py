@@ -238,7 +238,13 @@ def _publish_take_us(
 TICK = (('JointState', 2, 1), ('FluidPressure', 3, 0), ('Float64', 4, 3), ('Clock', 1, 1))
 
 
-def api_costs(domain_id: int, messages: int = 20000) -> dict[str, dict[str, float]]:
+#: The message types a lockstep graph publishes, priced by :func:`api_costs`.
+API_KINDS = ('JointState', 'FluidPressure', 'Float64', 'Clock', 'Bool')
+
+
+def api_costs(
+    domain_id: int, messages: int = 20000, kinds: tuple[str, ...] = API_KINDS
+) -> dict[str, dict[str, float]]:
     """CPU [us] of the bare rclpy calls in one process: publish, take (deserialized), raw take."""
     import rclpy
     from pneumatic_rig.nodes.qos import rig_qos
@@ -257,7 +263,7 @@ def api_costs(domain_id: int, messages: int = 20000) -> dict[str, dict[str, floa
     node = rclpy.create_node('floor_api', context=context)
     costs: dict[str, dict[str, float]] = {}
     try:
-        for kind, _, _ in TICK:
+        for kind in kinds:
             msg_type, msg = samples[kind] if kind in samples else _message(kind)
             topic = f'/floor/api_{kind}'
             pub = node.create_publisher(msg_type, topic, rig_qos())

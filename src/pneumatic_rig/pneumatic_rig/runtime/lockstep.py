@@ -95,6 +95,21 @@ class _SubscriptionSlot:
         self.pending = 0  # messages published to it and not yet taken
 
 
+class _RecordSlot:
+    """A recorder's raw subscription: taken in bulk once per step into its recorder's batch."""
+
+    __slots__ = ('handle', 'msg_type', 'key', 'batch', 'pending', 'limit')
+
+    def __init__(self, subscription: Any, key: Any, batch: list[tuple[Any, bytes]]) -> None:
+        self.handle = subscription.handle
+        self.msg_type = subscription.msg_type
+        self.key = key
+        self.batch = batch
+        self.pending = 0
+        # drained at once when this many are waiting: the reader keeps the last `depth` only
+        self.limit = max(1, int(getattr(subscription.qos_profile, 'depth', 10) or 10) - 1)
+
+
 class LockstepExecutor:
     """A deterministic single-threaded executor for in-process lockstep runs.
 
@@ -110,46 +125,119 @@ class LockstepExecutor:
     Timers are called when ready (``rcl_timer_call``). Every ``sweep_every`` steps every
     subscription and service of every node is polled too, so messages from other processes
     and parameter service requests are served as well (with that latency).
+
+    ``record``: the recorders' :meth:`Recorder.batch_sink
+    <pneumatic_rig.runtime.recorder.Recorder.batch_sink>` pairs. Their raw subscriptions
+    get no callback per message: at the end of each step (:meth:`settle`), when every
+    callback of the instant has run, the messages published to them are taken in one go
+    (raw ``rcl_take``: the bytes that crossed Fast DDS) and each recorder writes its batch
+    at the step's time, as its callbacks would have logged them. Per topic the order and
+    the log times are those of a callback per message; only the interleaving of topics
+    within one instant in the file can differ.
     """
 
-    def __init__(self, nodes: Sequence[Node], *, sweep_every: int = 50) -> None:
+    def __init__(
+        self,
+        nodes: Sequence[Node],
+        *,
+        sweep_every: int = 50,
+        record: Sequence[tuple[Mapping[Any, Any], Callable[[list[tuple[Any, bytes]]], None]]] = (),
+    ) -> None:
         self.nodes = list(nodes)
         self.sweep_every = sweep_every
         self._queue: list[_SubscriptionSlot] = []
+        self._record_queue: list[_RecordSlot] = []
         self._slots: list[_SubscriptionSlot] = []
+        self._batches: list[tuple[list[tuple[Any, bytes]], Callable[..., None]]] = []
+        keys: dict[Any, tuple[Any, list[tuple[Any, bytes]]]] = {}
+        for subscription_keys, sink in record:
+            batch: list[tuple[Any, bytes]] = []
+            self._batches.append((batch, sink))
+            for subscription, key in subscription_keys.items():
+                keys[subscription] = (key, batch)
         by_topic: dict[str, list[_SubscriptionSlot]] = {}
+        record_by_topic: dict[str, list[_RecordSlot]] = {}
         for node in self.nodes:
             for subscription in node.subscriptions:
                 slot = _SubscriptionSlot(subscription)
-                self._slots.append(slot)
-                by_topic.setdefault(subscription.topic_name, []).append(slot)
+                self._slots.append(slot)  # the sweep takes strays of every subscription
+                if subscription in keys:
+                    record_by_topic.setdefault(subscription.topic_name, []).append(
+                        _RecordSlot(subscription, *keys[subscription])
+                    )
+                else:
+                    by_topic.setdefault(subscription.topic_name, []).append(slot)
         self.timers = [timer for node in self.nodes for timer in node.timers]
         self.services = [service for node in self.nodes for service in node.services]
         self.empty_takes = 0
         self._steps = 0
-        queue = self._queue
         for node in self.nodes:
             for publisher in node.publishers:
                 slots = by_topic.get(publisher.topic_name, [])
-                if slots:
-                    publisher.publish = self._wrap(publisher.publish, slots, queue)
+                recorded = record_by_topic.get(publisher.topic_name, [])
+                if slots or recorded:
+                    publisher.publish = self._wrap(publisher.publish, slots, recorded)
 
-    @staticmethod
     def _wrap(
+        self,
         publish: Callable[[Any], None],
         slots: list[_SubscriptionSlot],
-        queue: list[_SubscriptionSlot],
+        recorded: list[_RecordSlot],
     ) -> Callable[[Any], None]:
-        append = queue.append
+        append = self._queue.append
+        record_append = self._record_queue.append
+        drain = self._drain
+        if not recorded:
 
-        def publish_and_mark(msg: Any) -> None:
+            def publish_and_mark(msg: Any) -> None:
+                publish(msg)
+                for slot in slots:
+                    if not slot.pending:
+                        append(slot)
+                    slot.pending += 1
+
+            return publish_and_mark
+
+        def publish_mark_and_note(msg: Any) -> None:
             publish(msg)
             for slot in slots:
                 if not slot.pending:
                     append(slot)
                 slot.pending += 1
+            for record_slot in recorded:
+                if not record_slot.pending:
+                    record_append(record_slot)
+                record_slot.pending += 1
+                if record_slot.pending >= record_slot.limit:
+                    drain(record_slot)
 
-        return publish_and_mark
+        return publish_mark_and_note
+
+    def _drain(self, slot: _RecordSlot) -> None:
+        """Take the messages published to a recorder's ``slot`` into its recorder's batch."""
+        pending, slot.pending = slot.pending, 0
+        handle, msg_type, key, append = slot.handle, slot.msg_type, slot.key, slot.batch.append
+        with handle:
+            take = handle.take_message
+            for _ in range(pending):
+                msg_info = take(msg_type, True)
+                if msg_info is None:  # not delivered synchronously, or dropped
+                    self.empty_takes += 1
+                    return
+                append((key, msg_info[0]))
+
+    def _record(self) -> None:
+        """The step's messages to the recorders: taken, then written in one batch each."""
+        queue = self._record_queue
+        drain = self._drain
+        for slot in queue:
+            if slot.pending:
+                drain(slot)
+        queue.clear()
+        for batch, sink in self._batches:
+            if batch:
+                sink(batch)
+                batch.clear()
 
     def _take_all(self, slot: _SubscriptionSlot) -> int:
         """Take and handle every message of ``slot`` (until none is left)."""
@@ -231,6 +319,8 @@ class LockstepExecutor:
                     take_pending(queue.pop(0))
                 if not fired:
                     break
+        if self._record_queue:
+            self._record()
         self._steps += 1
         if self._steps % self.sweep_every == 0:
             self._sweep()
@@ -240,6 +330,93 @@ class LockstepExecutor:
 
     def shutdown(self) -> None:
         """Nothing to stop (the interface of the rclpy executors)."""
+
+
+class _TimerDue:
+    """The instant [ns] each timer of ``nodes`` is next due, asked of rcl only when it changed.
+
+    Under the lockstep executor a timer's next call time (absolute, in sim time) changes only
+    when it is called, reset or cancelled (sim time only goes forward): the due instants of
+    the timers not touched in a step are kept (rcl's ``time_until_next_call`` for every timer
+    every step otherwise). ``reset`` and ``cancel`` of each timer are wrapped to note the
+    change; a node that gained or lost timers is looked at again, and every
+    ``REFRESH_EVERY`` steps all of them are (a change this does not see, such as a new
+    ``timer_period_ns``, then applies from there).
+    """
+
+    REFRESH_EVERY = 50
+
+    def __init__(self, nodes: Sequence[Node]) -> None:
+        self.nodes = list(nodes)
+        self._sizes: list[int] = []
+        self._due: dict[Any, int | None] = {}  # timer -> next due [ns] (None: cancelled)
+        self._stale: set[Any] = set()
+        self._wrapped: set[int] = set()
+        self._steps = 0
+
+    def _wrap(self, timer: Any) -> None:
+        if id(timer) in self._wrapped:
+            return
+        self._wrapped.add(id(timer))
+        stale = self._stale
+        for name in ('reset', 'cancel'):
+            method = getattr(timer, name, None)
+            if method is None:
+                continue
+
+            def noted(method: Callable[[], Any] = method, timer: Any = timer) -> Any:
+                stale.add(timer)
+                return method()
+
+            try:
+                setattr(timer, name, noted)
+            except AttributeError:  # a timer class that refuses: never cached
+                self._wrapped.discard(id(timer))
+
+    def _look(self) -> None:
+        sizes = [len(getattr(node, '_timers', ())) for node in self.nodes]  # rclpy's list
+        self._steps += 1
+        if sizes != self._sizes or self._steps % self.REFRESH_EVERY == 0:
+            self._sizes = sizes
+            timers = [timer for node in self.nodes for timer in node.timers]
+            for timer in timers:
+                self._wrap(timer)
+            self._due = dict.fromkeys(timers)
+            self._stale.update(timers)  # in place: the wrappers hold this set
+
+    def called(self, timers: Sequence[Any] | None) -> None:
+        """``timers`` were called (or looked at) this step (None: any may have been)."""
+        if timers is None:
+            self._stale.update(self._due)
+        else:
+            self._stale.update(timers)
+
+    def earliest(self, now_ns: int) -> tuple[int | None, list[Any]]:
+        """The earliest due instant [ns] and the timers due then (as :meth:`Lockstep._due`)."""
+        self._look()
+        due = self._due
+        stale = self._stale
+        if stale:
+            for timer in stale:
+                if timer not in due:
+                    continue
+                left = timer.time_until_next_call()
+                due[timer] = None if left is None else now_ns + (left if left > 0 else 0)
+            stale.clear()
+            for timer in list(due):
+                if id(timer) not in self._wrapped:
+                    stale.add(timer)  # not cached: asked every step
+        best = None
+        timers: list[Any] = []
+        for timer, at in due.items():
+            if at is None:
+                continue
+            if best is None or at < best:
+                best = at
+                timers = [timer]
+            elif at == best:
+                timers.append(timer)
+        return best, timers
 
 
 def destroy_nodes(nodes: list[Node], context: Any) -> None:
@@ -423,7 +600,9 @@ class Lockstep:
                 for node in self._all_nodes:
                     self.executor.remove_node(node)
                 self.executor.shutdown()
-                self.lockstep_executor = LockstepExecutor(self._all_nodes)
+                self.lockstep_executor = LockstepExecutor(
+                    self._all_nodes, record=[r.batch_sink() for r in self.recorders]
+                )
             elif executor == 'single':
                 for node in self._all_nodes:
                     self.executor.remove_node(node)
@@ -436,6 +615,8 @@ class Lockstep:
             raise
         self._now_ns = 0
         self._clock_msg = Clock()
+        # the lockstep executor calls timers only when told: their due instants can be kept
+        self._timer_due = _TimerDue(self._stepped) if self.lockstep_executor is not None else None
 
     @property
     def now_ns(self) -> int:
@@ -598,6 +779,8 @@ class Lockstep:
 
     def _due(self) -> tuple[int | None, list[Any]]:
         """The earliest due instant [ns] of the stepped nodes' timers and the timers due then."""
+        if self._timer_due is not None:
+            return self._timer_due.earliest(self._now_ns)
         best = None
         timers: list[Any] = []
         now = self._now_ns
@@ -616,7 +799,10 @@ class Lockstep:
     def settle(self, due_timers: Sequence[Any] | None = None) -> int:
         """Spin until idle (see the module docstring); return the number of spins."""
         if self.lockstep_executor is not None:
-            return self.lockstep_executor.settle(due_timers)
+            spins = self.lockstep_executor.settle(due_timers)
+            if self._timer_due is not None:
+                self._timer_due.called(due_timers)
+            return spins
         spin_once = self.executor.spin_once
         activity = self._activity
         # the /clock deliveries just queued: handled by callbacks we do not count (TimeSource)

@@ -43,7 +43,8 @@ import importlib
 import json
 import re
 import sqlite3
-from collections.abc import Callable, Iterable, Mapping
+import struct
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -80,6 +81,10 @@ __all__ = [
 _STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 _INFINITE = QosTime(9223372036, 854775807)
 _INFINITE_NS = 9223372036854775807
+#: An MCAP message record's head: opcode, record length, channel, sequence, log and publish time.
+_MCAP_MESSAGE = struct.Struct('<BQHIQQ')
+_MCAP_MESSAGE_HEAD = _MCAP_MESSAGE.size - 9  # the record length counts from the channel on
+_MCAP_CHUNK_BYTES = 2**20  # rosbags closes a chunk once it has more than that
 #: What a bag write raises when the disk is full (or fails otherwise): the OS's error (MCAP
 #: and the metadata) or sqlite's (sqlite3 storage).
 WRITE_ERRORS = (OSError, sqlite3.Error)
@@ -256,6 +261,7 @@ class Recorder:
         for key, value in (custom_data or {}).items():
             self._writer.set_custom_data(key, str(value))
         self._writer.open()
+        self._mcap = self._fast_mcap()
         self._closed = False
         #: messages per topic on disk at the last :meth:`flush` (at least that much is readable)
         self.flushed_counts: dict[str, int] = {}
@@ -332,8 +338,8 @@ class Recorder:
         """(Re)create the subscription of ``topic`` with this QoS (the bag connection stays)."""
         if topic.subscription is not None:
             self.node.destroy_subscription(topic.subscription)
-        write, now_ns, counts, connection, name, window = (
-            self._writer.write,
+        write_many, now_ns, counts, connection, name, window = (
+            self.write_many,
             self._now_ns,
             self.counts,
             topic.connection,
@@ -345,7 +351,7 @@ class Recorder:
             t_ns = now_ns()
             if window[0] <= t_ns <= window[1]:
                 counts[name] += 1
-                write(connection, t_ns, data)
+                write_many(connection, t_ns, (data,))
 
         qos = (
             rig_qos(depth)
@@ -361,6 +367,114 @@ class Recorder:
     @property
     def message_count(self) -> int:
         return sum(self.counts.values())
+
+    # -- batched writes ----------------------------------------------------------------
+    def _fast_mcap(self) -> Any:
+        """rosbags' MCAP storage if :meth:`write_many` may write into its chunks, else None."""
+        storage = getattr(self._writer, 'storage', None)
+        if (
+            type(storage).__name__ != 'McapWriter'
+            or getattr(storage, 'compression', None) != ''
+            or getattr(self._writer.compression_mode, 'name', '') != 'NONE'
+            or not all(hasattr(storage, a) for a in ('chunk', 'channel_stats', 'close_chunk'))
+        ):
+            return None
+        return storage
+
+    def write_many(self, connection: Any, t_ns: int, datas: Sequence[bytes]) -> None:
+        """Write the serialized messages ``datas`` of one connection, all logged at ``t_ns``.
+
+        The same bytes, chunks and indexes as rosbags' ``Writer.write`` one message at a time
+        (MCAP: the message records are packed here, in one pass; sqlite3 or compressed: one
+        ``Writer.write`` each). Not windowed, not counted (:meth:`batch_sink` is).
+        """
+        storage = self._mcap
+        if storage is None:
+            write = self._writer.write
+            for data in datas:
+                write(connection, t_ns, data)
+            return
+        cid = connection.id
+        count = len(datas)
+        self._writer.counts[cid] += count
+        storage.channel_stats[cid] += count
+        if t_ns < storage.message_start_time:
+            storage.message_start_time = t_ns
+        if t_ns > storage.message_end_time:
+            storage.message_end_time = t_ns
+        pack, head = _MCAP_MESSAGE.pack, _MCAP_MESSAGE_HEAD
+        left = count
+        for data in datas:
+            chunk = storage.chunk
+            if t_ns < chunk.message_start_time:
+                chunk.message_start_time = t_ns
+            if t_ns > chunk.message_end_time:
+                chunk.message_end_time = t_ns
+            bio = chunk.bio
+            chunk.msgs[cid].append((t_ns, bio.tell()))
+            bio.write(pack(5, head + len(data), cid, 0, t_ns, t_ns))
+            bio.write(data)
+            left -= 1
+            if bio.tell() > _MCAP_CHUNK_BYTES:
+                storage.close_chunk()
+
+    def batch_sink(self) -> tuple[dict[Any, Any], Callable[[list[tuple[Any, bytes]]], None]]:
+        """For callers that take the raw messages themselves (the lockstep executor, each step).
+
+        Returns ``(keys, sink)``: ``keys`` maps each topic's subscription to its key; ``sink``
+        records a list of ``(key, serialized message)`` taken just now, in that order: logged
+        at the node's time of the call, windowed and counted as the subscription's callback
+        would, the MCAP records packed in one pass (:meth:`write_many`).
+        """
+        keys = {
+            topic.subscription: (topic.name, topic.connection)
+            for topic in self.topics.values()
+            if topic.subscription is not None
+        }
+        now_ns, counts, window = self._now_ns, self.counts, self.window
+        writer = self._writer
+
+        def sink(items: list[tuple[Any, bytes]]) -> None:
+            t_ns = now_ns()
+            if not window[0] <= t_ns <= window[1]:
+                return
+            storage = self._mcap
+            if storage is None:
+                for (name, connection), data in items:
+                    counts[name] += 1
+                    writer.write(connection, t_ns, data)
+                return
+            if t_ns < storage.message_start_time:
+                storage.message_start_time = t_ns
+            if t_ns > storage.message_end_time:
+                storage.message_end_time = t_ns
+            channel_stats, writer_counts = storage.channel_stats, writer.counts
+            pack, head = _MCAP_MESSAGE.pack, _MCAP_MESSAGE_HEAD
+            chunk = storage.chunk
+            if t_ns < chunk.message_start_time:
+                chunk.message_start_time = t_ns
+            if t_ns > chunk.message_end_time:
+                chunk.message_end_time = t_ns
+            bio, index = chunk.bio, chunk.msgs
+            fresh = False  # a chunk just opened: its times are those of its first message
+            for (name, connection), data in items:
+                if fresh:
+                    chunk.message_start_time = chunk.message_end_time = t_ns
+                    fresh = False
+                counts[name] += 1
+                cid = connection.id
+                writer_counts[cid] += 1
+                channel_stats[cid] += 1
+                index[cid].append((t_ns, bio.tell()))
+                bio.write(pack(5, head + len(data), cid, 0, t_ns, t_ns))
+                bio.write(data)
+                if bio.tell() > _MCAP_CHUNK_BYTES:
+                    storage.close_chunk()
+                    chunk = storage.chunk
+                    bio, index = chunk.bio, chunk.msgs
+                    fresh = True
+
+        return keys, sink
 
     # -- recording without an executor -------------------------------------------------
     def take_all(self) -> int:
