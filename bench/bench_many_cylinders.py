@@ -26,8 +26,19 @@ node writes its counts at exit. R holds real time when, over the window:
 * no process died.
 
 Rates are tried upwards (``--rates``) until two in a row fail; the highest that held is reported.
-Below 100 Hz the PI gains of P1 (tuned at 1 kHz) no longer settle the step: not a real-time
-limit. Messages per second: published by all nodes in the window (``msgs_published_per_s``) and
+Gains scaled to the rate: the rig's PI gains are continuous-time (``pid.p`` in u/m, ``pid.i`` in
+u/(m s), no derivative term) and the discrete PID integrates with h = the sample period 1 / R,
+so the per-sample integral gain i h scales with the rate and the loop is the same continuous
+controller at every R (no retuning); the pressure filter's cut-off is min(50 Hz, R / 4), below
+Nyquist. Below 100 Hz that controller no longer settles the step: a control limit, not a
+real-time one.
+
+``--floor``: first measure bench_message_floor's per-message costs in this run and report, for
+each highest rate, the graph's CPU per message published (``cpu_us_per_message``: every
+process's CPU over the window / messages published) against that floor's
+(``floor_us_per_message``: the same N and R's messages and timer callbacks at the bare costs).
+
+Messages per second: published by all nodes in the window (``msgs_published_per_s``) and
 delivered to a subscriber (``msgs_delivered_per_s``: encoder, duty cycles, gates and setpoints
 have one; pressures, supply and piston/state have none here). CPU: % of one core per process over
 the window.
@@ -52,6 +63,7 @@ import psutil
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 from _common import bench_parser
+from bench_message_floor import many_cylinders_floor
 from pneumatic_rig.configuration.params_file import node_parameters, write_node_params_file
 from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.runtime.environment import loopback_environment
@@ -276,6 +288,10 @@ def evaluate(
         'msgs_published_per_s': round(published / window),
         'msgs_delivered_per_s': round(delivered / window),
         'cpu_percent': cpu,
+        # the graph's CPU (every process, % of one core -> us per s) per message published
+        'cpu_us_per_message': round(sum(cpu.values()) * 1e4 / published * window, 2)
+        if published and cpu
+        else None,
         'loadavg_1min': round(os.getloadavg()[0], 2),
     }
 
@@ -304,7 +320,25 @@ def main(argv: list[str] | None = None) -> int:
         help='the plants publish every topic (default: publish_only_subscribed, the topics a '
         'subscriber listens to: the encoder for position control)',
     )
+    parser.add_argument(
+        '--floor',
+        action='store_true',
+        help="measure bench_message_floor's per-message costs first (in this run) and price "
+        "each highest rate's messages at them (the graph's CPU per message against the floor's)",
+    )
+    parser.add_argument('--floor-seconds', type=float, default=4.0)
     args = parser.parse_args(argv)
+    floor_costs = None
+    if args.floor:
+        import argparse as _argparse
+
+        from bench_message_floor import measure as measure_floor
+
+        floor_costs = measure_floor(
+            _argparse.Namespace(
+                domain_id=args.domain_id, topics=20, rate=250.0, seconds=args.floor_seconds
+            )
+        )
     signal.signal(
         signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum)
     )  # children stopped on the way out
@@ -340,9 +374,26 @@ def main(argv: list[str] | None = None) -> int:
                     'msgs_published_per_s': result['msgs_published_per_s'],
                     'msgs_delivered_per_s': result['msgs_delivered_per_s'],
                     'cpu_percent': result['cpu_percent'],
+                    'cpu_us_per_message': result['cpu_us_per_message'],
+                    'max_final_error_mm': result['max_final_error_mm'],
                 }
+                if floor_costs is not None:
+                    floor = many_cylinders_floor(floor_costs, count, rate)
+                    best[way][count]['floor_us_per_message'] = round(
+                        floor['total'] * 1e4 / floor['messages_per_s'], 2
+                    )
+                    best[way][count]['floor_ratio'] = (
+                        round(
+                            result['cpu_us_per_message']
+                            / best[way][count]['floor_us_per_message'],
+                            2,
+                        )
+                        if result['cpu_us_per_message']
+                        else None
+                    )
     summary = {
         'highest_rate_holding_real_time': best,
+        'floor_costs': floor_costs,
         'layout': args.layout,
         'rig_processes': args.rig_processes,
         'all_topics': args.all_topics,
