@@ -18,31 +18,36 @@ so a ``simulate`` bag has none; and, with faults, the plant node's ``/fault_even
 a ``simulate`` bag does not carry as a topic (the loop keeps them: ``LoopRecord.fault_events``).
 
 Test time: a lockstep run costs about half a second of CPU per simulated second here, so a
-scenario longer than ``COMPARED_S`` is compared over its first ``COMPARED_S`` seconds (the
-120 s ones: their first step at 20 s included; any difference in the mechanics shows within
-the first PWM periods and grows from there); set
-``PNEUMATIC_RIG_MODES_FULL=1`` to compare the whole scenario. One test per scenario, so the
-parallel workers spread them.
+scenario is compared up to :data:`AFTER_S` after the last of its first reference change and
+its faults' ends (at least :data:`AT_LEAST_S`): the start, a step response, every fault's start
+and end (any difference in the mechanics shows within the first PWM periods and grows from
+there); set ``PNEUMATIC_RIG_MODES_FULL=1`` to compare the whole scenario. One test per
+scenario, so the parallel workers spread them.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 from pneumatic_rig.analysis.bag import read_bag, write_bag
 from pneumatic_rig.analysis.metrics import compute_metrics
-from pneumatic_rig.configuration.scenario import available_scenarios, load_scenario
+from pneumatic_rig.configuration.scenario import Scenario, available_scenarios, load_scenario
+from pneumatic_rig.nodes.reference import build_profile
 from pneumatic_rig.runtime.graph_runner import run_scenario_graph
 from pneumatic_rig.runtime.simulation import simulate_scenario
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-#: Scenarios longer than this [s] are compared over this long (PNEUMATIC_RIG_MODES_FULL=1: all).
-COMPARED_S = 25.0
+#: Compared up to this long [s] after the first reference change and the faults' ends ...
+AFTER_S = 1.5
+#: ... and at least this long [s] (PNEUMATIC_RIG_MODES_FULL=1: the whole scenario).
+AT_LEAST_S = 3.0
 #: Metrics that measure the computer, not the rig.
 WALL_CLOCK_METRICS = ('wall_time_s', 'real_time_factor')
 #: Topics compared in part (see the module docstring).
@@ -81,11 +86,23 @@ def _piston(messages: list[tuple[int, bytes]]) -> list[tuple]:
     return out
 
 
-def _compared(name: str):  # noqa: ANN202
+def _first_change_s(scenario: Scenario) -> float:
+    """When the reference first leaves its value at t = 0 [s] (on the 1 ms grid; 0: never)."""
+    profile = build_profile(scenario.nodes['reference'], source=str(scenario.path))
+    start = profile.value(0.0)
+    times = np.arange(0.0, scenario.duration_s, 1e-3)
+    changed = np.flatnonzero([profile.value(float(t)) != start for t in times])
+    return float(times[changed[0]]) if changed.size else 0.0
+
+
+def _compared(name: str) -> Scenario:
     scenario = load_scenario(name)
-    if os.environ.get('PNEUMATIC_RIG_MODES_FULL') != '1' and scenario.duration_s > COMPARED_S:
-        scenario = dataclasses.replace(scenario, duration_s=COMPARED_S)
-    return scenario
+    if os.environ.get('PNEUMATIC_RIG_MODES_FULL') == '1':
+        return scenario
+    ends = [f.end_s for f in scenario.faults if math.isfinite(f.end_s)]
+    ends += [f.start_s for f in scenario.faults if not math.isfinite(f.end_s)]
+    horizon = max(AT_LEAST_S, max([_first_change_s(scenario), *ends]) + AFTER_S)
+    return dataclasses.replace(scenario, duration_s=min(scenario.duration_s, horizon))
 
 
 @pytest.mark.slow
