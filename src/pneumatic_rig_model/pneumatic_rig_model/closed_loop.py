@@ -90,6 +90,33 @@ def timer_period_ns(period_s: float) -> int:
     return int(float(period_s) * 1e9)
 
 
+def read_sensors(
+    sensors: SensorSuite,
+    faults: SensorFaults,
+    faulted: tuple[str, ...],
+    t_s: float,
+    x: float,
+    pa: float,
+    pb: float,
+) -> tuple[list[float], list[bool]]:
+    """One sample of the channels (:data:`CHANNELS`), shared with the plant node.
+
+    The sensors read the position ``x`` [m] and the pressures ``pa``, ``pb`` [Pa]; the
+    faults of the ``faulted`` channels apply at ``t_s`` [s] (the faults' time). Returns the
+    readings and whether each is valid (published).
+    """
+    readings = [sensors.position.read(x), sensors.pressure_a.read(pa), sensors.pressure_b.read(pb)]
+    valid = [True, True, True]
+    if faulted:
+        times = np.array([t_s])
+        for channel in faulted:
+            column = CHANNELS.index(channel)
+            value, ok = faults.apply(channel, times, np.array([readings[column]]))
+            readings[column] = float(value[0])
+            valid[column] = bool(ok[0])
+    return readings, valid
+
+
 @dataclass
 class SampleGrid:
     """The sample grid of a sensor-triggered controller (integer ns), shared with the node.
@@ -377,20 +404,9 @@ class _Run:
         if not (math.isfinite(x) and math.isfinite(pa) and math.isfinite(pb)):
             self.failed = True  # the node stops publishing
             return
-        sensors = self.sensors
-        readings = [
-            sensors.position.read(x),
-            sensors.pressure_a.read(pa),
-            sensors.pressure_b.read(pb),
-        ]
-        valid = [True, True, True]
-        if self.faulted:
-            t_s = np.array([now_ns / 1e9])
-            for channel in self.faulted:
-                column = CHANNELS.index(channel)
-                value, ok = self.sensor_faults.apply(channel, t_s, np.array([readings[column]]))
-                readings[column] = float(value[0])
-                valid[column] = bool(ok[0])
+        readings, valid = read_sensors(
+            self.sensors, self.sensor_faults, self.faulted, now_ns / 1e9, x, pa, pb
+        )
         supply = float(self.array.plants[0].parameters.supply_pressure_pa)
         self.samples.append((now_ns, *readings, *valid, supply, x, v, s[S_FORCE]))
         # the controller's subscriptions
@@ -492,10 +508,7 @@ class _Run:
         if not late:
             return
         for valve in late:
-            pwm = self.pwm[valve]
-            duty = pwm.duty_cycle
-            pwm.reset(max(now_s, pwm.t_now_s))
-            pwm.set_duty_cycle(duty)
+            self.pwm[valve].skip_to(now_s)
             self.scheduled[valve] = None
             self.schedule(valve, now_s, now_ns)
         self.publish_states(now_ns)

@@ -187,6 +187,16 @@ class Pwm:
         self._duty = 0.0
         self._latched_duty = 0.0
 
+    def skip_to(self, t_s: float) -> None:
+        """Go on at ``t_s`` [s] (:attr:`t_now_s` if later) without the edges on the way.
+
+        After a clock jump or a stall: :meth:`reset` there with the duty register kept, so
+        the gate is off until the duty applies from the next period start.
+        """
+        duty = self._duty
+        self.reset(max(t_s, self._t_now))
+        self.set_duty_cycle(duty)
+
     def advance(self, t_end_s: float) -> list[tuple[float, bool]]:
         """Advance to ``t_end_s`` [s] and return the gate edges on the way.
 

@@ -202,6 +202,17 @@ def test_reset_arms_the_generator_at_its_time() -> None:
     assert pwm.advance(0.21) == [(pytest.approx(0.203), False), (pytest.approx(0.21), True)]
 
 
+def test_skip_to_keeps_the_duty_for_the_next_period_start() -> None:
+    pwm = Pwm(0.01)
+    pwm.set_duty_cycle(0.5)
+    pwm.advance(0.0021)  # on since 0
+    pwm.skip_to(0.1234)  # no edges on the way, the gate off
+    assert (pwm.t_now_s, pwm.gate, pwm.duty_cycle) == (0.1234, False, 0.5)
+    assert pwm.advance(0.131) == [(pytest.approx(0.13), True)]
+    pwm.skip_to(0.05)  # never backwards: at t_now_s
+    assert (pwm.t_now_s, pwm.gate, pwm.duty_cycle) == (0.131, False, 0.5)
+
+
 def test_periods_before_phase_exist() -> None:
     # periods start at phase_s + k * period_s for every integer k, also k < 0
     pwm = Pwm(0.01, phase_s=0.0125)

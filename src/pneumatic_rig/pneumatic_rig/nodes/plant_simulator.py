@@ -91,6 +91,7 @@ from typing import Any
 
 import numpy as np
 import yaml
+from pneumatic_rig_model.closed_loop import CHANNELS, read_sensors
 from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.faults import (
     FAULT_PARAMETER_KEYS,
@@ -141,7 +142,6 @@ NODE_NAME = 'plant_simulator'
 JOINT_NAME = 'piston'
 #: Joints of ``piston/state``: the piston, then the spool openings of the two valves.
 STATE_JOINTS = (JOINT_NAME, 'valve_a', 'valve_b')
-CHANNELS = ('position', 'pressure_a', 'pressure_b')
 #: A piston this close to either end of the stroke is at the end stop [m] (1 um: the encoder
 #: pitches of the rigs are 5 um and more, so a reading cannot tell closer).
 ENDSTOP_M = 1.0e-6
@@ -732,7 +732,7 @@ class PlantSimulator(Node):
         self.samples += 1
         states = self._states
         published = self.statistics.published
-        t_s = None
+        t_s = (now_ns - self._origin_ns) / 1e9  # the faults' time
         for cyl in self.cylinders:
             s = states[cyl.index].tolist()  # Python floats in one call
             x, v, pa, pb = s[S_POSITION], s[S_VELOCITY], s[S_PRESSURE_A], s[S_PRESSURE_B]
@@ -743,21 +743,9 @@ class PlantSimulator(Node):
                     )
                 cyl.failed = True
                 continue
-            sensors = cyl.sensors
-            readings = [
-                sensors.position.read(x),
-                sensors.pressure_a.read(pa),
-                sensors.pressure_b.read(pb),
-            ]
-            valid = [True, True, True]
-            if cyl.faulted_channels:
-                if t_s is None:
-                    t_s = np.array([(now_ns - self._origin_ns) / 1e9])
-                for channel in cyl.faulted_channels:
-                    column = CHANNELS.index(channel)
-                    value, ok = cyl.sensor_faults.apply(channel, t_s, np.array([readings[column]]))
-                    readings[column] = float(value[0])
-                    valid[column] = bool(ok[0])
+            readings, valid = read_sensors(
+                cyl.sensors, cyl.sensor_faults, cyl.faulted_channels, t_s, x, pa, pb
+            )
             keys = cyl.keys
             wanted = cyl.wanted  # the sensors are read every sample all the same (filter states)
             if valid[0] and wanted[0]:

@@ -181,10 +181,7 @@ class ValveDriver(Node):
         if not late:
             return
         for valve in late:
-            pwm = self.pwm[valve]
-            duty = pwm.duty_cycle
-            pwm.reset(max(now_s, pwm.t_now_s))
-            pwm.set_duty_cycle(duty)
+            self.pwm[valve].skip_to(now_s)
             self._scheduled_s[valve] = None
             self._schedule(valve, now_s)
         skipped_s = max(late.values())
