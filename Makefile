@@ -24,6 +24,11 @@ $(STAMP): requirements.txt src/pneumatic_rig_model/setup.py src/pneumatic_rig/se
 	$(VPY) -m pip install --quiet --upgrade pip
 	$(VPY) -m pip install --quiet -r requirements.txt
 	$(VPY) -m pip install --quiet --no-deps -e src/pneumatic_rig_model -e src/pneumatic_rig
+	@# compile the numba kernels once into their cache (about 30 s), so that no first run and
+	@# no test worker pays for it
+	$(VPY) -c "from pneumatic_rig.configuration.scenario import load_scenario; \
+	  from pneumatic_rig.runtime.simulation import simulate_scenario; \
+	  s = load_scenario('laship_step_2mm'); s.duration_s = 0.05; simulate_scenario(s)"
 	touch $(STAMP)
 
 demo: setup
