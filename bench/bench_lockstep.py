@@ -125,8 +125,11 @@ def measure(
     }
 
 
-def _stats(values: list[float]) -> dict[str, float]:
-    return {'min': round(min(values), 1), 'median': round(statistics.median(values), 1)}
+def _stats(values: list[float], digits: int = 1) -> dict[str, float]:
+    return {
+        'min': round(min(values), digits),
+        'median': round(statistics.median(values), digits),
+    }
 
 
 def summarise(rows: list[dict], api: dict | None, write_us: float | None) -> dict[str, Any]:
@@ -153,8 +156,8 @@ def summarise(rows: list[dict], api: dict | None, write_us: float | None) -> dic
                 )
             ]
             entry['recorded_over_unrecorded'] = {
-                'wall': _stats([p[0] for p in pairs]) | {'of_medians': 0.0},
-                'cpu': _stats([p[1] for p in pairs]),
+                'wall': _stats([p[0] for p in pairs], 3) | {'of_medians': 0.0},
+                'cpu': _stats([p[1] for p in pairs], 3),
             }
             entry['recorded_over_unrecorded']['wall']['of_medians'] = round(
                 entry['recorded']['us_per_tick']['median']
