@@ -18,6 +18,18 @@ from .parameter_reader import ParameterReader
 WIRINGS = ('three_way_per_chamber', 'inlet_outlet_chamber_a')
 STUCK_STATES = ('none', 'energised', 'de_energised')
 FLOW_LAWS = ('iso6358', 'orifice')
+#: The groups of keys (prefixes) of the plant's physics: with ``pneumatics.`` and ``initial.``
+#: every key the plant reads.
+PHYSICS_GROUPS = (
+    'cylinder.',
+    'gas.',
+    'valve_a.',
+    'valve_b.',
+    'flow_control_a.',
+    'flow_control_b.',
+    'friction.',
+    'load.',
+)
 
 
 @dataclass(frozen=True)
@@ -149,20 +161,7 @@ class PlantParameters:
         params = with_datasheet_geometry(params, source=source)
         reader = ParameterReader(params, source=source)
         plant = _read_plant(reader)
-        reader.refuse_unknown(
-            (
-                'cylinder.',
-                'gas.',
-                'valve_a.',
-                'valve_b.',
-                'flow_control_a.',
-                'flow_control_b.',
-                'friction.',
-                'load.',
-                'pneumatics.',
-                'initial.',
-            )
-        )
+        reader.refuse_unknown((*PHYSICS_GROUPS, 'pneumatics.', 'initial.'))
         return plant
 
 

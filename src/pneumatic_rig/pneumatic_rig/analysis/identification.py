@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from pneumatic_rig_model.errors import ConfigError
-from pneumatic_rig_model.plant_parameters import PlantParameters
+from pneumatic_rig_model.plant_parameters import PHYSICS_GROUPS, PlantParameters
 from pneumatic_rig_model.replay import (
     CHANNELS,
     ENCODER_OFFSET_PITCHES,
@@ -98,14 +98,7 @@ MIN_SIGMA = {'position': 1e-6, 'pressure_a': 10.0, 'pressure_b': 10.0}
 #: The plant parameters a fit may change (flat keys of the plant_simulator section): the
 #: physics, not the sensors, rates, seed, start state or integration step.
 FIT_PREFIXES = (
-    'cylinder.',
-    'gas.',
-    'valve_a.',
-    'valve_b.',
-    'flow_control_a.',
-    'flow_control_b.',
-    'friction.',
-    'load.',
+    *PHYSICS_GROUPS,
     'pneumatics.laminar_ratio',
     'supply_pressure_pa',
     'ambient_pressure_pa',
