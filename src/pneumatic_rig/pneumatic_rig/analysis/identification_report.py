@@ -26,6 +26,7 @@ from pneumatic_rig.analysis.identification import (
 __all__ = ['plot_fit', 'plot_replay', 'replay_table', 'report_markdown', 'fit_table']
 
 _SCALE = {'position': (1e3, 'mm'), 'pressure_a': (1e-5, 'bar'), 'pressure_b': (1e-5, 'bar')}
+_PRESSURES = ('pressure_a', 'pressure_b')
 _LABEL = {'position': 'position', 'pressure_a': 'chamber a', 'pressure_b': 'chamber b'}
 
 
@@ -55,7 +56,11 @@ def _panels(
     channels: Sequence[str],
     title: str,
     path: Path,
-) -> Path:
+) -> list[Path]:
+    """Recorded vs ``curves``, a panel for each of ``channels`` recorded; none: no plot, ``[]``."""
+    channels = [c for c in channels if c in recording.readings]
+    if not channels:
+        return []
     t = recording.sample_time_s
     fig, axes = _figure(len(channels), title)
     for ax, channel in zip(axes, channels, strict=True):
@@ -69,7 +74,7 @@ def _panels(
         ax.grid(alpha=0.3)
         ax.legend(loc='best', fontsize=8)
     axes[-1].set_xlabel('time from the first reading [s]')
-    return _save(fig, path)
+    return [_save(fig, path)]
 
 
 def plot_replay(recording: Recording, predicted: np.ndarray, out_dir: Path) -> list[Path]:
@@ -96,17 +101,13 @@ def plot_replay(recording: Recording, predicted: np.ndarray, out_dir: Path) -> l
         ax_err.set_xlabel('time from the first reading [s]')
         ax_err.grid(alpha=0.3)
         paths.append(_save(fig, out_dir / 'replay_position.png'))
-    pressures = [c for c in ('pressure_a', 'pressure_b') if c in recording.readings]
-    if pressures:
-        paths.append(
-            _panels(
-                recording,
-                curves,
-                pressures,
-                f'replay of {recording.name}: chamber pressures',
-                out_dir / 'replay_pressures.png',
-            )
-        )
+    paths += _panels(
+        recording,
+        curves,
+        _PRESSURES,
+        f'replay of {recording.name}: chamber pressures',
+        out_dir / 'replay_pressures.png',
+    )
     return paths
 
 
@@ -121,28 +122,22 @@ def plot_fit(identification: Identification, out_dir: Path) -> list[Path]:
         ),
         ('after the fit', identification.predicted_after, {'color': 'tab:red', 'lw': 0.9}),
     ]
-    paths = []
-    if 'position' in rec.readings:
-        paths.append(
-            _panels(
-                rec,
-                curves,
-                ['position'],
-                f'identification from {rec.name}: position',
-                out_dir / 'fit_position.png',
-            )
-        )
-    pressures = [c for c in ('pressure_a', 'pressure_b') if c in rec.readings]
-    if pressures:
-        paths.append(
-            _panels(
-                rec,
-                curves,
-                pressures,
-                f'identification from {rec.name}: chamber pressures',
-                out_dir / 'fit_pressures.png',
-            )
-        )
+    paths = [
+        *_panels(
+            rec,
+            curves,
+            ['position'],
+            f'identification from {rec.name}: position',
+            out_dir / 'fit_position.png',
+        ),
+        *_panels(
+            rec,
+            curves,
+            _PRESSURES,
+            f'identification from {rec.name}: chamber pressures',
+            out_dir / 'fit_pressures.png',
+        ),
+    ]
     channels = [c for c in CHANNELS if c in rec.readings]
     err = errors_of(rec, identification.predicted_after)
     fig, axes = _figure(len(channels), f'residuals after the fit ({rec.name}), / sensor noise std')
