@@ -370,8 +370,11 @@ def run_processes(
                                 f'no message on {", ".join(silent)} {FIRST_COMMAND_S} s after '
                                 f'the start (logs in {log_dir})'
                             )
-                for _ in range(4):  # what was sent before the end and is still on its way
-                    executor.spin_once(timeout_sec=0.01)
+                # what was sent before the end and is still on its way (stamped samples are
+                # kept by their stamp: the recorder's window)
+                drain_until = time.monotonic() + 0.5
+                while time.monotonic() < drain_until:
+                    executor.spin_once(timeout_sec=0.05)
             result.run_s = time.monotonic() - t_run
             executor.shutdown()
             if external is not None and external.poll() is None:

@@ -10,7 +10,10 @@ built from the rclpy message class for types it does not know), so ``ros2 bag``,
 the mcap library and our :func:`~pneumatic_rig.analysis.bag.read_bag` decode the bag. Log
 time = the receive time in the recording node's ROS time (sim time in lockstep). Nothing
 is deserialised. :attr:`Recorder.window` limits what is written to a span of log time (a
-run of separate processes: from its start for the scenario's duration).
+run of separate processes: from its start for the scenario's duration); a stamped message
+taken within :data:`LATE_SAMPLE_NS` of the window's start or after its end is deserialised,
+and its stamp decides (a sample of before the start taken late by a busy recorder is left
+out, one of before the end taken after it kept).
 
 The plant's ``fault_events`` (latched) are not a bag topic: the recorder subscribes to them
 under its namespace and writes what it received into the bag's metadata at :meth:`close`
@@ -51,6 +54,7 @@ from typing import Any
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rosbags.interfaces import (
     Qos,
     QosDurability,
@@ -66,7 +70,7 @@ from std_msgs.msg import String
 from pneumatic_rig.analysis import topics as tp
 from pneumatic_rig.analysis.bag import CUSTOM_FAULT_EVENTS, BagWriter
 from pneumatic_rig.analysis.bag_recovery import is_disk_full
-from pneumatic_rig.nodes.common import fast_now_ns
+from pneumatic_rig.nodes.common import fast_now_ns, stamp_ns
 from pneumatic_rig.nodes.qos import DEFAULT_QOS_DEPTH, FAULT_EVENTS_DEPTH, latched_qos, rig_qos
 
 __all__ = [
@@ -78,6 +82,8 @@ __all__ = [
     'msgtype_of',
 ]
 
+#: How long after the window opens a stamped message is checked for a stamp before it [ns].
+LATE_SAMPLE_NS = 1_000_000_000
 _STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 _INFINITE = QosTime(9223372036, 854775807)
 _INFINITE_NS = 9223372036854775807
@@ -346,12 +352,25 @@ class Recorder:
             topic.name,
             self.window,
         )
+        cls = topic.cls
+        stamped = 'header' in getattr(cls, '_fields_and_field_types', {})
 
         def callback(data: bytes) -> None:
             t_ns = now_ns()
-            if window[0] <= t_ns <= window[1]:
-                counts[name] += 1
-                write_many(connection, t_ns, (data,))
+            start, end = window
+            if stamped and start > 0 and (t_ns - start < LATE_SAMPLE_NS or t_ns > end):
+                # near the window's edges a sample's own time decides: one stamped before
+                # the start and taken late is left out, one stamped before the end taken
+                # after it is kept
+                if t_ns > end + LATE_SAMPLE_NS:
+                    return
+                stamp = stamp_ns(deserialize_message(data, cls).header.stamp)
+                if not start <= stamp <= end:
+                    return
+            elif not start <= t_ns <= end:
+                return
+            counts[name] += 1
+            write_many(connection, t_ns, (data,))
 
         qos = (
             rig_qos(depth)
