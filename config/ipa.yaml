@@ -40,6 +40,13 @@
   ros__parameters:
     integration_step_s: 5.0e-5     # assumed: as LASHIP's (P1 names no step); the kernel sub-steps the pressures as the 1e-5 m^3 volumes need
     publish_rate_hz: 1000.0        # assumed: 1 kHz sensor sampling, the node suite's default
+    # assumed: the paper samples no supply (P1 Table I: a regulated 0.6 MPa); a regulator's output
+    # moves over tens of ms, so a supply transducer at 100 Hz (a common industrial output
+    # rate) is enough and shows a supply fault within 10 ms.
+    supply_rate_hz: 100.0          # assumed (see above); the loop's topics keep publish_rate_hz
+    # piston/state (ground truth) at every sample (0): the encoder's quantisation and the
+    # force-mode metrics (its effort) are read against it sample by sample.
+    state_rate_hz: 0.0
     seed: 1                        # pressure-noise seed: the same seed gives the same run
     gas:
       gas_constant_j_per_kg_k: 287.0      # assumed: dry air (Table I's R row lost its value; "ISO 6358" there)

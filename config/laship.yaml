@@ -25,6 +25,13 @@
   ros__parameters:
     integration_step_s: 5.0e-5     # P2: "integration step of 5x10^-5 s" (simulation and dSPACE)
     publish_rate_hz: 1000.0        # assumed: 1 kHz sensor sampling, as the node suite's default
+    # assumed: the paper samples no supply (P2 Table 2: a regulated 7 bar); a regulator's output
+    # moves over tens of ms, so a supply transducer at 100 Hz (a common industrial output
+    # rate) is enough and shows a supply fault within 10 ms.
+    supply_rate_hz: 100.0          # assumed (see above); the loop's topics keep publish_rate_hz
+    # piston/state (ground truth) at every sample (0): the encoder's quantisation and the
+    # force-mode metrics (its effort) are read against it sample by sample.
+    state_rate_hz: 0.0
     seed: 1                        # sensor noise seed: the same seed gives the same run
     gas:
       gas_constant_j_per_kg_k: 288.0      # P2 Table 2 R

@@ -540,6 +540,23 @@ PLANT_NODE_SPECS: tuple[ParameterSpec, ...] = (
         minimum=1.0,
         maximum=20000.0,
     ),
+    d(
+        'supply_rate_hz',
+        'Rate of supply/pressure [Hz]: every round(publish_rate_hz / supply_rate_hz)-th sample, '
+        'from the first (a supply transducer; a regulated supply needs far less than the loop); '
+        '0: every sample',
+        0.0,
+        minimum=0.0,
+        maximum=20000.0,
+    ),
+    d(
+        'state_rate_hz',
+        'Rate of piston/state, the ground truth [Hz]: every '
+        'round(publish_rate_hz / state_rate_hz)-th sample, from the first; 0: every sample',
+        0.0,
+        minimum=0.0,
+        maximum=20000.0,
+    ),
     i(
         'seed',
         'Seed of the sensor noise: the same seed gives the same readings (cylinder k: seed + k)',
@@ -918,5 +935,17 @@ __all__ = [
     'node_spec',
     's',
     'sa',
+    'sample_every',
     'value_kind',
 ]
+
+
+def sample_every(publish_rate_hz: float, rate_hz: float) -> int:
+    """Samples between two messages of a topic published at ``rate_hz`` (0: every sample).
+
+    ``round(publish_rate_hz / rate_hz)``, at least 1: the topic goes out at samples 0, k, 2k,
+    ... (the first sample one period after the start), as ``simulate`` records it.
+    """
+    if rate_hz <= 0.0:
+        return 1
+    return max(1, round(publish_rate_hz / rate_hz))

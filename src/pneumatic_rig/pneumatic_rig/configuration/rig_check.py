@@ -94,6 +94,8 @@ def check_rig(
     SensorParameters.from_parameters(plant, source=source)
     reader = ParameterReader(plant, source=source)
     reader.number('publish_rate_hz', positive=True, unit='Hz')
+    for rate in ('supply_rate_hz', 'state_rate_hz'):  # 0: every sample
+        reader.number(rate, 0.0, minimum=0.0, unit='Hz')
     reader.boolean('publish_only_subscribed', False)
     reader.integer('seed', 0, minimum=0)
     reader.integer('qos_depth', 10, minimum=1)

@@ -24,8 +24,11 @@ namespace, under the cylinder's namespace when there are several):
   publishes ``encoder/position``, ``chamber_a/pressure``, ``chamber_b/pressure``,
   ``supply/pressure`` (the supply actually delivered: ``supply_pressure_pa``, or a supply
   fault's value while it lasts) and the ground truth ``piston/state``, all stamped ``now``
-  (the ROS time at which the values hold). One sample per stamp: a tick at the instant of
-  the last sample is skipped. Under sim time rcl calls a timer more than once at one
+  (the ROS time at which the values hold); ``supply/pressure`` and ``piston/state`` only every
+  ``round(publish_rate_hz / supply_rate_hz)``-th and ``round(publish_rate_hz /
+  state_rate_hz)``-th sample from the first (0, the default: every sample), as the hardware
+  justifies (a supply transducer on a regulated supply). One sample per stamp: a tick at
+  the instant of the last sample is skipped. Under sim time rcl calls a timer more than once at one
   instant: one called late by a whole number of periods (``/clock`` stepped on before the
   timer ran) gets its next call at ``now`` itself (``rcl_timer_call`` skips ahead only while
   the next call is < now), so it is ready again before the clock moves; the plant published
@@ -129,6 +132,7 @@ from ..configuration.node_parameters import (
     INJECT_FAULTS,
     PLANT_SPECS,
     SENSOR_SPECS,
+    sample_every,
 )
 from ..configuration.node_parameters import PLANT_NODE_SPECS as NODE_SPECS
 from . import parameters as P
@@ -345,6 +349,9 @@ class PlantSimulator(Node):
             self.create_subscription(Header, 'start', self._on_start, latched_qos())
         self._only_subscribed = self.get_parameter('publish_only_subscribed').value
         self._wanted_every = max(1, round(0.1 * rate))  # samples between subscription look-ups
+        # supply/pressure and piston/state every that many samples (sample_every)
+        self._supply_every = sample_every(rate, self.get_parameter('supply_rate_hz').value)
+        self._state_every = sample_every(rate, self.get_parameter('state_rate_hz').value)
         self._set_faults(faults, self._origin_ns)
         injected = self.get_parameter(INJECT_FAULTS.name).value
         if injected:
@@ -729,6 +736,8 @@ class PlantSimulator(Node):
     def _publish(self, now_ns: int) -> None:
         if self._only_subscribed and self.samples % self._wanted_every == 0:
             self._look_up_subscriptions()
+        supply_due = self.samples % self._supply_every == 0
+        state_due = self.samples % self._state_every == 0
         self.samples += 1
         states = self._states
         published = self.statistics.published
@@ -760,7 +769,7 @@ class PlantSimulator(Node):
             if valid[2] and wanted[2]:
                 _publish_pressure(cyl.pub_pb, cyl.msg_pb, now_ns, readings[2])
                 published[keys[2]] += 1
-            if wanted[3]:
+            if wanted[3] and supply_due:
                 _publish_pressure(
                     cyl.pub_supply,
                     cyl.msg_supply,
@@ -768,7 +777,7 @@ class PlantSimulator(Node):
                     float(self.array.plants[cyl.index].parameters.supply_pressure_pa),
                 )
                 published[keys[3]] += 1
-            if wanted[4]:
+            if wanted[4] and state_due:
                 st = cyl.msg_state
                 stamp(st.header.stamp, now_ns)
                 position = st.position

@@ -23,7 +23,7 @@ from pneumatic_rig_model.pwm import Pwm
 from pneumatic_rig_model.sensors import SensorParameters, SensorSuite
 
 from pneumatic_rig.analysis.run_data import RunData, TimeSeries
-from pneumatic_rig.configuration.node_parameters import NODE_PARAMETERS
+from pneumatic_rig.configuration.node_parameters import NODE_PARAMETERS, sample_every
 from pneumatic_rig.configuration.params_file import node_parameters
 from pneumatic_rig.configuration.scenario import Scenario
 
@@ -115,6 +115,11 @@ def loop_record_to_run(record: LoopRecord, scenario: Scenario) -> RunData:
     def published(column: int, values: np.ndarray) -> TimeSeries:
         return TimeSeries(t_sensor[valid[:, column]], values[valid[:, column]])
 
+    # supply/pressure and piston/state every k-th sample from the first, as the plant node
+    plant = effective_parameters(scenario)['plant_simulator']
+    rate = float(plant['publish_rate_hz'])
+    supply = slice(None, None, sample_every(rate, float(plant['supply_rate_hz'])))
+    state = slice(None, None, sample_every(rate, float(plant['state_rate_hz'])))
     return RunData(
         setpoint=TimeSeries(_seconds(record.setpoint_time_ns), record.setpoint),
         control_effort=TimeSeries(t_control, record.control_effort),
@@ -125,10 +130,10 @@ def loop_record_to_run(record: LoopRecord, scenario: Scenario) -> RunData:
         encoder_position=published(0, record.encoder_position_m),
         pressure_a=published(1, record.pressure_a_pa),
         pressure_b=published(2, record.pressure_b_pa),
-        supply_pressure=TimeSeries(t_sensor, record.supply_pressure_pa),
-        piston_position=TimeSeries(t_sensor, record.piston_position_m),
-        piston_velocity=TimeSeries(t_sensor, record.piston_velocity_m_per_s),
-        piston_effort=TimeSeries(t_sensor, record.piston_force_n),
+        supply_pressure=TimeSeries(t_sensor[supply], record.supply_pressure_pa[supply]),
+        piston_position=TimeSeries(t_sensor[state], record.piston_position_m[state]),
+        piston_velocity=TimeSeries(t_sensor[state], record.piston_velocity_m_per_s[state]),
+        piston_effort=TimeSeries(t_sensor[state], record.piston_force_n[state]),
         mode='force' if scenario.mode == 'force' else 'position',
         scenario=scenario.name,
         air_consumption_kg=record.air_consumption_kg,
