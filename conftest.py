@@ -91,6 +91,13 @@ class RosHarness:
             self.executor.spin_once(timeout_sec=0.01)
         return condition()
 
+    def spin_until_matched(self, *publishers: Any, timeout_s: float = 30.0) -> bool:
+        """Spin until every publisher has a subscription; ``(publisher, n)``: ``n`` of them."""
+        wanted = [p if isinstance(p, tuple) else (p, 1) for p in publishers]
+        return self.spin_until(
+            lambda: all(p.get_subscription_count() >= n for p, n in wanted), timeout_s
+        )
+
     def capture_rosout(self) -> list[Any]:
         """Every ``/rosout`` record from now on (and the latched ones), appended as they come."""
         from rcl_interfaces.msg import Log

@@ -74,12 +74,7 @@ def driver(ros):  # noqa: ANN001, ANN201
     duty = {
         v: h.probe.create_publisher(Float64, f'valve_{v}/duty_cycle', rig_qos(100)) for v in 'ab'
     }
-    assert h.spin_until(
-        lambda: (
-            all(p.get_subscription_count() >= 1 for p in duty.values())
-            and node._pub['a'].get_subscription_count() >= 1
-        )
-    )
+    assert h.spin_until_matched(*duty.values(), node._pub['a'])
     h.publish_clock(1 * MS)
     return h, node, logs, duty, gates
 
@@ -243,13 +238,7 @@ def test_bursts_of_gates_and_duty_cycles_are_absorbed(ros) -> None:  # noqa: ANN
     h.probe.create_subscription(JointState, 'piston/state', states.append, rig_qos(100))
     gate = h.probe.create_publisher(Bool, 'valve_a/gate', rig_qos(100))
     duty = h.probe.create_publisher(Float64, 'valve_b/duty_cycle', rig_qos(100))
-    assert h.spin_until(
-        lambda: (
-            gate.get_subscription_count() >= 1
-            and duty.get_subscription_count() >= 1
-            and plant.cylinders[0].pub_state.get_subscription_count() >= 1
-        )
-    )
+    assert h.spin_until_matched(gate, duty, plant.cylinders[0].pub_state)
     h.publish_clock(1 * MS)
     for k in range(100):
         gate.publish(Bool(data=k % 2 == 0))
@@ -273,12 +262,7 @@ def test_clock_jumping_back_restarts_the_plant_from_its_initial_state(ros) -> No
     states: list[JointState] = []
     h.probe.create_subscription(JointState, 'piston/state', states.append, rig_qos(500))
     gate = h.probe.create_publisher(Bool, 'valve_a/gate', rig_qos())
-    assert h.spin_until(
-        lambda: (
-            gate.get_subscription_count() >= 1
-            and plant.cylinders[0].pub_state.get_subscription_count() >= 1
-        )
-    )
+    assert h.spin_until_matched(gate, plant.cylinders[0].pub_state)
     h.publish_clock(1 * MS)
     gate.publish(Bool(data=True))
     h.spin_for(0.05)
@@ -328,14 +312,7 @@ def test_clock_jumping_back_restarts_the_driver_controller_and_reference(ros) ->
     )
     duty = h.probe.create_publisher(Float64, 'valve_a/duty_cycle', rig_qos())
     encoder = h.probe.create_publisher(JointState, 'encoder/position', rig_qos())
-    assert h.spin_until(
-        lambda: (
-            duty.get_subscription_count() >= 1
-            and encoder.get_subscription_count() >= 1
-            and ref._pub.get_subscription_count() >= 2
-            and driver._pub['a'].get_subscription_count() >= 1
-        )
-    )
+    assert h.spin_until_matched(duty, encoder, (ref._pub, 2), driver._pub['a'])
     for k in range(1, 81):  # to 80 ms: the reference steps at 50 ms, valve a runs at duty 1
         h.publish_clock(k * MS, settle=10)
         duty.publish(Float64(data=1.0))

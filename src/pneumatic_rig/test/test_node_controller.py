@@ -38,13 +38,7 @@ def loop(ros):  # noqa: ANN001, ANN201
         )
     setpoint = h.probe.create_publisher(Float64, 'setpoint', rig_qos())
     encoder = h.probe.create_publisher(JointState, 'encoder/position', rig_qos())
-    assert h.spin_until(
-        lambda: (
-            setpoint.get_subscription_count() >= 1
-            and encoder.get_subscription_count() >= 1
-            and node._pub_u.get_subscription_count() >= 1
-        )
-    )
+    assert h.spin_until_matched(setpoint, encoder, node._pub_u)
 
     def reading(t_ns: int, x: float) -> None:
         msg = JointState(name=['piston'], position=[x])
