@@ -4,23 +4,14 @@ from __future__ import annotations
 
 import pytest
 from pneumatic_rig.nodes.qos import rig_qos
-from pneumatic_rig.nodes.reference import Reference
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64
 
 
 @pytest.fixture
-def ref(ros):  # noqa: ANN001, ANN201
+def ref(ros, step_reference):  # noqa: ANN001, ANN201
     h = ros()
-    overrides = [
-        Parameter('use_sim_time', value=True),
-        Parameter('reference.kind', value='step'),
-        Parameter('reference.initial_value', value=0.07),
-        Parameter('reference.final_value', value=0.08),
-        Parameter('reference.step_time_s', value=0.005),
-        Parameter('publish_rate_hz', value=1000.0),
-    ]
-    node = h.add(Reference(context=h.context, parameter_overrides=overrides))
+    node = step_reference(h)
     got: list[tuple[int, float]] = []
     h.now = 0
     h.probe.create_subscription(

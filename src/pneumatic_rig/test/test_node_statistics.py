@@ -17,7 +17,6 @@ from pneumatic_rig.nodes.node_statistics import (
     write_stats,
 )
 from pneumatic_rig.nodes.qos import rig_qos
-from pneumatic_rig.nodes.reference import Reference
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64
 
@@ -50,19 +49,10 @@ def test_sample_timing_longest_run_of_misses() -> None:
 
 
 @pytest.fixture
-def counted_reference(ros, tmp_path: Path, monkeypatch: pytest.MonkeyPatch):  # noqa: ANN001, ANN201
+def counted_reference(ros, step_reference, tmp_path: Path, monkeypatch: pytest.MonkeyPatch):  # noqa: ANN001, ANN201
     monkeypatch.setenv(STATS_DIR_VARIABLE, str(tmp_path / 'stats'))
     h = ros()
-    overrides = [
-        Parameter('use_sim_time', value=True),
-        Parameter('reference.kind', value='step'),
-        Parameter('reference.initial_value', value=0.07),
-        Parameter('reference.final_value', value=0.08),
-        Parameter('reference.step_time_s', value=0.005),
-        Parameter('publish_rate_hz', value=1000.0),
-        Parameter('repeat_period_s', value=0.002),
-    ]
-    node = h.add(Reference(context=h.context, parameter_overrides=overrides))
+    node = step_reference(h, Parameter('repeat_period_s', value=0.002))
     got: list[float] = []
     h.probe.create_subscription(Float64, 'setpoint', lambda m: got.append(m.data), rig_qos(100))
     assert h.spin_until(lambda: node.statistics.matched_at.get('/setpoint'))
