@@ -146,16 +146,16 @@ def test_a_different_seed_changes_the_noise_only(tmp_path: Path) -> None:
 
 def test_compare_overlays_two_bags_and_differences_their_metrics(tmp_path: Path) -> None:
     from pneumatic_rig.analysis.bag import write_bag
-    from pneumatic_rig.cli.compare import compare_bags
+    from pneumatic_rig.cli.compare import compare
 
     nominal = load_scenario('laship_step_2mm')
     faulty = load_scenario('laship_step_2mm')
     faulty.nodes['plant_simulator']['friction.static_positive_n'] = 400.0
     for name, scenario in (('nominal', nominal), ('faulty', faulty)):
         write_bag(tmp_path / name, simulate_scenario(scenario))
-    table = compare_bags(
+    table = compare(
         tmp_path / 'nominal', tmp_path / 'faulty', tmp_path / 'cmp', labels=('sim', 'rig')
-    )
+    ).metrics
     row = table['steady_state_error_m']
     assert row['difference'] == pytest.approx(row['rig'] - row['sim'])
     assert (

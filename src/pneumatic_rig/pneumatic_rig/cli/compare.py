@@ -100,18 +100,6 @@ def compare(
     return CompareResult(comparison=comparison, metrics=metrics, plots=plots)
 
 
-def compare_bags(
-    bag_a: Path,
-    bag_b: Path,
-    out_dir: Path,
-    *,
-    labels: tuple[str, str],
-    offset_s: float | None = None,
-) -> dict[str, dict[str, Any]]:
-    """:func:`compare`, returning the metric table (``compare.json``: ``b - a`` per metric)."""
-    return compare(bag_a, bag_b, out_dir, labels=labels, offset_s=offset_s).metrics
-
-
 def _alignment_text(comparison: Comparison) -> str:
     from pneumatic_rig.analysis.comparison import ALIGN_REFERENCE
 
