@@ -9,9 +9,9 @@ whole loop is matched and the run's ``start`` is sent. Before that start existed
 integrated from its own process start while the others came up, the de-energised valves
 vented both chambers, and the bag began seconds late with the piston 59 mm off (overshoot
 32.5 % against 4.3 %). These tests hold a processes run to what the middleware-free loop
-gives for the same scenario (docs/METRICS.md): maximum error within 10 %, overshoot within 1
-percentage point, chamber pressures within 0.1 bar, and steady-state error within
-:data:`STICK_BAND_M`. The in-process graph gives `simulate`'s run message for message; a
+gives for the same scenario (docs/METRICS.md): maximum error within 10 % (or the stick band),
+overshoot within 1 percentage point, chamber pressures within 0.1 bar, and steady-state error
+within :data:`STICK_BAND_M`. The in-process graph gives `simulate`'s run message for message; a
 processes run has real transport latency and jitter, so its trajectory is another of the
 same physics, and after the step the piston sticks (LASHIP's static friction, 85 N) wherever
 its last slip ends: measured 6 um off in `simulate`, 6 to 65 um in runs of separate
@@ -110,7 +110,10 @@ def test_separate_processes_agree_with_simulate(
         before = x.y[x.t - recorded.start_time_s() < step_s]
         assert np.max(np.abs(before - x0)) < 2e-4
     sim, rec = compute_metrics(simulated), compute_metrics(recorded)
-    assert abs(rec['max_abs_error_m'] - sim['max_abs_error_m']) <= 0.1 * sim['max_abs_error_m']
+    # within 10 %, or the stick band for a loop whose largest error is where it sticks (the
+    # sine's reversals: 0.36 mm in simulate, 0.36 to 0.40 mm measured in processes runs)
+    tolerance = max(0.1 * sim['max_abs_error_m'], STICK_BAND_M)
+    assert abs(rec['max_abs_error_m'] - sim['max_abs_error_m']) <= tolerance
     if sim['steady_state_error_m'] is not None:
         assert abs(rec['steady_state_error_m'] - sim['steady_state_error_m']) <= STICK_BAND_M
     if sim['overshoot_percent'] is not None:
