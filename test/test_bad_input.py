@@ -408,7 +408,8 @@ def _faults(**arrays: list[Any]) -> list[Parameter]:
 
 def test_faults_change_at_run_time_atomically(ros) -> None:  # noqa: ANN001
     h = ros(args=['--ros-args', '--params-file', str(LASHIP)])
-    node = h.add(PlantSimulator(context=h.context, parameter_overrides=_sim()))
+    # the supply at every sample (the rig file samples it at 100 Hz): each sample shows it
+    node = h.add(PlantSimulator(context=h.context, parameter_overrides=_sim(supply_rate_hz=0.0)))
     supply: list[tuple[int, float]] = []
     h.probe.create_subscription(
         FluidPressure,

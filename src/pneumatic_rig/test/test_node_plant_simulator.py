@@ -28,9 +28,14 @@ def _stamp(msg) -> int:  # noqa: ANN001
 @pytest.fixture
 def plant(ros):  # noqa: ANN001, ANN201
     h = ros(args=['--ros-args', '--params-file', str(LASHIP), '-p', 'qos_depth:=7'])
+    # the supply at every sample (the rig file samples it at 100 Hz): every topic each sample
     node = h.add(
         PlantSimulator(
-            context=h.context, parameter_overrides=[Parameter('use_sim_time', value=True)]
+            context=h.context,
+            parameter_overrides=[
+                Parameter('use_sim_time', value=True),
+                Parameter('supply_rate_hz', value=0.0),
+            ],
         )
     )
     got: dict[str, list] = {
