@@ -228,6 +228,22 @@ class _Topic:
         self.transient_local = False
 
 
+def _note_time(writer: Any, storage: Any, t_ns: int) -> None:
+    """A message logged at ``t_ns`` [ns], written past ``Writer.write``: the times both keep.
+
+    rosbags' writer keeps the bag's first and last log time for ``metadata.yaml``
+    (``starting_time``, ``duration``), its MCAP storage the file's.
+    """
+    if t_ns < writer.min_timestamp:
+        writer.min_timestamp = t_ns
+    if t_ns > writer.max_timestamp:
+        writer.max_timestamp = t_ns
+    if t_ns < storage.message_start_time:
+        storage.message_start_time = t_ns
+    if t_ns > storage.message_end_time:
+        storage.message_end_time = t_ns
+
+
 class Recorder:
     """Record ``topics`` (default: the topic table) seen by ``node`` into the bag ``path``.
 
@@ -417,10 +433,7 @@ class Recorder:
         count = len(datas)
         self._writer.counts[cid] += count
         storage.channel_stats[cid] += count
-        if t_ns < storage.message_start_time:
-            storage.message_start_time = t_ns
-        if t_ns > storage.message_end_time:
-            storage.message_end_time = t_ns
+        _note_time(self._writer, storage, t_ns)
         pack, head = _MCAP_MESSAGE.pack, _MCAP_MESSAGE_HEAD
         left = count
         for data in datas:
@@ -463,10 +476,7 @@ class Recorder:
                     counts[name] += 1
                     writer.write(connection, t_ns, data)
                 return
-            if t_ns < storage.message_start_time:
-                storage.message_start_time = t_ns
-            if t_ns > storage.message_end_time:
-                storage.message_end_time = t_ns
+            _note_time(writer, storage, t_ns)
             channel_stats, writer_counts = storage.channel_stats, writer.counts
             pack, head = _MCAP_MESSAGE.pack, _MCAP_MESSAGE_HEAD
             chunk = storage.chunk
