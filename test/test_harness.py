@@ -75,8 +75,10 @@ def test_an_executable_controller_runs_with_the_nodes_as_processes(rig_run) -> N
     )
     assert run.execution == 'processes'
     assert run.time.size > 0  # the rate is bench_realtime_latency's figure, not this test's
-    # wall clock: start-up and scheduling shift the transient, so check that the loop closed
-    run.assert_steady_state_error_below(3e-4)
+    # wall clock: start-up and scheduling shift the transient and where the piston sticks
+    # (0.31-0.39 mm measured on a loaded machine, 0.01 mm in lockstep), so check that the loop
+    # closed on the 5 mm step: within a fifth of it
+    run.assert_steady_state_error_below(1e-3)
     assert abs(run.position[-1] - 0.075) < 1e-3
     run.assert_pressures_within(min_pa=1.0e5, max_pa=7.1e5)
     assert (run.out_dir / 'logs' / 'controller.log').is_file()
