@@ -209,3 +209,56 @@ def test_a_fault_injected_now_with_a_parameter_shows_in_the_state_and_the_status
     assert rig.h.spin_until(future.done)
     result = future.result().results[0]
     assert not result.successful and 'inject_faults[0].kind' in result.reason
+
+
+def test_wait_for_start_holds_the_initial_state_until_the_start_message(ros: Any) -> None:
+    """Real time, as `pneumatic-rig run` starts the processes: nothing moves before `start`."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Header
+
+    h = ros(
+        args=[
+            '--ros-args',
+            '--params-file',
+            str(LASHIP),
+            *PERIOD,
+            *STEP,
+            '-p',
+            'wait_for_start:=true',
+            '-p',
+            'gate_liveliness_lease_s:=0.0',
+        ]
+    )
+    plant = h.add(PlantSimulator(context=h.context))
+    h.add(Reference(context=h.context))
+    states: list[JointState] = []
+    setpoints: list[float] = []
+    statuses: list[Any] = []
+    h.probe.create_subscription(JointState, 'piston/state', states.append, rig_qos(100))
+    h.probe.create_subscription(Float64, 'setpoint', lambda m: setpoints.append(m.data), 10)
+    h.probe.create_subscription(
+        DiagnosticArray, '/diagnostics', lambda m: statuses.extend(m.status), 100
+    )
+    gate_a = h.probe.create_publisher(Bool, 'valve_a/gate', rig_qos())
+    latched = QoSProfile(
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+    start = h.probe.create_publisher(Header, 'start', latched)
+    assert h.spin_until(lambda: gate_a.get_subscription_count() >= 1)
+    gate_a.publish(Bool(data=True))  # energised: it would move the piston at once
+    assert h.spin_until(lambda: len(states) >= 200)
+    x0 = plant.plant_parameters.initial_position_m
+    assert {m.position[0] for m in states} == {x0}  # held, and published
+    assert setpoints == []  # the reference has not started
+    held = [s for s in statuses if s.name == 'plant_simulator: plant']
+    # (the level and message may also tell of late ticks: real time on a busy machine)
+    assert held
+    for status in held:
+        values = {kv.key: kv.value for kv in status.values}
+        assert (values['holding_for_start'], values['t_s']) == ('true', '0')
+    start.publish(Header())  # a zero stamp: t = 0 when received
+    assert h.spin_until(lambda: abs(states[-1].position[0] - x0) > 1e-4)  # it runs now
+    assert h.spin_until(lambda: len(setpoints) > 0)
+    assert setpoints[0] == 0.07  # the profile from its t = 0

@@ -535,9 +535,9 @@ class PlantSimulator(Node):
         self._changes_ns = [t + delta_ns for t in self._changes_ns]
 
     def _hold(self, now_ns: int) -> None:
-        """Waiting for the start: the plant stays in its initial state, its time base at now."""
+        """Waiting for the start: the plant stays in its initial state, its time 0 at now."""
         if now_ns > self._last_ns:
-            self._translate(now_ns - self._last_ns)
+            self._translate(now_ns - self._origin_ns)
             self._set_time(now_ns)
 
     @guarded('start')
