@@ -98,6 +98,22 @@ class RosHarness:
             lambda: all(p.get_subscription_count() >= n for p, n in wanted), timeout_s
         )
 
+    def call(self, client: Any, request: Any, timeout_s: float = 60.0) -> Any:
+        """The answer to ``request`` of the service ``client`` calls.
+
+        A request that reaches the server before its response writer has matched this
+        client's response reader gets no answer (a DDS discovery race of ROS 2 services, more
+        likely on a loaded machine): it is sent again until ``timeout_s``, so a service that
+        is not idempotent may have run more than once.
+        """
+        deadline = time.monotonic() + timeout_s
+        while True:
+            future = client.call_async(request)
+            if self.spin_until(future.done, 2.0):
+                return future.result()
+            client.remove_pending_request(future)
+            assert time.monotonic() < deadline, f'no answer from {client.srv_name}'
+
     def capture_rosout(self) -> list[Any]:
         """Every ``/rosout`` record from now on (and the latched ones), appended as they come."""
         from rcl_interfaces.msg import Log

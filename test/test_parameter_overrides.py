@@ -185,9 +185,8 @@ def _controller_parameters(
             lambda: client.service_is_ready() or proc.poll() is not None, WAIT_S
         )
         assert ready and proc.poll() is None, proc.communicate(timeout=WAIT_S)[0]
-        future = client.call_async(GetParameters.Request(names=names))
-        assert harness.spin_until(future.done, WAIT_S)
-        values = [parameter_value_to_python(v) for v in future.result().values]
+        answer = harness.call(client, GetParameters.Request(names=names), WAIT_S)
+        values = [parameter_value_to_python(v) for v in answer.values]
     finally:
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)

@@ -101,9 +101,7 @@ class Rig:
         return stamp.sec * 1_000_000_000 + stamp.nanosec
 
     def call(self, client: Any) -> Any:
-        future = client.call_async(Trigger.Request())
-        assert self.h.spin_until(future.done)
-        return future.result()
+        return self.h.call(client, Trigger.Request())
 
     def status(self, name: str) -> Any:
         return [s for s in self.statuses if s.name == name][-1]
@@ -167,10 +165,10 @@ def test_reset_puts_the_plant_back_in_its_initial_state_and_restarts_the_referen
     assert abs(after.position[0] - x0) < 1e-5
     # and valve a still energised: its driver sent no new edge, the valve stays as it set it
     assert after.position[1] == 1.0
-    assert rig.plant.resets == 1
+    assert rig.plant.resets >= 1  # a retried call may have reset twice
     assert rig.status('plant_simulator: plant').values  # still reporting after the reset
     assert rig.call(rig.reset_reference).success
-    assert rig.reference.resets == 1
+    assert rig.reference.resets >= 1
     rig.run_to(0.35)
     reference = rig.status('reference: reference')
     assert reference.level == b'\x00'
