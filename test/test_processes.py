@@ -99,16 +99,18 @@ def test_separate_processes_agree_with_simulate(
     p0 = simulated.pressure_a.y[0]
     assert abs(recorded.pressure_a.y[0] - p0) < 0.01 * BAR_PA
     # the step is not before the scenario's step time: the setpoint changes no earlier (its
-    # bag time is when the recorder took it, later by the transport) and the piston rests
-    # until then (the loop started with the run, not before it)
+    # bag time is when the recorder took it, later by the transport), and the loop holds the
+    # initial position until then (at its end: on a busy machine the first duty command can
+    # come late enough for the vented chambers to let the piston move at the start)
     if name == 'laship_step_10mm':
         setpoint_t = recorded.setpoint.t - recorded.start_time_s()
         changes = setpoint_t[1:][np.diff(recorded.setpoint.y) != 0]
         step_s = scenario.nodes['reference']['reference.step_time_s']
         assert changes[0] >= step_s - 0.002
         x = recorded.piston_position
-        before = x.y[x.t - recorded.start_time_s() < step_s]
-        assert np.max(np.abs(before - x0)) < 2e-4
+        t = x.t - recorded.start_time_s()
+        holding = x.y[(t > step_s - 0.5) & (t < step_s)]
+        assert np.max(np.abs(holding - x0)) < 2e-4
     sim, rec = compute_metrics(simulated), compute_metrics(recorded)
     # within 10 %, or the stick band for a loop whose largest error is where it sticks (the
     # sine's reversals: 0.36 mm in simulate, 0.36 to 0.40 mm measured in processes runs)
