@@ -19,6 +19,7 @@ a scenario's reference is checked when it loads
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -149,6 +150,19 @@ def _force_limits(params: Mapping[str, Any]) -> tuple[float, float] | None:
     supply, ambient, area_a, area_b = (float(params[key]) for key in keys)
     gauge = max(0.0, supply - ambient)
     return -gauge * area_b, gauge * area_a
+
+
+def controller_setpoint_range(params: Mapping[str, Any], mode: str) -> tuple[float, float]:
+    """The setpoints one controller accepts in ``mode`` (its own parameters), inclusive.
+
+    Position: ``[0, cylinder.stroke_m]``; force: ``[-(p_s - p_0) A_b, (p_s - p_0) A_a]``
+    (:func:`setpoint_range`); unbounded where those values are not given, and in open loop.
+    """
+    if mode == 'position' and (stroke := _stroke(params)) is not None:
+        return 0.0, stroke
+    if mode == 'force' and (limits := _force_limits(params)) is not None:
+        return limits
+    return -math.inf, math.inf
 
 
 def _is_number(value: Any) -> bool:

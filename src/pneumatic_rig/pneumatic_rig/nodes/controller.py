@@ -63,6 +63,7 @@ from std_msgs.msg import Float64
 
 from ..configuration.node_parameters import CONTROLLER_PARAMETERS as SPECS
 from ..configuration.node_parameters import PID_SPECS
+from ..configuration.rig_check import controller_setpoint_range
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
 from .common import fast_now_ns, on_clock_reset, reset_service, run_node, stamp_ns
@@ -214,22 +215,8 @@ class Controller(Node):
         Open loop: any finite value (clipped).
         """
         mode = flat['mode']
-        if mode == 'position' and 'cylinder.stroke_m' in flat:
-            return 0.0, float(flat['cylinder.stroke_m']), 'm'
-        if mode == 'force' and 'supply_pressure_pa' in flat:
-            gauge = max(
-                0.0, float(flat['supply_pressure_pa']) - float(flat['ambient_pressure_pa'])
-            )
-            return (
-                -gauge * float(flat['cylinder.piston_area_b_m2']),
-                gauge * float(flat['cylinder.piston_area_a_m2']),
-                'N',
-            )
-        return (
-            -math.inf,
-            math.inf,
-            'm' if mode == 'position' else ('N' if mode == 'force' else 'u'),
-        )
+        low, high = controller_setpoint_range(flat, mode)
+        return low, high, 'm' if mode == 'position' else ('N' if mode == 'force' else 'u')
 
     # -- inputs ----------------------------------------------------------------------
     @guarded('setpoint')

@@ -8,7 +8,6 @@ publishes what ``run --in-process`` records, message for message (docs/ARCHITECT
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import Any
 
@@ -25,6 +24,7 @@ from pneumatic_rig_model.sensors import SensorParameters, SensorSuite
 from pneumatic_rig.analysis.run_data import RunData, TimeSeries
 from pneumatic_rig.configuration.node_parameters import NODE_PARAMETERS, sample_every
 from pneumatic_rig.configuration.params_file import node_parameters
+from pneumatic_rig.configuration.rig_check import controller_setpoint_range
 from pneumatic_rig.configuration.scenario import Scenario
 
 
@@ -36,22 +36,6 @@ def effective_parameters(scenario: Scenario) -> dict[str, dict[str, Any]]:
         values.update(flat)
         out[name] = values
     return out
-
-
-def setpoint_range(controller: dict[str, Any]) -> tuple[float, float]:
-    """The setpoints the controller node accepts (``Controller._range``), inclusive."""
-    mode = controller.get('mode')
-    if mode == 'position' and 'cylinder.stroke_m' in controller:
-        return 0.0, float(controller['cylinder.stroke_m'])
-    if mode == 'force' and 'supply_pressure_pa' in controller:
-        gauge = max(
-            0.0, float(controller['supply_pressure_pa']) - float(controller['ambient_pressure_pa'])
-        )
-        return (
-            -gauge * float(controller['cylinder.piston_area_b_m2']),
-            gauge * float(controller['cylinder.piston_area_a_m2']),
-        )
-    return -math.inf, math.inf
 
 
 def build_closed_loop(scenario: Scenario) -> ClosedLoop:
@@ -89,7 +73,7 @@ def build_closed_loop(scenario: Scenario) -> ClosedLoop:
         reference_rate_hz=float(ref['publish_rate_hz']),
         reference_repeat_s=float(ref['repeat_period_s']),
         command_timeout_s=float(nodes['valve_driver']['command_timeout_s']),
-        setpoint_range=setpoint_range(ctrl),
+        setpoint_range=controller_setpoint_range(ctrl, ctrl.get('mode')),
     )
 
 
