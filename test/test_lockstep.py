@@ -11,11 +11,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from pneumatic_rig.analysis.bag import raw_messages
 from pneumatic_rig.configuration.params_file import node_parameters
 from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.runtime.graph_runner import run_scenario_graph
 from pneumatic_rig.runtime.lockstep import Lockstep
-from rosbags.rosbag2 import Reader
 
 
 def _short_step(duration_s: float = 0.6, step_time_s: float = 0.1, final: float = 0.075):  # noqa: ANN202
@@ -25,14 +25,6 @@ def _short_step(duration_s: float = 0.6, step_time_s: float = 0.1, final: float 
         {'reference.step_time_s': step_time_s, 'reference.final_value': final}
     )
     return scenario, nodes, duration_s
-
-
-def _messages(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
-    out: dict[str, list[tuple[int, bytes]]] = {}
-    with Reader(bag) as reader:
-        for connection, t_ns, data in reader.messages():
-            out.setdefault(connection.topic, []).append((t_ns, bytes(data)))
-    return out
 
 
 def _run(
@@ -50,10 +42,10 @@ def _run(
     return bag
 
 
-def test_two_runs_record_identical_messages(tmp_path: Path, ros_domain_id: int) -> None:
+def test_two_runs_record_identicalraw_messages(tmp_path: Path, ros_domain_id: int) -> None:
     _, nodes, duration = _short_step()
-    first = _messages(_run(tmp_path, 'a', [('', nodes)], duration, ros_domain_id))
-    second = _messages(_run(tmp_path, 'b', [('', nodes)], duration, ros_domain_id))
+    first = raw_messages(_run(tmp_path, 'a', [('', nodes)], duration, ros_domain_id))
+    second = raw_messages(_run(tmp_path, 'b', [('', nodes)], duration, ros_domain_id))
     assert set(first) == {
         '/setpoint',
         '/encoder/position',
@@ -73,13 +65,13 @@ def test_two_runs_record_identical_messages(tmp_path: Path, ros_domain_id: int) 
     assert first == second  # value for value, time for time
 
 
-def test_the_rclpy_events_executor_gives_the_same_messages(
+def test_the_rclpy_events_executor_gives_the_sameraw_messages(
     tmp_path: Path, ros_domain_id: int
 ) -> None:
     _, nodes, _ = _short_step()
     duration = 0.25
-    ours = _messages(_run(tmp_path, 'a', [('', nodes)], duration, ros_domain_id, 'lockstep'))
-    events = _messages(_run(tmp_path, 'b', [('', nodes)], duration, ros_domain_id, 'events'))
+    ours = raw_messages(_run(tmp_path, 'a', [('', nodes)], duration, ros_domain_id, 'lockstep'))
+    events = raw_messages(_run(tmp_path, 'b', [('', nodes)], duration, ros_domain_id, 'events'))
     assert ours == events
 
 
@@ -88,10 +80,10 @@ def test_rigs_in_namespaces_do_not_interfere(tmp_path: Path, ros_domain_id: int)
     other = {k: dict(v) for k, v in nodes.items()}
     other['reference']['reference.final_value'] = 0.065  # the other way
     other['plant_simulator']['seed'] = 7
-    alone = _messages(_run(tmp_path, 'alone', [('/rig1', nodes)], duration, ros_domain_id))
+    alone = raw_messages(_run(tmp_path, 'alone', [('/rig1', nodes)], duration, ros_domain_id))
     both = _run(tmp_path, 'both', [('/rig1', nodes), ('/rig2', other)], duration, ros_domain_id)
-    rig1 = _messages(both / 'rig1')
-    rig2 = _messages(both / 'rig2')
+    rig1 = raw_messages(both / 'rig1')
+    rig2 = raw_messages(both / 'rig2')
     # /clock is shared (absolute) and also ticks at rig2's PWM edges; everything else is equal
     assert {k: v for k, v in rig1.items() if k != '/clock'} == {
         k: v for k, v in alone.items() if k != '/clock'

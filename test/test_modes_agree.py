@@ -35,13 +35,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pneumatic_rig.analysis.bag import read_bag, write_bag
+from pneumatic_rig.analysis.bag import raw_messages, read_bag, write_bag
 from pneumatic_rig.analysis.metrics import compute_metrics
 from pneumatic_rig.configuration.scenario import Scenario, available_scenarios, load_scenario
 from pneumatic_rig.nodes.reference import build_profile
 from pneumatic_rig.runtime.graph_runner import run_scenario_graph
 from pneumatic_rig.runtime.simulation import simulate_scenario
-from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 #: Compared up to this long [s] after the first reference change and the faults' ends ...
@@ -56,14 +55,6 @@ TRANSPORT_TOPICS = ('/clock', '/piston/state')
 GRAPH_ONLY_TOPICS = {'/diagnostics', '/fault_events'}
 
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-
-
-def _messages(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
-    out: dict[str, list[tuple[int, bytes]]] = {}
-    with Reader(bag) as reader:
-        for connection, t_ns, data in reader.messages():
-            out.setdefault(connection.topic, []).append((t_ns, bytes(data)))
-    return out
 
 
 def _first_difference(a: list[tuple[int, bytes]], b: list[tuple[int, bytes]]) -> str | None:
@@ -107,7 +98,7 @@ def _compared(name: str) -> Scenario:
 
 @pytest.mark.slow
 @pytest.mark.parametrize('name', available_scenarios())
-def test_simulate_and_lockstep_publish_the_same_messages(
+def test_simulate_and_lockstep_publish_the_sameraw_messages(
     name: str, tmp_path: Path, ros_domain_id: int
 ) -> None:
     scenario = _compared(name)
@@ -121,7 +112,7 @@ def test_simulate_and_lockstep_publish_the_same_messages(
         progress=False,
         domain_id=ros_domain_id,
     )
-    ours, theirs = _messages(tmp_path / 'simulate'), _messages(graph_bag)
+    ours, theirs = raw_messages(tmp_path / 'simulate'), raw_messages(graph_bag)
     assert set(ours) <= set(theirs)
     assert set(theirs) - set(ours) <= GRAPH_ONLY_TOPICS
     differences = {

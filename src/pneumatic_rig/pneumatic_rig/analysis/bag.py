@@ -46,6 +46,7 @@ if TYPE_CHECKING:
     from numpy.typing import NDArray
 
 __all__ = [
+    'raw_messages',
     'BAG_VERSION',
     'ROS_DISTRO',
     'BagError',
@@ -562,6 +563,19 @@ def _joint_columns(
             if len(arr) > idx:
                 t_col.append(stamp)
                 y_col.append(float(arr[idx]))
+    return out
+
+
+def raw_messages(path: Path) -> dict[str, list[tuple[int, bytes]]]:
+    """Every message of the bag ``path`` as ``{topic: [(log time [ns], CDR bytes), ...]}``.
+
+    In the bag's order per topic, undecoded: what two bags are compared by, message for
+    message.
+    """
+    out: dict[str, list[tuple[int, bytes]]] = {}
+    with Reader(path) as reader:
+        for connection, t_ns, data in reader.messages():
+            out.setdefault(connection.topic, []).append((t_ns, bytes(data)))
     return out
 
 
