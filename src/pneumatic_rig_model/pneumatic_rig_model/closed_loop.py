@@ -773,6 +773,7 @@ class _Run:
             fs[k.G_U_MIN], fs[k.G_U_MAX] = pid._u_min, pid._u_max
             fs[k.G_I_MIN], fs[k.G_I_MAX] = pid._i_min, pid._i_max
             fs[k.G_TT], fs[k.G_TF] = pid._tt, pid._tf
+            fs[k.G_I0] = pid.gains.initial_integral
             st[k.C_PID_MODE] = pid._mode
             st[k.C_PID_ON_ERROR] = int(pid._on_error)
             params = core.parameters

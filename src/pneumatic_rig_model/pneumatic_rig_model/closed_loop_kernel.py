@@ -134,8 +134,9 @@ NONE_NS = -1  # an unset optional instant / period
     G_AREA_A,
     G_AREA_B,
     G_AMBIENT,
+    G_I0,
     FLOAT_STATE_SIZE,
-) = range(36)
+) = range(37)
 
 # --- one PWM generator (a row of pwm) ----------------------------------------------------
 (
@@ -603,7 +604,7 @@ def _law(code: int, u: float) -> tuple[float, float]:
 
 @njit(cache=True, error_model='numpy')
 def _pid_reset(st: np.ndarray, fs: np.ndarray) -> None:
-    fs[F_PID_INTEGRAL] = 0.0
+    fs[F_PID_INTEGRAL] = fs[G_I0]
     fs[F_PID_DERIVATIVE] = 0.0
     fs[F_PID_X_PREV] = 0.0
     st[I_PID_HAS_PREV] = 0

@@ -128,6 +128,7 @@ _FLOAT_FIELDS = (
     'i_max',
     'tracking_time_constant_s',
     'derivative_filter_time_constant_s',
+    'initial_integral',
 )
 _STR_FIELDS = ('antiwindup', 'derivative_on')
 _REQUIRED_FIELDS = ('p', 'i', 'd')
@@ -193,6 +194,12 @@ class PidGains:
             low-pass filter on the derivative, >= 0; 0 means no filter.
         derivative_on: ``'measurement'`` (default: ``-dy/dt``, no kick on a setpoint
             step) or ``'error'`` (``de/dt``); one of :data:`DERIVATIVE_SOURCES`.
+        initial_integral: the integral contribution ``I`` [u] at construction and after
+            :meth:`Pid.reset`, finite and in ``[i_min, i_max]``; 0 by default. A start at
+            rest: the command that holds the load where it is (an asymmetric cylinder under
+            the LASHIP law needs u < 0 to stand still), so that the loop does not first
+            move the piston while the integral winds up to it (control_toolbox keeps the
+            integral over a reset with ``reset(save_i_term=true)``; here it is a value).
     """
 
     p: float
@@ -206,6 +213,7 @@ class PidGains:
     tracking_time_constant_s: float = 0.0
     derivative_filter_time_constant_s: float = 0.0
     derivative_on: str = 'measurement'
+    initial_integral: float = 0.0
 
     def validate(self) -> None:
         """Raise ``ValueError`` (message starts with the field name) if unusable."""
@@ -233,6 +241,15 @@ class PidGains:
             raise GainError('i_min', f'expected i_min <= 0, got {self.i_min!r}')
         if not self.i_max >= 0.0:
             raise GainError('i_max', f'expected i_max >= 0, got {self.i_max!r}')
+        if not (
+            math.isfinite(self.initial_integral)
+            and self.i_min <= self.initial_integral <= self.i_max
+        ):
+            raise GainError(
+                'initial_integral',
+                f'expected a finite value in [i_min, i_max] = [{self.i_min!r}, {self.i_max!r}], '
+                f'got {self.initial_integral!r}',
+            )
         for name, allowed in (
             ('antiwindup', ANTIWINDUP_STRATEGIES),
             ('derivative_on', DERIVATIVE_SOURCES),
@@ -340,6 +357,7 @@ class Pid:
 
     def __init__(self, gains: PidGains) -> None:
         gains.validate()
+        self._gains = gains
         self.reset()
         self._on_error = gains.derivative_on == 'error'
         self._apply(gains)
@@ -384,6 +402,8 @@ class Pid:
     def set_gains(self, gains: PidGains, *, bounds: SignalBounds | None = None) -> None:
         """Use new gains from the next update on; the state (integral, filter) is kept.
 
+        A new ``initial_integral`` applies from the next :meth:`reset`.
+
         The integral is clamped into the new ``[i_min, i_max]``; a new ``i`` also brings it
         into ``[min(u_min, 0), max(u_max, 0)]`` (windup beyond the output range is dropped,
         see the module docstring). Switching ``derivative_on`` restarts the derivative (0 on
@@ -423,8 +443,9 @@ class Pid:
         self._integral = integral
 
     def reset(self) -> None:
-        """Zero the integral, the derivative filter, the previous sample and the command."""
-        self._integral = 0.0
+        """The integral to ``initial_integral``; zero the derivative filter, the previous
+        sample and the command."""
+        self._integral = float(self._gains.initial_integral)
         self._derivative = 0.0
         self._x_prev = 0.0
         self._has_prev = False

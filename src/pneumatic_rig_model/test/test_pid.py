@@ -657,3 +657,21 @@ def test_switching_derivative_source_restarts_derivative_without_kick() -> None:
     pid.set_gains(dataclasses.replace(gains, derivative_on='error'))
     assert pid.update(1.0, 0.05, 0.01) == 0.0
     assert pid.update(1.0, 0.06, 0.01) == pytest.approx(-1.0)
+
+
+def test_initial_integral_holds_the_command_at_zero_error_from_the_first_update() -> None:
+    """A start at rest: with ``initial_integral = I0`` the first command at zero error is I0
+    (not 0), and a reset returns to it after the integral moved."""
+    pid = Pid(PidGains(p=1000.0, i=70.0, d=0.0, initial_integral=-0.4))
+    assert pid.integral == -0.4
+    assert pid.update(0.01, 0.01, 1e-3) == -0.4
+    pid.update(0.02, 0.01, 1e-3)  # the integral moves on
+    assert pid.integral != -0.4
+    pid.reset()
+    assert pid.update(0.0, 0.0, 1e-3) == -0.4
+
+
+@pytest.mark.parametrize('value', [math.inf, math.nan, 0.6])
+def test_initial_integral_outside_the_integral_clamp_is_refused(value: float) -> None:
+    with pytest.raises(GainError, match='initial_integral'):
+        PidGains(p=1.0, i=1.0, d=0.0, i_max=0.5, initial_integral=value).validate()

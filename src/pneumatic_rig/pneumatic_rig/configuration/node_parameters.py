@@ -709,6 +709,12 @@ PID_SPECS: tuple[ParameterSpec, ...] = (
         choices=DERIVATIVE_SOURCES,
         read_only=False,
     ),
+    d(
+        'pid.initial_integral',
+        'Integral contribution at the start and after a reset [u], in [i_min, i_max]: the '
+        'command that holds the load at rest (0: none)',
+        read_only=False,
+    ),
 )
 
 #: Everything controller declares, in its order (the PID gains last).
