@@ -30,9 +30,13 @@ def bench_parser(description: str, domain_id: int) -> argparse.ArgumentParser:
     return parser
 
 
+def write_json(result: dict[str, Any], json_path: Path | None) -> None:
+    """Write ``result`` as indented JSON to ``json_path`` if given (the ``--json`` file)."""
+    if json_path:
+        json_path.write_text(json.dumps(result, indent=2))
+
+
 def report(result: dict[str, Any], json_path: Path | None) -> None:
     """Print ``result`` as indented JSON, and write it to ``json_path`` if given."""
-    text = json.dumps(result, indent=2)
-    print(text)
-    if json_path:
-        json_path.write_text(text)
+    print(json.dumps(result, indent=2))
+    write_json(result, json_path)

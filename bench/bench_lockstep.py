@@ -27,7 +27,6 @@ top entries by own time and by cumulative time.
 
 from __future__ import annotations
 
-import json
 import os
 import statistics
 import sys
@@ -38,7 +37,7 @@ from typing import Any
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-from _common import bench_parser
+from _common import bench_parser, write_json
 from pneumatic_rig.configuration.params_file import node_parameters
 from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.runtime.lockstep import Lockstep
@@ -280,20 +279,17 @@ def main(argv: list[str] | None = None) -> int:
         f'load average during the benchmark: {load[0]:.2f} '
         '(2 cores: other processes share the CPU)'
     )
-    if args.json:
-        args.json.write_text(
-            json.dumps(
-                {
-                    'results': results,
-                    'summary': summary,
-                    'floor_api_costs': api,
-                    'floor_bag_write_us': write_us,
-                    'loadavg': load,
-                    'time': time.time(),
-                },
-                indent=2,
-            )
-        )
+    write_json(
+        {
+            'results': results,
+            'summary': summary,
+            'floor_api_costs': api,
+            'floor_bag_write_us': write_us,
+            'loadavg': load,
+            'time': time.time(),
+        },
+        args.json,
+    )
     return 0
 
 

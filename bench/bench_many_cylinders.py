@@ -62,7 +62,7 @@ import psutil
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-from _common import bench_parser
+from _common import bench_parser, write_json
 from bench_message_floor import many_cylinders_floor
 from pneumatic_rig.configuration.params_file import node_parameters, write_node_params_file
 from pneumatic_rig.configuration.scenario import load_scenario
@@ -401,8 +401,7 @@ def main(argv: list[str] | None = None) -> int:
         'cpus': os.cpu_count(),
     }
     print(json.dumps(summary, indent=2))
-    if args.json:
-        args.json.write_text(json.dumps({'summary': summary, 'trials': results}, indent=2))
+    write_json({'summary': summary, 'trials': results}, args.json)
     return 0
 
 

@@ -45,7 +45,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from _common import bench_parser
+from _common import bench_parser, write_json
 
 TYPES = ('Bool', 'Float64', 'JointState')
 
@@ -404,21 +404,18 @@ def main(argv: list[str] | None = None) -> int:
         f'{lockstep["recorded_us_per_tick"]:.0f} us -> real-time factor <= '
         f'{lockstep["recorded_real_time_factor_bound"]:.2f}x'
     )
-    if args.json:
-        args.json.write_text(
-            json.dumps(
-                {
-                    'costs': costs,
-                    'many_cylinders_floor': floor,
-                    'highest_rate_hz': rates,
-                    'api_costs': api,
-                    'lockstep_floor': lockstep,
-                    'cpus': cores,
-                    'loadavg': os.getloadavg(),
-                },
-                indent=2,
-            )
-        )
+    write_json(
+        {
+            'costs': costs,
+            'many_cylinders_floor': floor,
+            'highest_rate_hz': rates,
+            'api_costs': api,
+            'lockstep_floor': lockstep,
+            'cpus': cores,
+            'loadavg': os.getloadavg(),
+        },
+        args.json,
+    )
     return 0
 
 

@@ -37,7 +37,7 @@ from typing import Any
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-from _common import bench_parser
+from _common import bench_parser, write_json
 
 #: (topic, type, kind priced by the floor) of one lockstep tick's messages
 TOPICS = (
@@ -251,8 +251,7 @@ def main(argv: list[str] | None = None) -> int:
         f'{result["recorder_floor_us_per_message"]} us -> {result["recorder_floor_ratio"]}x; '
         f'lost {result["lost"]}'
     )
-    if args.json:
-        args.json.write_text(json.dumps(result, indent=2))
+    write_json(result, args.json)
     return 0
 
 
