@@ -107,27 +107,19 @@ def session_main(argv: list[str]) -> int:
     sequence: dict[str, list[int]] = {}
     now_ns = fast_now_ns(node.get_clock())
 
+    def note_sequence(subscription: Any, got: Any) -> None:
+        name = by_handle.get(subscription.handle)
+        if name is not None:
+            number = int(got[1]['publication_sequence_number'])
+            seen = sequence.get(name)
+            if seen is None:
+                sequence[name] = [number, number, 1, now_ns()]
+            else:
+                seen[1] = max(seen[1], number)
+                seen[2] += 1
+
     def take_all() -> int:
-        taken = 0
-        for subscription in node.subscriptions:
-            handle, msg_type, raw = subscription.handle, subscription.msg_type, subscription.raw
-            callback, name = subscription.callback, by_handle.get(subscription.handle)
-            while True:
-                with handle:
-                    got = handle.take_message(msg_type, raw)
-                if got is None:
-                    break
-                taken += 1
-                callback(got[0])
-                if name is not None:
-                    number = int(got[1]['publication_sequence_number'])
-                    seen = sequence.get(name)
-                    if seen is None:
-                        sequence[name] = [number, number, 1, now_ns()]
-                    else:
-                        seen[1] = max(seen[1], number)
-                        seen[2] += 1
-        return taken
+        return recorder.take_all(note_sequence)
 
     try:
         starts = {

@@ -51,6 +51,8 @@ __all__ = [
     'ROS_DISTRO',
     'BagError',
     'BagWriter',
+    'INFINITE',
+    'bag_qos',
     'detect_namespace',
     'jazzy_metadata',
     'read_bag',
@@ -79,8 +81,8 @@ _STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
-# rosbag2's "infinite" duration, as ros2 bag record writes it.
-_INFINITE = QosTime(9223372036, 854775807)
+#: rosbag2's "infinite" duration, as ros2 bag record writes it.
+INFINITE = QosTime(9223372036, 854775807)
 
 
 class BagError(RuntimeError):
@@ -130,17 +132,18 @@ class BagWriter(Writer):
         tmp.replace(self.metapath)
 
 
-def _qos(depth: int) -> Qos:
-    """Reliable, volatile, keep-last ``depth`` (the rig QoS)."""
+def bag_qos(depth: int, *, reliable: bool = True, transient_local: bool = False) -> Qos:
+    """A bag's offered QoS: keep-last ``depth``, reliable or best effort, volatile or transient
+    local, every duration infinite (the default: reliable, volatile, the rig QoS)."""
     return Qos(
         history=QosHistory.KEEP_LAST,
         depth=depth,
-        reliability=QosReliability.RELIABLE,
-        durability=QosDurability.VOLATILE,
-        deadline=_INFINITE,
-        lifespan=_INFINITE,
+        reliability=QosReliability.RELIABLE if reliable else QosReliability.BEST_EFFORT,
+        durability=QosDurability.TRANSIENT_LOCAL if transient_local else QosDurability.VOLATILE,
+        deadline=INFINITE,
+        lifespan=INFINITE,
         liveliness=QosLiveliness.AUTOMATIC,
-        liveliness_lease_duration=_INFINITE,
+        liveliness_lease_duration=INFINITE,
         avoid_ros_namespace_conventions=False,
     )
 
@@ -448,7 +451,7 @@ def write_bag(
         msg = f'{path}: cannot create bag: {exc}'
         raise BagError(msg) from None
     try:
-        qos = [_qos(qos_depth)]
+        qos = [bag_qos(qos_depth)]
         conns = [
             writer.add_connection(
                 tp.resolve(b.topic, ns), b.msgtype, typestore=_TYPESTORE, offered_qos_profiles=qos

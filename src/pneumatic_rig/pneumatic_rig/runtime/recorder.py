@@ -68,7 +68,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from std_msgs.msg import String
 
 from pneumatic_rig.analysis import topics as tp
-from pneumatic_rig.analysis.bag import CUSTOM_FAULT_EVENTS, BagWriter
+from pneumatic_rig.analysis.bag import CUSTOM_FAULT_EVENTS, INFINITE, BagWriter, bag_qos
 from pneumatic_rig.analysis.bag_recovery import is_disk_full
 from pneumatic_rig.nodes.common import fast_now_ns, stamp_ns
 from pneumatic_rig.nodes.qos import DEFAULT_QOS_DEPTH, FAULT_EVENTS_DEPTH, latched_qos, rig_qos
@@ -85,7 +85,6 @@ __all__ = [
 #: How long after the window opens a stamped message is checked for a stamp before it [ns].
 LATE_SAMPLE_NS = 1_000_000_000
 _STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
-_INFINITE = QosTime(9223372036, 854775807)
 _INFINITE_NS = 9223372036854775807
 #: An MCAP message record's head: opcode, record length, channel, sequence, log and publish time.
 _MCAP_MESSAGE = struct.Struct('<BQHIQQ')
@@ -165,7 +164,7 @@ def _qos_from_rclpy(profile: QoSProfile) -> Qos:
     def duration(d: Any) -> QosTime:
         ns = int(getattr(d, 'nanoseconds', 0))
         if ns >= _INFINITE_NS or ns <= 0:
-            return _INFINITE
+            return INFINITE
         return QosTime(*divmod(ns, 1_000_000_000))
 
     return Qos(
@@ -178,20 +177,6 @@ def _qos_from_rclpy(profile: QoSProfile) -> Qos:
         liveliness=QosLiveliness(int(profile.liveliness)),
         liveliness_lease_duration=duration(profile.liveliness_lease_duration),
         avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
-    )
-
-
-def _bag_qos(reliable: bool, depth: int, *, transient_local: bool = False) -> Qos:
-    return Qos(
-        history=QosHistory.KEEP_LAST,
-        depth=depth,
-        reliability=QosReliability.RELIABLE if reliable else QosReliability.BEST_EFFORT,
-        durability=QosDurability.TRANSIENT_LOCAL if transient_local else QosDurability.VOLATILE,
-        deadline=_INFINITE,
-        lifespan=_INFINITE,
-        liveliness=QosLiveliness.AUTOMATIC,
-        liveliness_lease_duration=_INFINITE,
-        avoid_ros_namespace_conventions=False,
     )
 
 
@@ -308,7 +293,7 @@ class Recorder:
                     msgtype,
                     reliable=reliable,
                     depth=qos_depth if reliable else max(qos_depth, 10),
-                    offered=[_bag_qos(reliable, qos_depth)],
+                    offered=[bag_qos(qos_depth, reliable=reliable)],
                 )
         except BaseException:
             self.close()
@@ -347,7 +332,7 @@ class Recorder:
             msgdef=msgdef,
             rihs01=type_hash,
             offered_qos_profiles=offered
-            or [_bag_qos(reliable, depth, transient_local=transient_local)],
+            or [bag_qos(depth, reliable=reliable, transient_local=transient_local)],
         )
         topic = _Topic(name, msgtype, cls, connection)
         self.topics[name] = topic
@@ -506,11 +491,13 @@ class Recorder:
         return keys, sink
 
     # -- recording without an executor -------------------------------------------------
-    def take_all(self) -> int:
+    def take_all(self, observe: Callable[[Any, Any], None] | None = None) -> int:
         """Take every message waiting in the node's subscriptions and handle it; return how many.
 
         Polls ``rcl_take`` on each subscription of the node (ours raw, others such as
-        the TimeSource's ``/clock`` deserialised) until it is empty.
+        the TimeSource's ``/clock`` deserialised) until it is empty. ``observe``, if given, is
+        called after each message's callback with the subscription and rcl's ``(message,
+        message info)`` (a test notes the DDS sequence numbers so).
         """
         taken = 0
         for subscription in self.node.subscriptions:
@@ -527,6 +514,8 @@ class Recorder:
                     break
                 taken += 1
                 callback(msg_info[0])
+                if observe is not None:
+                    observe(subscription, msg_info)
         return taken
 
     def _on_fault_event(self, msg: String) -> None:
