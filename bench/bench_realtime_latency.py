@@ -57,6 +57,7 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 import rclpy
 from _common import bench_parser, report
+from pneumatic_rig.cli.record import record_command
 from pneumatic_rig.configuration.params_file import node_parameters, write_params_file
 from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.nodes.common import fast_now_ns, make_executor, reduce_timer_slack
@@ -186,21 +187,16 @@ class _RecordLoad:
 
 def _record_once(load: _RecordLoad, bag: Path, domain: int, seconds: float, kill: bool) -> Any:
     """One recording by ``pneumatic-rig record``; (messages per topic, topic -> recorded)."""
-    cmd = [
-        sys.executable,
-        '-m',
-        'pneumatic_rig.cli.main',
-        'record',
-        str(bag),
-        '--domain-id',
-        str(domain),
+    cmd = record_command(
+        bag,
+        domain,
         '--flush-interval',
         str(RECORD_FLUSH_S),
         '--quiet',
         '--topics',
         *load.names,
         '/' + BEST_EFFORT_TOPIC,
-    ]
+    )
     env = dict(loopback_environment(), ROS_DOMAIN_ID=str(domain))
     proc = subprocess.Popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, stdin=subprocess.DEVNULL

@@ -28,6 +28,7 @@ from pneumatic_rig.analysis.bag_recovery import (
     recover_bag,
     scan_mcap,
 )
+from pneumatic_rig.cli.record import record_command
 from rosbags.rosbag2 import Reader
 
 RIG_TOPICS = [t for t in tp.TOPICS if t.name != tp.CLOCK_TOPIC]
@@ -39,18 +40,12 @@ pytestmark = pytest.mark.realtime
 
 def _record(bag: Path, domain: int, *args: str) -> subprocess.Popen[bytes]:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
-    cmd = [
-        sys.executable,
-        '-m',
-        'pneumatic_rig.cli.main',
-        'record',
-        str(bag),
-        '--domain-id',
-        str(domain),
-        *args,
-    ]
     return subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, stdin=subprocess.DEVNULL
+        record_command(bag, domain, *args),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        env=env,
+        stdin=subprocess.DEVNULL,
     )
 
 

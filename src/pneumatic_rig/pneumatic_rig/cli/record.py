@@ -25,11 +25,26 @@ import threading
 import time
 from pathlib import Path
 
-__all__ = ['add_arguments', 'main']
+__all__ = ['add_arguments', 'main', 'record_command']
 
 HELP = 'record the live topics of a rig into a rosbag2 bag'
 
 EXIT_ERROR = 2
+
+
+def record_command(bag: Path, domain_id: int, *options: str) -> list[str]:
+    """The command line of ``pneumatic-rig record BAG --domain-id N OPTIONS...`` run by this
+    Python (``-m pneumatic_rig.cli.main``): how tests and benchmarks start a recording."""
+    return [
+        sys.executable,
+        '-m',
+        'pneumatic_rig.cli.main',
+        'record',
+        str(bag),
+        '--domain-id',
+        str(domain_id),
+        *options,
+    ]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
