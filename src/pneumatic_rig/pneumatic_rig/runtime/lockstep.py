@@ -187,23 +187,19 @@ class LockstepExecutor:
         append = self._queue.append
         record_append = self._record_queue.append
         drain = self._drain
-        if not recorded:
 
-            def publish_and_mark(msg: Any) -> None:
-                publish(msg)
-                for slot in slots:
-                    if not slot.pending:
-                        append(slot)
-                    slot.pending += 1
-
-            return publish_and_mark
-
-        def publish_mark_and_note(msg: Any) -> None:
+        def publish_and_mark(msg: Any) -> None:
             publish(msg)
             for slot in slots:
                 if not slot.pending:
                     append(slot)
                 slot.pending += 1
+
+        if not recorded:
+            return publish_and_mark
+
+        def publish_mark_and_note(msg: Any) -> None:
+            publish_and_mark(msg)
             for record_slot in recorded:
                 if not record_slot.pending:
                     record_append(record_slot)
