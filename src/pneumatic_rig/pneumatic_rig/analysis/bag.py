@@ -53,6 +53,7 @@ __all__ = [
     'BagWriter',
     'INFINITE',
     'bag_qos',
+    'profile_qos',
     'detect_namespace',
     'jazzy_metadata',
     'read_bag',
@@ -83,6 +84,7 @@ _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 #: rosbag2's "infinite" duration, as ros2 bag record writes it.
 INFINITE = QosTime(9223372036, 854775807)
+_INFINITE_NS = 9223372036854775807  # the same in ns (int64's maximum)
 
 
 class BagError(RuntimeError):
@@ -145,6 +147,29 @@ def bag_qos(depth: int, *, reliable: bool = True, transient_local: bool = False)
         liveliness=QosLiveliness.AUTOMATIC,
         liveliness_lease_duration=INFINITE,
         avoid_ros_namespace_conventions=False,
+    )
+
+
+def profile_qos(profile: Any) -> Qos:
+    """The bag's copy of an rclpy ``QoSProfile`` (read by attribute: no rclpy here); an
+    infinite or unset duration becomes :data:`INFINITE`."""
+
+    def duration(d: Any) -> QosTime:
+        ns = int(getattr(d, 'nanoseconds', 0))
+        if ns >= _INFINITE_NS or ns <= 0:
+            return INFINITE
+        return QosTime(*divmod(ns, 1_000_000_000))
+
+    return Qos(
+        history=QosHistory(int(profile.history)),
+        depth=int(profile.depth),
+        reliability=QosReliability(int(profile.reliability)),
+        durability=QosDurability(int(profile.durability)),
+        deadline=duration(profile.deadline),
+        lifespan=duration(profile.lifespan),
+        liveliness=QosLiveliness(int(profile.liveliness)),
+        liveliness_lease_duration=duration(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
     )
 
 

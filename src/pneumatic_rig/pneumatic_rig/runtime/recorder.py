@@ -55,20 +55,13 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from rosbags.interfaces import (
-    Qos,
-    QosDurability,
-    QosHistory,
-    QosLiveliness,
-    QosReliability,
-    QosTime,
-)
+from rosbags.interfaces import Qos
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from std_msgs.msg import String
 
 from pneumatic_rig.analysis import topics as tp
-from pneumatic_rig.analysis.bag import CUSTOM_FAULT_EVENTS, INFINITE, BagWriter, bag_qos
+from pneumatic_rig.analysis.bag import CUSTOM_FAULT_EVENTS, BagWriter, bag_qos, profile_qos
 from pneumatic_rig.analysis.bag_recovery import is_disk_full
 from pneumatic_rig.nodes.common import fast_now_ns, stamp_ns
 from pneumatic_rig.nodes.qos import DEFAULT_QOS_DEPTH, FAULT_EVENTS_DEPTH, latched_qos, rig_qos
@@ -158,26 +151,6 @@ def _register(typestore: Any, msgtype: str) -> None:
             _register(typestore, dependency)
         lines.append(f'{text} {name}')
     typestore.register(get_types_from_msg('\n'.join(lines) + '\n', msgtype))
-
-
-def _qos_from_rclpy(profile: QoSProfile) -> Qos:
-    def duration(d: Any) -> QosTime:
-        ns = int(getattr(d, 'nanoseconds', 0))
-        if ns >= _INFINITE_NS or ns <= 0:
-            return INFINITE
-        return QosTime(*divmod(ns, 1_000_000_000))
-
-    return Qos(
-        history=QosHistory(int(profile.history)),
-        depth=int(profile.depth),
-        reliability=QosReliability(int(profile.reliability)),
-        durability=QosDurability(int(profile.durability)),
-        deadline=duration(profile.deadline),
-        lifespan=duration(profile.lifespan),
-        liveliness=QosLiveliness(int(profile.liveliness)),
-        liveliness_lease_duration=duration(profile.liveliness_lease_duration),
-        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
-    )
 
 
 def subscription_qos(reliable: bool, depth: int, *, transient_local: bool = False) -> QoSProfile:
@@ -702,7 +675,7 @@ class GraphRecorder(Recorder):
         transient = all(
             i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos
         )
-        return reliable, transient, [_qos_from_rclpy(i.qos_profile) for i in infos]
+        return reliable, transient, [profile_qos(i.qos_profile) for i in infos]
 
     def _publisher_type_hash(self, name: str) -> str | None:
         """The type description hash the publishers of ``name`` give, as ``ros2 bag record``
