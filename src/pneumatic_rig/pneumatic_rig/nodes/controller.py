@@ -196,13 +196,7 @@ class Controller(Node):
         reset_service(self, self._on_reset)
         # samples, missed, rejected, restarts, saturated at the last status
         self._reported = (0, 0, 0, 0, 0)
-        self.diagnostics = NodeDiagnostics(
-            self,
-            'control',
-            self._status,
-            period_s=self.get_parameter('diagnostics_period_s').value,
-            depth=self.get_parameter('qos_depth').value,
-        )
+        self.diagnostics = NodeDiagnostics(self, 'control', self._status)
         self.get_logger().info(
             f'{self.mode} control, {parameters.duty_cycle_law} law, sample period '
             f'{parameters.sample_period_s} s ({trigger}-triggered)'

@@ -51,21 +51,16 @@ def _text(value: Any) -> str:
 
 
 class NodeDiagnostics:
-    """Publish ``check()`` of ``node`` on ``/diagnostics`` every ``period_s`` [s] (0: never).
+    """Publish ``check()`` of ``node`` on ``/diagnostics`` every ``diagnostics_period_s`` [s]
+    (the node's parameter; 0: never), history the node's ``qos_depth``.
 
     ``task``: the status name after the node's (``'plant'``: ``'plant_simulator: plant'``).
     ``hardware_id``: which rig it is (the node's namespace, ``/`` for the root).
     """
 
-    def __init__(
-        self,
-        node: Node,
-        task: str,
-        check: Callable[[], Status],
-        *,
-        period_s: float,
-        depth: int = 10,
-    ) -> None:
+    def __init__(self, node: Node, task: str, check: Callable[[], Status]) -> None:
+        period_s = node.get_parameter('diagnostics_period_s').value
+        depth = node.get_parameter('qos_depth').value
         self.callback_errors = node.callback_errors  # type: ignore[attr-defined]
         self._check = check
         self._now_ns = fast_now_ns(node.get_clock())

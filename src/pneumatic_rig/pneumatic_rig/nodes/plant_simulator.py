@@ -363,13 +363,7 @@ class PlantSimulator(Node):
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._reported = (0, 0.0)  # late ticks and skipped time at the last status
-        self.diagnostics = NodeDiagnostics(
-            self,
-            'plant',
-            self._status,
-            period_s=self.get_parameter('diagnostics_period_s').value,
-            depth=depth,
-        )
+        self.diagnostics = NodeDiagnostics(self, 'plant', self._status)
         where = f'{count} cylinders ({", ".join(namespaces)})' if count > 1 else 'one cylinder'
         watched = (
             f', valves released {self._lease_s} s after their driver is gone'

@@ -94,13 +94,7 @@ class Reference(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._jump_handle = on_clock_reset(self, self._on_clock_reset)
         reset_service(self, self._on_reset)
-        self.diagnostics = NodeDiagnostics(
-            self,
-            'reference',
-            self._status,
-            period_s=self.get_parameter('diagnostics_period_s').value,
-            depth=self.get_parameter('qos_depth').value,
-        )
+        self.diagnostics = NodeDiagnostics(self, 'reference', self._status)
         waiting = ', waiting for start' if self._holding else ''
         self.get_logger().info(f'reference: {self.profile!r}{waiting}')
 

@@ -140,13 +140,7 @@ class ValveDriver(Node):
         reset_service(self, self._on_reset)
         self.commands_received = 0  # valid duty commands since the start or the last reset
         self._reported = (0, 0)  # rejected commands and skips at the last status
-        self.diagnostics = NodeDiagnostics(
-            self,
-            'valves',
-            self._status,
-            period_s=self.get_parameter('diagnostics_period_s').value,
-            depth=depth,
-        )
+        self.diagnostics = NodeDiagnostics(self, 'valves', self._status)
         self.get_logger().info(
             f'PWM period {period} s, fail-safe after {self._timeout_s} s without a command, '
             f'gate liveliness lease {lease_s} s'
