@@ -88,7 +88,7 @@
       curve_negative_coefficients: [12.7, 535.0, 21200.0] # as above
     initial:
       position_m: 0.1                        # assumed: mid-stroke
-      equilibrium: true                      # the plant computes chamber pressures of zero net force here: at rest at t = 0
+      equilibrium: true                      # the plant computes chamber pressures of zero net force here, the mean pressures of the valves at u_rest (pid.initial_integral): at rest at t = 0
     sensors:
       position:
         kind: analog                         # copied: as config/laship.yaml (Balluff BTL5-A11 analog transducer (P2 Fig. 1, 1S3))
@@ -113,9 +113,9 @@
     mode: position                           # copied: as config/laship.yaml
     duty_cycle_law: laship                   # copied: as config/laship.yaml (P2 eq. 6: one chamber always pressurised)
     pid:
-      p: 2550.0                              # derived: F_S / (F e_f) = 18.9 N / (247 N x 30 um): the P term breaks the static friction loose at 30 um
-      i: 178.0                               # derived: P x the like-rig's I / P (70 / 1000 1/s)
-      d: 29.6                                # derived: P / (2 pi f_n), f_n = 13.7 Hz at mid-stroke
+      p: 466.0                               # derived: K_v / v_max, K_v = omega_n / 8 = 10.8 1/s (below Merritt's 2 zeta omega_n), v_max = 23.1 mm/s; the piston stops within F_S / (F P) = 0.16 mm
+      i: 0.0                                 # derived: 0, a PD loop: an integral with static friction hunts (docs/YOUR_CYLINDER.md); pid.initial_integral holds the load
+      d: 43.3                                # derived: P / K_v = 1 / v_max (T_d = 1 / K_v = 93 ms): u = (K_v e - v) / v_max
       u_min: -1.0                            # copied: as config/laship.yaml (P2 eq. 6 takes |u| <= 1)
       u_max: 1.0                             # copied: as config/laship.yaml
       i_min: -1.0                            # copied: as config/laship.yaml (assumed: P2 gives no integral limit; +-1 because beyond full output the integral is windup only (the paper scenarios need |I| < 0.08))
@@ -123,3 +123,4 @@
       antiwindup: conditional_integration    # copied: as config/laship.yaml (assumed: P2 does not say; clamping is Simulink's usual choice)
       derivative_filter_time_constant_s: 0.01 # copied: as config/laship.yaml (assumed: Simulink PID default filter coefficient N = 100)
       derivative_on: measurement             # copied: as config/laship.yaml (assumed: no derivative kick on the setpoint steps)
+      initial_integral: -0.45                # derived: u_rest, the command whose duty cycles hold the piston at initial.position_m (zero mean net force over a PWM period, valves in periodic steady state, root found on the plant model): a start at rest (laship law, 9 ms PWM: u_rest = -0.4497; configuration/datasheet.resting_command)

@@ -29,9 +29,11 @@ The starting tuning (:func:`starting_tuning`) is written down in ``docs/YOUR_CYL
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +47,9 @@ __all__ = [
     'RigFigures',
     'choked_gain',
     'format_figures',
+    'mean_rest_force',
     'new_rig_text',
+    'resting_command',
     'rig_figures',
     'starting_tuning',
 ]
@@ -338,23 +342,37 @@ class Tuning:
     p: float
     i: float
     d: float
+    initial_integral: float
     reasons: dict[str, str]
 
 
-#: The error band [m] within which the P term alone must pull the piston off its static
-#: friction (rule 2 of :func:`starting_tuning`): 30 um, 1.5 x the 20 um rms noise of the
-#: copied LASHIP position transducer, so the noise alone does not break the piston loose.
-FRICTION_BAND_M = 3.0e-5
+#: The loop's velocity gain ``K_v = P v_max`` [1/s] as a share of the natural angular
+#: frequency ``omega_n`` (rule 2 of :func:`starting_tuning`): ``K_v = omega_n / 8``.
+#: Merritt's stability limit of a position loop around an actuator whose speed follows
+#: the valve command (an integrator into a mass on a gas spring) is ``K_v < 2 zeta omega_n``
+#: (H. E. Merritt, Hydraulic Control Systems, 1967, ch. 8); the air spring of a piston
+#: at rest is hardly damped (its friction is stuck or Coulomb: no viscous share), so
+#: ``zeta ~ 0.06`` is taken, which gives ``omega_n / 8``. On the DSNU-25-200 example
+#: ``omega_n / 5`` hunts after a step and ``omega_n / 6`` to ``omega_n / 12`` do not
+#: (docs/YOUR_CYLINDER.md, "The starting tuning").
+VELOCITY_GAIN_SHARE = 1.0 / 8.0
+
+
+def starting_pwm_period(natural_frequency_hz: float, like_pwm_period_s: float) -> float:
+    """Rule 1 of :func:`starting_tuning`: ``min(T_like, 1 / (8 f_n))`` rounded down to
+    1 ms, at least 5 ms."""
+    period = min(like_pwm_period_s, 0.125 / natural_frequency_hz)
+    return max(5.0e-3, math.floor(period * 1e3 + 1e-9) / 1e3)
 
 
 def starting_tuning(
     *,
     natural_frequency_hz: float,
     like_pwm_period_s: float,
-    like_p: float,
-    like_i: float,
+    largest_speed_m_per_s: float,
     static_friction_n: float,
     force_n: float,
+    resting_command: float,
 ) -> Tuning:
     """The starting tuning rule (docs/YOUR_CYLINDER.md, "The starting tuning").
 
@@ -362,32 +380,167 @@ def starting_tuning(
        (``T_pwm <= 1 / (8 f_n)``: half the limit ``rig info`` warns at, so the mass filters
        the pulses), rounded down to 1 ms and not below 5 ms (some 2-3 switching times of a
        fast solenoid valve).
-    2. P: the P term alone overcomes the static friction at an error of
-       :data:`FRICTION_BAND_M`: ``P = F_S / (F e_f)`` (u = 1 gives about the force at
-       supply F).
-    3. I: the like-rig's integral time, ``I = P (I_like / P_like)``.
-    4. D: a derivative time of ``1 / omega_n``, ``D = P / (2 pi f_n)``: the damping of the
-       pneumatic spring.
+    2. P: a loop velocity gain ``K_v = P v_max`` of :data:`VELOCITY_GAIN_SHARE` ``omega_n``
+       (``v_max`` the smaller of the largest speeds ``rig info`` prints: the speed per unit
+       of u): ``P = omega_n / (8 v_max)``. With static friction ``F_S`` the piston then
+       stops within ``e_f = F_S / (F P)`` of the setpoint (u = 1 gives about the force at
+       supply F), the steady-state error this tuning allows.
+    3. I = 0: a PD loop. An integral with static friction above the Coulomb friction makes
+       a hunting limit cycle whatever its gain (it winds up while the piston sticks within
+       ``e_f`` and the piston jumps past on breaking loose: Olsson & Astrom, "Friction
+       generated limit cycles", IEEE Trans. Control Syst. Technol. 9(4), 2001); the
+       command that holds the load instead is a fixed integral, rule 5.
+    4. D: a derivative time ``T_d = 1 / K_v``, ``D = P / K_v = 1 / v_max``: the command is
+       ``u = (K_v e - v) / v_max``, the difference between the approach speed ``K_v e``
+       asked for and the speed ``v``, over the largest speed (no overshoot of the approach).
+    5. ``pid.initial_integral`` = ``resting_command`` (:func:`resting_command`): the
+       command that holds the piston at its initial position, so the loop starts at rest;
+       with I = 0 it stays the feedforward of the load the datasheet gives.
     """
-    period = min(like_pwm_period_s, 0.125 / natural_frequency_hz)
-    period = max(5.0e-3, math.floor(period * 1e3 + 1e-9) / 1e3)
-    p = static_friction_n / (force_n * FRICTION_BAND_M)
-    i = p * like_i / like_p
-    d = p / (2.0 * math.pi * natural_frequency_hz)
+    period = starting_pwm_period(natural_frequency_hz, like_pwm_period_s)
+    omega_n = 2.0 * math.pi * natural_frequency_hz
+    velocity_gain = VELOCITY_GAIN_SHARE * omega_n
+    p = velocity_gain / largest_speed_m_per_s
+    d = p / velocity_gain
+    band = static_friction_n / (force_n * p)
     reasons = {
         'period': (
             f'derived: min(like-rig {like_pwm_period_s * 1e3:.0f} ms, 1 / (8 f_n) = '
             f'{0.125e3 / natural_frequency_hz:.1f} ms) rounded down to 1 ms, >= 5 ms'
         ),
         'p': (
-            f'derived: F_S / (F e_f) = {static_friction_n:.3g} N / ({force_n:.0f} N x '
-            f'{FRICTION_BAND_M * 1e6:.0f} um): the P term breaks the static friction loose '
-            f'at {FRICTION_BAND_M * 1e6:.0f} um'
+            f'derived: K_v / v_max, K_v = omega_n / 8 = {velocity_gain:.3g} 1/s (below '
+            f"Merritt's 2 zeta omega_n), v_max = {largest_speed_m_per_s * 1e3:.3g} mm/s; "
+            f'the piston stops within F_S / (F P) = {band * 1e3:.2g} mm'
         ),
-        'i': f"derived: P x the like-rig's I / P ({like_i:g} / {like_p:g} 1/s)",
-        'd': f'derived: P / (2 pi f_n), f_n = {natural_frequency_hz:.3g} Hz at mid-stroke',
+        'i': (
+            'derived: 0, a PD loop: an integral with static friction hunts (docs/'
+            'YOUR_CYLINDER.md); pid.initial_integral holds the load'
+        ),
+        'd': (
+            f'derived: P / K_v = 1 / v_max (T_d = 1 / K_v = {1e3 / velocity_gain:.0f} ms): '
+            'u = (K_v e - v) / v_max'
+        ),
+        'initial_integral': (
+            'derived: u_rest, the command whose duty cycles hold the piston at '
+            'initial.position_m (zero mean net force over a PWM period, valves in periodic '
+            'steady state, root found on the plant model): a start at rest'
+        ),
     }
-    return Tuning(period, p, i, d, reasons)
+    return Tuning(period, p, 0.0, d, resting_command, reasons)
+
+
+#: How long :func:`resting_command` lets the chambers settle at a constant command [s]:
+#: some 2 time constants of a chamber filling through LASHIP-style needle valves (~1.4 s
+#: on the example), from the rest pressures of ``initial.equilibrium``, which are already
+#: within ~1 kPa of the answer.
+REST_SETTLE_S = 3.0
+
+
+def _held(plant: PlantParameters) -> PlantParameters:
+    """``plant`` with a static friction no pneumatic force reaches: the piston stays put."""
+    return dataclasses.replace(
+        plant,
+        friction=dataclasses.replace(
+            plant.friction, static_positive_n=1.0e12, static_negative_n=1.0e12
+        ),
+    )
+
+
+def mean_rest_force(
+    plant: PlantParameters,
+    u: float,
+    *,
+    duty_cycle_law: str,
+    period_s: float,
+    min_pulse_width_s: float = 0.0,
+    settle_s: float = REST_SETTLE_S,
+) -> float:
+    """The mean net force [N] (pneumatic force less the external force, +x) on the piston
+    held at ``initial.position_m`` when the command ``u`` is applied for good.
+
+    The rig's duty-cycle law turns ``u`` into the two duty cycles; each PWM period switches
+    a gate on at its start for ``d T`` (a pulse or gap shorter than the minimum width
+    dropped, as the valve driver does); after ``settle_s`` from the plant's initial state
+    the force is averaged over one more period (90 samples).
+    """
+    from pneumatic_rig_model.duty_cycle import duty_cycle_law as law_of
+    from pneumatic_rig_model.plant import Plant
+
+    duty_a, duty_b = law_of(duty_cycle_law, source='<rig new>')(u)
+
+    def on_time(duty: float) -> float:
+        if duty * period_s < min_pulse_width_s:
+            return 0.0
+        if (1.0 - duty) * period_s < min_pulse_width_s:
+            return period_s
+        return duty * period_s
+
+    on_a, on_b = on_time(duty_a), on_time(duty_b)
+    core = Plant(_held(plant))
+    edges = sorted({0.0, on_a, on_b, period_s})
+    for _ in range(max(10, math.ceil(settle_s / period_s))):
+        for start, end in pairwise(edges):
+            core.advance(end - start, on_a > start, on_b > start)
+    samples = 90
+    total = 0.0
+    for k in range(samples):
+        start = k * period_s / samples
+        core.advance(period_s / samples, on_a > start, on_b > start)
+        total += core.state().pneumatic_force_n
+    return total / samples - plant.external_force_n
+
+
+def resting_command(
+    plant: PlantParameters,
+    *,
+    duty_cycle_law: str,
+    period_s: float,
+    min_pulse_width_s: float = 0.0,
+    bounds: tuple[float, float] = (-1.0, 1.0),
+) -> float:
+    """``u_rest``: the constant command whose duty cycles hold the piston at rest at
+    ``initial.position_m``, the root of :func:`mean_rest_force` in ``bounds``
+    (scipy's brentq, to 1e-4).
+
+    Open loop on the plant model itself (the piston held, so the chambers reach the
+    periodic steady state of the PWM at that position): the mean net force over a period
+    is zero there. Not an analytic mass-flow balance ``d q_in(p) = (1 - d) q_out(p)``:
+    that holds at the mean pressure only where the ripple is negligible, and the pipe of
+    a flow-control valve pulses between supply and exhaust each period. Under the LASHIP
+    law with an asymmetric cylinder ``u_rest < 0``: valve b on for good (chamber b at the
+    supply), valve a pulsed so that chamber a averages the pressure
+    ``initial.equilibrium`` starts it at (``(p_s - p_0) A_b / A_a`` gauge, unloaded).
+
+    Raises:
+        ConfigError: no command in ``bounds`` holds the load (no sign change).
+    """
+    from scipy.optimize import brentq
+
+    def force(u: float) -> float:
+        return mean_rest_force(
+            plant,
+            u,
+            duty_cycle_law=duty_cycle_law,
+            period_s=period_s,
+            min_pulse_width_s=min_pulse_width_s,
+        )
+
+    low, high = bounds
+    f_low, f_high = force(low), force(high)
+    if f_low == 0.0:
+        return low
+    if f_high == 0.0:
+        return high
+    if f_low * f_high > 0.0:
+        raise ConfigError(
+            '<rig new>',
+            'pid.initial_integral',
+            f'no command in [{low}, {high}] holds the piston at rest (mean net force '
+            f'{f_low:+.1f} N at u = {low}, {f_high:+.1f} N at u = {high}): the load is '
+            'too large for the supply',
+        )
+    return float(brentq(force, low, high, xtol=1.0e-4))
 
 
 @dataclass(frozen=True)
@@ -611,13 +764,29 @@ def new_rig_text(sheet: Datasheet) -> str:
     def speed(f: RigFigures) -> float:
         return min(f['speed_max_positive'], f['speed_max_negative'])
 
+    period = starting_pwm_period(figures['natural_frequency'], float(like_driver['pwm.period_s']))
+    law = str(like_controller['duty_cycle_law'])
+    u_rest = resting_command(
+        PlantParameters.from_parameters(plant_flat, source='<rig new>'),
+        duty_cycle_law=law,
+        period_s=period,
+        min_pulse_width_s=float(like_driver.get('pwm.min_pulse_width_s', 0.0)),
+        bounds=(
+            max(float(like_controller['pid.u_min']), float(like_controller['pid.i_min'])),
+            min(float(like_controller['pid.u_max']), float(like_controller['pid.i_max'])),
+        ),
+    )
     tuning = starting_tuning(
         natural_frequency_hz=figures['natural_frequency'],
         like_pwm_period_s=float(like_driver['pwm.period_s']),
-        like_p=float(like_controller['pid.p']),
-        like_i=float(like_controller['pid.i']),
+        largest_speed_m_per_s=speed(figures),
         static_friction_n=max(static_pos, static_neg),
         force_n=min(figures['force_positive'], figures['force_negative']),
+        resting_command=float(f'{u_rest:.3g}'),
+    )
+    tuning.reasons['initial_integral'] += (
+        f' ({law} law, {period * 1e3:g} ms PWM: u_rest = {u_rest:.4f}; '
+        'configuration/datasheet.resting_command)'
     )
     rod_text = (
         'x = 0 is the retracted end (the piston at the cap), x > 0 extends the rod'
@@ -722,7 +891,8 @@ def new_rig_text(sheet: Datasheet) -> str:
         (
             'initial.equilibrium',
             True,
-            'the plant computes chamber pressures of zero net force here: at rest at t = 0',
+            'the plant computes chamber pressures of zero net force here, the mean '
+            'pressures of the valves at u_rest (pid.initial_integral): at rest at t = 0',
         ),
     ]
     plant_entries.sort(key=lambda entry: _plant_order(entry[0]))
@@ -736,6 +906,8 @@ def new_rig_text(sheet: Datasheet) -> str:
     for key, value in like_controller.items():
         if key.startswith(('cylinder.', 'supply_pressure_pa', 'ambient_pressure_pa')):
             continue
+        if key == 'pid.initial_integral':
+            continue  # written below: u_rest of this rig
         if key in ('pid.p', 'pid.i', 'pid.d'):
             tuned = {'pid.p': tuning.p, 'pid.i': tuning.i, 'pid.d': tuning.d}[key]
             controller_entries.append(
@@ -743,6 +915,9 @@ def new_rig_text(sheet: Datasheet) -> str:
             )
         else:
             controller_entries.append((key, value, copied(key)))
+    controller_entries.append(
+        ('pid.initial_integral', tuning.initial_integral, tuning.reasons['initial_integral'])
+    )
     lines = [
         *header,
         *_emit('/**', shared),
