@@ -318,17 +318,19 @@ class Controller(Node):
     def _on_pa_trigger(self, msg: FluidPressure) -> None:
         self.callback_count += 1
         if self._pa_value(msg):
-            t = min(self._pa_ns, self._pb_ns)
-            if t >= self._grid.next_due_ns:
-                self._sample(t)
+            self._sample_pressures_if_due()
 
     @guarded('chamber_b/pressure')
     def _on_pb_trigger(self, msg: FluidPressure) -> None:
         self.callback_count += 1
         if self._pb_value(msg):
-            t = min(self._pa_ns, self._pb_ns)
-            if t >= self._grid.next_due_ns:
-                self._sample(t)
+            self._sample_pressures_if_due()
+
+    def _sample_pressures_if_due(self) -> None:
+        """Sample once both chamber pressures have reached the grid's next instant."""
+        t = min(self._pa_ns, self._pb_ns)
+        if t >= self._grid.next_due_ns:
+            self._sample(t)
 
     def _on_timer(self) -> None:
         self.callback_count += 1
