@@ -161,3 +161,25 @@ def test_equilibrium_with_a_load_balances_it() -> None:
     too_much = dict(nodes['plant_simulator'], **{'load.external_force_n': 1000.0})
     with pytest.raises(ConfigError, match='initial.equilibrium'):
         PlantParameters.from_parameters(too_much, source='x')
+
+
+def test_example_starting_tuning_by_hand() -> None:
+    """The example's controller values from the rule (docs/YOUR_CYLINDER.md): f_n = 13.69 Hz,
+    v_max = 23.08 mm/s (-x) -> K_v = 2 pi 13.69 / 8 = 10.75 1/s, P = K_v / v_max = 466 u/m,
+    D = 1 / v_max = 43.3 u s/m, I = 0; the friction band F_S / (F P) = 18.9 N /
+    (247.4 N x 466 u/m) = 0.164 mm; PWM min(33 ms, 1 / (8 f_n) = 9.1 ms) -> 9 ms."""
+    nodes = load_rig_file(EXAMPLE)
+    f = rig_figures(nodes, source=str(EXAMPLE))
+    assert f['natural_frequency'] == pytest.approx(13.69, abs=0.01)
+    v_max = min(f['speed_max_positive'], f['speed_max_negative'])
+    assert v_max * 1e3 == pytest.approx(23.08, abs=0.01)
+    k_v = 2 * math.pi * 13.69 / 8
+    pid = nodes['controller']
+    assert pid['pid.p'] == pytest.approx(k_v / 0.02308, rel=3e-3)  # 466
+    assert pid['pid.d'] == pytest.approx(1 / 0.02308, rel=3e-3)  # 43.3
+    assert pid['pid.i'] == 0.0
+    assert 18.9 / (247.4 * pid['pid.p']) == pytest.approx(0.164e-3, rel=1e-2)
+    assert nodes['valve_driver']['pwm.period_s'] == 0.009
+    # the resting command: valve a at ~55 % duty, in the integral clamp
+    assert pid['pid.i_min'] <= pid['pid.initial_integral'] <= 0.0
+    assert pid['pid.initial_integral'] == pytest.approx(-0.45, abs=0.01)

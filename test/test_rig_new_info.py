@@ -149,3 +149,59 @@ def test_example_scenario_resolves_its_rig_relative_to_the_scenario() -> None:
     assert np.isclose(
         scenario.nodes['controller']['cylinder.piston_area_a_m2'], np.pi / 4 * 0.025**2
     )
+
+
+def test_example_holds_still_until_the_step_and_settles_without_hunting() -> None:
+    """Issue 15, on the ground truth (``piston/state``) of a ``simulate`` run, ROS-free: the
+    piston moves < 0.1 mm before the first reference change (the loop starts at the
+    resting command, pid.initial_integral), stays within 0.3 mm of the 20 mm step's
+    setpoint once settled, and is at rest there (no stick-slip limit cycle)."""
+    from pneumatic_rig.runtime.simulation import simulate_scenario
+
+    scenario = load_scenario('dsnu_25_200_step_20mm')
+    scenario.duration_s = 8.0  # 3 s more than the scenario: a hunting cycle (~0.8 s) shows
+    run = simulate_scenario(scenario)
+    t, x = run.piston_position.t, run.piston_position.y
+    step_time = scenario.nodes['reference']['reference.step_time_s']
+    start = scenario.nodes['plant_simulator']['initial.position_m']
+    final = scenario.nodes['reference']['reference.final_value']
+    before = t < step_time
+    assert before.sum() > 100
+    assert np.max(np.abs(x[before] - start)) < 1.0e-4
+    settled = t >= 4.0  # 3 s after the step (1 s of travel at ~23 mm/s)
+    assert np.max(np.abs(x[settled] - final)) < 3.0e-4
+    # no limit cycle: over the last 4 s the piston stands still (the friction band)
+    assert np.ptp(x[settled]) < 1.0e-5
+
+
+def test_resting_command_keeps_chamber_b_at_supply_and_a_at_the_balancing_pressure() -> None:
+    """u_rest by hand for the LASHIP law on the example: valve b on for good (duty 1), valve
+    a pulsed (duty 1 + u_rest in (0, 1)); held there the chambers average p_b = p_s and
+    (p_a - p_0) A_a = (p_s - p_0) A_b, the rest state initial.equilibrium starts from; the
+    unheld piston stays put at that constant command."""
+    from pneumatic_rig.configuration.datasheet import resting_command
+    from pneumatic_rig_model.duty_cycle import laship_duty_cycles
+
+    nodes = load_rig_file(EXAMPLE)
+    params = PlantParameters.from_parameters(nodes['plant_simulator'], source=str(EXAMPLE))
+    period = nodes['valve_driver']['pwm.period_s']
+    u_rest = resting_command(params, duty_cycle_law='laship', period_s=period)
+    assert nodes['controller']['pid.initial_integral'] == pytest.approx(u_rest, abs=5e-3)
+    duty_a, duty_b = laship_duty_cycles(u_rest)
+    assert duty_b == 1.0 and 0.3 < duty_a < 0.8
+    c = params.cylinder
+    p0, ps = params.ambient_pressure_pa, params.supply_pressure_pa
+    balancing = p0 + (ps - p0) * c.piston_area_b_m2 / c.piston_area_a_m2
+    plant = Plant(params)
+    on = duty_a * period
+    pressures = []
+    for _ in range(int(3.0 / period)):  # 3 s at the constant command, the real friction
+        plant.advance(on, True, True)
+        plant.advance(period - on, False, True)
+        s = plant.state()
+        pressures.append((s.pressure_a_pa, s.pressure_b_pa))
+        assert abs(s.position_m - params.initial_position_m) < 1e-6
+    mean_a, mean_b = np.mean(pressures[-50:], axis=0)
+    assert mean_b == pytest.approx(ps, rel=1e-3)
+    # the ripple and the flow-control valve's pipe leave it within ~1 kPa (0.5 N)
+    assert mean_a == pytest.approx(balancing, abs=2.0e3)
