@@ -782,7 +782,7 @@ def new_rig_text(sheet: Datasheet) -> str:
         largest_speed_m_per_s=speed(figures),
         static_friction_n=max(static_pos, static_neg),
         force_n=min(figures['force_positive'], figures['force_negative']),
-        resting_command=float(f'{u_rest:.3g}'),
+        resting_command=round(u_rest, 3) + 0.0,  # to 1e-3 (the brentq tolerance is 1e-4)
     )
     tuning.reasons['initial_integral'] += (
         f' ({law} law, {period * 1e3:g} ms PWM: u_rest = {u_rest:.4f}; '
