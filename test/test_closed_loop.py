@@ -12,7 +12,9 @@ import pytest
 from pneumatic_rig.analysis.bag import read_bag
 from pneumatic_rig.analysis.metrics import METRIC_KEYS, compute_metrics
 from pneumatic_rig.configuration.scenario import load_scenario
-from pneumatic_rig.runtime.simulation import simulate_scenario
+from pneumatic_rig.runtime.simulation import build_closed_loop, simulate_scenario
+from pneumatic_rig_model.closed_loop import ClosedLoop
+from pneumatic_rig_model.pwm import Pwm
 
 BAR = 1.0e5
 
@@ -163,3 +165,21 @@ def test_compare_overlays_two_bags_and_differences_their_metrics(tmp_path: Path)
         == table['valve_a_switches']['sim']
     )
     assert (tmp_path / 'cmp' / 'compare_overview.png').stat().st_size > 10_000
+
+
+def test_the_core_loop_refuses_parts_it_does_not_run() -> None:
+    """``ClosedLoop`` runs the core's own parts (the compiled timeline calls their steps): a
+    foreign controller, PWM or sensor is refused naming it, not silently run as another."""
+
+    class OwnPwm(Pwm):
+        pass
+
+    loop = build_closed_loop(load_scenario('laship_step_10mm'))
+    parts = dict(
+        plant=loop.plant, sensors=loop.sensors, controller=loop.controller, pwm_a=loop.pwm_a,
+        pwm_b=loop.pwm_b, reference=loop.reference, control_period_s=loop.control_period_s,
+    )  # fmt: skip
+    with pytest.raises(TypeError, match='pwm_a, pwm_b'):
+        ClosedLoop(**{**parts, 'pwm_b': OwnPwm(0.033)})
+    with pytest.raises(TypeError, match='controller'):
+        ClosedLoop(**{**parts, 'controller': object()})

@@ -4,8 +4,8 @@
 # ~1.21 s). No encoder/position message is published in [1.05, 1.25) s; the chamber pressures and
 # the ground truth (piston/state) go on. The node graph's controller samples on the encoder, so it
 # sends nothing for 0.2 s and the valve driver holds the last duty cycles (0.2 s is inside the 0.5 s
-# command timeout); the ROS-less `simulate` holds the last reading and keeps sampling on it. Either
-# way the loop is open for 0.2 s while the piston runs on.
+# command timeout); the ROS-less `simulate` runs the same timeline. The loop is open for 0.2 s
+# while the piston runs on.
 scenario:
   description: ipa_step with the encoder silent for 0.2 s during the rise (no encoder/position messages)
   rig: ipa

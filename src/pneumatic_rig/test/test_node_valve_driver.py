@@ -360,19 +360,16 @@ def test_a_second_publisher_on_a_duty_topic_is_warned_about_once(ros) -> None:  
 # ------------------------------------------------------------- the core's steady fast-forward
 
 
-def test_a_steady_gate_costs_one_step_however_long_and_matches_the_period_loop(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
+def test_a_steady_gate_costs_one_step_however_long_and_matches_the_period_loop() -> None:
     """What keeps a driver callback bounded when no edge is due (duty 0 or 1 for an hour at
     1 ms): Pwm.advance crosses periods that latch a constant gate in one step, to exactly the
-    state the period by period loop reaches (random duties, periods, resets and advances)."""
+    state the period by period loop reaches (random duties, periods, resets and advances).
+
+    The period by period loop: the same advances cut into steps shorter than every period,
+    so that no call crosses more than one period start and none takes the shortcut."""
     import random
 
-    import pneumatic_rig_model.pwm as pwm_module
-
     def trace(seed: int, fast: bool) -> list[object]:
-        if not fast:
-            monkeypatch.setattr(pwm_module, '_constant', lambda *_: False)
         rng = random.Random(seed)
         pwm = Pwm(0.02, min_pulse_width_s=rng.choice([0.0, 0.002]))
         t, out = 0.0, []
@@ -385,11 +382,20 @@ def test_a_steady_gate_costs_one_step_however_long_and_matches_the_period_loop(
             elif action < 0.45:
                 pwm.reset(t)
             else:
+                t_from = t
                 t += rng.choice([rng.random() * 0.03, 0.0, rng.random() * 3.0, 0.02])
-                out.append(pwm.advance(t))
-            out.append(tuple(getattr(pwm, name) for name in Pwm.__slots__))  # the whole state
+                if fast:
+                    out.append(pwm.advance(t))
+                else:
+                    edges, step_end = [], t_from
+                    while True:
+                        step_end = min(step_end + 0.004, t)  # < the shortest period, 0.01 s
+                        edges += pwm.advance(step_end)
+                        if step_end == t:
+                            break
+                    out.append(edges)
+            out.append(tuple(pwm.state.tolist()))  # the whole state
             out.append(pwm.next_edge_s())
-        monkeypatch.undo()
         return out
 
     for seed in range(10):

@@ -1,17 +1,17 @@
-"""The closed loop's event timeline compiled with numba (the engine of :mod:`.closed_loop`).
+"""The closed loop's event timeline, compiled with numba: the engine of :mod:`.closed_loop`.
 
-The same callbacks as :class:`pneumatic_rig_model.closed_loop._Run` (reference, plant,
-controller, valve driver; the same order per instant; the same float operations in the same
-order, no fastmath), with the state of the four nodes in arrays so that a run can stop at an
-instant and resume. What the kernel cannot call is prepared by the caller:
+The four nodes' callbacks (reference, plant, controller, valve driver) in the node graph's
+order per instant, with their state in arrays so that a run can stop at an instant and resume.
+The steps the nodes take through the model core are the same compiled functions here:
+:func:`~.pid.pid_update` (the controller's PID), :func:`~.pwm.pwm_advance` and the other PWM
+steps (the valve driver's generators), :func:`~.plant.advance` (the plant) and
+:func:`~.faults.sensor_fault_reading` (the sensor faults). What the kernel cannot call is
+prepared by the caller:
 
 * the reference values at every reference tick (``Profile.value``, the plain-float method);
-* the sensors' noise, drawn from their generators in the order the reads take it;
+* the sensors' noise and the sensor faults' noise, drawn from their generators in the order
+  the reads take it;
 * the plant parameters after each fault change (``pack_parameters``) and the supply pressure.
-
-The Python objects (PID, PWMs, sensor filters) are copied in before and back after a run.
-Sensor faults and controllers or laws other than :class:`RigController` / :class:`Pid` and
-the named duty-cycle laws stay on the Python engine.
 """
 
 from __future__ import annotations
@@ -21,10 +21,28 @@ import math
 import numpy as np
 from numba import njit
 
+from . import pid as pid_core
+from .faults import sensor_fault_reading
 from .plant import S_FORCE, S_POSITION, S_PRESSURE_A, S_PRESSURE_B, S_VELOCITY, advance
+from .pwm import (
+    W_DUTY,
+    W_GATE,
+    W_PENDING,
+    W_T_NOW,
+    pwm_advance,
+    pwm_next_edge,
+    pwm_reset,
+    pwm_set_duty,
+)
 
 INF = math.inf
 NONE_NS = -1  # an unset optional instant / period
+#: Samples after a (re)start during which the controller's sample grid may still move earlier
+#: (the controller node's ``trigger: sensor``).
+GRID_SETTLE_SAMPLES = 20
+#: The most gate edges one valve driver callback publishes per valve: a callback at most a period
+#: after the valve's next edge (later ones resume) sees at most three.
+MAX_EDGES_PER_CALLBACK = 3
 
 # --- integer state (st) ------------------------------------------------------------------
 (
@@ -49,8 +67,6 @@ NONE_NS = -1  # an unset optional instant / period
     I_GRID_ORIGIN,
     I_GRID_SAMPLES,
     I_GRID_NEXT_DUE,
-    I_PWM_K,  # 2 slots (a, b)
-    _I_PWM_K_B,
     I_HAS_SCHED,  # 2
     _I_HAS_SCHED_B,
     I_EDGE_DUE,  # 2
@@ -74,7 +90,6 @@ NONE_NS = -1  # an unset optional instant / period
     I_ZINIT,  # 3: position, pressure a, pressure b
     _I_ZINIT_PA,
     _I_ZINIT_PB,
-    I_PID_HAS_PREV,
     I_LAST_INSTANT,
     # configuration
     C_PLANT_PERIOD,
@@ -91,10 +106,8 @@ NONE_NS = -1  # an unset optional instant / period
     C_FILTERED,  # 3: position, pressure a, pressure b
     _C_FILTERED_PA,
     _C_FILTERED_PB,
-    C_PID_MODE,  # 0 none, 1 conditional, 2 back calculation
-    C_PID_ON_ERROR,
     INT_STATE_SIZE,
-) = range(65)
+) = range(60)
 
 # --- float state (fs) --------------------------------------------------------------------
 (
@@ -107,12 +120,6 @@ NONE_NS = -1  # an unset optional instant / period
     F_SUPPLY,
     F_SCHED,  # 2
     _F_SCHED_B,
-    F_PID_INTEGRAL,
-    F_PID_DERIVATIVE,
-    F_PID_X_PREV,
-    F_PID_COMMAND,
-    F_PID_ERROR,
-    F_PID_DT,
     F_LAST_U,
     F_LAST_DA,
     F_LAST_DB,
@@ -122,37 +129,13 @@ NONE_NS = -1  # an unset optional instant / period
     G_SP_HIGH,
     G_PITCH,
     G_STEP_S,
-    G_P,
-    G_I,
-    G_D,
-    G_U_MIN,
-    G_U_MAX,
-    G_I_MIN,
-    G_I_MAX,
-    G_TT,
-    G_TF,
     G_AREA_A,
     G_AREA_B,
     G_AMBIENT,
-    G_I0,
-    FLOAT_STATE_SIZE,
-) = range(37)
-
-# --- one PWM generator (a row of pwm) ----------------------------------------------------
-(
-    W_PERIOD,
-    W_PENDING,
-    W_MIN_PULSE,
-    W_PHASE,
-    W_ANCHOR,
-    W_NEXT_START,
-    W_T_OFF,
-    W_T_NOW,
-    W_GATE,
-    W_DUTY,
-    W_LATCHED,
-    PWM_SIZE,
-) = range(12)
+    F_PID,  # the PID's state (pid.STATE_SIZE slots), then its coefficients
+) = range(21)
+G_PID = F_PID + pid_core.STATE_SIZE
+FLOAT_STATE_SIZE = G_PID + pid_core.COEFFICIENTS_SIZE
 
 #: Room a buffer must have left before an instant is run (the most one instant publishes).
 MARGIN_SAMPLES = 2
@@ -161,147 +144,6 @@ MARGIN_OUTPUTS = 4
 MARGIN_GATES = 64
 
 DONE, STOPPED, FULL = 0, 1, 2
-
-
-# --- PWM (pwm.py, the same arithmetic) ---------------------------------------------------
-@njit(cache=True, error_model='numpy')
-def _latch(
-    duty: float,
-    period: float,
-    min_pulse: float,
-    anchor: float,
-    k: int,
-    start: float,
-    next_start: float,
-) -> tuple[bool, float]:
-    on_time = duty * period
-    if duty <= 0.0 or on_time < min_pulse:
-        return False, INF
-    if duty >= 1.0 or period - on_time < min_pulse:
-        return True, INF
-    t_off = anchor + (k + duty) * period
-    if t_off <= start:
-        return False, INF
-    if t_off >= next_start:
-        return True, INF
-    return True, t_off
-
-
-@njit(cache=True, error_model='numpy')
-def _constant(duty: float, period: float, min_pulse: float) -> bool:
-    on_time = duty * period
-    return duty <= 0.0 or duty >= 1.0 or on_time < min_pulse or period - on_time < min_pulse
-
-
-@njit(cache=True, error_model='numpy')
-def _last_period_at_or_before(anchor: float, period: float, k: int, t_s: float) -> int:
-    j = max(k, int(math.floor((t_s - anchor) / period)))
-    while j > k and anchor + j * period > t_s:
-        j -= 1
-    while anchor + (j + 1) * period <= t_s:
-        j += 1
-    return j
-
-
-@njit(cache=True, error_model='numpy')
-def pwm_reset(pwm: np.ndarray, st: np.ndarray, v: int, t_s: float) -> None:
-    w = pwm[v]
-    period = w[W_PENDING]
-    w[W_PERIOD] = period
-    anchor = w[W_PHASE]
-    k0 = int(math.ceil((t_s - anchor) / period))
-    while anchor + (k0 - 1) * period >= t_s:
-        k0 -= 1
-    while anchor + k0 * period < t_s:
-        k0 += 1
-    w[W_ANCHOR] = anchor
-    st[I_PWM_K + v] = k0 - 1
-    w[W_NEXT_START] = anchor + k0 * period
-    w[W_T_OFF] = INF
-    w[W_T_NOW] = t_s
-    w[W_GATE] = 0.0
-    w[W_DUTY] = 0.0
-    w[W_LATCHED] = 0.0
-
-
-@njit(cache=True, error_model='numpy')
-def _pwm_set_duty(pwm: np.ndarray, v: int, duty: float) -> None:
-    pwm[v, W_DUTY] = 1.0 if duty > 1.0 else (0.0 if duty < 0.0 else duty)
-
-
-@njit(cache=True, error_model='numpy')
-def _pwm_next_edge(pwm: np.ndarray, st: np.ndarray, v: int) -> float:
-    w = pwm[v]
-    if w[W_T_OFF] < INF:
-        return w[W_T_OFF]
-    start = w[W_NEXT_START]
-    period = w[W_PENDING]
-    if period != w[W_PERIOD]:
-        anchor = start
-        k = 0
-    else:
-        anchor = w[W_ANCHOR]
-        k = st[I_PWM_K + v] + 1
-    on, t_off = _latch(
-        w[W_DUTY], period, w[W_MIN_PULSE], anchor, k, start, anchor + (k + 1) * period
-    )
-    if on != (w[W_GATE] != 0.0):
-        return start
-    return t_off
-
-
-@njit(cache=True, error_model='numpy')
-def _pwm_advance(pwm: np.ndarray, st: np.ndarray, v: int, t_end: float, edges: np.ndarray) -> int:
-    """Pwm.advance; the edges' states into ``edges`` (all if at most 3, else the last)."""
-    w = pwm[v]
-    t_off = w[W_T_OFF]
-    next_start = w[W_NEXT_START]
-    if t_end < next_start and t_end < t_off:
-        w[W_T_NOW] = t_end
-        return 0
-    n = 0
-    gate = w[W_GATE] != 0.0
-    min_pulse = w[W_MIN_PULSE]
-    while True:
-        if t_off <= t_end and t_off < next_start:
-            gate = False
-            if n < 3:
-                edges[n] = False
-            edges[3] = False
-            n += 1
-            t_off = INF
-            continue
-        if next_start > t_end:
-            break
-        start = next_start
-        period = w[W_PENDING]
-        if period != w[W_PERIOD]:
-            w[W_PERIOD] = period
-            w[W_ANCHOR] = start
-            k = 0
-        else:
-            k = st[I_PWM_K + v] + 1
-        st[I_PWM_K + v] = k
-        anchor = w[W_ANCHOR]
-        next_start = anchor + (k + 1) * period
-        duty = w[W_DUTY]
-        w[W_LATCHED] = duty
-        on, t_off = _latch(duty, period, min_pulse, anchor, k, start, next_start)
-        if on != gate:
-            gate = on
-            if n < 3:
-                edges[n] = on
-            edges[3] = on
-            n += 1
-        if next_start <= t_end and _constant(duty, period, min_pulse):
-            k = _last_period_at_or_before(anchor, period, k, t_end)
-            st[I_PWM_K + v] = k
-            next_start = anchor + (k + 1) * period
-    w[W_GATE] = 1.0 if gate else 0.0
-    w[W_T_OFF] = t_off
-    w[W_NEXT_START] = next_start
-    w[W_T_NOW] = t_end
-    return n
 
 
 # --- plant -------------------------------------------------------------------------------
@@ -422,22 +264,23 @@ def _driver_advance(
     stab: np.ndarray,
     gate_t: np.ndarray,
     gate_v: np.ndarray,
-    edges: np.ndarray,
 ) -> None:
     t_now = pwm[v, W_T_NOW]
-    n = _pwm_advance(pwm, st, v, t_s if t_s > t_now else t_now, edges)
-    if n > 3:
-        _publish_gate(v, edges[3], now, st, fs, s, pr, changes, ptab, stab, gate_t, gate_v)
+    times = np.empty(MAX_EDGES_PER_CALLBACK + 1)
+    states = np.empty(MAX_EDGES_PER_CALLBACK + 1, dtype=np.bool_)
+    n = pwm_advance(pwm[v], t_s if t_s > t_now else t_now, times, states)
+    if n > MAX_EDGES_PER_CALLBACK:  # the last one only, as the valve driver node
+        _publish_gate(v, states[-1], now, st, fs, s, pr, changes, ptab, stab, gate_t, gate_v)
     else:
         for i in range(n):
-            _publish_gate(v, edges[i], now, st, fs, s, pr, changes, ptab, stab, gate_t, gate_v)
+            _publish_gate(v, states[i], now, st, fs, s, pr, changes, ptab, stab, gate_t, gate_v)
 
 
 @njit(cache=True, error_model='numpy')
 def _schedule(
     v: int, now_s: float, now: int, st: np.ndarray, fs: np.ndarray, pwm: np.ndarray
 ) -> None:
-    edge_s = _pwm_next_edge(pwm, st, v)
+    edge_s = pwm_next_edge(pwm[v])
     if edge_s == INF:
         st[I_HAS_SCHED + v] = 0
         st[I_EDGE_DUE + v] = NONE_NS
@@ -464,16 +307,16 @@ def _catch_up(
     gate_t: np.ndarray,
     gate_v: np.ndarray,
 ) -> None:
-    late_a = now_s - _pwm_next_edge(pwm, st, 0) > pwm[0, W_PENDING]
-    late_b = now_s - _pwm_next_edge(pwm, st, 1) > pwm[1, W_PENDING]
+    late_a = now_s - pwm_next_edge(pwm[0]) > pwm[0, W_PENDING]
+    late_b = now_s - pwm_next_edge(pwm[1]) > pwm[1, W_PENDING]
     if not (late_a or late_b):
         return
     for v in range(2):
         if late_a if v == 0 else late_b:
             duty = pwm[v, W_DUTY]
             t_now = pwm[v, W_T_NOW]
-            pwm_reset(pwm, st, v, now_s if now_s >= t_now else t_now)
-            _pwm_set_duty(pwm, v, duty)
+            pwm_reset(pwm[v], now_s if now_s >= t_now else t_now)
+            pwm_set_duty(pwm[v], duty)
             st[I_HAS_SCHED + v] = 0
             _schedule(v, now_s, now, st, fs, pwm)
     _publish_states(now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
@@ -500,17 +343,16 @@ def _on_duty(
     stab: np.ndarray,
     gate_t: np.ndarray,
     gate_v: np.ndarray,
-    edges: np.ndarray,
 ) -> None:
     if not 0.0 <= duty <= 1.0:
         return
     now_s = now * 1e-9
     _catch_up(now_s, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
-    _driver_advance(v, now_s, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v, edges)
+    _driver_advance(v, now_s, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
     if st[I_STATES_SENT] == 0:
         st[I_STATES_SENT] = 1
         _publish_states(now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
-    _pwm_set_duty(pwm, v, duty)
+    pwm_set_duty(pwm[v], duty)
     st[I_COMMANDED_NS + v] = now
     st[I_COMMANDED + v] = 1
     if st[I_FAILSAFE] != 0:
@@ -536,7 +378,6 @@ def _edge_timer(
     stab: np.ndarray,
     gate_t: np.ndarray,
     gate_v: np.ndarray,
-    edges: np.ndarray,
 ) -> None:
     now_s = now * 1e-9
     _catch_up(now_s, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
@@ -545,7 +386,7 @@ def _edge_timer(
         scheduled = fs[F_SCHED + v]
         if not (now_s >= scheduled or scheduled - now_s > 1e-6):
             target = scheduled
-    _driver_advance(v, target, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v, edges)
+    _driver_advance(v, target, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
     st[I_HAS_SCHED + v] = 0
     st[I_EDGE_DUE + v] = NONE_NS
     _schedule(v, now_s, now, st, fs, pwm)
@@ -575,7 +416,7 @@ def _watchdog(
         now_s = now * 1e-9
         for w in range(2):
             t_now = pwm[w, W_T_NOW]
-            pwm_reset(pwm, st, w, now_s if now_s >= t_now else t_now)
+            pwm_reset(pwm[w], now_s if now_s >= t_now else t_now)
             st[I_EDGE_DUE + w] = NONE_NS
             st[I_HAS_SCHED + w] = 0
         _publish_states(now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
@@ -603,81 +444,13 @@ def _law(code: int, u: float) -> tuple[float, float]:
 
 
 @njit(cache=True, error_model='numpy')
-def _pid_reset(st: np.ndarray, fs: np.ndarray) -> None:
-    fs[F_PID_INTEGRAL] = fs[G_I0]
-    fs[F_PID_DERIVATIVE] = 0.0
-    fs[F_PID_X_PREV] = 0.0
-    st[I_PID_HAS_PREV] = 0
-    fs[F_PID_COMMAND] = 0.0
-    fs[F_PID_ERROR] = 0.0
-    fs[F_PID_DT] = 0.0
-
-
-@njit(cache=True, error_model='numpy')
-def _pid_update(
-    setpoint: float, measurement: float, dt_s: float, st: np.ndarray, fs: np.ndarray
-) -> float:
-    """Pid.update (``dt_s`` > 0 and finite here)."""
-    error = setpoint - measurement
-    if not math.isfinite(error):
-        return fs[F_PID_COMMAND]
-    x = error if st[C_PID_ON_ERROR] != 0 else -measurement
-    if st[I_PID_HAS_PREV] != 0:
-        raw = (x - fs[F_PID_X_PREV]) / dt_s
-        tf = fs[G_TF]
-        if tf > 0.0:
-            a = math.exp(-dt_s / tf)
-            derivative = a * fs[F_PID_DERIVATIVE] + (1.0 - a) * raw
-        else:
-            derivative = raw
-    else:
-        derivative = 0.0
-    integral = fs[F_PID_INTEGRAL]
-    unsat = fs[G_P] * error + integral + fs[G_D] * derivative
-    if not math.isfinite(unsat):
-        return fs[F_PID_COMMAND]
-    st[I_PID_HAS_PREV] = 1
-    fs[F_PID_X_PREV] = x
-    fs[F_PID_DERIVATIVE] = derivative
-    u_max = fs[G_U_MAX]
-    u_min = fs[G_U_MIN]
-    if unsat > u_max:
-        u = u_max
-    elif unsat < u_min:
-        u = u_min
-    else:
-        u = unsat
-    mode = st[C_PID_MODE]
-    if mode == 0:
-        integral += fs[G_I] * error * dt_s
-    elif mode == 1:
-        if not ((unsat > u_max and error > 0.0) or (unsat < u_min and error < 0.0)):
-            integral += fs[G_I] * error * dt_s
-    else:
-        tt = fs[G_TT]
-        k = dt_s / tt if tt > dt_s else 1.0
-        integral += fs[G_I] * error * dt_s + k * (u - unsat)
-    if integral > fs[G_I_MAX]:
-        integral = fs[G_I_MAX]
-    elif integral < fs[G_I_MIN]:
-        integral = fs[G_I_MIN]
-    elif not math.isfinite(integral):
-        integral = 0.0
-    fs[F_PID_INTEGRAL] = integral
-    fs[F_PID_ERROR] = error
-    fs[F_PID_DT] = dt_s
-    fs[F_PID_COMMAND] = u
-    return u
-
-
-@njit(cache=True, error_model='numpy')
 def _grid_place(t_ns: int, st: np.ndarray) -> None:
     period = st[C_PERIOD_NS]
     if st[I_GRID_HAS_ORIGIN] == 0:
         st[I_GRID_HAS_ORIGIN] = 1
         st[I_GRID_ORIGIN] = t_ns - period // 2
     origin = st[I_GRID_ORIGIN]
-    if st[I_GRID_SAMPLES] < 20:  # GRID_SETTLE_SAMPLES
+    if st[I_GRID_SAMPLES] < GRID_SETTLE_SAMPLES:
         st[I_GRID_SAMPLES] += 1
         phase = (t_ns - origin) % period
         if phase < period // 2:
@@ -702,7 +475,7 @@ def _round(x: float) -> int:
 
 @njit(cache=True, error_model='numpy')
 def _restart_controller(st: np.ndarray, fs: np.ndarray) -> None:
-    _pid_reset(st, fs)
+    pid_core.pid_reset(fs[G_PID:], fs[F_PID:G_PID])
     u = 0.0
     da, db = _law(st[C_LAW], 0.0)
     fs[F_LAST_U] = u
@@ -729,7 +502,6 @@ def _sample(
     stab: np.ndarray,
     gate_t: np.ndarray,
     gate_v: np.ndarray,
-    edges: np.ndarray,
     out_t: np.ndarray,
     out_f: np.ndarray,
 ) -> None:
@@ -764,7 +536,7 @@ def _sample(
         else:
             ambient = fs[G_AMBIENT]
             measured = (fs[F_PA] - ambient) * fs[G_AREA_A] - (fs[F_PB] - ambient) * fs[G_AREA_B]
-        u = _pid_update(setpoint, measured, dt, st, fs)
+        u = pid_core.pid_update(fs[G_PID:], fs[F_PID:G_PID], setpoint, measured, dt)
         duty_a, duty_b = _law(st[C_LAW], u)
         fs[F_LAST_U] = u
         fs[F_LAST_DA] = duty_a
@@ -775,8 +547,8 @@ def _sample(
     out_f[n, 1] = duty_a
     out_f[n, 2] = duty_b
     st[I_N_OUTPUTS] = n + 1
-    _on_duty(0, duty_a, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v, edges)
-    _on_duty(1, duty_b, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v, edges)
+    _on_duty(0, duty_a, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
+    _on_duty(1, duty_b, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
 
 
 @njit(cache=True, error_model='numpy')
@@ -807,8 +579,19 @@ def run_timeline(
     ab: np.ndarray,
     zb: np.ndarray,
     zib: np.ndarray,
+    sf_faulted: np.ndarray,
+    sf_kinds: np.ndarray,
+    sf_channels: np.ndarray,
+    sf_starts: np.ndarray,
+    sf_ends: np.ndarray,
+    sf_values: np.ndarray,
+    sf_pitch: float,
+    sf_draws: np.ndarray,
+    sf_last: np.ndarray,
+    sf_has_last: np.ndarray,
     sample_t: np.ndarray,
     sample_f: np.ndarray,
+    sample_valid: np.ndarray,
     setpoint_t: np.ndarray,
     setpoint_v: np.ndarray,
     out_t: np.ndarray,
@@ -819,7 +602,6 @@ def run_timeline(
 ) -> int:
     """Run the instants up to ``end_ns``; returns DONE, or STOPPED before the first instant
     after ``stop_ns``, or FULL before an instant that might not fit in a buffer."""
-    edges = np.zeros(4, dtype=np.bool_)
     while True:
         due = st[I_NEXT_PLANT]
         if st[I_NEXT_REF] < due:
@@ -891,11 +673,29 @@ def run_timeline(
                         rx = _analog(x, noise_x, r, st, 0, bx, ax, zx, zix)
                     ra = _analog(pa, noise_a, r, st, 1, ba, aa, za, zia)
                     rb = _analog(pb, noise_b, r, st, 2, bb, ab, zb, zib)
+                    vx = va = vb = True
+                    if sf_faulted.shape[0] > 0:
+                        t_s = now / 1e9  # the faults' time
+                        for c in sf_faulted:
+                            value = rx if c == 0 else (ra if c == 1 else rb)
+                            value, ok = sensor_fault_reading(
+                                t_s, c, value, sf_draws[r], sf_kinds, sf_channels, sf_starts,
+                                sf_ends, sf_values, sf_pitch, sf_last, sf_has_last,
+                            )  # fmt: skip
+                            if c == 0:
+                                rx, vx = value, ok
+                            elif c == 1:
+                                ra, va = value, ok
+                            else:
+                                rb, vb = value, ok
                     n = st[I_N_SAMPLES]
                     sample_t[n] = now
                     sample_f[n, 0] = rx
                     sample_f[n, 1] = ra
                     sample_f[n, 2] = rb
+                    sample_valid[n, 0] = vx
+                    sample_valid[n, 1] = va
+                    sample_valid[n, 2] = vb
                     sample_f[n, 3] = fs[F_SUPPLY]
                     sample_f[n, 4] = x
                     sample_f[n, 5] = s[S_VELOCITY]
@@ -906,6 +706,8 @@ def run_timeline(
                         for which in range(2):
                             p = ra if which == 0 else rb
                             slot = I_PB_NS if which else I_PA_NS
+                            if not (va if which == 0 else vb):
+                                continue
                             if not math.isfinite(p) or now < st[slot]:
                                 continue
                             if which:
@@ -918,26 +720,26 @@ def run_timeline(
                                 if t >= st[I_GRID_NEXT_DUE]:
                                     _sample(
                                         t, now, st, fs, pwm, s, pr, changes, ptab, stab,
-                                        gate_t, gate_v, edges, out_t, out_f,
+                                        gate_t, gate_v, out_t, out_f,
                                     )  # fmt: skip
-                    elif math.isfinite(rx) and now >= st[I_X_NS]:
+                    elif vx and math.isfinite(rx) and now >= st[I_X_NS]:
                         fs[F_X] = rx
                         st[I_X_NS] = now
                         if sensor and now >= st[I_GRID_NEXT_DUE]:
                             _sample(
                                 now, now, st, fs, pwm, s, pr, changes, ptab, stab,
-                                gate_t, gate_v, edges, out_t, out_f,
+                                gate_t, gate_v, out_t, out_f,
                             )  # fmt: skip
         # controller timer
         if st[I_NEXT_CTRL] == now:
             st[I_NEXT_CTRL] += st[C_CTRL_PERIOD]
             _sample(
                 now, now, st, fs, pwm, s, pr, changes, ptab, stab,
-                gate_t, gate_v, edges, out_t, out_f,
+                gate_t, gate_v, out_t, out_f,
             )  # fmt: skip
         # valve driver
         for v in range(2):
             if st[I_EDGE_DUE + v] == now:
-                _edge_timer(v, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v, edges)
+                _edge_timer(v, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
         if st[I_WATCHDOG_DUE] == now:
             _watchdog(now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)

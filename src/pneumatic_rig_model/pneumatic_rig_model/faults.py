@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from .errors import ConfigError
 from .parameter_reader import ParameterReader
@@ -56,6 +57,9 @@ SENSOR_FAULTS = (
     'sensor_noise_burst',
     'encoder_missed_counts',
 )
+#: The sensor channels, in the order the plant reads them (and draws their fault noise).
+CHANNELS = ('position', 'pressure_a', 'pressure_b')
+(_DROPOUT, _FROZEN, _BIAS, _NOISE_BURST, _MISSED_COUNTS) = range(len(SENSOR_FAULTS))
 _TARGETS = {
     'valve_stuck_open': ('a', 'b'),
     'valve_stuck_closed': ('a', 'b'),
@@ -214,48 +218,125 @@ def change_times(faults: Sequence[Fault]) -> list[float]:
     return sorted({t for f in faults for t in (f.start_s, f.end_s) if math.isfinite(t)})
 
 
+@njit(cache=True, error_model='numpy')
+def sensor_fault_reading(
+    t_s: float,
+    channel: int,
+    reading: float,
+    draws: np.ndarray,
+    kinds: np.ndarray,
+    channels: np.ndarray,
+    starts: np.ndarray,
+    ends: np.ndarray,
+    values: np.ndarray,
+    pitch_m: float,
+    last: np.ndarray,
+    has_last: np.ndarray,
+) -> tuple[float, bool]:
+    """One reading of ``channel`` (an index of :data:`CHANNELS`) at ``t_s`` [s] with the sensor
+    faults applied in their order: ``(reading, valid)``, ``valid`` False if dropped.
+
+    The faults are the arrays of :class:`SensorFaults` (kind code, channel, start, end,
+    value); ``draws`` holds the noise bursts' standard-normal draws at this instant (one per
+    fault, :meth:`SensorFaults.noise_draws`); ``last`` / ``has_last`` (per channel) the last
+    reading kept, which a frozen sensor repeats and which a kept reading updates.
+    """
+    out = reading
+    valid = True
+    for j in range(kinds.shape[0]):
+        if channels[j] != channel:
+            continue
+        kind = kinds[j]
+        if kind == _MISSED_COUNTS:
+            if t_s >= starts[j]:
+                out -= values[j] * pitch_m
+            continue
+        if not (starts[j] <= t_s < ends[j]):
+            continue
+        if kind == _DROPOUT:
+            valid = False
+        elif kind == _BIAS:
+            out += values[j]
+        elif kind == _NOISE_BURST:
+            out += draws[j] * values[j]
+        elif has_last[channel]:  # frozen: the last reading kept repeats
+            out = last[channel]
+    if valid:
+        last[channel] = out
+        has_last[channel] = True
+    return out, valid
+
+
 class SensorFaults:
-    """What the sensor faults do to a block of readings of one channel."""
+    """What the sensor faults do to the readings (:func:`sensor_fault_reading`).
+
+    The faults as arrays (the compiled closed loop takes them as they are), the noise
+    generator of the noise bursts, and the last reading kept per channel.
+    """
 
     def __init__(
         self, faults: Sequence[Fault], *, seed: int, encoder_pitch_m: float = 0.0
     ) -> None:
         self.faults = [f for f in faults if f.kind in SENSOR_FAULTS]
-        self.encoder_pitch_m = encoder_pitch_m
+        self.encoder_pitch_m = float(encoder_pitch_m)
+        self.kinds = np.array([SENSOR_FAULTS.index(f.kind) for f in self.faults], dtype=np.int64)
+        self.channels = np.array([CHANNELS.index(f.target) for f in self.faults], dtype=np.int64)
+        self.starts = np.array([f.start_s for f in self.faults], dtype=np.float64)
+        self.ends = np.array([f.end_s for f in self.faults], dtype=np.float64)
+        self.values = np.array([f.value for f in self.faults], dtype=np.float64)
+        #: The channels some fault targets, in :data:`CHANNELS` order.
+        self.faulted_channels = tuple(sorted(set(self.channels.tolist())))
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
-        self._last: dict[str, float] = {}
+        self.last = np.zeros(len(CHANNELS))
+        self.has_last = np.zeros(len(CHANNELS), dtype=np.bool_)
 
     def reset(self) -> None:
-        self._last.clear()
+        """Forget the last readings kept."""
+        self.has_last[:] = False
+
+    def noise_draws(self, times: np.ndarray, channels: Sequence[int] | None = None) -> np.ndarray:
+        """The noise bursts' standard-normal draws at ``times`` [s], shape ``(n, faults)``.
+
+        Drawn from the generator instant by instant, at each instant channel by channel
+        (``channels``, default :attr:`faulted_channels`), then fault by fault: one draw for
+        each noise burst in force, the order in which readings instant by instant take them,
+        so that a whole run drawn at once gives what the plant node draws sample by sample.
+        """
+        times = np.asarray(times, dtype=np.float64)
+        draws = np.zeros((times.size, len(self.faults)))
+        order = [
+            j
+            for c in (self.faulted_channels if channels is None else channels)
+            for j in range(len(self.faults))
+            if self.channels[j] == c and self.kinds[j] == _NOISE_BURST
+        ]
+        if order:
+            on = np.stack(
+                [(times >= self.starts[j]) & (times < self.ends[j]) for j in order], axis=1
+            )
+            taken = np.zeros(on.shape)
+            taken[on] = self._rng.standard_normal(int(on.sum()))  # row by row
+            draws[:, order] = taken
+        return draws
+
+    def reading(
+        self, t_s: float, channel: int, reading: float, draws: np.ndarray
+    ) -> tuple[float, bool]:
+        """:func:`sensor_fault_reading` of this object's faults and state."""
+        return sensor_fault_reading(
+            t_s, channel, reading, draws, self.kinds, self.channels, self.starts, self.ends,
+            self.values, self.encoder_pitch_m, self.last, self.has_last,
+        )  # fmt: skip
 
     def apply(
         self, channel: str, times: np.ndarray, readings: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """``(readings, valid)`` for ``channel`` at ``times``, faults applied.
-
-        ``valid`` is False where a reading is dropped.
-        """
-        valid = np.ones(times.shape, dtype=bool)
+        """``(readings, valid)`` for a block of ``channel``'s readings at ``times``, sample by
+        sample; ``valid`` is False where a reading is dropped."""
+        c = CHANNELS.index(channel)
+        draws = self.noise_draws(times, (c,))
         out = np.array(readings, dtype=float)
-        for fault in self.faults:
-            if fault.target != channel:
-                continue
-            on = (times >= fault.start_s) & (times < fault.end_s)
-            if fault.kind == 'encoder_missed_counts':
-                out[times >= fault.start_s] -= fault.value * self.encoder_pitch_m
-            elif not on.any():
-                continue
-            elif fault.kind == 'sensor_dropout':
-                valid &= ~on
-            elif fault.kind == 'sensor_bias':
-                out[on] += fault.value
-            elif fault.kind == 'sensor_noise_burst':
-                out[on] += self._rng.standard_normal(int(on.sum())) * fault.value
-            elif fault.kind == 'sensor_frozen':
-                first = int(np.argmax(on))
-                out[on] = out[first - 1] if first > 0 else self._last.get(channel, out[first])
-        if out.size:
-            kept = out[valid]
-            if kept.size:
-                self._last[channel] = float(kept[-1])
+        valid = np.ones(out.shape, dtype=bool)
+        for i, t_s in enumerate(np.asarray(times, dtype=float).tolist()):
+            out[i], valid[i] = self.reading(t_s, c, float(out[i]), draws[i])
         return out, valid

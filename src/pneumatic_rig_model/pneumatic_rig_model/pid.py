@@ -88,6 +88,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
+import numpy as np
+from numba import njit
+
 from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.parameter_reader import require_float
 
@@ -98,6 +101,8 @@ __all__ = [
     'Pid',
     'PidGains',
     'SignalBounds',
+    'pid_reset',
+    'pid_update',
 ]
 
 #: Allowed values of :attr:`PidGains.antiwindup`.
@@ -107,7 +112,6 @@ DERIVATIVE_SOURCES: tuple[str, ...] = ('measurement', 'error')
 
 _INF = math.inf
 _isfinite = math.isfinite
-_exp = math.exp
 
 _ANTIWINDUP_NONE = 0
 _ANTIWINDUP_CONDITIONAL = 1
@@ -117,6 +121,33 @@ _ANTIWINDUP_CODES = {
     'conditional_integration': _ANTIWINDUP_CONDITIONAL,
     'back_calculation': _ANTIWINDUP_BACK_CALCULATION,
 }
+
+# --- what the compiled step reads: the coefficients and the state (float64 arrays) -------
+(
+    C_P,
+    C_I,
+    C_D,
+    C_U_MIN,
+    C_U_MAX,
+    C_I_MIN,
+    C_I_MAX,
+    C_MODE,  # an _ANTIWINDUP_* code
+    C_TT,  # the back-calculation Tt in use [s] (0: dead-beat)
+    C_TF,  # the derivative filter's Tf [s]
+    C_ON_ERROR,  # 1.0: the derivative of the error, 0.0: of -measurement
+    C_INITIAL_INTEGRAL,
+    COEFFICIENTS_SIZE,
+) = range(13)
+(
+    S_INTEGRAL,  # I for the next update [u]
+    S_DERIVATIVE,  # the (filtered) derivative D
+    S_X_PREV,  # the previous x (error or -measurement)
+    S_HAS_PREV,  # 1.0 once x_prev is set
+    S_COMMAND,  # the last command u [u]
+    S_ERROR,  # the last error
+    S_DT,  # the last sample time [s]
+    STATE_SIZE,
+) = range(8)
 
 _FLOAT_FIELDS = (
     'p',
@@ -324,65 +355,133 @@ class PidGains:
         return gains
 
 
+@njit(cache=True, error_model='numpy')
+def pid_reset(coefficients: np.ndarray, state: np.ndarray) -> None:
+    """:meth:`Pid.reset` on the arrays: the integral to ``initial_integral``, the rest to 0."""
+    state[S_INTEGRAL] = coefficients[C_INITIAL_INTEGRAL]
+    state[S_DERIVATIVE] = 0.0
+    state[S_X_PREV] = 0.0
+    state[S_HAS_PREV] = 0.0
+    state[S_COMMAND] = 0.0
+    state[S_ERROR] = 0.0
+    state[S_DT] = 0.0
+
+
+@njit(cache=True, error_model='numpy')
+def pid_update(
+    coefficients: np.ndarray, state: np.ndarray, setpoint: float, measurement: float, dt_s: float
+) -> float:
+    """One step of the module docstring's equations on the arrays (``0 < dt_s < inf``).
+
+    Returns ``u`` [u]; see :meth:`Pid.update` (which checks ``dt_s`` and calls this), and the
+    compiled closed loop (:mod:`.closed_loop_kernel`), which calls it directly.
+    """
+    error = setpoint - measurement
+    if not math.isfinite(error):
+        return state[S_COMMAND]
+    # derivative (on -y or on e), optionally first-order filtered
+    x = error if coefficients[C_ON_ERROR] != 0.0 else -measurement
+    if state[S_HAS_PREV] != 0.0:
+        raw = (x - state[S_X_PREV]) / dt_s
+        tf = coefficients[C_TF]
+        if tf > 0.0:
+            a = math.exp(-dt_s / tf)
+            derivative = a * state[S_DERIVATIVE] + (1.0 - a) * raw
+        else:
+            derivative = raw
+    else:
+        derivative = 0.0
+    # command
+    integral = state[S_INTEGRAL]
+    unsat = coefficients[C_P] * error + integral + coefficients[C_D] * derivative
+    if not math.isfinite(unsat):
+        return state[S_COMMAND]  # an overflowed term: skip the step, the state stays finite
+    state[S_HAS_PREV] = 1.0
+    state[S_X_PREV] = x
+    state[S_DERIVATIVE] = derivative
+    u_max = coefficients[C_U_MAX]
+    u_min = coefficients[C_U_MIN]
+    if unsat > u_max:
+        u = u_max
+    elif unsat < u_min:
+        u = u_min
+    else:
+        u = unsat
+    # integral for the next step
+    mode = coefficients[C_MODE]
+    if mode == _ANTIWINDUP_NONE:
+        integral += coefficients[C_I] * error * dt_s
+    elif mode == _ANTIWINDUP_CONDITIONAL:
+        if not ((unsat > u_max and error > 0.0) or (unsat < u_min and error < 0.0)):
+            integral += coefficients[C_I] * error * dt_s
+    else:
+        tt = coefficients[C_TT]
+        k = dt_s / tt if tt > dt_s else 1.0
+        integral += coefficients[C_I] * error * dt_s + k * (u - unsat)
+    if integral > coefficients[C_I_MAX]:
+        integral = coefficients[C_I_MAX]
+    elif integral < coefficients[C_I_MIN]:
+        integral = coefficients[C_I_MIN]
+    elif not math.isfinite(integral):
+        integral = 0.0  # overflowed with no finite clamp on that side: reset
+    state[S_INTEGRAL] = integral
+    state[S_ERROR] = error
+    state[S_DT] = dt_s
+    state[S_COMMAND] = u
+    return u
+
+
 class Pid:
     """Discrete PID controller (equations in the module docstring).
 
-    Per-step cost: :meth:`update` is plain-float Python (a few microseconds).
+    The step is compiled (:func:`pid_update` on the arrays :attr:`coefficients` and
+    :attr:`state`), the one implementation the controller node and the compiled closed loop
+    share; a call costs about a microsecond.
 
     Args:
         gains: validated on entry; ``ValueError`` if invalid.
     """
 
-    __slots__ = (
-        '_gains',
-        '_p',
-        '_i',
-        '_d',
-        '_u_min',
-        '_u_max',
-        '_i_min',
-        '_i_max',
-        '_mode',
-        '_tt',
-        '_tf',
-        '_on_error',
-        '_integral',
-        '_derivative',
-        '_x_prev',
-        '_has_prev',
-        '_command',
-        '_error',
-        '_dt',
-    )
+    __slots__ = ('_gains', 'coefficients', 'state')
 
     def __init__(self, gains: PidGains) -> None:
         gains.validate()
-        self._gains = gains
-        self.reset()
-        self._on_error = gains.derivative_on == 'error'
+        #: What :func:`pid_update` reads (layout ``C_*``), from :attr:`gains`.
+        self.coefficients = np.zeros(COEFFICIENTS_SIZE)
+        #: The controller's state (layout ``S_*``).
+        self.state = np.zeros(STATE_SIZE)
+        self.coefficients[C_ON_ERROR] = float(gains.derivative_on == 'error')
         self._apply(gains)
+        self.reset()
+
+    def __copy__(self) -> Pid:
+        """An independent controller with the same gains and state (``copy.copy``)."""
+        twin = Pid.__new__(Pid)
+        twin._gains = self._gains
+        twin.coefficients = self.coefficients.copy()
+        twin.state = self.state.copy()
+        return twin
 
     def _apply(self, gains: PidGains) -> None:
         self._gains = gains
-        self._p = float(gains.p)
-        self._i = float(gains.i)
-        self._d = float(gains.d)
-        self._u_min = float(gains.u_min)
-        self._u_max = float(gains.u_max)
-        self._i_min = float(gains.i_min)
-        self._i_max = float(gains.i_max)
-        self._mode = _ANTIWINDUP_CODES[gains.antiwindup]
-        if self._mode == _ANTIWINDUP_BACK_CALCULATION and self._i == 0.0:
-            self._mode = _ANTIWINDUP_NONE  # no integral: nothing to back-calculate
+        c = self.coefficients
+        c[C_P], c[C_I], c[C_D] = gains.p, gains.i, gains.d
+        c[C_U_MIN], c[C_U_MAX] = gains.u_min, gains.u_max
+        c[C_I_MIN], c[C_I_MAX] = gains.i_min, gains.i_max
+        mode = _ANTIWINDUP_CODES[gains.antiwindup]
+        if mode == _ANTIWINDUP_BACK_CALCULATION and gains.i == 0.0:
+            mode = _ANTIWINDUP_NONE  # no integral: nothing to back-calculate
+        c[C_MODE] = mode
         tt = gains.effective_tracking_time_constant_s
-        self._tt = tt if tt > 0.0 else 0.0  # 0 (p == d == 0): dead-beat, see update()
-        self._tf = float(gains.derivative_filter_time_constant_s)
-        on_error = gains.derivative_on == 'error'
-        if on_error != self._on_error:
+        c[C_TT] = tt if tt > 0.0 else 0.0  # 0 (p == d == 0): dead-beat, see pid_update()
+        c[C_TF] = gains.derivative_filter_time_constant_s
+        c[C_INITIAL_INTEGRAL] = gains.initial_integral
+        on_error = float(gains.derivative_on == 'error')
+        if on_error != c[C_ON_ERROR]:
             # x_prev means something else now: restart the derivative without a kick
-            self._has_prev = False
-            self._derivative = 0.0
-        self._on_error = on_error
+            self.state[S_HAS_PREV] = 0.0
+            self.state[S_DERIVATIVE] = 0.0
+        c[C_ON_ERROR] = on_error
 
     @property
     def gains(self) -> PidGains:
@@ -392,12 +491,12 @@ class Pid:
     @property
     def last_command(self) -> float:
         """Command ``u_k`` returned by the last effective update (0 after reset) [u]."""
-        return self._command
+        return float(self.state[S_COMMAND])
 
     @property
     def integral(self) -> float:
         """Integral contribution ``I`` for the next update, in output units [u]."""
-        return self._integral
+        return float(self.state[S_INTEGRAL])
 
     def set_gains(self, gains: PidGains, *, bounds: SignalBounds | None = None) -> None:
         """Use new gains from the next update on; the state (integral, filter) is kept.
@@ -422,14 +521,17 @@ class Pid:
                 old gains stay in use and the state is unchanged.
         """
         gains.validate()
-        integral = self._integral
-        if gains.i != self._i:
+        state = self.state
+        integral = float(state[S_INTEGRAL])
+        if gains.i != self._gains.i:
             integral = min(max(integral, min(gains.u_min, 0.0)), max(gains.u_max, 0.0))
         integral = min(max(integral, gains.i_min), gains.i_max)
         on_error = gains.derivative_on == 'error'
-        derivative = self._derivative if on_error == self._on_error else 0.0
-        what = f'the current error {self._error:g}'
-        _check_finite(gains, self._error, derivative, integral, self._dt, what)
+        same_source = on_error == (self.coefficients[C_ON_ERROR] != 0.0)
+        derivative = float(state[S_DERIVATIVE]) if same_source else 0.0
+        error = float(state[S_ERROR])
+        what = f'the current error {error:g}'
+        _check_finite(gains, error, derivative, integral, float(state[S_DT]), what)
         if bounds is not None:
             _check_finite(
                 gains,
@@ -440,18 +542,12 @@ class Pid:
                 f'an error of {bounds.error:g} (the largest the loop can produce)',
             )
         self._apply(gains)
-        self._integral = integral
+        state[S_INTEGRAL] = integral
 
     def reset(self) -> None:
         """The integral to ``initial_integral``; zero the derivative filter, the previous
         sample and the command."""
-        self._integral = float(self._gains.initial_integral)
-        self._derivative = 0.0
-        self._x_prev = 0.0
-        self._has_prev = False
-        self._command = 0.0
-        self._error = 0.0
-        self._dt = 0.0
+        pid_reset(self.coefficients, self.state)
 
     def update(self, setpoint: float, measurement: float, dt_s: float) -> float:
         """Advance one step and return the clamped command ``u`` [u].
@@ -472,61 +568,11 @@ class Pid:
         """
         if not 0.0 < dt_s < _INF:
             if dt_s == 0.0:
-                return self._command
+                return float(self.state[S_COMMAND])
             raise ValueError(f'dt_s must be >= 0 and finite, got {dt_s!r}')
-        error = setpoint - measurement
-        if not _isfinite(error):
-            return self._command
-        # derivative (on -y or on e), optionally first-order filtered
-        x = error if self._on_error else -measurement
-        if self._has_prev:
-            raw = (x - self._x_prev) / dt_s
-            tf = self._tf
-            if tf > 0.0:
-                a = _exp(-dt_s / tf)
-                derivative = a * self._derivative + (1.0 - a) * raw
-            else:
-                derivative = raw
-        else:
-            derivative = 0.0
-        # command
-        integral = self._integral
-        unsat = self._p * error + integral + self._d * derivative
-        if not _isfinite(unsat):
-            return self._command  # an overflowed term: skip the step, the state stays finite
-        self._has_prev = True
-        self._x_prev = x
-        self._derivative = derivative
-        u_max = self._u_max
-        u_min = self._u_min
-        if unsat > u_max:
-            u = u_max
-        elif unsat < u_min:
-            u = u_min
-        else:
-            u = unsat
-        # integral for the next step
-        mode = self._mode
-        if mode == _ANTIWINDUP_NONE:
-            integral += self._i * error * dt_s
-        elif mode == _ANTIWINDUP_CONDITIONAL:
-            if not ((unsat > u_max and error > 0.0) or (unsat < u_min and error < 0.0)):
-                integral += self._i * error * dt_s
-        else:
-            tt = self._tt
-            k = dt_s / tt if tt > dt_s else 1.0
-            integral += self._i * error * dt_s + k * (u - unsat)
-        if integral > self._i_max:
-            integral = self._i_max
-        elif integral < self._i_min:
-            integral = self._i_min
-        elif not _isfinite(integral):
-            integral = 0.0  # overflowed with no finite clamp on that side: reset
-        self._integral = integral
-        self._error = error
-        self._dt = dt_s
-        self._command = u
-        return u
+        return pid_update(
+            self.coefficients, self.state, float(setpoint), float(measurement), float(dt_s)
+        )
 
 
 def _check_finite(
