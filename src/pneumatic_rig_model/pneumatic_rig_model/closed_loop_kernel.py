@@ -157,16 +157,8 @@ def _integrate(t_ns: int, st: np.ndarray, fs: np.ndarray, s: np.ndarray, pr: np.
 
 
 @njit(cache=True, error_model='numpy')
-def _advance_to(
-    now: int,
-    st: np.ndarray,
-    fs: np.ndarray,
-    s: np.ndarray,
-    pr: np.ndarray,
-    changes: np.ndarray,
-    ptab: np.ndarray,
-    stab: np.ndarray,
-) -> None:
+def _advance_to(now: int, graph: tuple) -> None:
+    st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v = graph
     while st[I_CHANGE] < changes.shape[0] and changes[st[I_CHANGE]] <= now:
         k = st[I_CHANGE]
         st[I_CHANGE] = k + 1
@@ -205,75 +197,37 @@ def _analog(
 
 # --- valve driver ------------------------------------------------------------------------
 @njit(cache=True, error_model='numpy')
-def _publish_gate(
-    v: int,
-    state: bool,
-    now: int,
-    st: np.ndarray,
-    fs: np.ndarray,
-    s: np.ndarray,
-    pr: np.ndarray,
-    changes: np.ndarray,
-    ptab: np.ndarray,
-    stab: np.ndarray,
-    gate_t: np.ndarray,
-    gate_v: np.ndarray,
-) -> None:
+def _publish_gate(v: int, state: bool, now: int, graph: tuple) -> None:
+    st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v = graph
     n = st[I_N_GATE + v]
     gate_t[v, n] = now
     gate_v[v, n] = state
     st[I_N_GATE + v] = n + 1
     if (st[I_GATE + v] != 0) == state:
         return
-    _advance_to(now, st, fs, s, pr, changes, ptab, stab)
+    _advance_to(now, graph)
     st[I_GATE + v] = 1 if state else 0
 
 
 @njit(cache=True, error_model='numpy')
-def _publish_states(
-    now: int,
-    st: np.ndarray,
-    fs: np.ndarray,
-    pwm: np.ndarray,
-    s: np.ndarray,
-    pr: np.ndarray,
-    changes: np.ndarray,
-    ptab: np.ndarray,
-    stab: np.ndarray,
-    gate_t: np.ndarray,
-    gate_v: np.ndarray,
-) -> None:
+def _publish_states(now: int, graph: tuple) -> None:
+    st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v = graph
     for v in range(2):
-        _publish_gate(
-            v, pwm[v, W_GATE] != 0.0, now, st, fs, s, pr, changes, ptab, stab, gate_t, gate_v
-        )
+        _publish_gate(v, pwm[v, W_GATE] != 0.0, now, graph)
 
 
 @njit(cache=True, error_model='numpy')
-def _driver_advance(
-    v: int,
-    t_s: float,
-    now: int,
-    st: np.ndarray,
-    fs: np.ndarray,
-    pwm: np.ndarray,
-    s: np.ndarray,
-    pr: np.ndarray,
-    changes: np.ndarray,
-    ptab: np.ndarray,
-    stab: np.ndarray,
-    gate_t: np.ndarray,
-    gate_v: np.ndarray,
-) -> None:
+def _driver_advance(v: int, t_s: float, now: int, graph: tuple) -> None:
+    st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v = graph
     t_now = pwm[v, W_T_NOW]
     times = np.empty(MAX_EDGES_PER_CALLBACK + 1)
     states = np.empty(MAX_EDGES_PER_CALLBACK + 1, dtype=np.bool_)
     n = pwm_advance(pwm[v], t_s if t_s > t_now else t_now, times, states)
     if n > MAX_EDGES_PER_CALLBACK:  # the last one only, as the valve driver node
-        _publish_gate(v, states[-1], now, st, fs, s, pr, changes, ptab, stab, gate_t, gate_v)
+        _publish_gate(v, states[-1], now, graph)
     else:
         for i in range(n):
-            _publish_gate(v, states[i], now, st, fs, s, pr, changes, ptab, stab, gate_t, gate_v)
+            _publish_gate(v, states[i], now, graph)
 
 
 @njit(cache=True, error_model='numpy')
@@ -293,20 +247,8 @@ def _schedule(
 
 
 @njit(cache=True, error_model='numpy')
-def _catch_up(
-    now_s: float,
-    now: int,
-    st: np.ndarray,
-    fs: np.ndarray,
-    pwm: np.ndarray,
-    s: np.ndarray,
-    pr: np.ndarray,
-    changes: np.ndarray,
-    ptab: np.ndarray,
-    stab: np.ndarray,
-    gate_t: np.ndarray,
-    gate_v: np.ndarray,
-) -> None:
+def _catch_up(now_s: float, now: int, graph: tuple) -> None:
+    st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v = graph
     late_a = now_s - pwm_next_edge(pwm[0]) > pwm[0, W_PENDING]
     late_b = now_s - pwm_next_edge(pwm[1]) > pwm[1, W_PENDING]
     if not (late_a or late_b):
@@ -319,7 +261,7 @@ def _catch_up(
             pwm_set_duty(pwm[v], duty)
             st[I_HAS_SCHED + v] = 0
             _schedule(v, now_s, now, st, fs, pwm)
-    _publish_states(now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
+    _publish_states(now, graph)
 
 
 @njit(cache=True, error_model='numpy')
@@ -329,29 +271,16 @@ def _arm_watchdog(now: int, st: np.ndarray) -> None:
 
 
 @njit(cache=True, error_model='numpy')
-def _on_duty(
-    v: int,
-    duty: float,
-    now: int,
-    st: np.ndarray,
-    fs: np.ndarray,
-    pwm: np.ndarray,
-    s: np.ndarray,
-    pr: np.ndarray,
-    changes: np.ndarray,
-    ptab: np.ndarray,
-    stab: np.ndarray,
-    gate_t: np.ndarray,
-    gate_v: np.ndarray,
-) -> None:
+def _on_duty(v: int, duty: float, now: int, graph: tuple) -> None:
+    st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v = graph
     if not 0.0 <= duty <= 1.0:
         return
     now_s = now * 1e-9
-    _catch_up(now_s, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
-    _driver_advance(v, now_s, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
+    _catch_up(now_s, now, graph)
+    _driver_advance(v, now_s, now, graph)
     if st[I_STATES_SENT] == 0:
         st[I_STATES_SENT] = 1
-        _publish_states(now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
+        _publish_states(now, graph)
     pwm_set_duty(pwm[v], duty)
     st[I_COMMANDED_NS + v] = now
     st[I_COMMANDED + v] = 1
@@ -365,51 +294,28 @@ def _on_duty(
 
 
 @njit(cache=True, error_model='numpy')
-def _edge_timer(
-    v: int,
-    now: int,
-    st: np.ndarray,
-    fs: np.ndarray,
-    pwm: np.ndarray,
-    s: np.ndarray,
-    pr: np.ndarray,
-    changes: np.ndarray,
-    ptab: np.ndarray,
-    stab: np.ndarray,
-    gate_t: np.ndarray,
-    gate_v: np.ndarray,
-) -> None:
+def _edge_timer(v: int, now: int, graph: tuple) -> None:
+    st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v = graph
     now_s = now * 1e-9
-    _catch_up(now_s, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
+    _catch_up(now_s, now, graph)
     target = now_s
     if st[I_HAS_SCHED + v] != 0:
         scheduled = fs[F_SCHED + v]
         if not (now_s >= scheduled or scheduled - now_s > 1e-6):
             target = scheduled
-    _driver_advance(v, target, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
+    _driver_advance(v, target, now, graph)
     st[I_HAS_SCHED + v] = 0
     st[I_EDGE_DUE + v] = NONE_NS
     _schedule(v, now_s, now, st, fs, pwm)
 
 
 @njit(cache=True, error_model='numpy')
-def _watchdog(
-    now: int,
-    st: np.ndarray,
-    fs: np.ndarray,
-    pwm: np.ndarray,
-    s: np.ndarray,
-    pr: np.ndarray,
-    changes: np.ndarray,
-    ptab: np.ndarray,
-    stab: np.ndarray,
-    gate_t: np.ndarray,
-    gate_v: np.ndarray,
-) -> None:
+def _watchdog(now: int, graph: tuple) -> None:
+    st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v = graph
     if st[I_FAILSAFE] != 0:
         st[I_WATCHDOG_DUE] = NONE_NS
         return
-    _catch_up(now * 1e-9, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
+    _catch_up(now * 1e-9, now, graph)
     v = 0 if st[I_COMMANDED_NS] <= st[I_COMMANDED_NS + 1] else 1
     if now - st[I_COMMANDED_NS + v] >= st[C_COMMAND_TIMEOUT_NS]:
         st[I_WATCHDOG_DUE] = NONE_NS
@@ -419,7 +325,7 @@ def _watchdog(
             pwm_reset(pwm[w], now_s if now_s >= t_now else t_now)
             st[I_EDGE_DUE + w] = NONE_NS
             st[I_HAS_SCHED + w] = 0
-        _publish_states(now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
+        _publish_states(now, graph)
         st[I_FAILSAFE] = 1
         st[I_COMMANDED] = 0
         st[I_COMMANDED + 1] = 0
@@ -492,19 +398,11 @@ def _restart_controller(st: np.ndarray, fs: np.ndarray) -> None:
 def _sample(
     t_ns: int,
     now: int,
-    st: np.ndarray,
-    fs: np.ndarray,
-    pwm: np.ndarray,
-    s: np.ndarray,
-    pr: np.ndarray,
-    changes: np.ndarray,
-    ptab: np.ndarray,
-    stab: np.ndarray,
-    gate_t: np.ndarray,
-    gate_v: np.ndarray,
+    graph: tuple,
     out_t: np.ndarray,
     out_f: np.ndarray,
 ) -> None:
+    st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v = graph
     has_last = st[I_HAS_LAST_SAMPLE] != 0
     last = st[I_LAST_SAMPLE_NS]
     if has_last and t_ns - last > st[C_TIMEOUT_NS]:
@@ -547,8 +445,8 @@ def _sample(
     out_f[n, 1] = duty_a
     out_f[n, 2] = duty_b
     st[I_N_OUTPUTS] = n + 1
-    _on_duty(0, duty_a, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
-    _on_duty(1, duty_b, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
+    _on_duty(0, duty_a, now, graph)
+    _on_duty(1, duty_b, now, graph)
 
 
 @njit(cache=True, error_model='numpy')
@@ -602,6 +500,8 @@ def run_timeline(
 ) -> int:
     """Run the instants up to ``end_ns``; returns DONE, or STOPPED before the first instant
     after ``stop_ns``, or FULL before an instant that might not fit in a buffer."""
+    # the node graph's state and what it publishes to, as the callbacks take it
+    graph = (st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
     while True:
         due = st[I_NEXT_PLANT]
         if st[I_NEXT_REF] < due:
@@ -657,7 +557,7 @@ def run_timeline(
         if st[I_NEXT_PLANT] == now:
             st[I_NEXT_PLANT] += st[C_PLANT_PERIOD]
             if st[I_FAILED] == 0:
-                _advance_to(now, st, fs, s, pr, changes, ptab, stab)
+                _advance_to(now, graph)
                 x = s[S_POSITION]
                 pa = s[S_PRESSURE_A]
                 pb = s[S_PRESSURE_B]
@@ -719,27 +619,24 @@ def run_timeline(
                                 t = min(st[I_PA_NS], st[I_PB_NS])
                                 if t >= st[I_GRID_NEXT_DUE]:
                                     _sample(
-                                        t, now, st, fs, pwm, s, pr, changes, ptab, stab,
-                                        gate_t, gate_v, out_t, out_f,
+                                        t, now, graph, out_t, out_f,
                                     )  # fmt: skip
                     elif vx and math.isfinite(rx) and now >= st[I_X_NS]:
                         fs[F_X] = rx
                         st[I_X_NS] = now
                         if sensor and now >= st[I_GRID_NEXT_DUE]:
                             _sample(
-                                now, now, st, fs, pwm, s, pr, changes, ptab, stab,
-                                gate_t, gate_v, out_t, out_f,
+                                now, now, graph, out_t, out_f,
                             )  # fmt: skip
         # controller timer
         if st[I_NEXT_CTRL] == now:
             st[I_NEXT_CTRL] += st[C_CTRL_PERIOD]
             _sample(
-                now, now, st, fs, pwm, s, pr, changes, ptab, stab,
-                gate_t, gate_v, out_t, out_f,
+                now, now, graph, out_t, out_f,
             )  # fmt: skip
         # valve driver
         for v in range(2):
             if st[I_EDGE_DUE + v] == now:
-                _edge_timer(v, now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
+                _edge_timer(v, now, graph)
         if st[I_WATCHDOG_DUE] == now:
-            _watchdog(now, st, fs, pwm, s, pr, changes, ptab, stab, gate_t, gate_v)
+            _watchdog(now, graph)
