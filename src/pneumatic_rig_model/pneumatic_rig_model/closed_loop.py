@@ -176,6 +176,7 @@ class LoopRecord:
     fault_events: list[dict] = field(default_factory=list)
 
 
+@dataclass(kw_only=True, eq=False)
 class ClosedLoop:
     """Run a rig as its node graph does (see the module docstring).
 
@@ -188,45 +189,29 @@ class ClosedLoop:
     ``publish_rate_hz``).
     """
 
-    def __init__(
-        self,
-        *,
-        plant: Plant,
-        sensors: SensorSuite,
-        controller: RigController | None,
-        pwm_a: Pwm,
-        pwm_b: Pwm,
-        reference: Profile,
-        control_period_s: float,
-        open_loop_law: Callable[[float], tuple[float, float]] | None = None,
-        faults: Sequence[Fault] = (),
-        trigger: str = 'sensor',
-        reading_timeout_s: float = 0.1,
-        reference_rate_hz: float = 1000.0,
-        reference_repeat_s: float = 0.1,
-        command_timeout_s: float = 0.5,
-        setpoint_range: tuple[float, float] = (-math.inf, math.inf),
-    ) -> None:
-        if controller is None and open_loop_law is None:
+    plant: Plant
+    sensors: SensorSuite
+    controller: RigController | None
+    pwm_a: Pwm
+    pwm_b: Pwm
+    reference: Profile
+    control_period_s: float
+    open_loop_law: Callable[[float], tuple[float, float]] | None = None
+    faults: Sequence[Fault] = ()
+    trigger: str = 'sensor'
+    reading_timeout_s: float = 0.1
+    reference_rate_hz: float = 1000.0
+    reference_repeat_s: float = 0.1
+    command_timeout_s: float = 0.5
+    setpoint_range: tuple[float, float] = (-math.inf, math.inf)
+
+    def __post_init__(self) -> None:
+        if self.controller is None and self.open_loop_law is None:
             raise ValueError('open loop needs open_loop_law (a duty-cycle law)')
-        if trigger not in ('sensor', 'timer'):
-            raise ValueError(f"trigger must be 'sensor' or 'timer', got {trigger!r}")
-        _check_parts(sensors, controller, (pwm_a, pwm_b), open_loop_law)
-        self.plant = plant
-        self.sensors = sensors
-        self.controller = controller
-        self.open_loop_law = open_loop_law
-        self.pwm_a = pwm_a
-        self.pwm_b = pwm_b
-        self.reference = reference
-        self.control_period_s = control_period_s
-        self.faults = list(faults)
-        self.trigger = trigger
-        self.reading_timeout_s = reading_timeout_s
-        self.reference_rate_hz = reference_rate_hz
-        self.reference_repeat_s = reference_repeat_s
-        self.command_timeout_s = command_timeout_s
-        self.setpoint_range = setpoint_range
+        if self.trigger not in ('sensor', 'timer'):
+            raise ValueError(f"trigger must be 'sensor' or 'timer', got {self.trigger!r}")
+        _check_parts(self.sensors, self.controller, (self.pwm_a, self.pwm_b), self.open_loop_law)
+        self.faults = list(self.faults)
 
     def run(
         self, duration_s: float, *, progress: Callable[[float], None] | None = None
@@ -462,17 +447,22 @@ class _Run:
         # -- buffers (grown when the kernel says FULL) --
         ticks = reads + 2
         controls = 0 if control_period == k.NONE_NS else end_ns // control_period
-        sample_t = np.zeros(ticks, dtype=np.int64)
-        sample_f = np.zeros((ticks, 7))
-        sample_valid = np.zeros((ticks, 3), dtype=np.bool_)
-        setpoint_t = np.zeros(end_ns // reference_period + 2, dtype=np.int64)
-        setpoint_v = np.zeros(setpoint_t.shape[0])
+        setpoints = end_ns // reference_period + 2
         outputs = (2 if self.mode == 'force' else 1) * ticks + controls + 4
-        out_t = np.zeros(outputs, dtype=np.int64)
-        out_f = np.zeros((outputs, 3))
-        gate_t = np.zeros((2, 1024), dtype=np.int64)
-        gate_v = np.zeros((2, 1024), dtype=np.bool_)
-        instants = np.zeros(ticks + setpoint_t.shape[0] + controls + 2048, dtype=np.int64)
+        # in the kernel's order: samples (times, values, valid), setpoints (times, values),
+        # outputs (times, values), gates (times, states), instants
+        published = [
+            np.zeros(ticks, dtype=np.int64),
+            np.zeros((ticks, 7)),
+            np.zeros((ticks, 3), dtype=np.bool_),
+            np.zeros(setpoints, dtype=np.int64),
+            np.zeros(setpoints),
+            np.zeros(outputs, dtype=np.int64),
+            np.zeros((outputs, 3)),
+            np.zeros((2, 1024), dtype=np.int64),
+            np.zeros((2, 1024), dtype=np.bool_),
+            np.zeros(ticks + setpoints + controls + 2048, dtype=np.int64),
+        ]
         s, pr = self.states[0], self.array.packed[0]
         stop_ns = end_ns if progress is None else 0
         while True:
@@ -481,8 +471,7 @@ class _Run:
                 *noises, *filters[0], *filters[1], *filters[2],
                 faulted, faults.kinds, faults.channels, faults.starts, faults.ends, faults.values,
                 faults.encoder_pitch_m, fault_draws, faults.last, faults.has_last,
-                sample_t, sample_f, sample_valid, setpoint_t, setpoint_v, out_t, out_f,
-                gate_t, gate_v, instants,
+                *published,
             )  # fmt: skip
             if status == k.DONE:
                 break
@@ -490,12 +479,10 @@ class _Run:
                 progress(int(st[k.I_LAST_INSTANT]) / 1e9)
                 stop_ns += 50_000_000
                 continue
-            sample_t, sample_f = _grown(sample_t), _grown(sample_f)
-            sample_valid = _grown(sample_valid)
-            setpoint_t, setpoint_v = _grown(setpoint_t), _grown(setpoint_v)
-            out_t, out_f = _grown(out_t), _grown(out_f)
-            gate_t, gate_v = _grown(gate_t, axis=1), _grown(gate_v, axis=1)
-            instants = _grown(instants)
+            # the gate buffers grow along their second axis (one row per valve)
+            published = [
+                _grown(array, axis=1 if i in (7, 8) else 0) for i, array in enumerate(published)
+            ]
         if progress is not None:
             progress(end_ns / 1e9)
         # -- state out --
@@ -513,31 +500,16 @@ class _Run:
             )
         for v, valve in enumerate(VALVES):
             self.pwm[valve].state[:] = pwm[v]
-        n_instants = int(st[k.I_N_INSTANTS])
-        instants_ns = np.concatenate(([0], instants[:n_instants]))
+        return self._record(st, published, end_ns)
+
+    def _record(self, st: np.ndarray, published: list[np.ndarray], end_ns: int) -> LoopRecord:
+        """The :class:`LoopRecord` of the kernel's buffers ``published`` (its order)."""
+        k = kernel
+        sample_t, sample_f, sample_valid, setpoint_t, setpoint_v = published[:5]
+        out_t, out_f, gate_t, gate_v, instants = published[5:]
+        instants_ns = np.concatenate(([0], instants[: int(st[k.I_N_INSTANTS])]))
         if instants_ns[-1] < end_ns:
             instants_ns = np.append(instants_ns, end_ns)
-        return self._record(
-            st, sample_t, sample_f, sample_valid, setpoint_t, setpoint_v, out_t, out_f,
-            gate_t, gate_v,
-            instants_ns.astype(np.int64),
-        )  # fmt: skip
-
-    def _record(
-        self,
-        st: np.ndarray,
-        sample_t: np.ndarray,
-        sample_f: np.ndarray,
-        sample_valid: np.ndarray,
-        setpoint_t: np.ndarray,
-        setpoint_v: np.ndarray,
-        out_t: np.ndarray,
-        out_f: np.ndarray,
-        gate_t: np.ndarray,
-        gate_v: np.ndarray,
-        instants: np.ndarray,
-    ) -> LoopRecord:
-        k = kernel
         n = int(st[k.I_N_SAMPLES])
         m = int(st[k.I_N_OUTPUTS])
         q = int(st[k.I_N_SETPOINTS])
@@ -572,7 +544,7 @@ class _Run:
             duty_b=out_f[:m, 2].copy(),
             gate_a=gates[0],
             gate_b=gates[1],
-            instants_ns=instants,
+            instants_ns=instants_ns.astype(np.int64),
             air_consumption_kg=float(self.states[0, S_SUPPLY_MASS]),
             fault_events=self.fault_events,
         )

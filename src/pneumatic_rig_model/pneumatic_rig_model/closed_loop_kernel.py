@@ -387,10 +387,7 @@ def _restart_controller(st: np.ndarray, fs: np.ndarray) -> None:
     fs[F_LAST_U] = u
     fs[F_LAST_DA] = da
     fs[F_LAST_DB] = db
-    st[I_GRID_HAS_ORIGIN] = 0
-    st[I_GRID_ORIGIN] = 0
-    st[I_GRID_SAMPLES] = 0
-    st[I_GRID_NEXT_DUE] = 0
+    st[I_GRID_HAS_ORIGIN : I_GRID_NEXT_DUE + 1] = 0  # the sample grid (SampleGrid.restart)
     st[I_HAS_LAST_SAMPLE] = 0
 
 

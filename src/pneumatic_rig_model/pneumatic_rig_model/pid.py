@@ -358,13 +358,8 @@ class PidGains:
 @njit(cache=True, error_model='numpy')
 def pid_reset(coefficients: np.ndarray, state: np.ndarray) -> None:
     """:meth:`Pid.reset` on the arrays: the integral to ``initial_integral``, the rest to 0."""
+    state[:] = 0.0
     state[S_INTEGRAL] = coefficients[C_INITIAL_INTEGRAL]
-    state[S_DERIVATIVE] = 0.0
-    state[S_X_PREV] = 0.0
-    state[S_HAS_PREV] = 0.0
-    state[S_COMMAND] = 0.0
-    state[S_ERROR] = 0.0
-    state[S_DT] = 0.0
 
 
 @njit(cache=True, error_model='numpy')
