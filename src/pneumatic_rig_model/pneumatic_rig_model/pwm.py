@@ -59,7 +59,7 @@ _INF = math.inf
     PWM_STATE_SIZE,
 ) = range(13)
 
-#: Edges :meth:`Pwm.advance` collects in one compiled call before it retries with more room.
+#: Edges :func:`_edges` collects in one go before it runs again with room for all.
 _EDGE_ROOM = 8
 
 
@@ -229,6 +229,26 @@ def pwm_advance(w: np.ndarray, t_end: float, times: np.ndarray, states: np.ndarr
     return n
 
 
+@njit(cache=True, error_model='numpy')
+def _edges(w: np.ndarray, t_end: float) -> np.ndarray:
+    """:func:`pwm_advance` of ``w`` to ``t_end`` [s] with every edge: shape ``(n, 2)``, rows
+    ``(time [s], new gate state 1.0 or 0.0)``."""
+    before = w.copy()
+    times = np.empty(_EDGE_ROOM)
+    states = np.empty(_EDGE_ROOM, dtype=np.bool_)
+    n = pwm_advance(w, t_end, times, states)
+    if n > _EDGE_ROOM:  # again from the same state, with room for all
+        w[:] = before
+        times = np.empty(n)
+        states = np.empty(n, dtype=np.bool_)
+        pwm_advance(w, t_end, times, states)
+    edges = np.empty((n, 2))
+    for i in range(n):
+        edges[i, 0] = times[i]
+        edges[i, 1] = 1.0 if states[i] else 0.0
+    return edges
+
+
 class Pwm:
     """PWM generator for one valve; time in seconds, duty cycle in [0, 1].
 
@@ -244,7 +264,7 @@ class Pwm:
     the array :attr:`state` (layout ``W_*``).
     """
 
-    __slots__ = ('state', '_times', '_states')
+    __slots__ = ('state',)
 
     def __init__(
         self, period_s: float, *, min_pulse_width_s: float = 0.0, phase_s: float = 0.0
@@ -264,16 +284,12 @@ class Pwm:
         self.state[W_PERIOD] = self.state[W_PENDING] = period_s
         self.state[W_MIN_PULSE] = min_pulse_width_s
         self.state[W_PHASE] = phase_s
-        self._times = np.zeros(_EDGE_ROOM)
-        self._states = np.zeros(_EDGE_ROOM, dtype=np.bool_)
         self.reset(0.0)
 
     def __copy__(self) -> Pwm:
         """An independent generator in the same state (``copy.copy``)."""
         twin = Pwm.__new__(Pwm)
         twin.state = self.state.copy()
-        twin._times = np.zeros(_EDGE_ROOM)
-        twin._states = np.zeros(_EDGE_ROOM, dtype=np.bool_)
         return twin
 
     # -- configuration -------------------------------------------------------------
@@ -347,7 +363,7 @@ class Pwm:
         duty = float(duty)
         if not _isfinite(duty):
             raise ValueError(f'duty cycle must be finite, got {duty!r}')
-        pwm_set_duty(self.state, duty)
+        self.state[W_DUTY] = 1.0 if duty > 1.0 else (0.0 if duty < 0.0 else duty)  # pwm_set_duty
 
     def reset(self, t_s: float = 0.0) -> None:
         """Restart at time ``t_s`` [s]: duty 0, gate off, a pending period applied.
@@ -385,18 +401,15 @@ class Pwm:
             ValueError: ``t_end_s`` is before :attr:`t_now_s` or not finite.
         """
         t_end_s = float(t_end_s)
-        if not (self.state[W_T_NOW] <= t_end_s < _INF):
+        state = self.state
+        if not (state[W_T_NOW] <= t_end_s < _INF):
             raise ValueError(
                 f't_end_s must be finite and >= t_now_s ({self.t_now_s!r}), got {t_end_s!r}'
             )
-        before = self.state.copy()
-        times, states = self._times, self._states
-        n = pwm_advance(self.state, t_end_s, times, states)
-        if n > times.shape[0]:  # more edges than room: again from the same state, room for all
-            self.state[:] = before
-            times, states = np.zeros(n), np.zeros(n, dtype=np.bool_)
-            pwm_advance(self.state, t_end_s, times, states)
-        return list(zip(times[:n].tolist(), states[:n].tolist(), strict=True))
+        if t_end_s < state[W_NEXT_START] and t_end_s < state[W_T_OFF]:
+            state[W_T_NOW] = t_end_s  # nothing happens before t_end (pwm_advance's first case)
+            return []
+        return [(t, gate != 0.0) for t, gate in _edges(state, t_end_s).tolist()]
 
     def next_edge_s(self) -> float:
         """Time [s] of the next gate change after :attr:`t_now_s` if no duty is written meanwhile.
