@@ -346,10 +346,12 @@ def equilibrium_pressures(
 ) -> tuple[float, float]:
     """Chamber pressures (absolute) that hold the piston at rest: ``initial.equilibrium``.
 
-    The valves' states at u = 0 connect the chambers to the supply (the LASHIP law: both
-    valves energised; the IPA wiring: chamber b at the supply), so the chamber that needs the
-    higher pressure starts AT the supply and the other at the pressure that makes the net
-    force zero, ``(p_a - p_0) A_a - (p_b - p_0) A_b - F_ext = 0`` (``F_ext`` against +x).
+    The rest state of the valves under the controller's resting command ``u_rest`` (the
+    controller's ``pid.initial_integral``; ``rig new`` computes it) keeps one chamber at the
+    supply and holds the other, on average over a PWM period, at the pressure that balances
+    it (the LASHIP law at u < 0: valve b on, valve a pulsing; the IPA wiring: chamber b at the
+    supply). So the chamber that needs the higher pressure starts AT the supply and the other
+    at the pressure that makes the net force zero, ``(p_a - p_0) A_a - (p_b - p_0) A_b - F_ext = 0`` (``F_ext`` against +x).
     With ``inlet_outlet_chamber_a`` chamber b is always at the supply. Where the balancing
     pressure lies outside [ambient, supply], it is clamped there and the piston starts stuck
     if the static friction (``friction.static_*_n``) holds the rest of the force; else there
