@@ -1,7 +1,9 @@
 """Plant alone: real-time factor of 15 s of the LASHIP plant at its settings, and step convergence.
 
-Prints figures; asserts nothing (speed targets are checked by reading these numbers).
-Target (issue #2): >= 200x real time on one core.
+The plant is driven by the gate schedule the closed loop of ``laship_step_10mm`` produces
+(its recorded valve edges, replayed open loop: the plant's own workload in a run, without
+the controller and the PWM). Prints figures; asserts nothing (speed targets are checked by
+reading these numbers). Target (issue #2): >= 200x real time on one core.
 """
 
 from __future__ import annotations
@@ -9,38 +11,40 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from itertools import pairwise
-from pathlib import Path
 
-from pneumatic_rig.configuration.rig_file import load_rig_file
+import numpy as np
+from pneumatic_rig.configuration.scenario import load_scenario
+from pneumatic_rig.runtime.simulation import build_closed_loop
 from pneumatic_rig_model.plant import Plant
 from pneumatic_rig_model.plant_parameters import PlantParameters
+from pneumatic_rig_model.replay import GateSchedule
 
-RIG = Path(__file__).resolve().parents[1] / 'config' / 'laship.yaml'
-PERIOD = 0.033  # LASHIP PWM period [s]
-PHASES = [
-    (1.0, 0.4),
-    (1.0, 1.0),
-    (0.4, 1.0),
-    (1.0, 1.0),
-    (1.0, 0.3),
-    (1.0, 1.0),
-    (0.5, 1.0),
-    (1.0, 1.0),
-]
+SCENARIO = 'laship_step_10mm'
+DURATION_S = 15.0
 
 
-def gating_run(parameters: PlantParameters) -> tuple[float, float, float, float]:
-    """The fixed gating pattern of ``make demo`` for 15 s: (wall s, final x, min p_a, min p_b)."""
+def closed_loop_gates() -> tuple[PlantParameters, GateSchedule]:
+    """The scenario's plant parameters and the gate schedule of its closed loop."""
+    loop = build_closed_loop(load_scenario(SCENARIO))
+    record = loop.run(DURATION_S)
+    (ta, sa), (tb, sb) = (np.array(g, dtype=float).T for g in (record.gate_a, record.gate_b))
+    schedule = GateSchedule.from_edges(ta / 1e9, sa, tb / 1e9, sb, start_s=0.0, end_s=DURATION_S)
+    return loop.plant.parameters, schedule
+
+
+def gating_run(
+    parameters: PlantParameters, schedule: GateSchedule
+) -> tuple[float, float, float, float]:
+    """The plant through ``schedule``: (CPU s, final x [m], min p_a, min p_b [Pa] at the edges)."""
     plant = Plant(parameters)
     low_a = low_b = math.inf
+    t_s = 0.0
     start = time.process_time()
-    for k in range(round(15.0 / PERIOD)):
-        duty_a, duty_b = PHASES[int(k * PERIOD) % len(PHASES)] if k * PERIOD < 14.0 else (1.0, 1.0)
-        cuts = sorted({0.0, duty_a * PERIOD, duty_b * PERIOD, PERIOD})
-        for t0, t1 in pairwise(cuts):
-            middle = 0.5 * (t0 + t1)
-            plant.advance(t1 - t0, middle < duty_a * PERIOD, middle < duty_b * PERIOD)
+    for end_s, gate_a, gate_b in zip(
+        schedule.end_s.tolist(), schedule.gate_a.tolist(), schedule.gate_b.tolist(), strict=True
+    ):
+        plant.advance(end_s - t_s, gate_a, gate_b)
+        t_s = end_s
         s = plant.state_vector
         low_a, low_b = min(low_a, s[2]), min(low_b, s[3])
     wall = time.process_time() - start
@@ -48,14 +52,15 @@ def gating_run(parameters: PlantParameters) -> tuple[float, float, float, float]
 
 
 def main() -> None:
-    parameters = PlantParameters.from_parameters(
-        load_rig_file(RIG)['plant_simulator'], source=str(RIG)
-    )
-    gating_run(parameters)  # compile / load the numba cache
-    sim = round(15.0 / PERIOD) * PERIOD
-    walls = [gating_run(parameters)[0] for _ in range(5)]
+    parameters, schedule = closed_loop_gates()
+    gating_run(parameters, schedule)  # compile / load the numba cache
+    sim = DURATION_S
+    walls = [gating_run(parameters, schedule)[0] for _ in range(5)]
     best = min(walls)
-    print(f'plant alone, LASHIP, step {parameters.integration_step_s:g} s, {sim:.3f} s simulated:')
+    print(
+        f'plant alone, LASHIP, step {parameters.integration_step_s:g} s, {sim:.3f} s simulated, '
+        f'{schedule.edges} gate edges of the {SCENARIO} closed loop:'
+    )
     print(f'  CPU time best of 5 {best * 1e3:.1f} ms, median {sorted(walls)[2] * 1e3:.1f} ms')
     print(
         f'  real-time factor {sim / best:.0f}x (best), {sim / sorted(walls)[2]:.0f}x (median); '
@@ -68,7 +73,9 @@ def main() -> None:
     print('convergence (final position, lowest chamber pressures) when halving the step:')
     previous = None
     for step in (1e-4, 5e-5, 2.5e-5, 1.25e-5):
-        _, x, pa, pb = gating_run(dataclasses.replace(parameters, integration_step_s=step))
+        _, x, pa, pb = gating_run(
+            dataclasses.replace(parameters, integration_step_s=step), schedule
+        )
         line = (
             f'  step {step:.3g} s: x_final {x * 1e3:.5f} mm, '
             f'min p_a {pa:.1f} Pa, min p_b {pb:.1f} Pa'
