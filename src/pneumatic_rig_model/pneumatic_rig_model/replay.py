@@ -29,6 +29,7 @@ import numpy as np
 from numba import njit, prange
 from scipy import signal
 
+from .faults import CHANNELS  # the predicted readings, in the last axis of Replay.readings
 from .plant import (
     S_FORCE,
     S_GATE_A,
@@ -56,8 +57,6 @@ __all__ = [
     'replay_many',
 ]
 
-#: The predicted readings, in the last axis of :meth:`Replay.readings`.
-CHANNELS = ('position', 'pressure_a', 'pressure_b')
 #: An encoder reports whole counts (``floor``), so the true position lies on average half a
 #: pitch above its reading: recorded encoder readings are compared after adding this.
 ENCODER_OFFSET_PITCHES = 0.5
