@@ -205,3 +205,70 @@ def test_resting_command_keeps_chamber_b_at_supply_and_a_at_the_balancing_pressu
     assert mean_b == pytest.approx(ps, rel=1e-3)
     # the ripple and the flow-control valve's pipe leave it within ~1 kPa (0.5 N)
     assert mean_a == pytest.approx(balancing, abs=2.0e3)
+
+
+@pytest.mark.parametrize(
+    ('geometry', 'final'),
+    [
+        # the IPA rig's own cylinder (config/ipa.yaml: P1 Table I), a 20 mm step
+        (['--bore', '0.040', '--rod', '0.016', '--mass', '0.5'], 0.120),
+        # the DSNU-25-200-style cylinder with IPA-style valves, a 20 mm step back
+        (['--bore', '0.025', '--rod', '0.010', '--mass', '1.0'], 0.080),
+    ],
+)
+def test_like_ipa_rig_step_settles_without_hunting(
+    tmp_path: Path, geometry: list[str], final: float
+) -> None:
+    """A ``rig new --like ipa`` file's step, on the ground truth (``piston/state``) of a
+    ``simulate`` run: it comes to rest near the setpoint and stays there.
+
+    With the IPA's 2/2 valves the held chamber integrates u, so any loop without a dead band
+    hunts in a stick-slip cycle of ~1-5 mm (the static friction above the Coulomb
+    friction); the rule's dead band (pwm.min_pulse_width_s) stops it within e_d of the
+    setpoint, e_d = (F_S - F_C) / (k_a (1 + v_max D)) (0.40 and 0.66 mm here), plus one
+    encoder count (0.169 mm) the loop cannot see: below 1 mm. At rest the valves are shut
+    and the friction holds the piston, so the ground truth does not move at all; 5 um over
+    the last second is far above numerical noise and far below any hunting cycle.
+    """
+    from pneumatic_rig.runtime.simulation import simulate_scenario
+
+    rig = tmp_path / 'like_ipa.yaml'
+    done = cli(
+        'rig',
+        'new',
+        str(rig),
+        '--like',
+        'ipa',
+        *geometry,
+        '--stroke',
+        '0.200',
+        '--supply-gauge',
+        '6.0e5',
+    )
+    assert done.returncode == 0, done.stderr
+    text = rig.read_text()
+    assert 'min_pulse_width_s' in text and 'derived: dead band' in text
+    scenario_file = tmp_path / 'step.yaml'
+    scenario_file.write_text(
+        'scenario:\n'
+        '  description: a --like ipa rig, 20 mm step\n'
+        '  rig: like_ipa.yaml\n'
+        '  duration_s: 6.0\n'
+        '  mode: position\n'
+        '  reference:\n'
+        '    kind: step\n'
+        '    initial_value: 0.100\n'
+        f'    final_value: {final}\n'
+        '    step_time_s: 1.0\n'
+    )
+    scenario = load_scenario(str(scenario_file))
+    assert scenario.rig_path.resolve() == rig.resolve()
+    nodes = load_rig_file(rig)
+    assert nodes['controller']['pid.initial_integral'] == pytest.approx(0.0, abs=1e-3)
+    run = simulate_scenario(scenario)
+    t, x = run.piston_position.t, run.piston_position.y
+    before = t < 1.0
+    assert np.max(np.abs(x[before] - 0.100)) < 1.0e-4  # at rest until the step
+    last = t >= 5.0
+    assert np.max(np.abs(x[last] - final)) < 1.0e-3
+    assert np.ptp(x[last]) < 5.0e-6

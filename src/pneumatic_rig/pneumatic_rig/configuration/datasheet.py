@@ -24,7 +24,8 @@ The figures (:func:`rig_figures`), each with the rule it comes from:
 * the static friction as a share of the force at supply;
 * warnings where a combination is implausible.
 
-The starting tuning (:func:`starting_tuning`) is written down in ``docs/YOUR_CYLINDER.md``.
+The starting tuning (:func:`starting_tuning`; :func:`starting_tuning_inlet_outlet` for an
+IPA-like rig) is written down in ``docs/YOUR_CYLINDER.md``.
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ __all__ = [
     'resting_command',
     'rig_figures',
     'starting_tuning',
+    'starting_tuning_inlet_outlet',
 ]
 
 #: Warn where the PWM period exceeds this share of the natural period (the mass no longer
@@ -344,6 +346,10 @@ class Tuning:
     d: float
     initial_integral: float
     reasons: dict[str, str]
+    #: ``pwm.min_pulse_width_s`` and ``pid.derivative_filter_time_constant_s`` where the rule
+    #: sets them (:func:`starting_tuning_inlet_outlet`); None: copied from the like-rig.
+    min_pulse_width_s: float | None = None
+    derivative_filter_s: float | None = None
 
 
 #: The loop's velocity gain ``K_v = P v_max`` [1/s] as a share of the natural angular
@@ -428,6 +434,104 @@ def starting_tuning(
         ),
     }
     return Tuning(period, p, 0.0, d, resting_command, reasons)
+
+
+#: ``v_max D`` of the inlet/outlet rule (rule 3 of :func:`starting_tuning_inlet_outlet`): the
+#: velocity feedback stiffens the air spring of chamber a by ``1 + v_max D`` = 4 during a
+#: slip, cutting the stick-slip jump and the dead band that captures it to a quarter.
+#: Measured on the two IPA-like cylinders of docs/YOUR_CYLINDER.md (4 steps each): 3 settles
+#: all 8 runs, 5 one run fewer (0.5 mm off), 0 (no D) hunts.
+INLET_OUTLET_SPEED_FEEDBACK = 3.0
+#: The least damping ratio the inlet/outlet rule takes for the air spring of chamber a
+#: (where the friction curve gives no viscous share): Merritt's "hardly damped" figure.
+LEAST_DAMPING_RATIO = 0.05
+
+
+def starting_tuning_inlet_outlet(
+    *,
+    stiffness_a_n_per_m: float,
+    moving_mass_kg: float,
+    viscous_n_s_per_m: float,
+    largest_speed_m_per_s: float,
+    stick_slip_force_n: float,
+    like_pwm_period_s: float,
+    sample_period_s: float,
+    resting_command: float,
+) -> Tuning:
+    """The starting tuning of an IPA-like rig (``inlet_outlet_chamber_a``: 2/2 inlet and outlet
+    valves on chamber a, chamber b held at the supply; docs/YOUR_CYLINDER.md, "The starting
+    tuning"). With both valves shut the chamber's air mass is held, so its pressure
+    integrates u: the piston's speed follows u (``v ~ v_max u``) into a mass on the air
+    spring of chamber a alone (``k_a``; chamber b at the supply is no spring).
+
+    1. PWM period: ``min(T_like, 1 / (8 f_a))``, ``f_a = sqrt(k_a / M) / (2 pi)``, rounded
+       down to 1 ms, at least 5 ms (rule 1 of :func:`starting_tuning` on chamber a's spring).
+    2. D = ``INLET_OUTLET_SPEED_FEEDBACK / v_max`` (``v_max D = 3``), through a first-order
+       filter of two controller samples (the derivative of an encoder count over one sample
+       is a spike of pitch / T_s).
+    3. P = ``K_v / v_max`` with ``K_v = zeta omega_a (1 + v_max D) / 2``: half the stability
+       limit of ``s^3 + 2 zeta omega_a s^2 + omega_a^2 (1 + v_max D) s + v_max P omega_a^2``
+       (Routh; the integrator, the mass on chamber a's spring with the viscous friction's
+       damping ``zeta = c_1 / (2 sqrt(k_a M))``, at least :data:`LEAST_DAMPING_RATIO`, and the
+       speed feedback D). Merritt's ``K_v < 2 zeta omega_n`` at D = 0.
+    4. I = 0: the plant already integrates u.
+    5. A dead band, as ``pwm.min_pulse_width_s`` (the valve driver drops shorter pulses, so
+       the valves stay shut and the pressure is held): ``w = T_pwm P e_d``, the command
+       ``|u| < P e_d`` shut, with ``e_d = (F_S - F_C) / (k_a (1 + v_max D))``. Without it
+       the loop hunts whatever its gains: while the piston sticks at an error e the held
+       chamber keeps integrating ``P e`` until the force breaks it loose, and it jumps
+       ``~2 (F_S - F_C) / (k_a (1 + v_max D))`` (the excess of static over Coulomb friction
+       on the D-stiffened spring), past the setpoint and back (the stiction cycle of an
+       integrating loop). ``e_d`` is half that jump: a jump ends inside the band and the
+       piston stays there. The price: it rests anywhere within ``e_d`` of the setpoint.
+    6. ``pid.initial_integral`` = ``resting_command`` (~0 here: the held chamber needs no
+       command to hold the piston).
+    """
+    omega_a = math.sqrt(stiffness_a_n_per_m / moving_mass_kg)
+    f_a = omega_a / (2.0 * math.pi)
+    period = starting_pwm_period(f_a, like_pwm_period_s)
+    zeta = max(
+        LEAST_DAMPING_RATIO,
+        viscous_n_s_per_m / (2.0 * math.sqrt(stiffness_a_n_per_m * moving_mass_kg)),
+    )
+    feedback = INLET_OUTLET_SPEED_FEEDBACK
+    d = feedback / largest_speed_m_per_s
+    velocity_gain = 0.5 * zeta * omega_a * (1.0 + feedback)
+    p = velocity_gain / largest_speed_m_per_s
+    band = max(0.0, stick_slip_force_n) / (stiffness_a_n_per_m * (1.0 + feedback))
+    p_written = float(f'{p:.3g}')
+    width = float(f'{period * p_written * band:.2g}')
+    filter_s = 2.0 * sample_period_s
+    reasons = {
+        'period': (
+            f'derived: min(like-rig {like_pwm_period_s * 1e3:.0f} ms, 1 / (8 f_a) = '
+            f'{0.125e3 / f_a:.1f} ms) rounded down to 1 ms, >= 5 ms; f_a = {f_a:.1f} Hz, '
+            'chamber a alone (b is held at the supply)'
+        ),
+        'p': (
+            f'derived: K_v / v_max, K_v = zeta omega_a (1 + v_max D) / 2 = '
+            f'{velocity_gain:.3g} 1/s (half the Routh limit), zeta = {zeta:.2f} (viscous '
+            f'friction on chamber a), omega_a = {omega_a:.3g} rad/s, v_max = '
+            f'{largest_speed_m_per_s * 1e3:.3g} mm/s'
+        ),
+        'i': 'derived: 0, the held chamber a already integrates u (docs/YOUR_CYLINDER.md)',
+        'd': (f'derived: {feedback:g} / v_max (v_max D = {feedback:g}): stiffens the slip 4x'),
+        'filter': (
+            f'derived: 2 controller samples ({filter_s * 1e3:g} ms): an encoder count over '
+            'one sample is a speed spike'
+        ),
+        'min_pulse': (
+            f'derived: dead band T_pwm P e_d, e_d = (F_S - F_C) / (k_a (1 + v_max D)) = '
+            f'{band * 1e3:.2f} mm, half the stick-slip jump: the valves shut and the piston '
+            'rests within e_d (without it the loop hunts)'
+        ),
+        'initial_integral': (
+            'derived: u_rest, the command whose duty cycles hold the piston at '
+            'initial.position_m (zero mean net force over a PWM period, valves in periodic '
+            'steady state, root found on the plant model): a start at rest'
+        ),
+    }
+    return Tuning(period, p, 0.0, d, resting_command, reasons, width, filter_s)
 
 
 #: How long :func:`resting_command` lets the chambers settle at a constant command [s]:
@@ -764,7 +868,13 @@ def new_rig_text(sheet: Datasheet) -> str:
     def speed(f: RigFigures) -> float:
         return min(f['speed_max_positive'], f['speed_max_negative'])
 
-    period = starting_pwm_period(figures['natural_frequency'], float(like_driver['pwm.period_s']))
+    like_period = float(like_driver['pwm.period_s'])
+    inlet_outlet = like_plant.wiring == 'inlet_outlet_chamber_a'
+    if inlet_outlet:  # chamber b held at the supply: chamber a's spring alone
+        f_a = math.sqrt(figures['stiffness_a'] / sheet.moving_mass_kg) / (2.0 * math.pi)
+        period = starting_pwm_period(f_a, like_period)
+    else:
+        period = starting_pwm_period(figures['natural_frequency'], like_period)
     law = str(like_controller['duty_cycle_law'])
     u_rest = resting_command(
         PlantParameters.from_parameters(plant_flat, source='<rig new>'),
@@ -776,14 +886,30 @@ def new_rig_text(sheet: Datasheet) -> str:
             min(float(like_controller['pid.u_max']), float(like_controller['pid.i_max'])),
         ),
     )
-    tuning = starting_tuning(
-        natural_frequency_hz=figures['natural_frequency'],
-        like_pwm_period_s=float(like_driver['pwm.period_s']),
-        largest_speed_m_per_s=speed(figures),
-        static_friction_n=max(static_pos, static_neg),
-        force_n=min(figures['force_positive'], figures['force_negative']),
-        resting_command=round(u_rest, 3) + 0.0,  # to 1e-3 (the brentq tolerance is 1e-4)
-    )
+    if inlet_outlet:
+        curves = (
+            friction['friction.curve_positive_coefficients'],
+            friction['friction.curve_negative_coefficients'],
+        )
+        tuning = starting_tuning_inlet_outlet(
+            stiffness_a_n_per_m=figures['stiffness_a'],
+            moving_mass_kg=sheet.moving_mass_kg,
+            viscous_n_s_per_m=0.5 * (curves[0][1] + curves[1][1]),
+            largest_speed_m_per_s=speed(figures),
+            stick_slip_force_n=max(static_pos - curves[0][0], static_neg - curves[1][0]),
+            like_pwm_period_s=like_period,
+            sample_period_s=float(like_controller['sample_period_s']),
+            resting_command=round(u_rest, 3) + 0.0,
+        )
+    else:
+        tuning = starting_tuning(
+            natural_frequency_hz=figures['natural_frequency'],
+            like_pwm_period_s=like_period,
+            largest_speed_m_per_s=speed(figures),
+            static_friction_n=max(static_pos, static_neg),
+            force_n=min(figures['force_positive'], figures['force_negative']),
+            resting_command=round(u_rest, 3) + 0.0,  # to 1e-3 (the brentq tolerance is 1e-4)
+        )
     tuning.reasons['initial_integral'] += (
         f' ({law} law, {period * 1e3:g} ms PWM: u_rest = {u_rest:.4f}; '
         'configuration/datasheet.resting_command)'
@@ -900,6 +1026,8 @@ def new_rig_text(sheet: Datasheet) -> str:
     for key, value in like_driver.items():
         if key == 'pwm.period_s':
             driver_entries.append((key, tuning.pwm_period_s, tuning.reasons['period']))
+        elif key == 'pwm.min_pulse_width_s' and tuning.min_pulse_width_s is not None:
+            driver_entries.append((key, tuning.min_pulse_width_s, tuning.reasons['min_pulse']))
         elif key.startswith(('pwm.', 'command_timeout_s')):
             driver_entries.append((key, value, copied(key)))
     controller_entries: list[tuple[str, Any, str]] = []
@@ -913,6 +1041,11 @@ def new_rig_text(sheet: Datasheet) -> str:
             controller_entries.append(
                 (key, float(f'{tuned:.3g}'), tuning.reasons[key.split('.')[1]])
             )
+        elif (
+            key == 'pid.derivative_filter_time_constant_s'
+            and tuning.derivative_filter_s is not None
+        ):
+            controller_entries.append((key, tuning.derivative_filter_s, tuning.reasons['filter']))
         else:
             controller_entries.append((key, value, copied(key)))
     controller_entries.append(
