@@ -40,12 +40,22 @@ def loop(ros):  # noqa: ANN001, ANN201
     encoder = h.probe.create_publisher(JointState, 'encoder/position', rig_qos())
     assert h.spin_until_matched(setpoint, encoder, node._pub_u)
 
+    def delivered() -> bool:
+        """Every output the node published has reached the probe."""
+        published = node.statistics.published
+        return all(
+            len(out[t]) == published.get(k, 0) for t, k in zip(out, node._keys, strict=True)
+        )
+
     def reading(t_ns: int, x: float) -> None:
+        """Publish the clock and an encoder reading at ``t_ns``; return once the controller
+        has handled the reading and whatever it published in answer has arrived."""
         msg = JointState(name=['piston'], position=[x])
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+        handled = node.callback_count
         h.publish_clock(t_ns)
         encoder.publish(msg)
-        h.spin_for(0.01)
+        assert h.spin_until(lambda: node.callback_count > handled and delivered())
 
     return h, node, out, setpoint, reading
 

@@ -113,38 +113,32 @@ def read_sensors(
     return readings, valid
 
 
-@dataclass
 class SampleGrid:
     """The sample grid of a sensor-triggered controller (integer ns), shared with the node.
 
     The grid is placed half a period before the first reading and, during the first
-    ``GRID_SETTLE_SAMPLES`` samples, moved earlier to a reading that comes earlier in its slot.
+    ``GRID_SETTLE_SAMPLES`` samples, moved earlier to a reading that comes earlier in its slot
+    (:func:`~.closed_loop_kernel.grid_place`, which the compiled loop calls too).
     """
 
-    period_ns: int
-    origin_ns: int | None = None
-    samples: int = 0
-    next_due_ns: int = 0
+    __slots__ = ('period_ns', 'state')
+
+    def __init__(self, period_ns: int) -> None:
+        self.period_ns = int(period_ns)
+        #: The grid's state (int64, layout ``closed_loop_kernel.GRID_*``).
+        self.state = np.zeros(kernel.GRID_SIZE, dtype=np.int64)
+
+    @property
+    def next_due_ns(self) -> int:
+        """The next grid instant [ns] a reading must reach for a sample (0 before the first)."""
+        return int(self.state[kernel.GRID_NEXT_DUE])
 
     def restart(self) -> None:
-        self.origin_ns = None
-        self.samples = 0
-        self.next_due_ns = 0
+        self.state[:] = 0
 
     def place(self, t_ns: int) -> None:
-        """A sample at ``t_ns``: the grid and the next due instant from it."""
-        period = self.period_ns
-        if self.origin_ns is None:
-            self.origin_ns = t_ns - period // 2
-        origin = self.origin_ns
-        if self.samples < GRID_SETTLE_SAMPLES:
-            self.samples += 1
-            phase = (t_ns - origin) % period
-            # earlier in its slot than the first reading: that one came late
-            if phase < period // 2:
-                origin = self.origin_ns = origin - (period // 2 - phase)
-        slot = (t_ns - origin) // period
-        self.next_due_ns = origin + (slot + 1) * period
+        """A sample at ``t_ns`` [ns]: the grid and the next due instant from it."""
+        kernel.grid_place(self.state, int(t_ns), self.period_ns)
 
 
 @dataclass

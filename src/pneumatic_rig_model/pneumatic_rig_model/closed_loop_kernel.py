@@ -63,9 +63,9 @@ MAX_EDGES_PER_CALLBACK = 3
     I_SP_NS,
     I_HAS_LAST_SAMPLE,
     I_LAST_SAMPLE_NS,
-    I_GRID_HAS_ORIGIN,
-    I_GRID_ORIGIN,
-    I_GRID_SAMPLES,
+    I_GRID,  # the sample grid (GRID_SIZE slots)
+    _I_GRID_ORIGIN,
+    _I_GRID_SAMPLES,
     I_GRID_NEXT_DUE,
     I_HAS_SCHED,  # 2
     _I_HAS_SCHED_B,
@@ -108,6 +108,9 @@ MAX_EDGES_PER_CALLBACK = 3
     _C_FILTERED_PB,
     INT_STATE_SIZE,
 ) = range(60)
+
+# --- the controller's sample grid (int64; a block of st, and SampleGrid's state) ----------
+GRID_HAS_ORIGIN, GRID_ORIGIN, GRID_SAMPLES, GRID_NEXT_DUE, GRID_SIZE = range(5)
 
 # --- float state (fs) --------------------------------------------------------------------
 (
@@ -350,20 +353,23 @@ def _law(code: int, u: float) -> tuple[float, float]:
 
 
 @njit(cache=True, error_model='numpy')
-def _grid_place(t_ns: int, st: np.ndarray) -> None:
-    period = st[C_PERIOD_NS]
-    if st[I_GRID_HAS_ORIGIN] == 0:
-        st[I_GRID_HAS_ORIGIN] = 1
-        st[I_GRID_ORIGIN] = t_ns - period // 2
-    origin = st[I_GRID_ORIGIN]
-    if st[I_GRID_SAMPLES] < GRID_SETTLE_SAMPLES:
-        st[I_GRID_SAMPLES] += 1
-        phase = (t_ns - origin) % period
-        if phase < period // 2:
-            origin = origin - (period // 2 - phase)
-            st[I_GRID_ORIGIN] = origin
-    slot = (t_ns - origin) // period
-    st[I_GRID_NEXT_DUE] = origin + (slot + 1) * period
+def grid_place(grid: np.ndarray, t_ns: int, period_ns: int) -> None:
+    """A sample at ``t_ns`` [ns]: the sample grid ``grid`` (layout ``GRID_*``) and its next due
+    instant. The grid is placed half a period before the first reading and, during the first
+    ``GRID_SETTLE_SAMPLES`` samples, moved earlier to a reading that comes earlier in its slot
+    (that first one came late)."""
+    if grid[GRID_HAS_ORIGIN] == 0:
+        grid[GRID_HAS_ORIGIN] = 1
+        grid[GRID_ORIGIN] = t_ns - period_ns // 2
+    origin = grid[GRID_ORIGIN]
+    if grid[GRID_SAMPLES] < GRID_SETTLE_SAMPLES:
+        grid[GRID_SAMPLES] += 1
+        phase = (t_ns - origin) % period_ns
+        if phase < period_ns // 2:
+            origin = origin - (period_ns // 2 - phase)
+            grid[GRID_ORIGIN] = origin
+    slot = (t_ns - origin) // period_ns
+    grid[GRID_NEXT_DUE] = origin + (slot + 1) * period_ns
 
 
 @njit(cache=True, error_model='numpy')
@@ -387,7 +393,7 @@ def _restart_controller(st: np.ndarray, fs: np.ndarray) -> None:
     fs[F_LAST_U] = u
     fs[F_LAST_DA] = da
     fs[F_LAST_DB] = db
-    st[I_GRID_HAS_ORIGIN : I_GRID_NEXT_DUE + 1] = 0  # the sample grid (SampleGrid.restart)
+    st[I_GRID : I_GRID + GRID_SIZE] = 0  # the sample grid restarts
     st[I_HAS_LAST_SAMPLE] = 0
 
 
@@ -405,7 +411,7 @@ def _sample(
     if has_last and t_ns - last > st[C_TIMEOUT_NS]:
         _restart_controller(st, fs)
         has_last = False
-    _grid_place(t_ns, st)
+    grid_place(st[I_GRID : I_GRID + GRID_SIZE], t_ns, st[C_PERIOD_NS])
     dt = fs[G_PERIOD_S]
     if has_last:
         slots = _round((t_ns - last) / st[C_PERIOD_NS])

@@ -351,7 +351,8 @@ def equilibrium_pressures(
     supply and holds the other, on average over a PWM period, at the pressure that balances
     it (the LASHIP law at u < 0: valve b on, valve a pulsing; the IPA wiring: chamber b at the
     supply). So the chamber that needs the higher pressure starts AT the supply and the other
-    at the pressure that makes the net force zero, ``(p_a - p_0) A_a - (p_b - p_0) A_b - F_ext = 0`` (``F_ext`` against +x).
+    at the pressure that makes the net force zero,
+    ``(p_a - p_0) A_a - (p_b - p_0) A_b - F_ext = 0`` (``F_ext`` against +x).
     With ``inlet_outlet_chamber_a`` chamber b is always at the supply. Where the balancing
     pressure lies outside [ambient, supply], it is clamped there and the piston starts stuck
     if the static friction (``friction.static_*_n``) holds the rest of the force; else there
