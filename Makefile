@@ -26,9 +26,12 @@ $(STAMP): requirements.txt src/pneumatic_rig_model/setup.py src/pneumatic_rig/se
 	$(VPY) -m pip install --quiet --no-deps -e src/pneumatic_rig_model -e src/pneumatic_rig
 	@# compile the numba kernels once into their cache (about 30 s), so that no first run and
 	@# no test worker pays for it
+	@# (the closed loop's kernel, and the valve driver's Pwm.advance, which it does not call)
 	$(VPY) -c "from pneumatic_rig.configuration.scenario import load_scenario; \
 	  from pneumatic_rig.runtime.simulation import simulate_scenario; \
-	  s = load_scenario('laship_step_2mm'); s.duration_s = 0.05; simulate_scenario(s)"
+	  from pneumatic_rig_model.pwm import Pwm; \
+	  s = load_scenario('laship_step_2mm'); s.duration_s = 0.05; simulate_scenario(s); \
+	  w = Pwm(0.01); w.set_duty_cycle(0.5); w.advance(0.1)"
 	touch $(STAMP)
 
 demo: setup
