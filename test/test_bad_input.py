@@ -51,6 +51,14 @@ def _errors(logs: list[Log]) -> list[str]:
     return [f'{log.name}: {log.msg}' for log in logs if log.level >= Log.ERROR]
 
 
+def _at(node: Any, t_ns: int) -> bool:
+    """The node's (sim) time is ``t_ns`` and every timer of it due by then has run."""
+    if node.get_clock().now().nanoseconds != t_ns:
+        return False
+    lefts = (tm.time_until_next_call() for tm in node.timers)
+    return all(left is None or left > 0 for left in lefts)
+
+
 def _stamped(msg: Any, t_ns: int) -> Any:
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
     return msg
@@ -91,7 +99,7 @@ def test_bad_duty_cycles_are_rejected_with_one_throttled_warning_and_the_last_va
         duty[valve].publish(Float64(data=value))
     assert h.spin_until(lambda: node.rejected[valve] == 8)
     assert h.spin_until(lambda: len(_warnings(logs, f'valve_{valve}/duty_cycle')) >= 1, 30.0)
-    h.spin_for(0.1)
+    h.spin_for(0.1)  # a wait for absence: no second (unthrottled) warning on the way
     warnings = _warnings(logs, f'valve_{valve}/duty_cycle')
     assert len(warnings) == 1 and 'rejected' in warnings[0] and 'keeping 0.3' in warnings[0], (
         warnings
@@ -116,10 +124,12 @@ def test_rejected_commands_do_not_hold_off_the_fail_safe(ros) -> None:  # noqa: 
     duty = h.probe.create_publisher(Float64, 'valve_a/duty_cycle', rig_qos())
     assert h.spin_until(lambda: duty.get_subscription_count() >= 1)
     duty.publish(Float64(data=1.0))
-    h.spin_for(0.05)
-    for _ in range(30):
+    assert h.spin_until(lambda: node.commands_received == 1)  # the last valid command
+    for _ in range(30):  # garbage over >= 0.6 s, three timeouts
         duty.publish(Float64(data=math.nan))
-        h.spin_for(0.01)
+        h.spin_for(0.02)  # the command rate (nothing is asserted on this wait)
+    # every rejected command handled: by then the fail-safe came, 0.4 s or more before the last
+    assert h.spin_until(lambda: node.rejected['a'] == 30)
     assert node.failsafe_active and node.rejected['a'] == 30
 
 
@@ -149,11 +159,21 @@ def controller(ros):  # noqa: ANN001, ANN201
         )
         h.publish_clock(500_000)
 
-        def reading(t_ns: int, x: float, *, clock: bool = True) -> None:
+        def reading(t_ns: int, x: float, *, clock: bool = True, wait: bool = True) -> None:
+            """An encoder reading at ``t_ns`` (and ``/clock`` = ``t_ns`` first); ``wait``:
+            return once the controller handled it and the effort it published has arrived."""
+            handled = node.callback_count
             if clock:
                 h.publish_clock(t_ns)
             encoder.publish(_stamped(JointState(name=['piston'], position=[x]), t_ns))
-            h.spin_for(0.01)
+            if wait:
+                published = node.statistics.published
+                assert h.spin_until(
+                    lambda: (
+                        node.callback_count > handled
+                        and len(out) == published[node._pub_u.topic_name]
+                    )
+                )
 
         return h, node, logs, out, setpoint, reading, (pa, pb)
 
@@ -166,7 +186,7 @@ def test_bad_position_setpoints_are_rejected_and_the_last_valid_one_kept(
 ) -> None:
     h, node, logs, out, setpoint, reading, _ = controller()
     setpoint.publish(Float64(data=0.0705))
-    h.spin_for(0.02)
+    assert h.spin_until(lambda: node._sp == 0.0705)  # the controller has it
     for _ in range(10):
         setpoint.publish(Float64(data=value))
     assert h.spin_until(lambda: node.rejected['setpoint'] == 10)
@@ -195,7 +215,7 @@ def test_force_setpoints_beyond_what_the_supply_can_push_are_rejected(controller
 def test_non_finite_readings_are_rejected(controller, value: float) -> None:  # noqa: ANN001
     h, node, logs, out, setpoint, reading, _ = controller()
     setpoint.publish(Float64(data=0.0705))
-    h.spin_for(0.02)
+    assert h.spin_until(lambda: node._sp == 0.0705)  # the controller has it
     reading(1 * MS, 0.070)
     reading(2 * MS, value)
     assert node.rejected['encoder/position'] == 1 and len(out) == 1  # no sample on a bad reading
@@ -208,11 +228,12 @@ def test_late_and_bursty_readings(controller) -> None:  # noqa: ANN001
     """A burst of readings: one sample per grid point, none missed; an older one is dropped."""
     h, node, logs, out, setpoint, reading, _ = controller()
     setpoint.publish(Float64(data=0.0705))
-    h.spin_for(0.02)
+    assert h.spin_until(lambda: node._sp == 0.0705)  # the controller has it
     reading(1 * MS, 0.070)
     h.publish_clock(12 * MS)
+    assert h.spin_until(lambda: _at(node, 12 * MS))  # the clock is on before the burst
     for k in range(2, 12):  # ten readings at once, as after a stalled network
-        reading(k * MS, 0.070 + k * 1e-6, clock=False)
+        reading(k * MS, 0.070 + k * 1e-6, clock=False, wait=False)
     assert h.spin_until(lambda: len(out) == 11)
     assert node.missed_deadlines == 0
     reading(5 * MS, 0.060, clock=False)  # older than the latest: out of order, dropped
@@ -247,7 +268,7 @@ def test_bursts_of_gates_and_duty_cycles_are_absorbed(ros) -> None:  # noqa: ANN
     assert h.spin_until(lambda: not plant._gates[0, 0])  # the last one: k = 99, False
     for k in range(2, 6):  # the plant goes on sampling
         h.publish_clock(k * MS)
-        h.spin_for(0.02)
+        assert h.spin_until(lambda k=k: _at(plant, k * MS))  # its timer ran at k ms
     assert h.spin_until(lambda: len(states) >= 4)
     assert _errors(logs) == []
 
@@ -265,7 +286,7 @@ def test_clock_jumping_back_restarts_the_plant_from_its_initial_state(ros) -> No
     assert h.spin_until_matched(gate, plant.cylinders[0].pub_state)
     h.publish_clock(1 * MS)
     gate.publish(Bool(data=True))
-    h.spin_for(0.05)
+    assert h.spin_until(lambda: plant._gates[0, 0])  # the plant has it before the clock runs on
     for k in range(2, 301):
         h.publish_clock(k * MS, settle=12)
     assert h.spin_until(lambda: states and states[-1].header.stamp.nanosec == 300 * MS)
@@ -319,9 +340,12 @@ def test_clock_jumping_back_restarts_the_driver_controller_and_reference(ros) ->
         encoder.publish(_stamped(JointState(name=['piston'], position=[0.07]), k * MS))
         h.spin_for(0.002)
     assert h.spin_until(lambda: gates and gates[-1] and setpoints and setpoints[-1] == 0.08)
+    assert h.spin_until(lambda: ctrl._x_ns == 80 * MS)  # every reading handled: samples is final
     samples = ctrl.sample_count
     h.publish_clock(10 * MS, settle=10)  # back to 10 ms
     assert h.spin_until(lambda: not gates[-1])  # valves off at once
+    # each node has its own /clock subscription: the jump reaches them one after another
+    assert h.spin_until(lambda: driver.resets >= 1 and ctrl.resets >= 1 and ref.resets >= 1)
     assert driver.resets == ctrl.resets == ref.resets == 1 and not driver.pwm['a'].gate
     for k in range(
         11, 14

@@ -72,7 +72,7 @@ def test_sensor_triggered_pid_and_laship_duty_law(loop) -> None:  # noqa: ANN001
     h, node, out, setpoint, reading = loop
     h.publish_clock(500_000)
     setpoint.publish(Float64(data=0.0705))
-    h.spin_for(0.01)
+    assert h.spin_until(lambda: node._sp == 0.0705)  # the controller has it
     reading(1_000_000, 0.070)  # e = 0.5 mm: u = P e = 0.5 (no integral yet, no derivative kick)
     assert out['control_effort'] == [pytest.approx(0.5)]
     assert out['valve_a/duty_cycle'] == [1.0] and out['valve_b/duty_cycle'] == [pytest.approx(0.5)]
@@ -100,7 +100,7 @@ def test_gains_change_at_run_time_validated(loop) -> None:  # noqa: ANN001
     ].successful
     h.publish_clock(500_000)
     setpoint.publish(Float64(data=0.071))
-    h.spin_for(0.01)
+    assert h.spin_until(lambda: node._sp == 0.071)  # the controller has it
     reading(1_000_000, 0.070)
     assert out['control_effort'][-1] == pytest.approx(0.1)
 
@@ -110,7 +110,7 @@ def test_an_integral_gain_of_1e308_restored_to_70_leaves_the_duty_cycles_free(lo
     h, node, out, setpoint, reading = loop
     h.publish_clock(500_000)
     setpoint.publish(Float64(data=0.0705))
-    h.spin_for(0.01)
+    assert h.spin_until(lambda: node._sp == 0.0705)  # the controller has it
     reading(1_000_000, 0.070)  # e = 0.5 mm: u = 0.5, not saturated, so the integral integrates
     t_ns = 1_000_000
     if node.set_parameters([Parameter('pid.i', value=1e308)])[0].successful:
@@ -185,7 +185,7 @@ def test_a_late_first_reading_does_not_leave_the_sample_grid_on_the_slot_boundar
     h, node, out, setpoint, reading = loop
     h.publish_clock(500_000)
     setpoint.publish(Float64(data=0.0705))
-    h.spin_for(0.01)
+    assert h.spin_until(lambda: node._sp == 0.0705)  # the controller has it
     for t_us in (1450, 2000, 3080, 3980, 4930, 6020, 6950, 8050):
         reading(t_us * 1000, 0.070)
     assert len(out['control_effort']) == 8

@@ -25,6 +25,12 @@ def _stamp(msg) -> int:  # noqa: ANN001
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
+def _due(timer) -> bool:  # noqa: ANN001
+    """The timer is due now and has not run yet (a cancelled one never is)."""
+    left = timer.time_until_next_call()
+    return left is not None and left <= 0
+
+
 @pytest.fixture
 def plant(ros):  # noqa: ANN001, ANN201
     h = ros(args=['--ros-args', '--params-file', str(LASHIP), '-p', 'qos_depth:=7'])
@@ -116,7 +122,8 @@ def test_gates_drive_the_piston(plant) -> None:  # noqa: ANN001
     h.publish_clock(1_000_000)
     gate_a.publish(Bool(data=True))  # a pressurised, b exhausting: the piston moves in +x
     gate_b.publish(Bool(data=False))
-    h.spin_for(0.05)
+    # the plant has gate a before the clock runs on (b's False changes nothing whenever it comes)
+    assert h.spin_until(lambda: node._gates[0, 0])
     for k in range(2, 301):
         h.publish_clock(k * 1_000_000, settle=12)
     assert h.spin_until(
@@ -138,7 +145,17 @@ def test_one_sample_per_stamp_under_a_1khz_clock(plant) -> None:  # noqa: ANN001
     h, node, got, *_ = plant
     for k in range(1, 601):
         h.publish_clock(k * 1_000_000, settle=0 if k % 3 else 4)
-    h.spin_for(0.5)
+    # until the plant sampled the last stamp and its timer is no longer due at that instant
+    # (a repeated call at one instant is due at once: none can come after this), and every
+    # message the plant published has arrived
+    published = node.statistics.published
+    assert h.spin_until(
+        lambda: (
+            node._last_sample_ns == 600_000_000
+            and not any(_due(tm) for tm in node.timers)
+            and all(len(got[t]) == published[f'/{t}'] for t in got)
+        )
+    )
     for topic in ('encoder/position', 'piston/state'):
         stamps = Counter(_stamp(m) for m in got[topic])
         assert len(stamps) > 50, topic
@@ -190,13 +207,14 @@ def test_the_valve_of_a_gate_publisher_that_is_gone_is_de_energised(real_time_pl
     driver.probe.destroy_publisher(gate)  # no publisher of valve_a/gate alive any more
     assert h.spin_until(lambda: not node._gates[0, 0])
     assert node.driver_losses == 1
-    h.spin_for(0.2)
+    assert h.spin_until(lambda: any('no publisher alive' in m.msg for m in logs))
+    h.spin_for(0.2)  # a wait for absence: no second warning on the way
     lost = [m.msg for m in logs if m.level == Log.WARN and 'no publisher alive' in m.msg]
     assert len(lost) == 1 and lost[0].startswith('valve_a/gate'), lost
     # a new publisher (a restarted driver): off until it says otherwise, then followed
     again = driver.probe.create_publisher(Bool, 'valve_a/gate', gate_qos(10, 0.02))
     assert h.spin_until(lambda: again.get_subscription_count() >= 1)
-    h.spin_for(0.2)
+    h.spin_for(0.2)  # a wait for absence: the new publisher must not switch the valve on
     assert not node._gates[0, 0]
     again.publish(Bool(data=True))
     assert h.spin_until(lambda: node._gates[0, 0])

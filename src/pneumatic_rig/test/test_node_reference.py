@@ -8,6 +8,14 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64
 
 
+def _at(node, t_ns: int) -> bool:  # noqa: ANN001
+    """The node's (sim) time is ``t_ns`` and every timer of it due by then has run."""
+    if node.get_clock().now().nanoseconds != t_ns:
+        return False
+    lefts = (tm.time_until_next_call() for tm in node.timers)
+    return all(left is None or left > 0 for left in lefts)
+
+
 @pytest.fixture
 def ref(ros, step_reference):  # noqa: ANN001, ANN201
     h = ros()
@@ -20,11 +28,14 @@ def ref(ros, step_reference):  # noqa: ANN001, ANN201
     assert h.spin_until(lambda: node._pub.get_subscription_count() >= 1)
 
     def run_to(ms: int) -> None:
+        """Step the clock 1 ms at a time to ``ms``; at each step wait until the node ran its
+        timer there and what it published arrived (so the probe tags it with that time)."""
         start = h.now // 1_000_000
+        published = node.statistics.published
         for k in range(start + 1, ms + 1):
             h.now = k * 1_000_000
             h.publish_clock(h.now)
-        h.spin_for(0.02)
+            assert h.spin_until(lambda: _at(node, h.now) and len(got) == published[node._key])
 
     return h, node, got, run_to
 

@@ -44,10 +44,66 @@ def _setup(ros, *, sim: bool, **overrides: float):  # noqa: ANN001, ANN202
     assert h.spin_until(
         lambda: (
             all(p.get_subscription_count() >= 1 for p in duty.values())
-            and node._pub['a'].get_subscription_count() >= 1
+            and all(p.get_subscription_count() >= 1 for p in node._pub.values())
         )
     )
     return h, node, gates, duty
+
+
+# ------------------------------------------------------------------ waits (no fixed spins)
+
+
+def _delivered(node, gates: dict[str, list]) -> bool:  # noqa: ANN001
+    """Every gate message the driver published has reached the probe."""
+    published = node.statistics.published
+    return all(len(gates[v]) == published.get(node._pub_key[v], 0) for v in 'ab')
+
+
+def _at(node, t_ns: int) -> bool:  # noqa: ANN001
+    """The node's (sim) time is ``t_ns`` and every timer of it due by then has run."""
+    if node.get_clock().now().nanoseconds != t_ns:
+        return False
+    lefts = (tm.time_until_next_call() for tm in node.timers)
+    return all(left is None or left > 0 for left in lefts)
+
+
+def _handled(node) -> int:  # noqa: ANN001
+    """Duty commands the driver has handled (taken or rejected)."""
+    return sum(node._commands.values()) + sum(node.rejected.values())
+
+
+def _clock(h, node, gates: dict[str, list], t: int) -> None:  # noqa: ANN001
+    """``/clock`` = ``t``; return once the driver is at ``t``, has run its timers due by then
+    and every gate it published has arrived (tagged ``t`` by the probe)."""
+    h.sim_now = t
+    h.publish_clock(t)
+    assert h.spin_until(lambda: _at(node, t) and _delivered(node, gates))
+
+
+def _command(h, node, gates: dict[str, list], duty, duties: dict[str, float]) -> None:  # noqa: ANN001
+    """Publish ``duties``; return once the driver handled them and its gates arrived."""
+    handled = _handled(node)
+    for v, value in duties.items():
+        duty[v].publish(Float64(data=value))
+    assert h.spin_until(
+        lambda: (
+            _handled(node) >= handled + len(duties)
+            and _at(node, h.sim_now)
+            and _delivered(node, gates)
+        )
+    )
+
+
+def _command_until(h, duty, duties: dict[str, float], condition, timeout_s: float = 30.0) -> bool:  # noqa: ANN001
+    """Real time: command ``duties`` about every 10 ms until ``condition()`` holds."""
+    end = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > end:
+            return False
+        for v, value in duties.items():
+            duty[v].publish(Float64(data=value))
+        h.spin_until(condition, timeout_s=0.01)  # the command rate; ends early once it holds
+    return True
 
 
 def test_parameters_from_the_params_file_and_validated_changes(ros) -> None:  # noqa: ANN001
@@ -71,11 +127,7 @@ def test_edges_at_the_pwm_timing_in_sim_time(ros) -> None:  # noqa: ANN001
     The clock is stepped to the edges.
     """
     h, node, gates, duty = _setup(ros, sim=True, pwm__period_s=0.01)
-    h.sim_now = 1_000_000
-    h.publish_clock(1_000_000)
-    duty['a'].publish(Float64(data=0.3))
-    duty['b'].publish(Float64(data=0.0))
-    h.spin_for(0.05)
+    _clock_and_command(h, node, gates, duty, 1_000_000, {'a': 0.3, 'b': 0.0})
     t = 1_000_000
     end = 45_000_000
     while t < end:  # step to the earliest due timer of the node, as the lockstep clock owner does
@@ -85,12 +137,10 @@ def test_edges_at_the_pwm_timing_in_sim_time(ros) -> None:  # noqa: ANN001
             if tm.time_until_next_call() is not None
         )
         t = min(due, end) if due > t else t + 1
-        h.sim_now = t
-        h.publish_clock(t)
-        for v in 'ab':
-            duty[v].publish(Float64(data=0.3 if v == 'a' else 0.0))
-        h.spin_for(0.002)
-    h.spin_for(0.05)
+        _clock_and_command(h, node, gates, duty, t, {'a': 0.3, 'b': 0.0})
+    # each step waited until the driver had run its due timers and commands and every gate it
+    # counted as published had arrived: the lists below are complete (no fixed wait needed)
+    assert _delivered(node, gates)
     edges = gates['a']
     expected = [
         (1_000_000, False),  # the state of both gates at the first command (the start)
@@ -117,11 +167,21 @@ def test_fail_safe_de_energises_both_valves_after_the_timeout(ros) -> None:  # n
     deadline exactly); the timeout is long against any stall of this loop on a loaded machine.
     """
     h, node, gates, duty = _setup(ros, sim=False, command_timeout_s=1.0, pwm__period_s=0.01)
+    both = {'a': 1.0, 'b': 1.0}
     start = time.monotonic()
     while time.monotonic() - start < 0.3:  # commands at ~100 Hz: both valves on
         duty['a'].publish(Float64(data=1.0))
         duty['b'].publish(Float64(data=1.0))
-        h.spin_for(0.01)
+        h.spin_for(0.01)  # the command rate (nothing is asserted on this wait)
+    # and on until the probe heard both valves on (the gates travel, and the driver may lag)
+    assert _command_until(
+        h,
+        duty,
+        both,
+        lambda: gates['a'] and gates['a'][-1][1] and gates['b'] and gates['b'][-1][1],
+    )
+    duty['a'].publish(Float64(data=1.0))  # the last commands, timed at their publishing
+    duty['b'].publish(Float64(data=1.0))
     last_command = h.probe.get_clock().now().nanoseconds
     assert not node.failsafe_active
     assert gates['a'] and gates['a'][-1][1] and gates['b'][-1][1]
@@ -133,11 +193,7 @@ def test_fail_safe_de_energises_both_valves_after_the_timeout(ros) -> None:  # n
         off_a * 1e-9
     )  # not before the timeout (the probe hears it later)
     # commands again: re-armed from the next period start
-    for _ in range(5):
-        duty['a'].publish(Float64(data=1.0))
-        duty['b'].publish(Float64(data=1.0))
-        h.spin_for(0.01)
-    assert h.spin_until(lambda: not node.failsafe_active and gates['a'][-1][1], 30.0)
+    assert _command_until(h, duty, both, lambda: not node.failsafe_active and gates['a'][-1][1])
 
 
 def test_fail_safe_deadline_in_sim_time(ros) -> None:  # noqa: ANN001
@@ -149,14 +205,10 @@ def test_fail_safe_deadline_in_sim_time(ros) -> None:  # noqa: ANN001
     h, node, gates, duty = _setup(ros, sim=True, command_timeout_s=0.05, pwm__period_s=0.01)
 
     def clock(t_ns: int) -> None:
-        h.sim_now = t_ns
-        h.publish_clock(t_ns)
-        h.spin_for(0.004)
+        _clock(h, node, gates, t_ns)
 
     def command(valves: str) -> None:
-        for v in valves:
-            duty[v].publish(Float64(data=0.5))
-        h.spin_for(0.004)
+        _command(h, node, gates, duty, dict.fromkeys(valves, 0.5))
 
     t = 1_000_000
     clock(t)
@@ -197,7 +249,9 @@ def test_a_late_subscriber_hears_an_energised_gate(ros) -> None:  # noqa: ANN001
     while time.monotonic() < end:
         duty['a'].publish(Float64(data=1.0))
         duty['b'].publish(Float64(data=0.0))
-        h.spin_for(0.01)
+        h.spin_for(0.01)  # the command rate (nothing is asserted on this wait)
+    # and on until the probe heard valve a on (the gates travel, and the driver may lag)
+    assert _command_until(h, duty, {'a': 1.0, 'b': 0.0}, lambda: gates['a'] and gates['a'][-1][1])
     assert gates['a'] and gates['a'][-1][1] and node.pwm['a'].gate
     late: list[bool] = []
     h.probe.create_subscription(Bool, 'valve_a/gate', lambda m: late.append(m.data), rig_qos(100))
@@ -214,23 +268,21 @@ def test_a_late_subscriber_hears_an_energised_gate(ros) -> None:  # noqa: ANN001
 # ------------------------------------------------------------------ sim-time stepping helpers
 
 
-def _step_to_due_timers(h, node, duty, t: int, end: int, duties: dict[str, float]) -> int:  # noqa: ANN001
+def _step_to_due_timers(h, node, gates, duty, t: int, end: int, duties: dict[str, float]) -> int:  # noqa: ANN001
     """Step ``/clock`` from ``t`` to ``end`` [ns] to each instant a timer of ``node`` is due,
     as the lockstep clock owner does, commanding ``duties`` at every step; the new time."""
     while t < end:
         lefts = [tm.time_until_next_call() for tm in node.timers]
         due = min((t + max(left, 0) for left in lefts if left is not None), default=end)
         t = min(due, end) if due > t else t + 1
-        _clock_and_command(h, duty, t, duties)
+        _clock_and_command(h, node, gates, duty, t, duties)
     return t
 
 
-def _clock_and_command(h, duty, t: int, duties: dict[str, float]) -> None:  # noqa: ANN001
-    h.sim_now = t
-    h.publish_clock(t)
-    for v, value in duties.items():
-        duty[v].publish(Float64(data=value))
-    h.spin_for(0.002)
+def _clock_and_command(h, node, gates, duty, t: int, duties: dict[str, float]) -> None:  # noqa: ANN001
+    """``/clock`` = ``t``, then ``duties``: each awaited (:func:`_clock`, :func:`_command`)."""
+    _clock(h, node, gates, t)
+    _command(h, node, gates, duty, duties)
 
 
 def _until_quiet(h, gates: dict[str, list], quiet_s: float = 0.3) -> None:  # noqa: ANN001
@@ -239,7 +291,7 @@ def _until_quiet(h, gates: dict[str, list], quiet_s: float = 0.3) -> None:  # no
     quiet = 0
     while quiet < 3 and time.monotonic() < end:
         heard = len(gates['a']) + len(gates['b'])
-        h.spin_for(quiet_s)
+        h.spin_for(quiet_s)  # a wait for absence: no more gate messages (a replay) coming
         quiet = quiet + 1 if len(gates['a']) + len(gates['b']) == heard else 0
 
 
@@ -259,18 +311,18 @@ def test_both_gates_are_published_off_at_start_fail_safe_and_restart_whatever_is
     h, node, gates, duty = _setup(ros, sim=True, command_timeout_s=0.05, pwm__period_s=0.01)
     t = 1_000_000
     for _ in range(5):
-        _clock_and_command(h, duty, t, {'a': 0.0})
+        _clock_and_command(h, node, gates, duty, t, {'a': 0.0})
         t += 1_000_000
     assert h.spin_until(lambda: gates['a'] and gates['b'])
-    h.spin_for(0.1)
+    h.spin_for(0.1)  # a wait for absence: no second state message on the way
     assert gates == {'a': [(1_000_000, False)], 'b': [(1_000_000, False)]}  # once, at the start
     while t < 70_000_000:  # no more commands: the fail-safe (b was never commanded)
         t += 5_000_000
-        _clock_and_command(h, duty, t, {})
+        _clock_and_command(h, node, gates, duty, t, {})
     assert h.spin_until(lambda: node.failsafe_count == 1 and len(gates['b']) == 2)
-    _clock_and_command(h, duty, 10_000_000, {})  # back to 10 ms: a restart
+    _clock_and_command(h, node, gates, duty, 10_000_000, {})  # back to 10 ms: a restart
     assert h.spin_until(lambda: node.resets == 1 and len(gates['a']) == 3 and len(gates['b']) == 3)
-    h.spin_for(0.1)
+    h.spin_for(0.1)  # a wait for absence: no further gate message (all of them off) on the way
     assert [state for _, state in gates['a'] + gates['b']] == [False] * 6
 
 
@@ -287,23 +339,23 @@ def test_a_clock_jump_of_an_hour_resumes_at_the_new_time_without_replaying_the_e
     h, node, gates, duty = _setup(ros, sim=True, pwm__period_s=0.01, command_timeout_s=3600.0)
     logs = h.capture_rosout()
     both = {'a': 0.5, 'b': 0.5}
-    _clock_and_command(h, duty, 1_000_000, both)
-    _step_to_due_timers(h, node, duty, 1_000_000, 45_000_000, both)
+    _clock_and_command(h, node, gates, duty, 1_000_000, both)
+    _step_to_due_timers(h, node, gates, duty, 1_000_000, 45_000_000, both)
     assert h.spin_until(lambda: len(gates['a']) >= 8 and len(gates['b']) >= 8)
     heard = {v: len(gates[v]) for v in 'ab'}
     published = node.statistics.published
     sent = {v: published[node._pub_key[v]] for v in 'ab'}
     jump = 3_600_044_500_000  # an hour on from the last command (45 ms), mid-period
-    _clock_and_command(h, duty, jump, both)
+    _clock_and_command(h, node, gates, duty, jump, both)
     _until_quiet(h, gates)
     # one message a valve, not thousands: the current state
     assert {v: published[node._pub_key[v]] - sent[v] for v in 'ab'} == {'a': 1, 'b': 1}
     assert all([state for _, state in gates[v][heard[v] :]] == [False] for v in 'ab')
     assert node.skips == 1 and node.skipped_s == pytest.approx(3600.0, abs=0.1)
     assert node.failsafe_count == 0
-    _step_to_due_timers(h, node, duty, jump, jump + 40_000_000, both)
+    _step_to_due_timers(h, node, gates, duty, jump, jump + 40_000_000, both)
     assert h.spin_until(lambda: any(state for _, state in gates['a'][heard['a'] :]))
-    h.spin_for(0.1)
+    assert h.spin_until(lambda: _delivered(node, gates))  # every gate published has arrived
     for v in 'ab':  # followed again from the next period start (10 ms multiples, ns-rounded up)
         ons = [ts for ts, state in gates[v][heard[v] :] if state]
         assert ons and all((ts + 1) % 10_000_000 <= 2 for ts in ons), ons
@@ -326,7 +378,7 @@ def test_the_smallest_declared_period_keeps_the_node_responsive(ros) -> None:  #
     most = 0
     for k in range(1, 301):
         before = {v: published[keys[v]] for v in 'ab'}
-        _clock_and_command(h, duty, k * 1_000_000, {'a': 0.5, 'b': 0.5})
+        _clock_and_command(h, node, gates, duty, k * 1_000_000, {'a': 0.5, 'b': 0.5})
         most = max(most, *(published[keys[v]] - before[v] for v in 'ab'))
         if k == 150:
             future = client.get_parameters(['pwm.period_s'])
@@ -347,12 +399,13 @@ def test_a_second_publisher_on_a_duty_topic_is_warned_about_once(ros) -> None:  
     assert h.spin_until(lambda: second.get_subscription_count() >= 1)
     h.publish_clock(1_000_000)
     for _ in range(350):  # look-ups at commands 1, 101, 201, 301
+        handled = _handled(node)
         duty['a'].publish(Float64(data=0.3))
         second.publish(Float64(data=0.6))
         duty['b'].publish(Float64(data=0.0))
-        h.spin_for(0.001)
+        assert h.spin_until(lambda n=handled + 3: _handled(node) >= n)  # none lost to the depth
     assert h.spin_until(lambda: _warnings(logs, 'duty_cycle: 2 publishers'), 30.0)
-    h.spin_for(0.2)
+    h.spin_for(0.2)  # a wait for absence: no second warning on the way
     warnings = _warnings(logs, 'duty_cycle: 2 publishers')
     assert len(warnings) == 1 and warnings[0].startswith('valve_a/duty_cycle'), warnings
 
