@@ -444,6 +444,7 @@ def test_faults_change_at_run_time_atomically(ros) -> None:  # noqa: ANN001
     assert h.spin_until(lambda: node.cylinders[0].pub_supply.get_subscription_count() >= 1)
     for k in range(1, 4):
         h.publish_clock(k * MS)
+        assert h.spin_until(lambda k=k: _at(node, k * MS))  # its timer ran at k ms
     faults = _faults(
         kind=['supply_pressure'], target=[''], start_s=[0.005], end_s=[0.007], value=[4.0e5]
     )
@@ -460,6 +461,7 @@ def test_faults_change_at_run_time_atomically(ros) -> None:  # noqa: ANN001
     assert not result.successful and 'valve_stuck_sideways' in result.reason
     for k in range(4, 10):
         h.publish_clock(k * MS)
+        assert h.spin_until(lambda k=k: _at(node, k * MS))  # its timer ran at k ms
     assert h.spin_until(lambda: supply and supply[-1][0] == 9 * MS)
     assert [p for t, p in supply if 3 * MS < t] == [7.0e5, 4.0e5, 4.0e5, 7.0e5, 7.0e5, 7.0e5]
     assert [(e['t_s'], e['event']) for e in node.fault_events] == [

@@ -89,6 +89,13 @@ def test_publishes_every_sensor_topic_stamped_at_each_sample(plant) -> None:  # 
     h, node, got, *_ = plant
     for k in range(1, 11):
         h.publish_clock(k * 1_000_000)
+        # the plant is at k ms and has run its timer there (no clock step missed)
+        assert h.spin_until(
+            lambda k=k: (
+                node.get_clock().now().nanoseconds == k * 1_000_000
+                and not any(_due(tm) for tm in node.timers)
+            )
+        )
     assert h.spin_until(lambda: len(got['piston/state']) >= 10)
     for topic, messages in got.items():
         assert [_stamp(m) for m in messages] == [k * 1_000_000 for k in range(1, 11)], topic
