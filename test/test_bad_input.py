@@ -338,7 +338,7 @@ def test_clock_jumping_back_restarts_the_driver_controller_and_reference(ros) ->
         h.publish_clock(k * MS, settle=10)
         duty.publish(Float64(data=1.0))
         encoder.publish(_stamped(JointState(name=['piston'], position=[0.07]), k * MS))
-        h.spin_for(0.002)
+        h.spin_for(0.002)  # the step rate (nothing is asserted on it: the end state is awaited)
     assert h.spin_until(lambda: gates and gates[-1] and setpoints and setpoints[-1] == 0.08)
     assert h.spin_until(lambda: ctrl._x_ns == 80 * MS)  # every reading handled: samples is final
     samples = ctrl.sample_count
@@ -352,7 +352,7 @@ def test_clock_jumping_back_restarts_the_driver_controller_and_reference(ros) ->
     ):  # everything goes on from the new time (rcl re-arms the timers one period on)
         h.publish_clock(k * MS, settle=10)
         encoder.publish(_stamped(JointState(name=['piston'], position=[0.07]), k * MS))
-        h.spin_for(0.002)
+        h.spin_for(0.002)  # the step rate (nothing is asserted on it: the end state is awaited)
     assert h.spin_until(
         lambda: ctrl.sample_count >= samples + 3 and setpoints[-1] == 0.07
     )  # the profile from its start

@@ -221,6 +221,7 @@ def test_the_valve_of_a_gate_publisher_that_is_gone_is_de_energised(real_time_pl
     # a new publisher (a restarted driver): off until it says otherwise, then followed
     again = driver.probe.create_publisher(Bool, 'valve_a/gate', gate_qos(10, 0.02))
     assert h.spin_until(lambda: again.get_subscription_count() >= 1)
+    assert h.spin_until(lambda: node._driver_alive[0, 0])  # the plant saw it alive
     h.spin_for(0.2)  # a wait for absence: the new publisher must not switch the valve on
     assert not node._gates[0, 0]
     again.publish(Bool(data=True))
