@@ -10,6 +10,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -63,10 +64,15 @@ def test_colcon_build_and_start_a_node_from_the_install_space(tmp_path: Path, ro
 
     harness = ros()
     got: list[JointState] = []
-    harness.probe.create_subscription(JointState, 'encoder/position', got.append, rig_qos(100))
+    encoder = harness.probe.create_subscription(
+        JointState, 'encoder/position', got.append, rig_qos(100)
+    )
+    # Sim time: the plant advances only with the /clock we publish, so what it reports after
+    # 50 samples does not depend on how long the node took to start (with its valves
+    # de-energised LASHIP's chambers vent and the piston creeps ~3 mm a second in real time).
     script = (
         f'source install/setup.bash && exec {executable} --ros-args '
-        f'--params-file {ROOT / "config" / "laship.yaml"}'
+        f'--params-file {ROOT / "config" / "laship.yaml"} -p use_sim_time:=true'
     )
     node_env = {**env, 'ROS_DOMAIN_ID': str(harness.domain_id)}
     proc = subprocess.Popen(
@@ -77,9 +83,24 @@ def test_colcon_build_and_start_a_node_from_the_install_space(tmp_path: Path, ro
         stderr=subprocess.STDOUT,
     )
     try:
-        assert harness.spin_until(lambda: len(got) >= 50, timeout_s=30.0), (
-            'no encoder/position from the installed node'
-        )
+        harness.publish_clock(0)
+        assert harness.spin_until(
+            lambda: (
+                encoder.get_publisher_count() >= 1
+                and harness.probe.count_subscribers('/clock') >= 1
+            ),
+            timeout_s=60.0,
+        ), 'the installed node did not come up (no encoder/position publisher, no /clock reader)'
+        for k in range(1, 51):
+            # the same /clock again until the sample is there (a clock sent while the match
+            # was still being made in the other direction is not received; resending is idempotent)
+            deadline = time.monotonic() + 30.0
+            while _stamp_ns(got) < k * 1_000_000:
+                assert time.monotonic() < deadline, (
+                    f'no encoder/position stamped {k} ms from the installed node'
+                )
+                harness.publish_clock(k * 1_000_000)
+                harness.spin_until(lambda k=k: _stamp_ns(got) >= k * 1_000_000, timeout_s=0.5)
     finally:
         os.kill(proc.pid, signal.SIGINT)
         try:
@@ -89,4 +110,13 @@ def test_colcon_build_and_start_a_node_from_the_install_space(tmp_path: Path, ro
             output, _ = proc.communicate()
     assert proc.returncode == 0, output.decode(errors='replace')[-2000:]
     assert list(got[-1].name) == ['piston']
-    assert got[-1].position[0] == pytest.approx(0.070, abs=1e-3)
+    # the params file's initial position, 50 ms in: the node read laship.yaml
+    assert got[-1].position[0] == pytest.approx(0.070, abs=2e-4)
+
+
+def _stamp_ns(messages: list[JointState]) -> int:
+    """The stamp of the last message [ns], -1 before the first."""
+    if not messages:
+        return -1
+    stamp = messages[-1].header.stamp
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
