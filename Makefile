@@ -8,6 +8,11 @@ PYTHON ?= python3
 VENV := .venv
 VPY := $(VENV)/bin/python
 STAMP := $(VENV)/.setup-stamp
+# numba's cache (cache=True) is invalidated only by a change of the file that defines a kernel,
+# not of the files whose compiled functions it calls (the closed loop's kernel calls pid.py's,
+# pwm.py's, plant.py's...): a change of any model source clears the caches and recompiles
+KERNELS := $(VENV)/.kernels-stamp
+MODEL_SOURCES := $(wildcard src/pneumatic_rig_model/pneumatic_rig_model/*.py)
 
 # DDS discovery stays on this host unless the caller says otherwise.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
@@ -17,14 +22,18 @@ endif
 
 .PHONY: setup demo lint test bench soak clean clean-cache
 
-setup: $(STAMP)
+setup: $(STAMP) $(KERNELS)
 
 $(STAMP): requirements.txt src/pneumatic_rig_model/setup.py src/pneumatic_rig/setup.py
 	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
 	$(VPY) -m pip install --quiet --upgrade pip
 	$(VPY) -m pip install --quiet -r requirements.txt
 	$(VPY) -m pip install --quiet --no-deps -e src/pneumatic_rig_model -e src/pneumatic_rig
-	@# compile the numba kernels once into their cache (about 30 s), so that no first run and
+	touch $(STAMP)
+
+$(KERNELS): $(STAMP) $(MODEL_SOURCES)
+	find src -name '*.nbi' -delete -o -name '*.nbc' -delete
+	@# compile the numba kernels into their cache (about 30 s), so that no first run and
 	@# no test worker pays for it
 	@# (the closed loop's kernel, and the valve driver's Pwm.advance, which it does not call)
 	$(VPY) -c "from pneumatic_rig.configuration.scenario import load_scenario; \
@@ -32,7 +41,7 @@ $(STAMP): requirements.txt src/pneumatic_rig_model/setup.py src/pneumatic_rig/se
 	  from pneumatic_rig_model.pwm import Pwm; \
 	  s = load_scenario('laship_step_2mm'); s.duration_s = 0.05; simulate_scenario(s); \
 	  w = Pwm(0.01); w.set_duty_cycle(0.5); w.advance(0.1)"
-	touch $(STAMP)
+	touch $(KERNELS)
 
 demo: setup
 	$(VENV)/bin/pneumatic-rig demo
@@ -57,6 +66,7 @@ soak: setup
 
 clean-cache:
 	find src -name '*.nbi' -delete -o -name '*.nbc' -delete
+	rm -f $(KERNELS)
 
 clean: clean-cache
 	rm -rf $(VENV) build install log out
