@@ -34,6 +34,7 @@ from .pwm import (
     pwm_reset,
     pwm_set_duty,
 )
+from .sensors import filter_step
 
 INF = math.inf
 NONE_NS = -1  # an unset optional instant / period
@@ -190,12 +191,7 @@ def _analog(
         for i in range(z.shape[0]):
             z[i] = zi[i] * x
         st[I_ZINIT + which] = 1
-    order = b.shape[0] - 1
-    yn = b[0] * x + z[0]
-    for i in range(order - 1):
-        z[i] = b[i + 1] * x + z[i + 1] - a[i + 1] * yn
-    z[order - 1] = b[order] * x - a[order] * yn
-    return yn
+    return filter_step(b, a, z, x)
 
 
 # --- valve driver ------------------------------------------------------------------------

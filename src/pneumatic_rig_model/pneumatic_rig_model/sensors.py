@@ -48,19 +48,26 @@ class QuantisingEncoder:
 
 
 @njit(cache=True, error_model='numpy')
+def filter_step(b: np.ndarray, a: np.ndarray, z: np.ndarray, x: float) -> float:
+    """One sample ``x`` of the direct form II transposed IIR filter, the recursion of
+    :func:`scipy.signal.lfilter` (``a[0] == 1``); state ``z`` (``zi`` -> ``zf``) updated in
+    place; returns the output. The plant node's readings and the compiled loop's
+    (``closed_loop_kernel``) both filter through it."""
+    order = b.shape[0] - 1
+    yn = b[0] * x + z[0]
+    for i in range(order - 1):
+        z[i] = b[i + 1] * x + z[i + 1] - a[i + 1] * yn
+    z[order - 1] = b[order] * x - a[order] * yn
+    return yn
+
+
+@njit(cache=True, error_model='numpy')
 def _filter_block(
     b: np.ndarray, a: np.ndarray, z: np.ndarray, x: np.ndarray, y: np.ndarray
 ) -> None:
-    """Direct form II transposed IIR filter, the recursion of :func:`scipy.signal.lfilter`
-    (``a[0] == 1``); state ``z`` (``zi`` -> ``zf``) updated in place, output into ``y``."""
-    order = b.shape[0] - 1
+    """:func:`filter_step` over the block ``x``, output into ``y``."""
     for n in range(x.shape[0]):
-        xn = x[n]
-        yn = b[0] * xn + z[0]
-        for i in range(order - 1):
-            z[i] = b[i + 1] * xn + z[i + 1] - a[i + 1] * yn
-        z[order - 1] = b[order] * xn - a[order] * yn
-        y[n] = yn
+        y[n] = filter_step(b, a, z, x[n])
 
 
 class FilteredTransducer:
@@ -103,6 +110,11 @@ class FilteredTransducer:
         """Forget the filter state; the next reading restarts it in steady state."""
         self._z = None
 
+    def _refill(self) -> None:
+        """Draw the next block of the noise stream."""
+        self._noise = self._rng.standard_normal(_NOISE_BLOCK) * self.noise_std
+        self._next = 0
+
     def _noise_block(self, n: int) -> np.ndarray:
         """The next ``n`` samples of this sensor's noise stream."""
         if self.noise_std == 0.0 or n == 0:
@@ -110,8 +122,7 @@ class FilteredTransducer:
         parts = []
         while n > 0:
             if self._next >= self._noise.size:
-                self._noise = self._rng.standard_normal(_NOISE_BLOCK) * self.noise_std
-                self._next = 0
+                self._refill()
             take = min(n, self._noise.size - self._next)
             parts.append(self._noise[self._next : self._next + take])
             self._next += take
@@ -130,8 +141,19 @@ class FilteredTransducer:
         return y
 
     def read(self, true_value: float) -> float:
-        """One reading [unit of the value] of ``true_value``."""
-        return float(self.read_block(np.array([true_value]))[0])
+        """One reading [unit of the value] of ``true_value`` (as :meth:`read_block` of one)."""
+        noise = 0.0
+        if self.noise_std != 0.0:
+            if self._next >= self._noise.size:
+                self._refill()
+            noise = float(self._noise[self._next])
+            self._next += 1
+        x = true_value + noise
+        if not self.filtered:
+            return x
+        if self._z is None:
+            self._z = self._steady_state * x
+        return filter_step(self._b, self._a, self._z, x)
 
 
 @dataclass(frozen=True)
