@@ -54,7 +54,14 @@ import numpy as np
 from . import closed_loop_kernel as kernel
 from .closed_loop_kernel import GRID_SETTLE_SAMPLES, MAX_EDGES_PER_CALLBACK
 from .controller import RigController
-from .duty_cycle import ipa_duty_cycles, laship_duty_cycles, symmetric_duty_cycles
+from .duty_cycle import (
+    IPA_LAW,
+    LASHIP_LAW,
+    SYMMETRIC_LAW,
+    ipa_duty_cycles,
+    laship_duty_cycles,
+    symmetric_duty_cycles,
+)
 from .faults import CHANNELS, PLANT_FAULTS, Fault, SensorFaults, apply_plant_faults
 from .pid import Pid
 from .plant import (
@@ -80,7 +87,11 @@ __all__ = [
 ]
 
 VALVES = ('a', 'b')
-_LAW_CODES = {laship_duty_cycles: 0, ipa_duty_cycles: 1, symmetric_duty_cycles: 2}
+_LAW_CODES = {
+    laship_duty_cycles: LASHIP_LAW,
+    ipa_duty_cycles: IPA_LAW,
+    symmetric_duty_cycles: SYMMETRIC_LAW,
+}
 
 
 def timer_period_ns(period_s: float) -> int:

@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit
 
 from . import pid as pid_core
+from .duty_cycle import duty_cycles
 from .faults import sensor_fault_reading
 from .plant import S_FORCE, S_POSITION, S_PRESSURE_A, S_PRESSURE_B, S_VELOCITY, advance
 from .pwm import (
@@ -334,21 +335,6 @@ def _watchdog(now: int, graph: tuple) -> None:
 
 # --- controller --------------------------------------------------------------------------
 @njit(cache=True, error_model='numpy')
-def _law(code: int, u: float) -> tuple[float, float]:
-    """duty_cycle.py's laws, ``u`` clipped as ``_clipped`` does."""
-    u = 1.0 if u > 1.0 else (-1.0 if u < -1.0 else u)
-    if code == 0:
-        if u > 0.0:
-            return 1.0, 1.0 - u
-        return 1.0 + u, 1.0
-    if code == 1:
-        if u > 0.0:
-            return u, 0.0
-        return 0.0, 0.0 - u
-    return 0.5 * (1.0 + u), 0.5 * (1.0 - u)
-
-
-@njit(cache=True, error_model='numpy')
 def grid_place(grid: np.ndarray, t_ns: int, period_ns: int) -> None:
     """A sample at ``t_ns`` [ns]: the sample grid ``grid`` (layout ``GRID_*``) and its next due
     instant. The grid is placed half a period before the first reading and, during the first
@@ -385,7 +371,7 @@ def _round(x: float) -> int:
 def _restart_controller(st: np.ndarray, fs: np.ndarray) -> None:
     pid_core.pid_reset(fs[G_PID:], fs[F_PID:G_PID])
     u = 0.0
-    da, db = _law(st[C_LAW], 0.0)
+    da, db = duty_cycles(st[C_LAW], 0.0)
     fs[F_LAST_U] = u
     fs[F_LAST_DA] = da
     fs[F_LAST_DB] = db
@@ -426,7 +412,7 @@ def _sample(
     mode = st[C_MODE]
     if mode == 2:
         u = -1.0 if setpoint < -1.0 else (1.0 if setpoint > 1.0 else setpoint)
-        duty_a, duty_b = _law(st[C_LAW], u)
+        duty_a, duty_b = duty_cycles(st[C_LAW], u)
     else:
         if mode == 0:
             measured = fs[F_X]
@@ -434,7 +420,7 @@ def _sample(
             ambient = fs[G_AMBIENT]
             measured = (fs[F_PA] - ambient) * fs[G_AREA_A] - (fs[F_PB] - ambient) * fs[G_AREA_B]
         u = pid_core.pid_update(fs[G_PID:], fs[F_PID:G_PID], setpoint, measured, dt)
-        duty_a, duty_b = _law(st[C_LAW], u)
+        duty_a, duty_b = duty_cycles(st[C_LAW], u)
         fs[F_LAST_U] = u
         fs[F_LAST_DA] = duty_a
         fs[F_LAST_DB] = duty_b

@@ -40,12 +40,18 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from numba import njit
+
 from pneumatic_rig_model.errors import ConfigError
 
 __all__ = [
     'DUTY_CYCLE_LAWS',
+    'IPA_LAW',
+    'LASHIP_LAW',
+    'SYMMETRIC_LAW',
     'DutyCycleLaw',
     'duty_cycle_law',
+    'duty_cycles',
     'ipa_duty_cycles',
     'laship_duty_cycles',
     'symmetric_duty_cycles',
@@ -69,14 +75,38 @@ def _clipped(u: float) -> float:
     return 1.0 if u > 1.0 else (-1.0 if u < -1.0 else u)
 
 
+#: The laws' codes in :func:`duty_cycles` (and the compiled loop's state).
+LASHIP_LAW, IPA_LAW, SYMMETRIC_LAW = 0, 1, 2
+
+
+@njit(cache=True, error_model='numpy')
+def duty_cycles(law: int, u: float) -> tuple[float, float]:
+    """``(duty_a, duty_b)`` of the law coded ``law`` for ``u`` [-], ``u`` clipped to [-1, 1].
+
+    The one implementation of the laws below, which the compiled loop
+    (``closed_loop_kernel``) calls directly; ``u`` is not checked here (they check it).
+    """
+    u = 1.0 if u > 1.0 else (-1.0 if u < -1.0 else u)
+    if law == LASHIP_LAW:
+        if u > 0.0:
+            return 1.0, 1.0 - u
+        return 1.0 + u, 1.0
+    if law == IPA_LAW:
+        if u > 0.0:
+            return u, 0.0
+        return 0.0, 0.0 - u  # 0 - u: +0.0 at u = +-0, not -0.0
+    return 0.5 * (1.0 + u), 0.5 * (1.0 - u)
+
+
 def laship_duty_cycles(u: float) -> tuple[float, float]:
     """Locateli et al. eq. (6): ``(duty_a, duty_b)`` for ``u`` (clipped to [-1, 1]).
+
+    ``u > 0``: ``(1, 1 - u)``; else ``(1 + u, 1)``: one chamber always pressurised.
 
     Raises:
         ValueError: ``u`` is not finite.
     """
-    u = _clipped(u)
-    return (1.0, 1.0 - u) if u > 0.0 else (1.0 + u, 1.0)
+    return duty_cycles(LASHIP_LAW, _clipped(u))
 
 
 def ipa_duty_cycles(u: float) -> tuple[float, float]:
@@ -88,8 +118,7 @@ def ipa_duty_cycles(u: float) -> tuple[float, float]:
     Raises:
         ValueError: ``u`` is not finite.
     """
-    u = _clipped(u)
-    return (u, 0.0) if u > 0.0 else (0.0, 0.0 - u)  # 0 - u: +0.0 at u = +-0, not -0.0
+    return duty_cycles(IPA_LAW, _clipped(u))
 
 
 def symmetric_duty_cycles(u: float) -> tuple[float, float]:
@@ -98,8 +127,7 @@ def symmetric_duty_cycles(u: float) -> tuple[float, float]:
     Raises:
         ValueError: ``u`` is not finite.
     """
-    u = _clipped(u)
-    return 0.5 * (1.0 + u), 0.5 * (1.0 - u)
+    return duty_cycles(SYMMETRIC_LAW, _clipped(u))
 
 
 #: The laws by name.
