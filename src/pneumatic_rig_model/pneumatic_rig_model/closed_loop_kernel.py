@@ -35,7 +35,7 @@ from .pwm import (
     pwm_reset,
     pwm_set_duty,
 )
-from .sensors import filter_step
+from .sensors import encoder_reading, filter_step
 
 INF = math.inf
 NONE_NS = -1  # an unset optional instant / period
@@ -552,8 +552,7 @@ def run_timeline(
                     r = st[I_N_READS]
                     st[I_N_READS] = r + 1
                     if st[C_POSITION_KIND] == 0:
-                        pitch = fs[G_PITCH]
-                        rx = pitch * math.floor(x / pitch + 1e-9)
+                        rx = encoder_reading(x, fs[G_PITCH])
                     else:
                         rx = _analog(x, noise_x, r, st, 0, bx, ax, zx, zix)
                     ra = _analog(pa, noise_a, r, st, 1, ba, aa, za, zia)

@@ -29,6 +29,14 @@ _NOISE_BLOCK = 4096
 POSITION_SENSOR_KINDS = ('encoder', 'analog')
 
 
+@njit(cache=True, error_model='numpy')
+def encoder_reading(x: float, pitch_m: float) -> float:
+    """What an incremental encoder of pitch ``pitch_m`` [m] reports at ``x`` [m]: its completed
+    counts, ``pitch * floor(x / pitch)`` (a 1e-9 count of slack, so that a position on a line
+    reads that line). The encoder node's reading and the compiled loop's."""
+    return pitch_m * math.floor(x / pitch_m + 1e-9)
+
+
 class QuantisingEncoder:
     """Incremental encoder: reports ``pitch * floor(x / pitch)`` [m] (completed counts)."""
 
@@ -38,7 +46,7 @@ class QuantisingEncoder:
         self.pitch_m = pitch_m
 
     def read(self, true_value: float) -> float:
-        return self.pitch_m * math.floor(true_value / self.pitch_m + 1e-9)
+        return encoder_reading(true_value, self.pitch_m)
 
     def read_block(self, true_values: np.ndarray) -> np.ndarray:
         return self.pitch_m * np.floor(np.asarray(true_values, dtype=float) / self.pitch_m + 1e-9)
