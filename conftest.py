@@ -83,6 +83,17 @@ class RosHarness:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=min(0.01, max(0.0, end - time.monotonic())))
 
+    @staticmethod
+    def timers_done(node: Any) -> bool:
+        """No timer of ``node`` is due now without having run (a cancelled one never is)."""
+        lefts = (timer.time_until_next_call() for timer in node.timers)
+        return all(left is None or left > 0 for left in lefts)
+
+    @classmethod
+    def node_at(cls, node: Any, t_ns: int) -> bool:
+        """``node``'s (sim) time is ``t_ns`` and every timer of it due by then has run."""
+        return node.get_clock().now().nanoseconds == t_ns and cls.timers_done(node)
+
     def spin_until(self, condition: Callable[[], bool], timeout_s: float = 30.0) -> bool:
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:

@@ -51,14 +51,6 @@ def _errors(logs: list[Log]) -> list[str]:
     return [f'{log.name}: {log.msg}' for log in logs if log.level >= Log.ERROR]
 
 
-def _at(node: Any, t_ns: int) -> bool:
-    """The node's (sim) time is ``t_ns`` and every timer of it due by then has run."""
-    if node.get_clock().now().nanoseconds != t_ns:
-        return False
-    lefts = (tm.time_until_next_call() for tm in node.timers)
-    return all(left is None or left > 0 for left in lefts)
-
-
 def _stamped(msg: Any, t_ns: int) -> Any:
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
     return msg
@@ -231,7 +223,7 @@ def test_late_and_bursty_readings(controller) -> None:  # noqa: ANN001
     assert h.spin_until(lambda: node._sp == 0.0705)  # the controller has it
     reading(1 * MS, 0.070)
     h.publish_clock(12 * MS)
-    assert h.spin_until(lambda: _at(node, 12 * MS))  # the clock is on before the burst
+    assert h.spin_until(lambda: h.node_at(node, 12 * MS))  # the clock is on before the burst
     for k in range(2, 12):  # ten readings at once, as after a stalled network
         reading(k * MS, 0.070 + k * 1e-6, clock=False, wait=False)
     assert h.spin_until(lambda: len(out) == 11)
@@ -268,7 +260,7 @@ def test_bursts_of_gates_and_duty_cycles_are_absorbed(ros) -> None:  # noqa: ANN
     assert h.spin_until(lambda: not plant._gates[0, 0])  # the last one: k = 99, False
     for k in range(2, 6):  # the plant goes on sampling
         h.publish_clock(k * MS)
-        assert h.spin_until(lambda k=k: _at(plant, k * MS))  # its timer ran at k ms
+        assert h.spin_until(lambda k=k: h.node_at(plant, k * MS))  # its timer ran at k ms
     assert h.spin_until(lambda: len(states) >= 4)
     assert _errors(logs) == []
 
@@ -444,7 +436,7 @@ def test_faults_change_at_run_time_atomically(ros) -> None:  # noqa: ANN001
     assert h.spin_until(lambda: node.cylinders[0].pub_supply.get_subscription_count() >= 1)
     for k in range(1, 4):
         h.publish_clock(k * MS)
-        assert h.spin_until(lambda k=k: _at(node, k * MS))  # its timer ran at k ms
+        assert h.spin_until(lambda k=k: h.node_at(node, k * MS))  # its timer ran at k ms
     faults = _faults(
         kind=['supply_pressure'], target=[''], start_s=[0.005], end_s=[0.007], value=[4.0e5]
     )
@@ -461,7 +453,7 @@ def test_faults_change_at_run_time_atomically(ros) -> None:  # noqa: ANN001
     assert not result.successful and 'valve_stuck_sideways' in result.reason
     for k in range(4, 10):
         h.publish_clock(k * MS)
-        assert h.spin_until(lambda k=k: _at(node, k * MS))  # its timer ran at k ms
+        assert h.spin_until(lambda k=k: h.node_at(node, k * MS))  # its timer ran at k ms
     assert h.spin_until(lambda: supply and supply[-1][0] == 9 * MS)
     assert [p for t, p in supply if 3 * MS < t] == [7.0e5, 4.0e5, 4.0e5, 7.0e5, 7.0e5, 7.0e5]
     assert [(e['t_s'], e['event']) for e in node.fault_events] == [

@@ -25,12 +25,6 @@ def _stamp(msg) -> int:  # noqa: ANN001
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-def _due(timer) -> bool:  # noqa: ANN001
-    """The timer is due now and has not run yet (a cancelled one never is)."""
-    left = timer.time_until_next_call()
-    return left is not None and left <= 0
-
-
 @pytest.fixture
 def plant(ros):  # noqa: ANN001, ANN201
     h = ros(args=['--ros-args', '--params-file', str(LASHIP), '-p', 'qos_depth:=7'])
@@ -90,12 +84,7 @@ def test_publishes_every_sensor_topic_stamped_at_each_sample(plant) -> None:  # 
     for k in range(1, 11):
         h.publish_clock(k * 1_000_000)
         # the plant is at k ms and has run its timer there (no clock step missed)
-        assert h.spin_until(
-            lambda k=k: (
-                node.get_clock().now().nanoseconds == k * 1_000_000
-                and not any(_due(tm) for tm in node.timers)
-            )
-        )
+        assert h.spin_until(lambda k=k: h.node_at(node, k * 1_000_000))
     assert h.spin_until(lambda: len(got['piston/state']) >= 10)
     for topic, messages in got.items():
         assert [_stamp(m) for m in messages] == [k * 1_000_000 for k in range(1, 11)], topic
@@ -159,7 +148,7 @@ def test_one_sample_per_stamp_under_a_1khz_clock(plant) -> None:  # noqa: ANN001
     assert h.spin_until(
         lambda: (
             node._last_sample_ns == 600_000_000
-            and not any(_due(tm) for tm in node.timers)
+            and h.timers_done(node)
             and all(len(got[t]) == published[f'/{t}'] for t in got)
         )
     )

@@ -8,14 +8,6 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64
 
 
-def _at(node, t_ns: int) -> bool:  # noqa: ANN001
-    """The node's (sim) time is ``t_ns`` and every timer of it due by then has run."""
-    if node.get_clock().now().nanoseconds != t_ns:
-        return False
-    lefts = (tm.time_until_next_call() for tm in node.timers)
-    return all(left is None or left > 0 for left in lefts)
-
-
 @pytest.fixture
 def ref(ros, step_reference):  # noqa: ANN001, ANN201
     h = ros()
@@ -35,7 +27,9 @@ def ref(ros, step_reference):  # noqa: ANN001, ANN201
         for k in range(start + 1, ms + 1):
             h.now = k * 1_000_000
             h.publish_clock(h.now)
-            assert h.spin_until(lambda: _at(node, h.now) and len(got) == published[node._key])
+            assert h.spin_until(
+                lambda: h.node_at(node, h.now) and len(got) == published[node._key]
+            )
 
     return h, node, got, run_to
 

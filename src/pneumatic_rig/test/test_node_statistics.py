@@ -48,14 +48,6 @@ def test_sample_timing_longest_run_of_misses() -> None:
     assert timing.stats() == {'longest_miss': 0, 'late_samples': 0}
 
 
-def _at(node, t_ns: int) -> bool:  # noqa: ANN001
-    """The node's (sim) time is ``t_ns`` and every timer of it due by then has run."""
-    if node.get_clock().now().nanoseconds != t_ns:
-        return False
-    lefts = (tm.time_until_next_call() for tm in node.timers)
-    return all(left is None or left > 0 for left in lefts)
-
-
 @pytest.fixture
 def counted_reference(ros, step_reference, tmp_path: Path, monkeypatch: pytest.MonkeyPatch):  # noqa: ANN001, ANN201
     monkeypatch.setenv(STATS_DIR_VARIABLE, str(tmp_path / 'stats'))
@@ -73,7 +65,10 @@ def counted_reference(ros, step_reference, tmp_path: Path, monkeypatch: pytest.M
             clock[0] += MS
             h.publish_clock(clock[0])
             assert h.spin_until(
-                lambda: _at(node, clock[0]) and len(got) == node.statistics.published['/setpoint']
+                lambda: (
+                    h.node_at(node, clock[0])
+                    and len(got) == node.statistics.published['/setpoint']
+                )
             )
 
     return h, node, got, run_for, tmp_path / 'stats'

@@ -59,14 +59,6 @@ def _delivered(node, gates: dict[str, list]) -> bool:  # noqa: ANN001
     return all(len(gates[v]) == published.get(node._pub_key[v], 0) for v in 'ab')
 
 
-def _at(node, t_ns: int) -> bool:  # noqa: ANN001
-    """The node's (sim) time is ``t_ns`` and every timer of it due by then has run."""
-    if node.get_clock().now().nanoseconds != t_ns:
-        return False
-    lefts = (tm.time_until_next_call() for tm in node.timers)
-    return all(left is None or left > 0 for left in lefts)
-
-
 def _handled(node) -> int:  # noqa: ANN001
     """Duty commands the driver has handled (taken or rejected)."""
     return sum(node._commands.values()) + sum(node.rejected.values())
@@ -77,7 +69,7 @@ def _clock(h, node, gates: dict[str, list], t: int) -> None:  # noqa: ANN001
     and every gate it published has arrived (tagged ``t`` by the probe)."""
     h.sim_now = t
     h.publish_clock(t)
-    assert h.spin_until(lambda: _at(node, t) and _delivered(node, gates))
+    assert h.spin_until(lambda: h.node_at(node, t) and _delivered(node, gates))
 
 
 def _command(h, node, gates: dict[str, list], duty, duties: dict[str, float]) -> None:  # noqa: ANN001
@@ -88,7 +80,7 @@ def _command(h, node, gates: dict[str, list], duty, duties: dict[str, float]) ->
     assert h.spin_until(
         lambda: (
             _handled(node) >= handled + len(duties)
-            and _at(node, h.sim_now)
+            and h.node_at(node, h.sim_now)
             and _delivered(node, gates)
         )
     )
