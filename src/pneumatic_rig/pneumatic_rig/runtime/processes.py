@@ -177,8 +177,9 @@ LOOP_ENDPOINTS: tuple[tuple[str, int, int], ...] = (
     ('valve_b/gate', 1, 2),
     (tp.START.name, 0, 2),
 )
-#: t = 0 is this far ahead of the start's publication [s]: the start reaches every node first.
-START_LEAD_S = 0.2
+#: t = 0 is this far ahead of the start's publication [s]: the start reaches every node first
+#: (its writer matched by every reader: 1 ms measured, once 126 ms, probably a resend).
+START_LEAD_S = 0.5
 #: A run fails when no setpoint or duty command was recorded this long after its start [s].
 FIRST_COMMAND_S = 2.0
 
@@ -329,14 +330,27 @@ def run_processes(
                 for topic, publishers, subscriptions in LOOP_ENDPOINTS
             ]
 
+            start_readers = len(START_WAITERS)
+
             def unmatched() -> list[str]:
-                return [
+                missing = [
                     f'{topic} ({listener.count_publishers(topic)} of {pubs} publishers, '
                     f'{listener.count_subscribers(topic)} of {subs} subscriptions)'
                     for topic, pubs, subs in endpoints
                     if listener.count_publishers(topic) < pubs
                     or listener.count_subscribers(topic) < subs
                 ]
+                # the graph lists a subscription before its reader has matched the start's
+                # writer, and a start published then reaches that node only when they match
+                # (0.34 and 0.42 s after its publication once: after the lead, the plant began
+                # late)
+                matched = start_publisher.get_subscription_count()
+                if matched < start_readers:
+                    missing.append(
+                        f'{start_publisher.topic_name} (matched by {matched} of {start_readers} '
+                        'readers)'
+                    )
+                return missing
 
             spin_until(
                 lambda: not unmatched(),
