@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+from pneumatic_rig.nodes.common import stamp_ns
 from pneumatic_rig.nodes.qos import rig_qos
 from sensor_msgs.msg import JointState
 
@@ -116,7 +117,4 @@ def test_colcon_build_and_start_a_node_from_the_install_space(tmp_path: Path, ro
 
 def _stamp_ns(messages: list[JointState]) -> int:
     """The stamp of the last message [ns], -1 before the first."""
-    if not messages:
-        return -1
-    stamp = messages[-1].header.stamp
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
+    return stamp_ns(messages[-1].header.stamp) if messages else -1

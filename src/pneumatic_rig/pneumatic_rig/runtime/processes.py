@@ -175,7 +175,7 @@ LOOP_ENDPOINTS: tuple[tuple[str, int, int], ...] = (
     ('valve_b/duty_cycle', 1, 2),
     ('valve_a/gate', 1, 2),
     ('valve_b/gate', 1, 2),
-    (tp.START.name, 0, 2),
+    (tp.START.name, 0, len(START_WAITERS)),
 )
 #: t = 0 is this far ahead of the start's publication [s]: the start reaches every node first
 #: (its writer matched by every reader: 1 ms measured, once 126 ms, probably a resend).
@@ -330,8 +330,6 @@ def run_processes(
                 for topic, publishers, subscriptions in LOOP_ENDPOINTS
             ]
 
-            start_readers = len(START_WAITERS)
-
             def unmatched() -> list[str]:
                 missing = [
                     f'{topic} ({listener.count_publishers(topic)} of {pubs} publishers, '
@@ -345,10 +343,10 @@ def run_processes(
                 # (0.34 and 0.42 s after its publication once: after the lead, the plant began
                 # late)
                 matched = start_publisher.get_subscription_count()
-                if matched < start_readers:
+                if matched < len(START_WAITERS):
                     missing.append(
-                        f'{start_publisher.topic_name} (matched by {matched} of {start_readers} '
-                        'readers)'
+                        f'{start_publisher.topic_name} (matched by {matched} of '
+                        f'{len(START_WAITERS)} readers)'
                     )
                 return missing
 
