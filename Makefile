@@ -33,7 +33,7 @@ $(STAMP): requirements.txt src/pneumatic_rig_model/setup.py src/pneumatic_rig/se
 
 $(KERNELS): $(STAMP) $(MODEL_SOURCES)
 	find src -name '*.nbi' -delete -o -name '*.nbc' -delete
-	@# compile the numba kernels into their cache (about 30 s), so that no first run and
+	@# compile the numba kernels into their cache (about 20 s), so that no first run and
 	@# no test worker pays for it
 	@# (the closed loop's kernel, and the valve driver's Pwm.advance, which it does not call)
 	$(VPY) -c "from pneumatic_rig.configuration.scenario import load_scenario; \

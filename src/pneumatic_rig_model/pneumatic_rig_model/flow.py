@@ -83,42 +83,78 @@ def orifice_coefficients(
 
 
 @njit(cache=True, error_model='numpy')
-def one_way_flow(
-    law: int, upstream_pressure_pa: float, downstream_pressure_pa: float, c: np.ndarray, o: int
+def _square_root(x: float) -> float:
+    """The square root as the processor's instruction: ``x ** 0.5`` compiles to it, while
+    ``math.sqrt`` compiles to a call of the C library's (which sets errno for x < 0). Both
+    are correctly rounded: the same value."""
+    return x**0.5
+
+
+@njit(cache=True, error_model='numpy')
+def flow_through(
+    law: int,
+    upstream_pressure_pa: float,
+    downstream_pressure_pa: float,
+    coefficients: tuple,
 ) -> float:
-    """Mass flow [kg/s] from upstream to downstream (>= 0) with coefficients ``c[o:o+6]``."""
+    """Mass flow [kg/s] from upstream to downstream (>= 0) of one flow direction whose six
+    ``coefficients`` are given (:func:`iso6358_coefficients`, :func:`orifice_coefficients`)."""
+    c0, c1, c2, c3, c4, c5 = coefficients
     if upstream_pressure_pa <= downstream_pressure_pa:
         return 0.0
     ratio = downstream_pressure_pa / upstream_pressure_pa
     if law == LAW_ISO6358:
-        if ratio <= c[o + 1]:
-            return c[o] * upstream_pressure_pa
-        if ratio > c[o + 3]:
-            return c[o] * upstream_pressure_pa * c[o + 4] * (1.0 - ratio)
-        s = (ratio - c[o + 1]) * c[o + 2]
-        return c[o] * upstream_pressure_pa * math.sqrt(1.0 - s * s)
-    if ratio <= c[o + 1]:
-        return c[o] * upstream_pressure_pa
-    k = c[o + 3]
-    if ratio > c[o + 4]:
-        return c[o + 2] * upstream_pressure_pa * c[o + 5] * (1.0 - ratio)
+        if ratio <= c1:
+            return c0 * upstream_pressure_pa
+        if ratio > c3:
+            return c0 * upstream_pressure_pa * c4 * (1.0 - ratio)
+        s = (ratio - c1) * c2
+        return c0 * upstream_pressure_pa * _square_root(1.0 - s * s)
+    if ratio <= c1:
+        return c0 * upstream_pressure_pa
+    k = c3
+    if ratio > c4:
+        return c2 * upstream_pressure_pa * c5 * (1.0 - ratio)
     return (
-        c[o + 2]
+        c2
         * upstream_pressure_pa
         * ratio ** (1.0 / k)
-        * math.sqrt(1.0 - ratio ** ((k - 1.0) / k))
+        * _square_root(1.0 - ratio ** ((k - 1.0) / k))
     )
 
 
 @njit(cache=True, error_model='numpy')
-def two_way_flow(law: int, p1_pa: float, p2_pa: float, c: np.ndarray, o: int) -> float:
-    """Signed mass flow [kg/s] from port 1 to port 2 of a restriction with coefficients
-    ``c[o:o+6]`` for 1 -> 2 and ``c[o+6:o+12]`` for 2 -> 1 (negative: from 2 to 1)."""
-    if p1_pa >= p2_pa:
-        sign, upstream, downstream, offset = 1.0, p1_pa, p2_pa, o
-    else:
-        sign, upstream, downstream, offset = -1.0, p2_pa, p1_pa, o + COEFFICIENTS
-    return sign * one_way_flow(law, upstream, downstream, c, offset)
+def one_way_flow(
+    law: int, upstream_pressure_pa: float, downstream_pressure_pa: float, c: np.ndarray, o: int
+) -> float:
+    """Mass flow [kg/s] from upstream to downstream (>= 0) with coefficients ``c[o:o+6]``."""
+    coefficients = (c[o], c[o + 1], c[o + 2], c[o + 3], c[o + 4], c[o + 5])
+    return flow_through(law, upstream_pressure_pa, downstream_pressure_pa, coefficients)
+
+
+@njit(cache=True, error_model='numpy')
+def restriction_direction(p1_pa: float, p2_pa: float, c: np.ndarray, o: int) -> tuple:
+    """The flow direction through a restriction between ports at ``p1_pa`` and ``p2_pa``:
+    ``(sign, upstream [Pa], downstream [Pa], its six coefficients)``, from the coefficients
+    ``c[o:o+6]`` for 1 -> 2 and ``c[o+6:o+12]`` for 2 -> 1.
+
+    The coefficients are read whichever way the flow goes, before any branch on them (see
+    the plant kernel's notes). With :func:`directed_flow`, the flow.
+    """
+    forward = p1_pa >= p2_pa
+    k = o if forward else o + COEFFICIENTS
+    coefficients = (c[k], c[k + 1], c[k + 2], c[k + 3], c[k + 4], c[k + 5])
+    if forward:
+        return 1.0, p1_pa, p2_pa, coefficients
+    return -1.0, p2_pa, p1_pa, coefficients
+
+
+@njit(cache=True, error_model='numpy')
+def directed_flow(law: int, direction: tuple) -> float:
+    """Signed mass flow [kg/s] from port 1 to port 2 (negative: from 2 to 1) of a
+    :func:`restriction_direction`."""
+    sign, upstream, downstream, coefficients = direction
+    return sign * flow_through(law, upstream, downstream, coefficients)
 
 
 def iso6358_mass_flow(

@@ -34,10 +34,11 @@ from .flow import (
     COEFFICIENTS,
     LAW_ISO6358,
     LAW_ORIFICE,
+    directed_flow,
     iso6358_coefficients,
     max_flow_slope_per_pa,
     orifice_coefficients,
-    two_way_flow,
+    restriction_direction,
 )
 from .plant_parameters import PlantParameters, Restriction, ValveParameters
 
@@ -276,21 +277,53 @@ def pressure_substeps(p: PlantParameters) -> int:
     return max(1, math.ceil(worst * p.integration_step_s / 1.0))
 
 
+# --- the compiled kernel ------------------------------------------------------------------
+# Laid out for speed: a step reads the parameters it needs before it branches, LLVM inlines
+# the helpers (see the package's ``__init__``), and each flow law and leak setting has a
+# compiled pressure sub-step of its own (the law a constant there). bench_plant.py: 36 ns per
+# integration step (115 ns with the helpers as calls and reads inside their branches, bit for
+# bit the same results).
+
+
 @njit(cache=True, error_model='numpy')
-def _sliding_friction(speed: float, direction: float, pr: np.ndarray) -> float:
+def _friction_of(pr: np.ndarray) -> tuple:
+    """The friction law and the mass, read once per step (see :func:`_sliding_friction`)."""
+    scale = pr[P_FRICTION_SCALE]
+    return (
+        pr[P_FS_POS],
+        pr[P_FS_NEG],
+        pr[P_VLIM_POS],
+        pr[P_VLIM_NEG],
+        pr[P_STICK_RATIO],
+        pr[P_CP0],
+        pr[P_CP1],
+        pr[P_CP2],
+        pr[P_CN0],
+        pr[P_CN1],
+        pr[P_CN2],
+        scale,
+        pr[P_MASS],
+    )
+
+
+@njit(cache=True, error_model='numpy')
+def _sliding_friction(speed: float, direction: float, law: tuple) -> float:
     """Friction magnitude [N] while sliding at ``speed`` >= 0 in ``direction`` (+1 or -1).
 
     Locateli Fig. 2-3: the static friction F_s up to the stick speed v0 (trajectory C/D),
     then linear down to curve A at the limit speed (trajectory B), curve A above it.
+    ``law``: :func:`_friction_of`.
     """
-    if direction > 0.0:
-        static, limit, c0, c1, c2 = pr[P_FS_POS], pr[P_VLIM_POS], pr[P_CP0], pr[P_CP1], pr[P_CP2]
-    else:
-        static, limit, c0, c1, c2 = pr[P_FS_NEG], pr[P_VLIM_NEG], pr[P_CN0], pr[P_CN1], pr[P_CN2]
-    scale = pr[P_FRICTION_SCALE]
+    positive = direction > 0.0
+    static = law[0] if positive else law[1]
+    limit = law[2] if positive else law[3]
+    c0 = law[5] if positive else law[8]
+    c1 = law[6] if positive else law[9]
+    c2 = law[7] if positive else law[10]
+    scale = law[11]
     if speed >= limit:
         return scale * (c0 + c1 * speed + c2 * speed * speed)
-    stick = pr[P_STICK_RATIO] * limit
+    stick = law[4] * limit
     if speed <= stick:
         return scale * static
     at_limit = c0 + c1 * limit + c2 * limit * limit
@@ -298,25 +331,18 @@ def _sliding_friction(speed: float, direction: float, pr: np.ndarray) -> float:
 
 
 @njit(cache=True, error_model='numpy')
-def _static_friction(direction: float, pr: np.ndarray) -> float:
-    return pr[P_FRICTION_SCALE] * (pr[P_FS_POS] if direction > 0.0 else pr[P_FS_NEG])
-
-
-@njit(cache=True, error_model='numpy')
-def _from_rest(applied_force: float, h: float, pr: np.ndarray) -> tuple[float, float]:
+def _from_rest(applied_force: float, h: float, law: tuple) -> tuple[float, float]:
     """``(v_new, dx)`` after ``h`` from rest: stuck unless the force exceeds static friction."""
     direction = 1.0 if applied_force >= 0.0 else -1.0
-    static = _static_friction(direction, pr)
+    static = law[11] * (law[0] if direction > 0.0 else law[1])
     if abs(applied_force) <= static:
         return 0.0, 0.0
-    v_new = h * (applied_force - direction * static) / pr[P_MASS]
+    v_new = h * (applied_force - direction * static) / law[12]
     return v_new, 0.5 * v_new * h
 
 
 @njit(cache=True, error_model='numpy')
-def _motion_update(
-    v: float, applied_force: float, h: float, pr: np.ndarray
-) -> tuple[float, float]:
+def _motion_update(v: float, applied_force: float, h: float, law: tuple) -> tuple[float, float]:
     """Velocity after ``h`` [s] of ``applied_force`` [N] against stick-slip friction, and distance.
 
     Stick is set-valued: a piston at rest stays there while the applied force is within the
@@ -325,36 +351,81 @@ def _motion_update(
     step. Returns ``(v_new, dx)``; ``dx`` is the trapezoid of the speed.
     """
     if v == 0.0:
-        return _from_rest(applied_force, h, pr)
+        return _from_rest(applied_force, h, law)
     direction = 1.0 if v > 0.0 else -1.0
-    acceleration = (applied_force - direction * _sliding_friction(abs(v), direction, pr)) / pr[
-        P_MASS
-    ]
+    friction = _sliding_friction(abs(v), direction, law)
+    acceleration = (applied_force - direction * friction) / law[12]
     v_new = v + h * acceleration
     if v_new * direction > 0.0:
         return v_new, 0.5 * (v + v_new) * h
     to_rest = -v / acceleration  # in (0, h]: the instant the speed reaches zero
-    v_after, dx_after = _from_rest(applied_force, h - to_rest, pr)
+    v_after, dx_after = _from_rest(applied_force, h - to_rest, law)
     return v_after, 0.5 * v * to_rest + dx_after
 
 
 @njit(cache=True, error_model='numpy')
 def _spool_update(
-    opening: float, delay: float, gate: float, h: float, pr: np.ndarray, base: int
+    opening: float, delay: float, gate: float, h: float, switching: float
 ) -> tuple[float, float]:
-    """Advance a spool opening by ``h``: wait out the delay, then travel at 1 / switching time."""
+    """Advance a spool opening by ``h``: wait out the delay, then travel at 1 / ``switching``
+    time [s]."""
     if opening == gate:
         return opening, 0.0
     if delay >= h:
         return opening, delay - h
     moving = h - delay
-    switching = pr[base + V_SWITCH]
     if switching <= 0.0:
         return gate, 0.0
     step = moving / switching
     if gate > opening:
         return min(gate, opening + step), 0.0
     return max(gate, opening - step), 0.0
+
+
+@njit(cache=True, error_model='numpy')
+def _mechanics_step(s: np.ndarray, pr: np.ndarray, h: float) -> tuple[float, float]:
+    """The spools and the piston over one step ``h`` [s] (in place): implicit friction,
+    trapezoidal position, inelastic stops. Returns the step's mean speed [m/s] and mid-step
+    position [m], for the pressure sub-steps (volumes at the mid-step position)."""
+    friction = _friction_of(pr)
+    switching_a, switching_b = pr[P_VALVE_A + V_SWITCH], pr[P_VALVE_B + V_SWITCH]
+    stroke, area_a, area_b = pr[P_STROKE], pr[P_AREA_A], pr[P_AREA_B]
+    ambient, load = pr[P_AMBIENT], pr[P_LOAD]
+    last_force = s[S_FORCE]
+    s[S_OPENING_A], s[S_DELAY_A] = _spool_update(
+        s[S_OPENING_A], s[S_DELAY_A], s[S_GATE_A], h, switching_a
+    )
+    s[S_OPENING_B], s[S_DELAY_B] = _spool_update(
+        s[S_OPENING_B], s[S_DELAY_B], s[S_GATE_B], h, switching_b
+    )
+    force = s[S_PRESSURE_A] * area_a - s[S_PRESSURE_B] * area_b - ambient * (area_a - area_b)
+    applied = force - load
+    x = s[S_POSITION]
+    v = s[S_VELOCITY]
+    duration = h
+    if v == 0.0:
+        # breakaway within the last step: slide from the instant the force crossed static
+        # friction
+        direction = 1.0 if applied >= 0.0 else -1.0
+        static = friction[11] * (friction[0] if direction > 0.0 else friction[1])
+        before = (last_force - load) * direction
+        now = applied * direction
+        if now > static >= before:
+            duration = h + h * (now - static) / (now - before)
+    s[S_FORCE] = force
+    v, dx = _motion_update(v, applied, duration, friction)
+    x_new = x + dx
+    if x_new <= 0.0:
+        x_new = 0.0
+        if v < 0.0:
+            v = 0.0
+    elif x_new >= stroke:
+        x_new = stroke
+        if v > 0.0:
+            v = 0.0
+    s[S_POSITION] = x_new
+    s[S_VELOCITY] = v
+    return (x_new - x) / h, 0.5 * (x + x_new)
 
 
 @njit(cache=True, error_model='numpy')
@@ -367,39 +438,40 @@ def _side_rates(
     inverse_volume: float,
     dv_dt: float,
     pr: np.ndarray,
+    law: int,
 ) -> tuple[float, float, float]:
     """``(dp_chamber/dt, dp_pipe/dt, supply mass flow)`` of one side [Pa/s, Pa/s, kg/s]."""
     rt = pr[P_R] * pr[P_TEMPERATURE]
-    n = pr[P_N]
+    n, n_pipe = pr[P_N], pr[P_N_PIPE]
     wiring = int(pr[P_WIRING])
+    fcv = P_FCV_A + FCV_SIZE * side
+    has_fcv = pr[fcv] > 0.0
+    inverse_pipe_volume = pr[fcv + F_INVERSE_VOLUME]
+    port = pipe if has_fcv else chamber
+    three_way = wiring == WIRING_THREE_WAY
+    valve = P_VALVE_A + VALVE_SIZE * side
+    own_opening = opening_a if side == 0 else opening_b
+    supply_opening = own_opening if three_way else opening_a
+    exhaust_opening = 1.0 - own_opening if three_way else opening_b
+    # the paths: a 3/2 valve's own, or (inlet/outlet, chamber a) valve a's supply path and
+    # valve b's exhaust path
+    exhaust_path = valve + V_EXHAUST if three_way else P_VALVE_B + V_EXHAUST
+    supply = restriction_direction(pr[P_SUPPLY], port, pr, valve + V_SUPPLY)
+    exhaust = restriction_direction(port, pr[P_AMBIENT], pr, exhaust_path)
+    fcv_path = restriction_direction(pipe, chamber, pr, fcv + F_PATH)
     if wiring == WIRING_INLET_OUTLET and side == 1:
         # chamber b held at the supply pressure by the regulator: it supplies what the volume
         # change needs
         return 0.0, 0.0, chamber / rt * dv_dt
-    fcv = P_FCV_A + FCV_SIZE * side
-    has_fcv = pr[fcv] > 0.0
-    port = pipe if has_fcv else chamber
-    if wiring == WIRING_THREE_WAY:
-        valve = P_VALVE_A + VALVE_SIZE * side
-        supply_opening = opening_a if side == 0 else opening_b
-        exhaust_opening = 1.0 - supply_opening
-        supply_path = valve + V_SUPPLY
-        exhaust_path = valve + V_EXHAUST
-    else:
-        supply_opening = opening_a
-        exhaust_opening = opening_b
-        supply_path = P_VALVE_A + V_SUPPLY
-        exhaust_path = P_VALVE_B + V_EXHAUST
-    law = int(pr[P_LAW])
     q_supply = 0.0
     if supply_opening > 0.0:
-        q_supply = supply_opening * two_way_flow(law, pr[P_SUPPLY], port, pr, supply_path)
+        q_supply = supply_opening * directed_flow(law, supply)
     q_exhaust = 0.0
     if exhaust_opening > 0.0:
-        q_exhaust = exhaust_opening * two_way_flow(law, port, pr[P_AMBIENT], pr, exhaust_path)
+        q_exhaust = exhaust_opening * directed_flow(law, exhaust)
     if has_fcv:
-        q_in = two_way_flow(law, pipe, chamber, pr, fcv + F_PATH)
-        dpipe = pr[P_N_PIPE] * rt * pr[fcv + F_INVERSE_VOLUME] * (q_supply - q_exhaust - q_in)
+        q_in = directed_flow(law, fcv_path)
+        dpipe = n_pipe * rt * inverse_pipe_volume * (q_supply - q_exhaust - q_in)
     else:
         q_in = q_supply - q_exhaust
         dpipe = 0.0
@@ -421,13 +493,13 @@ def _leak_rates(
     """Add the leak flows (fault injection) to the chamber pressure rates and supply flow."""
     rt = pr[P_R] * pr[P_TEMPERATURE]
     n = pr[P_N]
-    q_ab = two_way_flow(LAW_ISO6358, pa, pb, pr, P_LEAK_AB)
-    q_a = two_way_flow(LAW_ISO6358, pa, pr[P_AMBIENT], pr, P_LEAK_A)
-    q_b = two_way_flow(LAW_ISO6358, pb, pr[P_AMBIENT], pr, P_LEAK_B)
+    ambient = pr[P_AMBIENT]
+    inlet_outlet = int(pr[P_WIRING]) == WIRING_INLET_OUTLET
+    q_ab = directed_flow(LAW_ISO6358, restriction_direction(pa, pb, pr, P_LEAK_AB))
+    q_a = directed_flow(LAW_ISO6358, restriction_direction(pa, ambient, pr, P_LEAK_A))
+    q_b = directed_flow(LAW_ISO6358, restriction_direction(pb, ambient, pr, P_LEAK_B))
     da -= n * inverse_va * rt * (q_ab + q_a)
-    if (
-        int(pr[P_WIRING]) == WIRING_INLET_OUTLET
-    ):  # chamber b held by the regulator: it makes up the loss
+    if inlet_outlet:  # chamber b held by the regulator: it makes up the loss
         return da, db, qb + q_b - q_ab
     return da, db + n * inverse_vb * rt * (q_ab - q_b), qb
 
@@ -437,27 +509,31 @@ def _pressure_step(
     s: np.ndarray,
     pr: np.ndarray,
     h: float,
-    dva_dt: float,
-    dvb_dt: float,
-    inverse_va: float,
-    inverse_vb: float,
+    dx_dt: float,
+    x_mid: float,
+    law: int,
+    leaks: bool,
 ) -> None:
-    """Heun (explicit trapezoidal, 2nd order) step of the pipe and chamber pressures over ``h``.
-
-    In place.
+    """Heun (explicit trapezoidal, 2nd order) sub-step of the pipe and chamber pressures over
+    ``h`` [s] (in place), the volumes at the step's mid-step position ``x_mid`` [m] changing at
+    its mean speed ``dx_dt`` [m/s]. ``law``: the flow law (a constant of the compiled loop);
+    ``leaks``: whether the leak flows are computed.
     """
+    area_a, area_b = pr[P_AREA_A], pr[P_AREA_B]
+    inverse_va = 1.0 / (pr[P_DEAD_A] + area_a * x_mid)
+    inverse_vb = 1.0 / (pr[P_DEAD_B] + area_b * (pr[P_STROKE] - x_mid))
+    dva_dt, dvb_dt = area_a * dx_dt, -area_b * dx_dt
     oa, ob = s[S_OPENING_A], s[S_OPENING_B]
     pa, pb, ppa, ppb = s[S_PRESSURE_A], s[S_PRESSURE_B], s[S_PIPE_A], s[S_PIPE_B]
-    da1, dpa1, qa1 = _side_rates(0, pa, ppa, oa, ob, inverse_va, dva_dt, pr)
-    db1, dpb1, qb1 = _side_rates(1, pb, ppb, oa, ob, inverse_vb, dvb_dt, pr)
-    if pr[P_LEAKS] > 0.0:
+    da1, dpa1, qa1 = _side_rates(0, pa, ppa, oa, ob, inverse_va, dva_dt, pr, law)
+    db1, dpb1, qb1 = _side_rates(1, pb, ppb, oa, ob, inverse_vb, dvb_dt, pr, law)
+    if leaks:
         da1, db1, qb1 = _leak_rates(pa, pb, da1, db1, qb1, inverse_va, inverse_vb, pr)
-    da2, dpa2, qa2 = _side_rates(0, pa + h * da1, ppa + h * dpa1, oa, ob, inverse_va, dva_dt, pr)
-    db2, dpb2, qb2 = _side_rates(1, pb + h * db1, ppb + h * dpb1, oa, ob, inverse_vb, dvb_dt, pr)
-    if pr[P_LEAKS] > 0.0:
-        da2, db2, qb2 = _leak_rates(
-            pa + h * da1, pb + h * db1, da2, db2, qb2, inverse_va, inverse_vb, pr
-        )
+    pa2, pb2 = pa + h * da1, pb + h * db1
+    da2, dpa2, qa2 = _side_rates(0, pa2, ppa + h * dpa1, oa, ob, inverse_va, dva_dt, pr, law)
+    db2, dpb2, qb2 = _side_rates(1, pb2, ppb + h * dpb1, oa, ob, inverse_vb, dvb_dt, pr, law)
+    if leaks:
+        da2, db2, qb2 = _leak_rates(pa2, pb2, da2, db2, qb2, inverse_va, inverse_vb, pr)
     s[S_PRESSURE_A] = pa + 0.5 * h * (da1 + da2)
     s[S_PRESSURE_B] = pb + 0.5 * h * (db1 + db2)
     s[S_PIPE_A] = ppa + 0.5 * h * (dpa1 + dpa2)
@@ -492,51 +568,19 @@ def advance(
     if gb != s[S_GATE_B]:
         s[S_DELAY_B] = pr[P_VALVE_B + V_OPEN_DELAY] if gb > 0.0 else pr[P_VALVE_B + V_CLOSE_DELAY]
         s[S_GATE_B] = gb
-    stroke, area_a, area_b = pr[P_STROKE], pr[P_AREA_A], pr[P_AREA_B]
+    iso6358 = int(pr[P_LAW]) == LAW_ISO6358
+    leaks = pr[P_LEAKS] > 0.0
     for _ in range(steps):
-        s[S_OPENING_A], s[S_DELAY_A] = _spool_update(
-            s[S_OPENING_A], s[S_DELAY_A], ga, h, pr, P_VALVE_A
-        )
-        s[S_OPENING_B], s[S_DELAY_B] = _spool_update(
-            s[S_OPENING_B], s[S_DELAY_B], gb, h, pr, P_VALVE_B
-        )
-        # mechanics: implicit friction, trapezoidal position, inelastic stops
-        force = (
-            s[S_PRESSURE_A] * area_a - s[S_PRESSURE_B] * area_b - pr[P_AMBIENT] * (area_a - area_b)
-        )
-        applied = force - pr[P_LOAD]
-        x = s[S_POSITION]
-        v = s[S_VELOCITY]
-        duration = h
-        if v == 0.0:
-            # breakaway within the last step: slide from the instant the force crossed static
-            # friction
-            direction = 1.0 if applied >= 0.0 else -1.0
-            static = _static_friction(direction, pr)
-            before = (s[S_FORCE] - pr[P_LOAD]) * direction
-            now = applied * direction
-            if now > static >= before:
-                duration = h + h * (now - static) / (now - before)
-        s[S_FORCE] = force
-        v, dx = _motion_update(v, applied, duration, pr)
-        x_new = x + dx
-        if x_new <= 0.0:
-            x_new = 0.0
-            if v < 0.0:
-                v = 0.0
-        elif x_new >= stroke:
-            x_new = stroke
-            if v > 0.0:
-                v = 0.0
-        dx_dt = (x_new - x) / h
-        s[S_POSITION] = x_new
-        s[S_VELOCITY] = v
-        # pneumatics over the same step, volumes at the mid-step position
-        x_mid = 0.5 * (x + x_new)
-        inverse_va = 1.0 / (pr[P_DEAD_A] + area_a * x_mid)
-        inverse_vb = 1.0 / (pr[P_DEAD_B] + area_b * (stroke - x_mid))
-        for _ in range(substeps):
-            _pressure_step(s, pr, h_sub, area_a * dx_dt, -area_b * dx_dt, inverse_va, inverse_vb)
+        dx_dt, x_mid = _mechanics_step(s, pr, h)
+        for _ in range(substeps):  # a compiled sub-step per flow law and leak setting
+            if iso6358 and not leaks:
+                _pressure_step(s, pr, h_sub, dx_dt, x_mid, LAW_ISO6358, False)
+            elif iso6358:
+                _pressure_step(s, pr, h_sub, dx_dt, x_mid, LAW_ISO6358, True)
+            elif not leaks:
+                _pressure_step(s, pr, h_sub, dx_dt, x_mid, LAW_ORIFICE, False)
+            else:
+                _pressure_step(s, pr, h_sub, dx_dt, x_mid, LAW_ORIFICE, True)
         s[S_TIME] += h
 
 
