@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -285,45 +286,51 @@ def pressure_substeps(p: PlantParameters) -> int:
 # bit the same results).
 
 
+class FrictionLaw(NamedTuple):
+    """The friction law and the moving mass as one step reads them (Locateli Fig. 2-3)."""
+
+    static_positive_n: float
+    static_negative_n: float
+    limit_speed_positive_m_per_s: float
+    limit_speed_negative_m_per_s: float
+    stick_speed_ratio: float
+    curve_positive: tuple[float, float, float]  # c0 [N], c1 [N s/m], c2 [N s^2/m^2]
+    curve_negative: tuple[float, float, float]
+    scale: float
+    moving_mass_kg: float
+
+
 @njit(cache=True, error_model='numpy')
-def _friction_of(pr: np.ndarray) -> tuple:
+def _friction_of(pr: np.ndarray) -> FrictionLaw:
     """The friction law and the mass, read once per step (see :func:`_sliding_friction`)."""
-    scale = pr[P_FRICTION_SCALE]
-    return (
+    return FrictionLaw(
         pr[P_FS_POS],
         pr[P_FS_NEG],
         pr[P_VLIM_POS],
         pr[P_VLIM_NEG],
         pr[P_STICK_RATIO],
-        pr[P_CP0],
-        pr[P_CP1],
-        pr[P_CP2],
-        pr[P_CN0],
-        pr[P_CN1],
-        pr[P_CN2],
-        scale,
+        (pr[P_CP0], pr[P_CP1], pr[P_CP2]),
+        (pr[P_CN0], pr[P_CN1], pr[P_CN2]),
+        pr[P_FRICTION_SCALE],
         pr[P_MASS],
     )
 
 
 @njit(cache=True, error_model='numpy')
-def _sliding_friction(speed: float, direction: float, law: tuple) -> float:
+def _sliding_friction(speed: float, direction: float, law: FrictionLaw) -> float:
     """Friction magnitude [N] while sliding at ``speed`` >= 0 in ``direction`` (+1 or -1).
 
     Locateli Fig. 2-3: the static friction F_s up to the stick speed v0 (trajectory C/D),
     then linear down to curve A at the limit speed (trajectory B), curve A above it.
-    ``law``: :func:`_friction_of`.
     """
     positive = direction > 0.0
-    static = law[0] if positive else law[1]
-    limit = law[2] if positive else law[3]
-    c0 = law[5] if positive else law[8]
-    c1 = law[6] if positive else law[9]
-    c2 = law[7] if positive else law[10]
-    scale = law[11]
+    static = law.static_positive_n if positive else law.static_negative_n
+    limit = law.limit_speed_positive_m_per_s if positive else law.limit_speed_negative_m_per_s
+    c0, c1, c2 = law.curve_positive if positive else law.curve_negative
+    scale = law.scale
     if speed >= limit:
         return scale * (c0 + c1 * speed + c2 * speed * speed)
-    stick = law[4] * limit
+    stick = law.stick_speed_ratio * limit
     if speed <= stick:
         return scale * static
     at_limit = c0 + c1 * limit + c2 * limit * limit
@@ -331,18 +338,26 @@ def _sliding_friction(speed: float, direction: float, law: tuple) -> float:
 
 
 @njit(cache=True, error_model='numpy')
-def _from_rest(applied_force: float, h: float, law: tuple) -> tuple[float, float]:
+def _static_friction(direction: float, law: FrictionLaw) -> float:
+    """Static friction [N] against motion in ``direction`` (+1 or -1)."""
+    return law.scale * (law.static_positive_n if direction > 0.0 else law.static_negative_n)
+
+
+@njit(cache=True, error_model='numpy')
+def _from_rest(applied_force: float, h: float, law: FrictionLaw) -> tuple[float, float]:
     """``(v_new, dx)`` after ``h`` from rest: stuck unless the force exceeds static friction."""
     direction = 1.0 if applied_force >= 0.0 else -1.0
-    static = law[11] * (law[0] if direction > 0.0 else law[1])
+    static = _static_friction(direction, law)
     if abs(applied_force) <= static:
         return 0.0, 0.0
-    v_new = h * (applied_force - direction * static) / law[12]
+    v_new = h * (applied_force - direction * static) / law.moving_mass_kg
     return v_new, 0.5 * v_new * h
 
 
 @njit(cache=True, error_model='numpy')
-def _motion_update(v: float, applied_force: float, h: float, law: tuple) -> tuple[float, float]:
+def _motion_update(
+    v: float, applied_force: float, h: float, law: FrictionLaw
+) -> tuple[float, float]:
     """Velocity after ``h`` [s] of ``applied_force`` [N] against stick-slip friction, and distance.
 
     Stick is set-valued: a piston at rest stays there while the applied force is within the
@@ -354,7 +369,7 @@ def _motion_update(v: float, applied_force: float, h: float, law: tuple) -> tupl
         return _from_rest(applied_force, h, law)
     direction = 1.0 if v > 0.0 else -1.0
     friction = _sliding_friction(abs(v), direction, law)
-    acceleration = (applied_force - direction * friction) / law[12]
+    acceleration = (applied_force - direction * friction) / law.moving_mass_kg
     v_new = v + h * acceleration
     if v_new * direction > 0.0:
         return v_new, 0.5 * (v + v_new) * h
@@ -407,7 +422,7 @@ def _mechanics_step(s: np.ndarray, pr: np.ndarray, h: float) -> tuple[float, flo
         # breakaway within the last step: slide from the instant the force crossed static
         # friction
         direction = 1.0 if applied >= 0.0 else -1.0
-        static = friction[11] * (friction[0] if direction > 0.0 else friction[1])
+        static = _static_friction(direction, friction)
         before = (last_force - load) * direction
         now = applied * direction
         if now > static >= before:
