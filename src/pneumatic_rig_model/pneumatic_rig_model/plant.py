@@ -524,20 +524,18 @@ def _pressure_step(
     s: np.ndarray,
     pr: np.ndarray,
     h: float,
-    dx_dt: float,
-    x_mid: float,
+    dva_dt: float,
+    dvb_dt: float,
+    inverse_va: float,
+    inverse_vb: float,
     law: int,
     leaks: bool,
 ) -> None:
     """Heun (explicit trapezoidal, 2nd order) sub-step of the pipe and chamber pressures over
-    ``h`` [s] (in place), the volumes at the step's mid-step position ``x_mid`` [m] changing at
-    its mean speed ``dx_dt`` [m/s]. ``law``: the flow law (a constant of the compiled loop);
-    ``leaks``: whether the leak flows are computed.
+    ``h`` [s] (in place), with the chamber volumes' rates [m^3/s] and inverses [1/m^3] of the
+    step. ``law``: the flow law (a constant of the compiled loop); ``leaks``: whether the leak
+    flows are computed.
     """
-    area_a, area_b = pr[P_AREA_A], pr[P_AREA_B]
-    inverse_va = 1.0 / (pr[P_DEAD_A] + area_a * x_mid)
-    inverse_vb = 1.0 / (pr[P_DEAD_B] + area_b * (pr[P_STROKE] - x_mid))
-    dva_dt, dvb_dt = area_a * dx_dt, -area_b * dx_dt
     oa, ob = s[S_OPENING_A], s[S_OPENING_B]
     pa, pb, ppa, ppb = s[S_PRESSURE_A], s[S_PRESSURE_B], s[S_PIPE_A], s[S_PIPE_B]
     da1, dpa1, qa1 = _side_rates(0, pa, ppa, oa, ob, inverse_va, dva_dt, pr, law)
@@ -583,19 +581,32 @@ def advance(
     if gb != s[S_GATE_B]:
         s[S_DELAY_B] = pr[P_VALVE_B + V_OPEN_DELAY] if gb > 0.0 else pr[P_VALVE_B + V_CLOSE_DELAY]
         s[S_GATE_B] = gb
+    stroke, area_a, area_b = pr[P_STROKE], pr[P_AREA_A], pr[P_AREA_B]
     iso6358 = int(pr[P_LAW]) == LAW_ISO6358
     leaks = pr[P_LEAKS] > 0.0
     for _ in range(steps):
         dx_dt, x_mid = _mechanics_step(s, pr, h)
+        # pneumatics over the same step, volumes at the mid-step position
+        inverse_va = 1.0 / (pr[P_DEAD_A] + area_a * x_mid)
+        inverse_vb = 1.0 / (pr[P_DEAD_B] + area_b * (stroke - x_mid))
+        dva_dt, dvb_dt = area_a * dx_dt, -area_b * dx_dt
         for _ in range(substeps):  # a compiled sub-step per flow law and leak setting
             if iso6358 and not leaks:
-                _pressure_step(s, pr, h_sub, dx_dt, x_mid, LAW_ISO6358, False)
+                _pressure_step(
+                    s, pr, h_sub, dva_dt, dvb_dt, inverse_va, inverse_vb, LAW_ISO6358, False
+                )
             elif iso6358:
-                _pressure_step(s, pr, h_sub, dx_dt, x_mid, LAW_ISO6358, True)
+                _pressure_step(
+                    s, pr, h_sub, dva_dt, dvb_dt, inverse_va, inverse_vb, LAW_ISO6358, True
+                )
             elif not leaks:
-                _pressure_step(s, pr, h_sub, dx_dt, x_mid, LAW_ORIFICE, False)
+                _pressure_step(
+                    s, pr, h_sub, dva_dt, dvb_dt, inverse_va, inverse_vb, LAW_ORIFICE, False
+                )
             else:
-                _pressure_step(s, pr, h_sub, dx_dt, x_mid, LAW_ORIFICE, True)
+                _pressure_step(
+                    s, pr, h_sub, dva_dt, dvb_dt, inverse_va, inverse_vb, LAW_ORIFICE, True
+                )
         s[S_TIME] += h
 
 
