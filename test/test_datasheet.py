@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from pneumatic_rig.configuration.datasheet import RigFigures, rig_figures
 from pneumatic_rig.configuration.rig_file import config_directory, load_rig_file
 from pneumatic_rig_model.cylinder_geometry import with_datasheet_geometry
 from pneumatic_rig_model.errors import ConfigError
+from pneumatic_rig_model.plant import Plant
 from pneumatic_rig_model.plant_parameters import PlantParameters
 
 EXAMPLE = config_directory() / 'examples' / 'dsnu_25_200.yaml'
@@ -75,6 +77,37 @@ def test_example_rest_pressures_and_stiffness_by_hand() -> None:
     # the written PWM period is at most a quarter of the natural period: no PWM warning
     assert f['pwm_period'] <= 0.25 / f['natural_frequency']
     assert not any('PWM' in w for w in f.warnings)
+
+
+def test_ipa_natural_period_is_the_plants_own_oscillation() -> None:
+    """IPA's wiring holds chamber b at the supply: the air spring is chamber a's alone, so
+    ``rig info``'s natural period is the period the plant itself oscillates with, valves
+    shut (chamber a sealed) and no friction, after a 1 % push of chamber a's pressure."""
+    nodes = load_rig_file(config_directory() / 'ipa.yaml')
+    frictionless = {
+        'friction.static_positive_n': 0.0,
+        'friction.static_negative_n': 0.0,
+        'friction.curve_positive_coefficients': [0.0, 0.0, 0.0],
+        'friction.curve_negative_coefficients': [0.0, 0.0, 0.0],
+    }
+    plant_nodes = dict(nodes['plant_simulator'], **frictionless)
+    f = rig_figures(dict(nodes, plant_simulator=plant_nodes), source='ipa, frictionless')
+    assert f['stiffness_b'] == 0.0
+    # at rest at mid-stroke: p_a A_a = p_s A_b + p_0 (A_a - A_b)
+    aa, ab, ps = 1.2566e-3, 1.0556e-3, 701300.0
+    rest = (ps * ab + P0 * (aa - ab)) / aa
+    pushed = dict(plant_nodes, **{'initial.position_m': 0.1, 'initial.pressure_a_pa': 1.01 * rest})
+    plant = Plant(PlantParameters.from_parameters(pushed, source='ipa, pushed'))
+    dt = 1e-5
+    position = np.empty(50_000)  # 0.5 s, about 10 periods
+    for i in range(position.size):
+        plant.advance(dt, False, False)
+        position[i] = plant.state().position_m
+    swing = position - 0.5 * (position.max() + position.min())
+    upward = np.flatnonzero((swing[:-1] < 0.0) & (swing[1:] >= 0.0))
+    assert upward.size >= 8
+    period = np.mean(np.diff(upward)) * dt
+    assert period == pytest.approx(f['natural_period'], rel=0.02)
 
 
 def test_largest_speed_by_hand_laship() -> None:

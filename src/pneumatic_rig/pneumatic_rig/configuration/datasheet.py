@@ -15,7 +15,8 @@ The figures (:func:`rig_figures`), each with the rule it comes from:
   ``g = C rho_0 sqrt(T_0 / T)`` (ISO 6358) or ``g = Cf pi/4 d^2 C_1 / sqrt(T)`` (orifice,
   ``C_1 = sqrt(k / R (2 / (k + 1))^((k + 1) / (k - 1)))``);
 * the pneumatic stiffness at mid-stroke: ``k = n p A^2 / V`` per chamber (n the polytropic
-  index), both chambers together, at the rest pressures of ``initial.equilibrium``; the
+  index), both chambers together, at the rest pressures of ``initial.equilibrium`` (chamber
+  b none where the regulator holds it at the supply: ``inlet_outlet_chamber_a``); the
   natural frequency ``f_n = sqrt(k / M) / (2 pi)``;
 * the chamber filling time constant: the time the choked supply flow takes to raise the
   mid-stroke chamber from ambient to supply at fixed volume,
@@ -210,10 +211,14 @@ def rig_figures(nodes: Mapping[str, Mapping[str, Any]], *, source: str) -> RigFi
     va = c.dead_volume_a_m3 + c.piston_area_a_m2 * mid
     vb = c.dead_volume_b_m3 + c.piston_area_b_m2 * (c.stroke_m - mid)
     ka = n * pa * c.piston_area_a_m2**2 / va
-    kb = n * pb * c.piston_area_b_m2**2 / vb
-    stiffness = ka + kb
     out.add('stiffness_a', ka, 'N/m', 1e-3, 'N/mm', 'n p_a A_a^2 / V_a at mid-stroke, at rest')
-    out.add('stiffness_b', kb, 'N/m', 1e-3, 'N/mm', 'n p_b A_b^2 / V_b at mid-stroke, at rest')
+    if plant.wiring == 'inlet_outlet_chamber_a':
+        kb = 0.0  # the regulator holds chamber b's pressure whatever its volume: no spring
+        out.add('stiffness_b', kb, 'N/m', 1e-3, 'N/mm', 'chamber b held at the supply: no spring')
+    else:
+        kb = n * pb * c.piston_area_b_m2**2 / vb
+        out.add('stiffness_b', kb, 'N/m', 1e-3, 'N/mm', 'n p_b A_b^2 / V_b at mid-stroke, at rest')
+    stiffness = ka + kb
     out.add('stiffness', stiffness, 'N/m', 1e-3, 'N/mm', 'both chambers together')
     fn = math.sqrt(stiffness / plant.moving_mass_kg) / (2.0 * math.pi)
     out.add('natural_frequency', fn, 'Hz', 1.0, 'Hz', 'sqrt(k / M) / (2 pi)')
@@ -317,23 +322,6 @@ def _like_rig_nodes(like: str) -> tuple[dict[str, dict[str, Any]], Path]:
 
     path = resolve_rig_file(like)
     return load_rig_file(path), path
-
-
-def _stiffness_frequency(
-    area_a: float,
-    area_b: float,
-    dead_a: float,
-    dead_b: float,
-    stroke: float,
-    pressures: tuple[float, float],
-    n: float,
-    mass: float,
-) -> float:
-    mid = 0.5 * stroke
-    k = n * pressures[0] * area_a**2 / (dead_a + area_a * mid) + n * pressures[1] * area_b**2 / (
-        dead_b + area_b * (stroke - mid)
-    )
-    return math.sqrt(k / mass) / (2.0 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -870,11 +858,8 @@ def new_rig_text(sheet: Datasheet) -> str:
 
     like_period = float(like_driver['pwm.period_s'])
     inlet_outlet = like_plant.wiring == 'inlet_outlet_chamber_a'
-    if inlet_outlet:  # chamber b held at the supply: chamber a's spring alone
-        f_a = math.sqrt(figures['stiffness_a'] / sheet.moving_mass_kg) / (2.0 * math.pi)
-        period = starting_pwm_period(f_a, like_period)
-    else:
-        period = starting_pwm_period(figures['natural_frequency'], like_period)
+    # (inlet/outlet wiring: chamber b held at the supply, chamber a's spring alone)
+    period = starting_pwm_period(figures['natural_frequency'], like_period)
     law = str(like_controller['duty_cycle_law'])
     u_rest = resting_command(
         PlantParameters.from_parameters(plant_flat, source='<rig new>'),
