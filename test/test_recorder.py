@@ -275,6 +275,8 @@ def test_a_killed_recording_is_readable_up_to_its_last_flush_and_recovers(
         timeout=60,
     )
     assert refused.returncode == 2 and f'pneumatic-rig record --recover {bag}' in refused.stderr
+    # rosbag2's reindexer finds only <anything>_<number>.<extension>: the rename it needs
+    assert f'rename killed.mcap to killed_0.mcap, then ros2 bag reindex {bag}' in refused.stderr
     recovered = subprocess.run(
         [sys.executable, '-m', 'pneumatic_rig.cli.main', 'record', '--recover', str(bag)],
         capture_output=True,

@@ -556,7 +556,10 @@ def describe_unfinished(bag: Path) -> str:
             f'{bag} is an unfinished recording '
             f'(no metadata.yaml; sqlite3 keeps what was committed): {readable(bag)}'
         )
+    # rosbag2's reindexer finds only storage files named <anything>_<number>.<extension>
+    rosbag2_name = f'{storage_file.stem}_0{storage_file.suffix}'
     return (
         text + f'. Recover it with: pneumatic-rig record --recover {bag}   '
-        f'(or into a new directory: --out DIR; ROS 2: ros2 bag reindex {bag})'
+        f'(or into a new directory: --out DIR; ROS 2: rename {storage_file.name} to '
+        f'{rosbag2_name}, then ros2 bag reindex {bag})'
     )
