@@ -22,6 +22,7 @@ clock, and what is compared is the physics of the run.
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -132,3 +133,47 @@ def test_separate_processes_agree_with_simulate(
             simulated, chamber, scenario.duration_s
         )
         assert np.max(np.abs(difference)) <= 0.1 * BAR_PA, (chamber, difference / BAR_PA)
+
+
+def test_a_controller_that_exits_fails_the_run_naming_it_and_its_log(
+    tmp_path: Path, rig_domain_id: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A user's controller executable that dies at once: the run ends with a RigRunError that
+    names it, its exit code and its log, and the rig's node processes are stopped."""
+    started: list[processes.NodeProcesses] = []
+
+    class Noted(processes.NodeProcesses):
+        def __init__(self, *args, **kwargs) -> None:  # noqa: ANN002, ANN003
+            super().__init__(*args, **kwargs)
+            started.append(self)
+
+    monkeypatch.setattr(processes, 'NodeProcesses', Noted)
+    with pytest.raises(processes.RigRunError, match='the controller exited with code 3') as e:
+        processes.run_processes(
+            load_scenario('laship_step_10mm').nodes,
+            tmp_path / 'run',
+            duration_s=2.0,
+            log_dir=tmp_path / 'logs',
+            domain_id=rig_domain_id,
+            controller=[sys.executable, '-c', 'import sys; sys.exit(3)'],
+        )
+    assert str(tmp_path / 'logs' / 'controller.log') in str(e.value)
+    assert len(started) == 1 and len(started[0].procs) == 3
+    assert all(proc.poll() is not None for proc in started[0].procs.values())
+
+
+def test_a_failed_run_is_one_error_line_and_exit_1(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """`pneumatic-rig run` turns a failed run of the processes into one line, exit status 1."""
+    from pneumatic_rig.cli import main, run
+
+    def failing(*args, **kwargs) -> None:  # noqa: ANN002, ANN003
+        raise processes.RigRunError('no message on /valve_a/duty_cycle 2.0 s after the start')
+
+    monkeypatch.setattr(run, 'run_to', failing)
+    assert main.main(['run', 'laship_step_10mm', '--out', str(tmp_path)]) == 1
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines == [
+        'error: the run failed: no message on /valve_a/duty_cycle 2.0 s after the start'
+    ]

@@ -1,7 +1,8 @@
 """``pneumatic-rig``: simulate, run, record, measure and plot pneumatic servo rigs.
 
 Every subcommand has ``--help``. Bad scenario or rig files end with one line naming the file
-and the key, and exit status 2.
+and the key, and exit status 2; a run of the node processes that fails (a node exited, the rig
+did not come up, nothing commanded after the start) with the reason and its logs, status 1.
 """
 
 from __future__ import annotations
@@ -13,9 +14,10 @@ from collections.abc import Sequence
 
 from pneumatic_rig_model.errors import ConfigError
 
-__all__ = ['EXIT_CONFIG', 'VERBS', 'build_parser', 'main']
+__all__ = ['EXIT_CONFIG', 'EXIT_RUN', 'VERBS', 'build_parser', 'main']
 
 EXIT_CONFIG = 2
+EXIT_RUN = 1
 
 #: the subcommands, in the order ``--help`` lists them; each one a module of this package
 #: with ``HELP`` (and optionally ``DESCRIPTION``), ``add_arguments(parser)`` and ``main(args)``
@@ -48,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     from pneumatic_rig.analysis.bag import BagError
+    from pneumatic_rig.runtime.processes import RigRunError
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -56,6 +59,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, BagError, OSError) as error:
         print(f'error: {error}', file=sys.stderr)
         return EXIT_CONFIG
+    except RigRunError as error:
+        print(f'error: the run failed: {error}', file=sys.stderr)
+        return EXIT_RUN
     except KeyboardInterrupt:
         print('interrupted', file=sys.stderr)
         return 130

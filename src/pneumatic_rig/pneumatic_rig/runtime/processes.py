@@ -29,11 +29,17 @@ from pneumatic_rig.runtime.environment import loopback_environment
 __all__ = [
     'NodeProcesses',
     'ProcessRun',
+    'RigRunError',
     'compose_main',
     'node_command',
     'read_stats',
     'run_processes',
 ]
+
+
+class RigRunError(RuntimeError):
+    """A run of the rig's node processes failed: a node exited, the rig did not come up, or
+    nothing was commanded after the start. The message names the node or topics and the logs."""
 
 
 def node_command(name: str) -> list[str]:
@@ -135,7 +141,7 @@ class NodeProcesses:
             code = proc.poll()
             if code is not None:
                 tail = self.logs[name].read_text(errors='replace')[-2000:]
-                raise RuntimeError(f'{name} exited with code {code}:\n{tail}')
+                raise RigRunError(f'{name} exited with code {code}:\n{tail}')
 
     def stop(self, timeout_s: float = 30.0) -> dict[str, int | None]:
         """SIGINT every child, wait; SIGTERM the stragglers, wait; SIGKILL what is left."""
@@ -311,7 +317,7 @@ def run_processes(
             def check_alive() -> None:
                 children.check_alive()
                 if external is not None and external.poll() is not None:
-                    raise RuntimeError(
+                    raise RigRunError(
                         f'the controller exited with code {external.returncode} '
                         f'(log: {log_dir / "controller.log"})'
                     )
@@ -322,7 +328,7 @@ def run_processes(
                 while not done():
                     check_alive()
                     if time.monotonic() > deadline:
-                        raise RuntimeError(f'{missing()} (logs in {log_dir})')
+                        raise RigRunError(f'{missing()} (logs in {log_dir})')
                     executor.spin_once(timeout_sec=0.05)
 
             endpoints = [
@@ -338,10 +344,17 @@ def run_processes(
                     if listener.count_publishers(topic) < pubs
                     or listener.count_subscribers(topic) < subs
                 ]
-                # the graph lists a subscription before its reader has matched the start's
-                # writer, and a start published then reaches that node only when they match
-                # (0.34 and 0.42 s after its publication once: after the lead, the plant began
-                # late)
+                # the graph lists an endpoint before the readers and writers have matched, and
+                # a start published then reaches that node only when they match (0.34 and
+                # 0.42 s after its publication once: after the lead, the plant began late): the
+                # recorder's own readers and the start's writer count what has matched
+                missing += [
+                    f'{topic} (the recorder matched {matched} of {pubs} publishers)'
+                    for topic, pubs, _ in endpoints
+                    if topic in recorder.topics
+                    and (matched := recorder.topics[topic].subscription.get_publisher_count())
+                    < pubs
+                ]
                 matched = start_publisher.get_subscription_count()
                 if matched < len(START_WAITERS):
                     missing.append(
@@ -378,9 +391,10 @@ def run_processes(
                         check_alive()
                         silent = [t for t in first if not recorder.counts.get(t, 0)]
                         if elapsed > FIRST_COMMAND_S and silent:
-                            raise RuntimeError(
+                            raise RigRunError(
                                 f'no message on {", ".join(silent)} {FIRST_COMMAND_S} s after '
-                                f'the start (logs in {log_dir})'
+                                f'the start (logs in {log_dir}; on a loaded machine the nodes '
+                                'may find each other late: --in-process runs in sim time)'
                             )
                 # what was sent before the end and is still on its way (stamped samples are
                 # kept by their stamp: the recorder's window)
