@@ -128,7 +128,7 @@ def test_topic_table_matches_design() -> None:
 
 @pytest.mark.parametrize('storage', STORAGES)
 @pytest.mark.parametrize('namespace', ['', '/rig1'])
-@pytest.mark.parametrize('mode', ['position', 'force'])
+@pytest.mark.parametrize('mode', ['position', 'force', 'open_loop'])
 def test_round_trip(tmp_path: Path, storage: str, namespace: str, mode: str) -> None:
     run = make_run(mode=mode)
     bag = tmp_path / 'bag'

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -133,6 +134,21 @@ def test_force_mode_fills_newton_keys() -> None:
         assert m[f'{key}_m'] is None
         assert m[f'{key}_n'] is not None
     assert m['max_abs_error_n'] == pytest.approx(200.0)
+
+
+def test_open_loop_has_no_tracking_figures_but_the_rest() -> None:
+    """Open loop the setpoint is the command u [-]: a step of u is no position step to
+    measure against (it would be an error of ~u metres), so every tracking figure is null."""
+    closed_run = step_run(0.4, 15.0, r0=0.0, r1=0.5, t_step=1.0, duration=6.0)
+    run = dataclasses.replace(closed_run, mode='open_loop')
+    closed = compute_metrics(closed_run)
+    assert closed['overshoot_percent'] is not None and closed['segments']  # the same samples
+    m = compute_metrics(run)
+    assert m['segments'] == []
+    for key in (*STEP_KEYS, 'steady_state_error_m', 'max_abs_error_m', 'rms_error_m'):
+        assert m[key] is None, key
+    for key in ('pressure_a_min_pa', 'pressure_a_max_pa', 'sim_time_s'):
+        assert m[key] == closed[key], key
 
 
 def test_steady_state_error_and_stats_with_known_offsets() -> None:

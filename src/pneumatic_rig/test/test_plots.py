@@ -83,6 +83,18 @@ def test_plot_run_writes_every_panel_and_overview(tmp_path: Path, mode: str) -> 
     assert imread(paths[-1]).shape[0] > 3 * panel_h  # the overview stacks the panels
 
 
+def test_an_open_loop_run_has_no_error_panel(tmp_path: Path) -> None:
+    """Open loop the setpoint is the command u (the control panel): no tracking error."""
+    paths = plot_run(synthetic_run(mode='open_loop'), tmp_path)
+    names = [name for name in PANELS if name != 'error']
+    assert [p.name for p in paths] == [f'{name}.png' for name in names] + ['overview.png']
+    for path in paths:
+        assert_png(path)
+    closed = plot_run(synthetic_run(), tmp_path / 'closed')
+    # a panel fewer in the overview
+    assert imread(paths[-1]).shape[0] < imread(closed[-1]).shape[0]
+
+
 def test_plot_run_of_a_real_rig_bag_without_ground_truth_or_gates(tmp_path: Path) -> None:
     full = synthetic_run(duration_s=3.0)
     run = RunData(

@@ -40,7 +40,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
 from pneumatic_rig.analysis import topics as tp
-from pneumatic_rig.analysis.run_data import SIGNAL_TOPICS, RunData, TimeSeries
+from pneumatic_rig.analysis.run_data import MODES, SIGNAL_TOPICS, RunData, TimeSeries
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
@@ -705,7 +705,7 @@ def _read(reader: Reader, path: Path, namespace: str | None) -> RunData:
 
     custom = _custom_data(path)
     mode = custom.get(CUSTOM_MODE, 'position')
-    if mode not in ('position', 'force'):
+    if mode not in MODES:
         mode = 'position'
     air = custom.get(CUSTOM_AIR)
     try:

@@ -516,6 +516,9 @@ def compute_metrics(
     m['real_time_factor'] = rtf
     m['force_mean_period_s'] = periods.period_s if periods is not None else None
 
+    if run.mode == 'open_loop':  # the setpoint is the command u: nothing to track
+        m['segments'] = []
+        return _finish(m, run)
     suffix = '_n' if force else '_m'
     segments = reference_segments(
         run.setpoint, measured, start_s=start, unit='N' if force else 'm'
@@ -534,7 +537,11 @@ def compute_metrics(
     if late.size:
         m['max_abs_error' + suffix] = float(np.max(np.abs(late)))
         m['rms_error' + suffix] = float(np.sqrt(np.mean(late * late)))
+    return _finish(m, run)
 
+
+def _finish(m: dict[str, Any], run: RunData) -> dict[str, Any]:
+    """Add the figures of every mode (pressures, valve switches, air) to ``m``, cleaned."""
     m['pressure_a_min_pa'], m['pressure_a_max_pa'] = _minmax(run.pressure_a)
     m['pressure_b_min_pa'], m['pressure_b_max_pa'] = _minmax(run.pressure_b)
     m['valve_a_switches'] = _count_switches(run.gate_a)

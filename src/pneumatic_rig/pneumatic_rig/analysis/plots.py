@@ -197,17 +197,18 @@ def _draw_position(ax: Axes, run: RunData, t0: float, t1: float, label: str = ''
     quantity, scale, unit = _units(run)
     meas = _reported(run)
     prefix = f'{label} ' if label else ''
-    _line(
-        ax,
-        run.setpoint,
-        t0,
-        scale,
-        end_s=t1,
-        color=_COLORS['ref'],
-        linestyle='--',
-        label=f'{prefix}reference',
-        zorder=3,  # over the response, which covers it once settled
-    )
+    if run.mode != 'open_loop':  # open loop: the setpoint is the command u (control panel)
+        _line(
+            ax,
+            run.setpoint,
+            t0,
+            scale,
+            end_s=t1,
+            color=_COLORS['ref'],
+            linestyle='--',
+            label=f'{prefix}reference',
+            zorder=3,  # over the response, which covers it once settled
+        )
     name = 'force' if run.mode == 'force' else 'position'
     mean, periods = measured_series(run)
     if periods is None:
@@ -357,7 +358,9 @@ def plot_run(run: RunData, out_dir: Path, *, title: str | None = None) -> list[P
     and ``overview.png`` with all panels stacked on a shared time axis.
     Position and error in mm (force mode: N, with the mean over each PWM period the
     metrics take drawn over the raw force), pressures in bar absolute, u in [-1, 1],
-    gates as step plots. Empty signals give a "no data" panel. The error axis is scaled
+    gates as step plots. Open loop (``run.mode``): the setpoint is the command u, drawn in
+    the control panel; no reference in the position panel, no error panel. Empty signals
+    give a "no data" panel. The error axis is scaled
     to the data from ``ERROR_SKIP_S`` on (a start-up transient beyond it is noted).
 
     Args:
@@ -376,8 +379,9 @@ def plot_run(run: RunData, out_dir: Path, *, title: str | None = None) -> list[P
         'control': lambda ax: _draw_control(ax, run, t0),
         'valves': lambda ax: _draw_valves(ax, run, t0, t1),
     }
+    open_loop = run.mode == 'open_loop'
     return _write_panels(
-        {name: draw[name] for name in PANELS},
+        {name: draw[name] for name in PANELS if not (open_loop and name == 'error')},
         Path(out_dir),
         prefix='',
         title=run.scenario if title is None else title,
@@ -397,8 +401,8 @@ def plot_compare(
     """Overlay two runs (e.g. simulated vs a real rig's bag) into ``out_dir``.
 
     Writes ``compare_position.png`` (both references and responses),
-    ``compare_error.png``, ``compare_pressures.png`` and
-    ``compare_overview.png`` (the three stacked). Each run's time axis starts
+    ``compare_error.png`` (not for an open-loop run), ``compare_pressures.png`` and
+    ``compare_overview.png`` (the panels stacked). Each run's time axis starts
     at its own first sample; B's is then shifted by ``offset_s`` [s] (B's events happen
     ``offset_s`` after A's, so B is drawn ``offset_s`` earlier).
 
@@ -425,9 +429,16 @@ def plot_compare(
 
     def position(ax: Axes) -> None:
         for (run, t0, t1), label, style in zip(runs, labels, styles, strict=True):
-            _line(
-                ax, run.setpoint, t0, scale, end_s=t1, label=f'{label} reference', **style['ref']
-            )
+            if run.mode != 'open_loop':  # open loop: the setpoint is u, not a position
+                _line(
+                    ax,
+                    run.setpoint,
+                    t0,
+                    scale,
+                    end_s=t1,
+                    label=f'{label} reference',
+                    **style['ref'],
+                )
         for (run, t0, _), label, style in zip(runs, labels, styles, strict=True):
             _line(ax, measured_series(run)[0], t0, scale, label=label, **style['y'])
         ax.set_ylabel(f'{quantity} [{unit}]')
@@ -446,8 +457,11 @@ def plot_compare(
         _draw_pressures(ax, run_a, a0, la, **styles[0]['p'])
         _draw_pressures(ax, run_b, b0, lb, **styles[1]['p'])
 
+    panels = {'position': position, 'error': error, 'pressures': pressures}
+    if 'open_loop' in (run_a.mode, run_b.mode):  # no tracking error to compare
+        del panels['error']
     return _write_panels(
-        {'position': position, 'error': error, 'pressures': pressures},
+        panels,
         Path(out_dir),
         prefix='compare_',
         title=title,

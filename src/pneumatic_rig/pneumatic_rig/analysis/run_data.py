@@ -16,11 +16,13 @@ from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from pneumatic_rig_model.controller import CONTROLLER_MODES
 
 __all__ = ['MODES', 'SIGNAL_TOPICS', 'RunData', 'TimeSeries']
 
-#: Control modes: the setpoint is a position [m] or a force [N].
-MODES: tuple[str, ...] = ('position', 'force')
+#: Control modes: the setpoint is a position [m], a force [N], or (``open_loop``) the command u
+#: itself [-], with no tracking error (the controller's modes).
+MODES: tuple[str, ...] = CONTROLLER_MODES
 
 #: RunData signal → relative topic it is published on (rig topic table).
 SIGNAL_TOPICS: dict[str, str] = {

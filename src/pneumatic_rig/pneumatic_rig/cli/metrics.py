@@ -11,10 +11,12 @@ DESCRIPTION = 'print the metrics (JSON) of a bag with the rig topics'
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from pneumatic_rig.analysis.run_data import MODES
+
     parser.add_argument('bag', type=Path, metavar='BAG')
     parser.add_argument(
         '--mode',
-        choices=('position', 'force'),
+        choices=MODES,
         help='control mode of the run (default: from the bag, else position)',
     )
 

@@ -9,9 +9,15 @@ HELP = "draw the papers' panels from a bag"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from pneumatic_rig.analysis.run_data import MODES
+
     parser.add_argument('bag', type=Path, metavar='BAG')
     parser.add_argument('--out', type=Path, required=True, metavar='DIR')
-    parser.add_argument('--mode', choices=('position', 'force'))
+    parser.add_argument(
+        '--mode',
+        choices=MODES,
+        help='control mode of the run (default: from the bag, else position)',
+    )
 
 
 def main(args: argparse.Namespace) -> int:

@@ -52,7 +52,7 @@ def run_to(
     wall = time.perf_counter() - start
     run = read_bag(bag)
     run.scenario = scenario.name
-    run.mode = 'force' if scenario.mode == 'force' else 'position'
+    run.mode = scenario.mode
     return finish_outputs(run, out_dir, wall_time_s=wall, plots=plots)
 
 

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pneumatic_rig_model.controller import CONTROLLER_MODES
 from pneumatic_rig_model.cylinder_geometry import with_datasheet_geometry
 from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.faults import Fault, faults_from_parameters, faults_to_parameters
@@ -59,7 +60,7 @@ from pneumatic_rig.configuration.rig_file import (
     resolve_rig_file,
 )
 
-SCENARIO_MODES = ('position', 'force', 'open_loop')
+SCENARIO_MODES = CONTROLLER_MODES
 _SCENARIO_KEYS = {
     'description',
     'rig',

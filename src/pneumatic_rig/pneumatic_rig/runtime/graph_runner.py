@@ -56,7 +56,7 @@ def bag_custom_data(scenario: Scenario) -> dict[str, str]:
     """The bag metadata (``custom_data``) of a run of ``scenario``: name, mode, faults."""
     data = {
         CUSTOM_SCENARIO: scenario.name,
-        CUSTOM_MODE: 'force' if scenario.mode == 'force' else 'position',
+        CUSTOM_MODE: scenario.mode,
     }
     faults = getattr(scenario, 'faults', None) or []
     if faults:

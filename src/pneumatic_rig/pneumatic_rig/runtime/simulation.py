@@ -118,7 +118,7 @@ def loop_record_to_run(record: LoopRecord, scenario: Scenario) -> RunData:
         piston_position=TimeSeries(t_sensor[state], record.piston_position_m[state]),
         piston_velocity=TimeSeries(t_sensor[state], record.piston_velocity_m_per_s[state]),
         piston_effort=TimeSeries(t_sensor[state], record.piston_force_n[state]),
-        mode='force' if scenario.mode == 'force' else 'position',
+        mode=scenario.mode,
         scenario=scenario.name,
         air_consumption_kg=record.air_consumption_kg,
     )

@@ -574,7 +574,7 @@ def run_rig(
 
     data = read_bag(bag, namespace=namespace)
     data.scenario = sc.name
-    data.mode = 'force' if sc.mode == 'force' else 'position'
+    data.mode = sc.mode
     metrics = compute_metrics(
         data, wall_time_s=run_wall, sim_time_s=sc.duration_s if execution == 'lockstep' else None
     )
