@@ -460,6 +460,21 @@ def test_faults_change_at_run_time_atomically(ros) -> None:  # noqa: ANN001
         (0.005, 'start'),
         (0.007, 'end'),
     ]
+    # an injected fault replaced while active ends there: published and logged like the rest
+    logs = h.capture_rosout()
+    for value in ('[{kind: valve_stuck_closed, target: b}]', ''):
+        (result,) = _remote_set(h, '/plant_simulator', [Parameter('inject_faults', value=value)])
+        assert result.successful, result.reason
+    assert [(e['event'], e['kind']) for e in node.fault_events[2:]] == [
+        ('start', 'valve_stuck_closed'),
+        ('end', 'valve_stuck_closed'),
+    ]
+    for what in ('starts', 'ends'):
+        assert h.spin_until(
+            lambda what=what: any(
+                f'fault valve_stuck_closed b (value 0) {what} at' in log.msg for log in logs
+            )
+        ), [log.msg for log in logs]
 
 
 # ------------------------------------------------------- malformed files: one clear error at start

@@ -398,7 +398,7 @@ class PlantSimulator(Node):
         """
         origin = self._origin_ns
         for k in self._active:  # the faults replaced while active end here
-            self._fault_event((now_ns - origin) / 1e9, 'end', self.faults[k])
+            self._fault_event((now_ns - origin) / 1e9, 'end', self.faults[k], ' (replaced)')
         self.faults = list(faults)
         self._fault_ns = [
             (
@@ -427,8 +427,12 @@ class PlantSimulator(Node):
         self._active = ()
         self._apply_faults(now_ns, force=True)
 
-    def _fault_event(self, t_s: float, event: str, fault: Fault) -> None:
-        """Keep and publish (``fault_events``) that ``fault`` starts or ends at ``t_s`` [s]."""
+    def _fault_event(self, t_s: float, event: str, fault: Fault, why: str = '') -> None:
+        """Keep, publish (``fault_events``) and log that ``fault`` starts or ends at ``t_s``."""
+        target = f' {fault.target}' if fault.target else ''
+        self.get_logger().info(
+            f'fault {fault.kind}{target} (value {fault.value:g}) {event}s at {t_s:.6f} s{why}'
+        )
         record = {
             't_s': t_s,
             'event': event,
@@ -452,13 +456,7 @@ class PlantSimulator(Node):
         if active != self._active:
             t_s = (t_ns - self._origin_ns) / 1e9
             for k in sorted(set(active) ^ set(self._active)):
-                fault = self.faults[k]
-                what = 'starts' if k in active else 'ends'
-                self._fault_event(t_s, 'start' if k in active else 'end', fault)
-                target = f' {fault.target}' if fault.target else ''
-                self.get_logger().info(
-                    f'fault {fault.kind}{target} (value {fault.value:g}) {what} at {t_s:.6f} s'
-                )
+                self._fault_event(t_s, 'start' if k in active else 'end', self.faults[k])
             self._active = active
         plant_active = tuple(k for k in active if self.faults[k].kind in PLANT_FAULTS)
         if plant_active == self._active_plant and not force:
