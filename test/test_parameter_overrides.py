@@ -250,6 +250,27 @@ def test_a_p_that_did_not_take_effect_is_refused_naming_the_form_that_works() ->
     assert set(command_line_overrides(rules, 'reference', '/')) == {'q'}
 
 
+def test_a_node_named_p_for_a_node_in_a_namespace_stops_it_naming_the_plain_form(
+    ros_domain_id: int,
+) -> None:
+    """rcl applies ``-p controller:pid.p:=...`` to ``/controller`` only: under ``-r __ns:=/rig9``
+    it would be ignored, and the node would run with the file's value. It stops instead."""
+    proc = subprocess.run(
+        [sys.executable, '-m', 'pneumatic_rig.nodes.controller', '--ros-args']
+        + ['--params-file', str(LASHIP), '-r', '__ns:=/rig9', '-p', 'controller:pid.p:=500.0'],
+        capture_output=True,
+        text=True,
+        timeout=WAIT_S,
+        stdin=subprocess.DEVNULL,
+        env={**os.environ, 'ROS_DOMAIN_ID': str(ros_domain_id)},
+    )
+    output = proc.stdout + proc.stderr
+    fatal = [line for line in output.splitlines() if 'FATAL' in line]
+    assert proc.returncode == 2 and len(fatal) == 1, output
+    assert '-p controller:pid.p:=500.0 does not reach /rig9/controller' in fatal[0]
+    assert 'plain -p pid.p:=500.0' in fatal[0]
+
+
 @pytest.mark.parametrize('later', ['plain', 'named'])
 def test_of_several_p_for_one_parameter_the_last_wins(later: str) -> None:
     plain, named = ['-p', 'pid.p:=1.0'], ['-p', 'controller:pid.p:=2.0']

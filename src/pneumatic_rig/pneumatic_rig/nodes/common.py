@@ -405,6 +405,21 @@ def override_not_applied(node: Any, chosen: dict[str, ParameterRule]) -> str | N
     return None
 
 
+def named_rule_not_reaching(node: Any, rules: list[ParameterRule]) -> str | None:
+    """One line if a ``-p NAME:param:=value`` names the node by its name while it lives in a
+    namespace: rcl applies such a rule to the node ``/NAME`` only, so it would be ignored."""
+    if node.get_namespace().rstrip('/') == '':
+        return None
+    for rule in rules:
+        if rule.node == node.get_name() and node.has_parameter(rule.name):
+            return (
+                f'{rule.typed()} does not reach {node.get_fully_qualified_name()}: rcl applies '
+                f'it to the node /{rule.node} only; write it as a plain -p {rule.name}:='
+                f'{rule.text} (which wins over every --params-file)'
+            )
+    return None
+
+
 def _build_node(node_class: Any, node_name: str, args: list[str] | None) -> tuple[Any, str | None]:
     """The node, built with the command line's ``-p`` values winning; and the refusal, if a
     ``-p`` still did not take effect (the node is destroyed then).
@@ -425,7 +440,7 @@ def _build_node(node_class: Any, node_name: str, args: list[str] | None) -> tupl
     # the rules for the name the node really has (a remap this did not foresee)
     problem = override_not_applied(
         node, command_line_overrides(rules, node.get_name(), node.get_namespace())
-    )
+    ) or named_rule_not_reaching(node, rules)
     if problem is not None:
         node.destroy_node()
     return node, problem
