@@ -29,6 +29,7 @@ from pneumatic_rig.configuration.rig_file import (
 )
 from pneumatic_rig.configuration.scenario import load_scenario, resolve_scenario
 from pneumatic_rig.runtime.simulation import simulate_scenario
+from pneumatic_rig_model.errors import ConfigError
 
 pytestmark = pytest.mark.xdist_group('identify')
 
@@ -174,3 +175,6 @@ def test_a_key_that_is_no_plant_parameter_is_one_line_naming_it(
     assert 'absent' in err  # the bag is read first: it names the bag
     with pytest.raises(Exception, match='sensors.pressure.noise_std_pa'):
         fit_keys(['plant_simulator.sensors.pressure.noise_std_pa'], SHIPPED, source='laship')
+    # a misspelt key: the closest written one, not "write it there"
+    with pytest.raises(ConfigError, match=r'did you mean friction.static_positive_n\?$'):
+        fit_keys(['plant_simulator.friction.static_positve_n'], SHIPPED, source='laship')

@@ -18,6 +18,7 @@ import pytest
 import yaml
 from pneumatic_rig.cli.main import main
 from pneumatic_rig.configuration.rig_check import setpoint_range
+from pneumatic_rig.configuration.rig_file import resolve_rig_file
 from pneumatic_rig.configuration.scenario import (
     check_setpoints,
     load_scenario,
@@ -226,3 +227,32 @@ def test_a_stray_top_level_key_is_named(
     missing.write_text('{}\n')
     with pytest.raises(ConfigError, match=r'missing.yaml: scenario: missing'):
         load_scenario(str(missing))
+
+
+def test_a_misspelt_name_or_key_is_answered_with_the_closest_known_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A typo is the usual mistake: the one line names what was typed and the closest name."""
+    assert main(['simulate', 'laship_step_10m', '--out', str(tmp_path / 'out')]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith('error: laship_step_10m: no such scenario file or name; did you mean')
+    assert 'did you mean laship_step_10mm?' in line and '<' not in line
+    with pytest.raises(ConfigError, match=r'^lasihp: no such rig file or name; did you mean'):
+        resolve_rig_file('lasihp')
+    with pytest.raises(ConfigError, match=r'did you mean laship\? \(known: ipa, laship in'):
+        resolve_rig_file('lasihp')
+    rig = tmp_path / 'typo.yaml'
+    shipped = Path(__file__).resolve().parents[1] / 'config' / 'laship.yaml'
+    rig.write_text(shipped.read_text().replace('static_positive_n', 'static_positve_n'))
+    scenario = tmp_path / 'scenario.yaml'
+    scenario.write_text(
+        'scenario:\n'
+        f'  rig: {rig}\n'
+        '  duration_s: 1.0\n'
+        '  mode: position\n'
+        '  reference: {kind: step, initial_value: 0.07, final_value: 0.08, step_time_s: 0.5}\n'
+    )
+    with pytest.raises(ConfigError) as caught:
+        load_scenario(str(scenario))
+    assert caught.value.key.endswith('friction.static_positve_n')
+    assert caught.value.reason.endswith('did you mean friction.static_positive_n?')

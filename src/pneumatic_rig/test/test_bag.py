@@ -505,6 +505,13 @@ def test_read_directory_without_bag(tmp_path: Path) -> None:
         read_bag(tmp_path / 'empty')
 
 
+def test_reading_an_output_folder_names_the_bag_inside(tmp_path: Path) -> None:
+    """``simulate --out DIR`` writes the bag to ``DIR/run``: given ``DIR``, the error says so."""
+    write_bag(tmp_path / 'out' / 'run', make_run())
+    with pytest.raises(BagError, match=r'cannot read bag: .*\(the bag is the folder .*out/run\)'):
+        read_bag(tmp_path / 'out')
+
+
 @pytest.mark.parametrize('name', ['junk.mcap', 'junk.db3', 'junk.txt'])
 def test_read_garbage_file(tmp_path: Path, name: str) -> None:
     path = tmp_path / name

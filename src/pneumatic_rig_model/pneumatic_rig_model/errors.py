@@ -13,4 +13,4 @@ class ConfigError(ValueError):
         self.source = source
         self.key = key
         self.reason = message
-        super().__init__(f'{source}: {key}: {message}')
+        super().__init__(f'{source}: {key}: {message}' if key else f'{source}: {message}')

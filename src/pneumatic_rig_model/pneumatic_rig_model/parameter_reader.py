@@ -8,6 +8,7 @@ file and the key.
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Iterable, Mapping
 from typing import Any
@@ -19,6 +20,13 @@ _MISSING = object()
 
 #: the refusal of a key nobody reads (a rig check and the readers say it alike)
 UNKNOWN_KEY = 'unknown key (misspelt, or not a parameter of this rig)'
+
+
+def close_match(name: str, known: Iterable[str]) -> str:
+    """``'; did you mean K?'`` with the known name ``K`` closest to ``name`` (a misspelling),
+    else ``''``."""
+    found = difflib.get_close_matches(name, sorted(known), n=1, cutoff=0.75)
+    return f'; did you mean {found[0]}?' if found else ''
 
 
 class ParameterReader:
@@ -135,7 +143,7 @@ class ParameterReader:
         heads = tuple(prefixes) if prefixes is not None else (self.prefix,)
         for key in sorted(self._params):
             if key.startswith(heads) and key not in self.used:
-                raise ConfigError(self.source, key, UNKNOWN_KEY)
+                raise ConfigError(self.source, key, UNKNOWN_KEY + close_match(key, self.used))
 
 
 def require_float(source: str, key: str, value: Any) -> float:

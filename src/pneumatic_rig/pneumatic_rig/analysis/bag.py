@@ -637,6 +637,9 @@ def read_bag(path: Path, *, namespace: str | None = None) -> RunData:
         reader.open()
     except (ReaderError, OSError, KeyError, ValueError) as exc:
         msg = f'{path}: cannot read bag: {exc}'
+        inside = sorted(p for p in path.glob('*/metadata.yaml')) if path.is_dir() else []
+        if inside and not (path / 'metadata.yaml').exists():  # an output folder, not its bag
+            msg += f' (the bag is the folder {", ".join(str(p.parent) for p in inside)})'
         raise BagError(msg) from None
     try:
         return _read(reader, path, namespace)

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from pneumatic_rig_model.errors import ConfigError
+from pneumatic_rig_model.parameter_reader import close_match
 from pneumatic_rig_model.plant_parameters import PHYSICS_GROUPS, PlantParameters
 from pneumatic_rig_model.replay import (
     CHANNELS,
@@ -408,7 +409,10 @@ def fit_keys(
             )
         if flat not in plant:
             raise ConfigError(
-                source, name, 'not written in the rig file (write it there to fit it)'
+                source,
+                name,
+                'not written in the rig file'
+                + (close_match(flat, plant) or ' (write it there to fit it)'),
             )
         value = plant[flat]
         if index is not None:

@@ -28,7 +28,7 @@ from pneumatic_rig_model.controller import ControllerParameters
 from pneumatic_rig_model.cylinder_geometry import with_datasheet_geometry
 from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.faults import faults_from_arrays
-from pneumatic_rig_model.parameter_reader import UNKNOWN_KEY, ParameterReader
+from pneumatic_rig_model.parameter_reader import UNKNOWN_KEY, ParameterReader, close_match
 from pneumatic_rig_model.plant_parameters import PlantParameters
 from pneumatic_rig_model.reference import reference_from_parameters
 from pneumatic_rig_model.sensors import SensorParameters
@@ -60,7 +60,7 @@ def _check_node_keys(node: str, params: Mapping[str, Any], source: str) -> None:
         if _is_standard(key) or key in allowed:
             continue
         if key.startswith(groups):
-            raise ConfigError(source, key, UNKNOWN_KEY)
+            raise ConfigError(source, key, UNKNOWN_KEY + close_match(key, allowed))
         raise ConfigError(source, f'{node}.{key}', f'unknown key for node {node}')
 
 

@@ -30,6 +30,7 @@ from typing import Any
 
 import yaml
 from pneumatic_rig_model.errors import ConfigError
+from pneumatic_rig_model.parameter_reader import close_match
 
 from pneumatic_rig.configuration.node_parameters import NODE_PARAMETERS, SHARED_PARAMETERS, names
 
@@ -453,7 +454,11 @@ def resolve_rig_file(name_or_path: str) -> Path:
     """``laship`` or ``laship.yaml`` -> the shipped file; an existing path -> itself."""
     found = find_config_file(name_or_path, config_directory())
     if found is None:
+        known = sorted(path.stem for path in config_directory().glob('*.yaml'))
         raise ConfigError(
-            name_or_path, '<file>', f'no such rig file (looked in {config_directory()})'
+            name_or_path,
+            '',
+            f'no such rig file or name{close_match(name_or_path, known)} (known: '
+            f'{", ".join(known)} in {config_directory()}, or a path)',
         )
     return found

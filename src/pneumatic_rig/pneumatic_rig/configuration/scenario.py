@@ -35,7 +35,7 @@ from pneumatic_rig_model.controller import CONTROLLER_MODES
 from pneumatic_rig_model.cylinder_geometry import with_datasheet_geometry
 from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.faults import Fault, faults_from_parameters, faults_to_parameters
-from pneumatic_rig_model.parameter_reader import ParameterReader
+from pneumatic_rig_model.parameter_reader import ParameterReader, close_match
 from pneumatic_rig_model.reference import (
     PROFILE_KINDS,
     MultiSine,
@@ -104,9 +104,12 @@ def resolve_scenario(name_or_path: str) -> Path:
     """A scenario name from ``config/scenarios/`` or a path -> the file."""
     found = find_config_file(name_or_path, scenario_directory())
     if found is None:
-        known = ', '.join(available_scenarios())
+        known = available_scenarios()
         raise ConfigError(
-            name_or_path, '<scenario>', f'no such scenario file or name (known: {known})'
+            name_or_path,
+            '',
+            f'no such scenario file or name{close_match(name_or_path, known)} '
+            f'(known: {", ".join(known)})',
         )
     return found
 
