@@ -89,6 +89,8 @@ def test_every_perturbed_value_is_recovered_within_5_percent_and_3_std(truth_fit
         assert abs(fit['fitted'] - truth) <= 3.0 * fit['std'], key  # never a falsely tight std
     assert data['normalised_residual_rms_after'] < 1.2  # down to the sensor noise
     assert data['normalised_residual_rms_before'] > 50.0
+    report = (truth_fit / 'report.md').read_text()
+    assert 'close to the sensor noise' in report and 'misses something' not in report
 
 
 def test_the_barely_shown_mass_is_recovered_or_flagged_never_falsely_tight(
@@ -153,6 +155,7 @@ def test_a_bag_with_a_leak_fits_worse_and_the_report_shows_where(
     assert worst['rms_pressure_a_pa'] > worst['rms_pressure_b_pa']
     report = report_markdown(result, rig='laship')
     assert f'| {worst["start_s"]:.1f} | {worst["end_s"]:.1f} |' in report
+    assert 'the model misses something the recording holds' in report
 
 
 def test_a_key_that_is_no_plant_parameter_is_one_line_naming_it(

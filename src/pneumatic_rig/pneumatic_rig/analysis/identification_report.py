@@ -25,7 +25,11 @@ from pneumatic_rig.analysis.identification import (
 
 __all__ = ['plot_fit', 'plot_replay', 'replay_table', 'report_markdown', 'fit_table']
 
-_SCALE = {'position': (1e3, 'mm'), 'pressure_a': (1e-5, 'bar'), 'pressure_b': (1e-5, 'bar')}
+_SCALE = {
+    'position': (1e3, 'mm'),
+    'pressure_a': (1e-5, 'bar abs'),
+    'pressure_b': (1e-5, 'bar abs'),
+}
 _PRESSURES = ('pressure_a', 'pressure_b')
 _LABEL = {'position': 'position', 'pressure_a': 'chamber a', 'pressure_b': 'chamber b'}
 
@@ -254,9 +258,13 @@ def report_markdown(
     lines += [
         '',
         f'Normalised RMS (1 = the sensor noise): {ident.normalised_rms_before:.3g} before, '
-        f'{ident.normalised_rms_after:.3g} after. Well above 1 after the fit, the model '
-        'misses something the recording holds (a leak, a parameter not fitted): the windows '
-        'below show where.',
+        f'{ident.normalised_rms_after:.3g} after: '
+        + (
+            'close to the sensor noise, the model explains the recording.'
+            if ident.normalised_rms_after <= 1.5
+            else 'well above 1, so the model misses something the recording holds (a leak, '
+            'a parameter not fitted): the windows below show where.'
+        ),
         '',
         '## Where the residuals are (after the fit, worst 0.5 s windows)',
         '',
