@@ -213,11 +213,6 @@ def apply_plant_faults(
     return p
 
 
-def change_times(faults: Sequence[Fault]) -> list[float]:
-    """Instants at which some fault starts or ends (finite ones), sorted."""
-    return sorted({t for f in faults for t in (f.start_s, f.end_s) if math.isfinite(t)})
-
-
 @njit(cache=True, error_model='numpy')
 def sensor_fault_reading(
     t_s: float,

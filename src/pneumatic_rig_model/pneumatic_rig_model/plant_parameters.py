@@ -16,7 +16,6 @@ from .errors import ConfigError
 from .parameter_reader import ParameterReader
 
 WIRINGS = ('three_way_per_chamber', 'inlet_outlet_chamber_a')
-STUCK_STATES = ('none', 'energised', 'de_energised')
 FLOW_LAWS = ('iso6358', 'orifice')
 #: The groups of keys (prefixes) of the plant's physics: with ``pneumatics.`` and ``initial.``
 #: every key the plant reads.

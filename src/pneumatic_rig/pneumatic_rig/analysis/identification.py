@@ -790,18 +790,6 @@ def identify(
     )
 
 
-def fitted_values(identification: Identification) -> dict[str, float]:
-    """``{key name: fitted value}``."""
-    return {
-        k.name: float(v) for k, v in zip(identification.keys, identification.fitted, strict=True)
-    }
-
-
-def sample_times_on_run_clock(recording: Recording) -> np.ndarray:
-    """The reading times [s] on the run's own clock (for plots beside the run's series)."""
-    return recording.sample_time_s + recording.start_s
-
-
 def write_json(path: Path, data: Mapping[str, Any]) -> None:
     import json
 

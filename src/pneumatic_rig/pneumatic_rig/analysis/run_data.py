@@ -10,7 +10,6 @@ relative to :meth:`RunData.start_time_s`. No rclpy here.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
 from dataclasses import dataclass, field, fields
 from typing import ClassVar
 
@@ -71,19 +70,6 @@ class TimeSeries:
     def empty(cls, *, boolean: bool = False) -> TimeSeries:
         """Return a series without samples (float64, or bool if ``boolean``)."""
         return cls(np.empty(0), np.empty(0, dtype=np.bool_ if boolean else np.float64))
-
-    @classmethod
-    def from_lists(
-        cls,
-        t: Iterable[float],
-        y: Iterable[float | bool],
-        *,
-        boolean: bool = False,
-    ) -> TimeSeries:
-        """Build from Python sequences: times [s] and values (bool if ``boolean``)."""
-        t_arr = np.fromiter(t, dtype=np.float64)
-        y_arr = np.fromiter(y, dtype=np.bool_ if boolean else np.float64)
-        return cls(t_arr, y_arr)
 
     def __len__(self) -> int:
         """Number of samples."""

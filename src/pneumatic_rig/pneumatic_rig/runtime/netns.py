@@ -23,6 +23,7 @@ when the namespaces cannot be made. ``docs/DISTRIBUTED.md`` has the recipe.
 
 from __future__ import annotations
 
+import ipaddress
 import json
 import os
 import shutil
@@ -45,8 +46,8 @@ __all__ = [
 ]
 
 #: TEST-NET-2 (RFC 5737): documentation addresses, never routed anywhere.
-NETWORK = '198.51.100.0/24'
-PREFIX_LENGTH = 24
+NETWORK = ipaddress.ip_network('198.51.100.0/24')
+PREFIX_LENGTH = NETWORK.prefixlen
 #: The environment variables of other DDS configurations that :func:`dds_environment` drops.
 _FOREIGN_DDS_VARIABLES = (
     'FASTRTPS_DEFAULT_PROFILES_FILE',
@@ -99,7 +100,7 @@ class HostPair:
     """
 
     prefix: str
-    addresses: tuple[str, str] = ('198.51.100.1', '198.51.100.2')
+    addresses: tuple[str, str] = (str(NETWORK[1]), str(NETWORK[2]))  # 198.51.100.1 and .2
     hosts: tuple[Host, Host] = field(init=False)
 
     def __post_init__(self) -> None:
