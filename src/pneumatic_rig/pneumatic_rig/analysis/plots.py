@@ -193,22 +193,30 @@ def _scale_to_data(
         )
 
 
+def _draw_reference(
+    ax: Axes, run: RunData, t0: float, t1: float, scale: float, label: str, **style: Any
+) -> None:
+    """The setpoint as a step plot; none open loop (the setpoint is then the command u, which
+    the control panel draws)."""
+    if run.mode != 'open_loop':
+        _line(ax, run.setpoint, t0, scale, end_s=t1, label=label, **style)
+
+
 def _draw_position(ax: Axes, run: RunData, t0: float, t1: float, label: str = '') -> None:
     quantity, scale, unit = _units(run)
     meas = _reported(run)
     prefix = f'{label} ' if label else ''
-    if run.mode != 'open_loop':  # open loop: the setpoint is the command u (control panel)
-        _line(
-            ax,
-            run.setpoint,
-            t0,
-            scale,
-            end_s=t1,
-            color=_COLORS['ref'],
-            linestyle='--',
-            label=f'{prefix}reference',
-            zorder=3,  # over the response, which covers it once settled
-        )
+    _draw_reference(
+        ax,
+        run,
+        t0,
+        t1,
+        scale,
+        f'{prefix}reference',
+        color=_COLORS['ref'],
+        linestyle='--',
+        zorder=3,  # over the response, which covers it once settled
+    )
     name = 'force' if run.mode == 'force' else 'position'
     mean, periods = measured_series(run)
     if periods is None:
@@ -429,16 +437,7 @@ def plot_compare(
 
     def position(ax: Axes) -> None:
         for (run, t0, t1), label, style in zip(runs, labels, styles, strict=True):
-            if run.mode != 'open_loop':  # open loop: the setpoint is u, not a position
-                _line(
-                    ax,
-                    run.setpoint,
-                    t0,
-                    scale,
-                    end_s=t1,
-                    label=f'{label} reference',
-                    **style['ref'],
-                )
+            _draw_reference(ax, run, t0, t1, scale, f'{label} reference', **style['ref'])
         for (run, t0, _), label, style in zip(runs, labels, styles, strict=True):
             _line(ax, measured_series(run)[0], t0, scale, label=label, **style['y'])
         ax.set_ylabel(f'{quantity} [{unit}]')
