@@ -28,16 +28,6 @@ if os.environ.get('ROS_DISTRO') == 'humble':  # Jazzy deprecates it (and warns a
     os.environ.setdefault('ROS_LOCALHOST_ONLY', '1')
 
 
-def pytest_configure(config: pytest.Config) -> None:
-    # rclpy's type-description support imports lark, which imports the deprecated sre_parse
-    config.addinivalue_line(
-        'filterwarnings', "ignore:module 'sre_parse' is deprecated:DeprecationWarning"
-    )
-    config.addinivalue_line(
-        'filterwarnings', "ignore:module 'sre_constants' is deprecated:DeprecationWarning"
-    )
-
-
 @pytest.fixture(scope='session')
 def domain_ids() -> Callable[[], int]:
     """A factory of fresh ROS domain ids, for fixtures wider than one test."""

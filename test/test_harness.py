@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from pneumatic_rig.testing.harness import RigAssertionError
+from rclpy.node import Node
+from std_msgs.msg import Float64
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / 'examples' / 'test_my_controller.py'
@@ -58,6 +60,98 @@ def test_a_wrong_sign_controller_fails_the_assertions_readably(rig_run) -> None:
         RigAssertionError, match=r'tracking error below 2 mm after 0\.5 s: FAILED: \|error\| '
     ):
         run.assert_tracking_error_below(2e-3, after_s=0.5)
+
+
+class SilentController(Node):
+    """A controller whose author got the topic names wrong: it publishes nothing the rig hears."""
+
+    def __init__(self, **kwargs) -> None:  # noqa: ANN003
+        super().__init__('controller', **kwargs)
+        self.create_publisher(Float64, 'valve_a/duty', 10)
+
+
+def test_a_controller_that_never_commands_fails_the_run_and_keeps_its_bag(rig_run) -> None:  # noqa: ANN001
+    with pytest.raises(RigAssertionError) as failure:
+        rig_run('laship_step_10mm', controller=SilentController, duration_s=0.6)
+    text = str(failure.value)
+    assert text.startswith('the controller commanded the valves: no message on valve_a/duty_cycle')
+    assert 'expect_commands=False' in text
+    run = failure.value.run
+    assert run is not None and (run.bag / 'metadata.yaml').is_file()
+    assert (run.out_dir / 'position.png').is_file()  # plots drawn for the failure
+    # a test of a silent controller (the driver's fail-safe) says so
+    quiet = rig_run(
+        'laship_step_10mm', controller=SilentController, duration_s=0.6, expect_commands=False
+    )
+    assert len(quiet.run.duty_a) == 0 and len(quiet.run.gate_a) > 0
+
+
+USER_EXECUTABLE = """
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+
+class MyController(Node):
+    def __init__(self):
+        super().__init__('my_controller')  # not named controller
+        self.kp = self.declare_parameter('kp', 800.0).value
+        self.get_logger().info(f'kp={self.kp}')
+        self.a = self.create_publisher(Float64, 'valve_a/duty_cycle', 10)
+        self.b = self.create_publisher(Float64, 'valve_b/duty_cycle', 10)
+        self.create_subscription(JointState, 'encoder/position', self.on_position, 10)
+        self.create_subscription(Float64, 'setpoint', lambda msg: None, 10)
+
+    def on_position(self, msg):
+        self.a.publish(Float64(data=0.5))
+        self.b.publish(Float64(data=0.5))
+
+
+rclpy.init()
+try:
+    rclpy.spin(MyController())
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass
+"""
+
+
+@pytest.mark.realtime
+def test_an_executable_controller_of_its_own_name_is_given_the_parameters(
+    rig_run,  # noqa: ANN001
+    tmp_path: Path,
+) -> None:
+    script = tmp_path / 'my_controller.py'
+    script.write_text(USER_EXECUTABLE, encoding='utf-8')
+    run = rig_run(
+        'laship_step_10mm',
+        controller=[sys.executable, str(script)],
+        controller_parameters={'kp': 1234.0},
+        duration_s=1.0,
+        startup_timeout_s=60.0,  # generous for a loaded 2-core machine: not a figure
+    )
+    log = (run.out_dir / 'logs' / 'controller.log').read_text()
+    assert 'kp=1234.0' in log, log
+    assert len(run.run.duty_a) > 0
+
+
+def test_the_plugin_works_in_a_session_that_turns_warnings_into_errors(tmp_path: Path) -> None:
+    """A user project with ``-W error``: rclpy's own import of the deprecated sre_parse (through
+    lark) must not fail the first node the harness builds."""
+    (tmp_path / 'test_my_controller.py').write_text(
+        EXAMPLE.read_text(encoding='utf-8'), encoding='utf-8'
+    )
+    env = {k: v for k, v in os.environ.items() if not k.startswith('PYTEST_')}
+    inner = subprocess.run(
+        [sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider', '-W', 'error'],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert inner.returncode == 0, inner.stdout[-3000:] + inner.stderr[-2000:]
 
 
 @pytest.mark.slow

@@ -240,7 +240,7 @@ def run_processes(
     from rclpy.signals import SignalHandlerOptions
     from std_msgs.msg import Header
 
-    from pneumatic_rig.configuration.params_file import write_params_file
+    from pneumatic_rig.configuration.params_file import write_node_params_file, write_params_file
     from pneumatic_rig.nodes.callback_guard import STRICT_ENV
     from pneumatic_rig.nodes.common import fast_now_ns, make_executor, reduce_timer_slack, stamp
     from pneumatic_rig.nodes.qos import latched_qos
@@ -272,10 +272,7 @@ def run_processes(
         with tempfile.TemporaryDirectory(prefix='pneumatic_rig_') as tmp:
             params = write_params_file(
                 Path(tmp) / 'params.yaml',
-                {
-                    n: {**nodes[n], **(waiting if n in START_WAITERS else {})}
-                    for n in (*names, *(('controller',) if executable else ()))
-                },
+                {n: {**nodes[n], **(waiting if n in START_WAITERS else {})} for n in names},
                 namespace=ns,
             )
             listener = Node('pneumatic_rig_recorder', context=context)
@@ -302,7 +299,12 @@ def run_processes(
                 executor.add_node(node)
             children = NodeProcesses(params, namespace=ns, env=env, log_dir=log_dir, names=names)
             if executable:
-                args = [str(a) for a in controller] + ['--ros-args', '--params-file', str(params)]
+                # its own file, keyed /** : whatever its node is named, it gets the controller's
+                # parameters (a node ignores those it does not declare)
+                own = write_node_params_file(
+                    Path(tmp) / 'controller_params.yaml', {'/**': nodes['controller']}
+                )
+                args = [str(a) for a in controller] + ['--ros-args', '--params-file', str(own)]
                 if ns:
                     args += ['-r', f'__ns:={ns}']
                 with (log_dir / 'controller.log').open('wb') as handle:
@@ -394,7 +396,8 @@ def run_processes(
                             raise RigRunError(
                                 f'no message on {", ".join(silent)} {FIRST_COMMAND_S} s after '
                                 f'the start (logs in {log_dir}; on a loaded machine the nodes '
-                                'may find each other late: --in-process runs in sim time)'
+                                'may find each other late: a lockstep run, run --in-process or '
+                                "the harness's execution='lockstep', runs in sim time)"
                             )
                 # what was sent before the end and is still on its way (stamped samples are
                 # kept by their stamp: the recorder's window)

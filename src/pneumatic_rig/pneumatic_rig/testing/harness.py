@@ -42,6 +42,7 @@ import os
 import re
 import shutil
 import time
+import warnings
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -59,7 +60,14 @@ _RUNS_KEY = pytest.StashKey[list]()
 
 
 class RigAssertionError(AssertionError):
-    """A rig check that failed; ``str()`` is the check, what was measured and the run's summary."""
+    """A rig check that failed; ``str()`` is the check, what was measured and the run's summary.
+
+    ``run``: the :class:`RigRun` it failed on (its bag and plots are kept).
+    """
+
+    def __init__(self, message: str, run: RigRun | None = None) -> None:
+        super().__init__(message)
+        self.run = run
 
 
 # --------------------------------------------------------------------------- the result
@@ -192,9 +200,20 @@ class RigRun:
             self.save_plots()
         except Exception as error:  # noqa: BLE001 - a plot problem must not hide the failed check
             detail += f'\n(plots failed: {error})'
-        raise RigAssertionError(f'{check}: {detail}\n{self.summary()}')
+        raise RigAssertionError(f'{check}: {detail}\n{self.summary()}', self)
 
     # -- checks ----------------------------------------------------------------------
+    def require_commands(self) -> RigRun:
+        """The controller published a duty command during the run (either valve)."""
+        if not (len(self.run.duty_a) or len(self.run.duty_b)):
+            self._fail(
+                'the controller commanded the valves',
+                'no message on valve_a/duty_cycle or valve_b/duty_cycle in the whole run: the '
+                'controller published nothing there (its topics are relative names in the '
+                "rig's namespace; expect_commands=False for a test of a silent controller)",
+            )
+        return self
+
     def _error(self) -> Any:
         """``setpoint - measured`` as the metrics take it (force mode: PWM-period means)."""
         from pneumatic_rig.analysis.metrics import measured_series, tracking_error
@@ -466,6 +485,7 @@ def run_rig(
     out_dir: Path,
     domain_id: int | None = None,
     startup_timeout_s: float = 30.0,
+    expect_commands: bool = True,
 ) -> RigRun:
     """Run a scenario against a controller and return the :class:`RigRun` (no pytest needed).
 
@@ -488,6 +508,9 @@ def run_rig(
         namespace: Namespace of the rig (``'/rig1'``).
         out_dir: Directory for the bag (``out_dir/run``) and, on failure, plots.
         domain_id: ROS domain (default ``$ROS_DOMAIN_ID``).
+        expect_commands: Fail (:meth:`RigRun.require_commands`) if the controller published
+            no duty command in the whole run (a wrong topic name, a controller that never
+            runs); ``False`` for a test of a silent controller (the valve driver's fail-safe).
     """
     from pneumatic_rig.analysis.bag import CUSTOM_AIR
     from pneumatic_rig.configuration.params_file import node_parameters
@@ -496,6 +519,7 @@ def run_rig(
     from pneumatic_rig.runtime.graph_runner import bag_custom_data
 
     wall0 = time.perf_counter()
+    _import_type_support_quietly()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     sc = _load(scenario, out_dir)
@@ -578,7 +602,7 @@ def run_rig(
     metrics = compute_metrics(
         data, wall_time_s=run_wall, sim_time_s=sc.duration_s if execution == 'lockstep' else None
     )
-    return RigRun(
+    result = RigRun(
         controller=_describe(controller),
         execution=execution,
         domain_id=domain_id,
@@ -589,6 +613,16 @@ def run_rig(
         setup_time_s=setup,
         stats=stats,
     )
+    return result.require_commands() if expect_commands else result
+
+
+def _import_type_support_quietly() -> None:
+    """rclpy's message type support imports lark, which imports Python's deprecated
+    ``sre_parse``: imported here once with that DeprecationWarning ignored, so that a session
+    run with ``-W error`` does not fail in the first node it builds."""
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', DeprecationWarning)
+        import rosidl_parser.parser  # noqa: F401
 
 
 def _arrays(data: Any, t0: float) -> dict[str, Any]:
@@ -634,6 +668,12 @@ def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line(
         'markers', 'rig(scenario, **options): the run of the `rig` fixture (rig_run arguments)'
     )
+    # rclpy's type-description support imports lark, which imports the deprecated sre_parse: a
+    # project with filterwarnings = error would fail in every node it builds
+    for module in ('sre_parse', 'sre_constants'):
+        config.addinivalue_line(
+            'filterwarnings', f"ignore:module '{module}' is deprecated:DeprecationWarning"
+        )
 
 
 @pytest.fixture
@@ -669,7 +709,12 @@ def rig_run(
             unique = f'{label}-{k}'
         names.add(unique)
         options.setdefault('domain_id', rig_domain_id)
-        result = run_rig(scenario, out_dir=tmp_path / 'rig' / unique, **options)
+        try:
+            result = run_rig(scenario, out_dir=tmp_path / 'rig' / unique, **options)
+        except RigAssertionError as failure:  # the run's own check: its bag and plots kept
+            if failure.run is not None:
+                runs.append(failure.run)
+            raise
         runs.append(result)
         return result
 
