@@ -45,7 +45,11 @@ def test_forces_at_supply_by_hand() -> None:
     laship = figures('laship')
     assert laship['force_positive'] == pytest.approx((7.0e5 - P0) * 1.15e-2, rel=1e-12)
     ipa = figures('ipa')
-    assert ipa['force_positive'] == pytest.approx(0.6e6 * 1.2566e-3, rel=1e-3)  # 754 N
+    # IPA's wiring holds chamber b at the supply: +x pushes against it, -x has it alone
+    assert ipa['force_positive'] == pytest.approx(0.6e6 * (1.2566e-3 - 1.0556e-3), rel=1e-3)
+    assert ipa['force_negative'] == pytest.approx(0.6e6 * 1.0556e-3, rel=1e-3)  # 633 N
+    # 50 N of static friction against the 121 N extend force: warned
+    assert any('static friction is 41%' in w for w in ipa.warnings)
 
 
 def test_natural_frequency_by_hand_laship() -> None:

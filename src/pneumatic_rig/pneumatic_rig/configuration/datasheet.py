@@ -5,7 +5,8 @@ The figures (:func:`rig_figures`), each with the rule it comes from:
 
 * areas and dead volumes (from the datasheet keys: :mod:`pneumatic_rig_model.cylinder_geometry`);
 * the force at supply in +x and -x: ``(p_s - p_0) A_a`` and ``(p_s - p_0) A_b`` (the other
-  chamber exhausted);
+  chamber exhausted); with chamber b held at the supply (``inlet_outlet_chamber_a``) +x
+  pushes against it: ``(p_s - p_0)(A_a - A_b)``;
 * the largest speed the valves allow: the smaller of (1) the choked supply flow into the
   driving chamber at the pressure the load and the sliding friction need,
   ``v = R T q / (p A)`` (``dp/dt = 0`` in the chamber equation), and (2) the choked exhaust
@@ -174,10 +175,17 @@ def rig_figures(nodes: Mapping[str, Mapping[str, Any]], *, source: str) -> RigFi
     out.add('swept_volume_a', c.piston_area_a_m2 * c.stroke_m, 'm^3', 1e6, 'cm^3', 'A_a L')
     out.add('swept_volume_b', c.piston_area_b_m2 * c.stroke_m, 'm^3', 1e6, 'cm^3', 'A_b L')
     out.add('supply_gauge', gauge, 'Pa', 1e-5, 'bar g', 'p_s - p_0')
-    force_pos = gauge * c.piston_area_a_m2
     force_neg = gauge * c.piston_area_b_m2
-    out.add('force_positive', force_pos, 'N', 1.0, 'N', '+x: (p_s - p_0) A_a, b exhausted')
-    out.add('force_negative', force_neg, 'N', 1.0, 'N', '-x: (p_s - p_0) A_b, a exhausted')
+    if plant.wiring == 'inlet_outlet_chamber_a':  # chamber b always at the supply
+        force_pos = gauge * (c.piston_area_a_m2 - c.piston_area_b_m2)
+        out.add(
+            'force_positive', force_pos, 'N', 1.0, 'N', '+x: (p_s - p_0)(A_a - A_b), b at supply'
+        )
+        out.add('force_negative', force_neg, 'N', 1.0, 'N', '-x: (p_s - p_0) A_b, a exhausted')
+    else:
+        force_pos = gauge * c.piston_area_a_m2
+        out.add('force_positive', force_pos, 'N', 1.0, 'N', '+x: (p_s - p_0) A_a, b exhausted')
+        out.add('force_negative', force_neg, 'N', 1.0, 'N', '-x: (p_s - p_0) A_b, a exhausted')
     fr = plant.friction
     speed_pos, speed_neg = largest_speeds(plant)
     out.add(
