@@ -76,6 +76,28 @@ def test_rig_new_refuses_an_existing_file_and_bad_values(tmp_path: Path) -> None
     assert bad.returncode == 2 and '--supply-gauge' in bad.stderr
 
 
+@pytest.mark.parametrize(
+    ('option', 'value', 'hint'),
+    [
+        ('--bore', '25', 'a 25 mm bore is 0.025'),  # mm for m
+        ('--stroke', '200', 'a 25 mm bore is 0.025'),
+        ('--supply-gauge', '6', '6 bar is 6.0e5'),  # bar for Pa
+        ('--mass', '500000', '500 g is 0.5'),  # g for kg (500 kg is a plausible load)
+    ],
+)
+def test_rig_new_refuses_a_value_in_the_wrong_unit_naming_the_si_one(
+    tmp_path: Path, option: str, value: str, hint: str
+) -> None:
+    """A datasheet value given in mm, bar or g lands far outside any cylinder: refused at once
+    (it ran a resting-command search on a 25 m bore for minutes, and wrote it)."""
+    arguments = list(NEW)
+    arguments[arguments.index(option) + 1] = value
+    done = cli('rig', 'new', str(tmp_path / 'wrong.yaml'), *arguments)
+    (line,) = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and line.startswith(f'error: <command line>: {option}: ')
+    assert hint in line and not (tmp_path / 'wrong.yaml').exists()
+
+
 def test_rig_new_help_lists_units() -> None:
     done = cli('rig', 'new', '--help')
     for option in ('--bore', '--rod', '--stroke', '--mass', '--supply-gauge', '--tube-length'):
