@@ -317,6 +317,11 @@ def test_a_cut_mcap_keeps_every_complete_message_and_recovers(
     assert (
         cut.partial_chunk_messages > 0
     )  # rosbags' chunks are uncompressed: the cut one is read too
+    # the metrics, plots and replay read it as an unfinished recording, saying how to recover
+    from pneumatic_rig.analysis.bag import BagError, read_bag
+
+    with pytest.raises(BagError, match=r'unfinished recording.*pneumatic-rig record --recover'):
+        read_bag(tmp_path / 'cut')
     report = recover_bag(tmp_path / 'cut')
     assert report.message_count == len(cut.messages)
     with Reader(tmp_path / 'cut') as reader, Reader(tmp_path / 'full') as original:

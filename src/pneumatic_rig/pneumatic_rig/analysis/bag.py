@@ -40,6 +40,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
 from pneumatic_rig.analysis import topics as tp
+from pneumatic_rig.analysis.bag_recovery import describe_unfinished, is_unfinished
 from pneumatic_rig.analysis.run_data import MODES, SIGNAL_TOPICS, RunData, TimeSeries
 
 if TYPE_CHECKING:
@@ -638,7 +639,9 @@ def read_bag(path: Path, *, namespace: str | None = None) -> RunData:
     except (ReaderError, OSError, KeyError, ValueError) as exc:
         msg = f'{path}: cannot read bag: {exc}'
         inside = sorted(p for p in path.glob('*/metadata.yaml')) if path.is_dir() else []
-        if inside and not (path / 'metadata.yaml').exists():  # an output folder, not its bag
+        if is_unfinished(path):  # a recording killed before it closed
+            msg = describe_unfinished(path)
+        elif inside and not (path / 'metadata.yaml').exists():  # an output folder, not its bag
             msg += f' (the bag is the folder {", ".join(str(p.parent) for p in inside)})'
         raise BagError(msg) from None
     try:
