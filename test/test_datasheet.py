@@ -114,6 +114,17 @@ def test_ipa_natural_period_is_the_plants_own_oscillation() -> None:
     assert period == pytest.approx(f['natural_period'], rel=0.02)
 
 
+def test_a_pwm_period_above_an_eighth_of_the_natural_period_is_noted() -> None:
+    """The example's 9 ms on its 13.7 Hz (1 kg) is 0.12 natural periods: no note. A quarter of
+    the mass doubles f_n: 9 ms is then 0.25 of the period, past the 1/8 the tuning aims at."""
+    nodes = load_rig_file(EXAMPLE)
+    assert not rig_figures(nodes, source='example').warnings
+    light = dict(nodes['plant_simulator'], **{'load.moving_mass_kg': 0.26})
+    f = rig_figures(dict(nodes, plant_simulator=light), source='light')
+    assert 0.125 < f['pwm_per_natural_period'] <= 0.25
+    assert [w for w in f.warnings if 'an eighth of the natural period' in w]
+
+
 def test_largest_speed_by_hand_laship() -> None:
     # meter-out: the choked flow out of chamber b through flow-control valve b's path
     # 1-2 (2.74e-9 m^3/(s Pa)): v = R T C rho0 / A (the pressure cancels)

@@ -61,6 +61,11 @@ __all__ = [
 #: Warn where the PWM period exceeds this share of the natural period (the mass no longer
 #: filters the PWM pulses: the piston follows each one).
 PWM_SHARE_OF_NATURAL_PERIOD = 0.25
+#: The share the starting tuning aims at (rule 1: 1 / (8 f_n)); between the two a note. Measured
+#: with the rule's gains on a 32 mm bore, 0.8 kg cylinder (27.5 Hz, the period held at the
+#: 5 ms floor, 0.14 natural periods): a +20 mm step hunts 0.16-0.19 mm peak to peak at rest;
+#: at 4 ms (0.11) or with 1.2 kg (22.4 Hz, 0.11) it settles.
+PWM_SHARE_AIMED_AT = 0.125
 #: Warn where the static friction exceeds this share of the force at supply.
 FRICTION_SHARE = 0.20
 
@@ -261,6 +266,13 @@ def rig_figures(nodes: Mapping[str, Mapping[str, Any]], *, source: str) -> RigFi
             f'PWM period {period * 1e3:.1f} ms is longer than a quarter of the natural period '
             f'({0.25e3 / fn:.1f} ms): the piston follows the single pulses (a PWM ripple, '
             'possibly a limit cycle) unless friction or a flow-control valve damps it'
+        )
+    elif period * fn > PWM_SHARE_AIMED_AT:
+        out.warnings.append(
+            f'PWM period {period * 1e3:.1f} ms is longer than an eighth of the natural period '
+            f'({PWM_SHARE_AIMED_AT * 1e3 / fn:.1f} ms): the pulses may keep a light piston '
+            'slipping at rest (a stick-slip cycle of some 0.1 mm); a shorter period if the '
+            'valves switch fast enough, or more moving mass'
         )
     if share > FRICTION_SHARE:
         out.warnings.append(
