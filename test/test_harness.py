@@ -43,6 +43,7 @@ def test_a_wrong_sign_controller_fails_the_assertions_readably(rig_run) -> None:
         reference={'step_time_s': 0.3, 'final_value': 0.075},
     )
     assert run.controller.endswith('MyPositionController') and run.execution == 'lockstep'
+    assert repr(run).startswith("RigRun('laship_step_10mm', controller=") and '\n' not in repr(run)
     assert run.time.shape == run.position.shape == run.pressure_a.shape == run.gate_b.shape
     assert run.gate_b.dtype == bool and np.isfinite(run.control_effort[-1])
     with pytest.raises(RigAssertionError) as failure:

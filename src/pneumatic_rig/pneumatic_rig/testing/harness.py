@@ -73,7 +73,7 @@ class RigAssertionError(AssertionError):
 # --------------------------------------------------------------------------- the result
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False)
 class RigRun:
     """One run of the rig: arrays on the position sensor's sample times, metrics, bag.
 
@@ -107,6 +107,13 @@ class RigRun:
         self.t0 = 0.0 if self.execution == 'lockstep' else self.run.start_time_s()
         self.arrays = _arrays(self.run, self.t0)
 
+    def __repr__(self) -> str:
+        """One line (pytest prints it in a failure's traceback; the arrays would fill pages)."""
+        return (
+            f'RigRun({self.scenario!r}, controller={self.controller!r}, '
+            f'execution={self.execution!r}, {self.sim_time_s:g} s, bag={str(self.bag)!r})'
+        )
+
     @property
     def scenario(self) -> str:
         """The scenario's name."""
@@ -114,7 +121,7 @@ class RigRun:
 
     @property
     def mode(self) -> str:
-        """``'position'`` or ``'force'``."""
+        """``'position'``, ``'force'`` or ``'open_loop'``."""
         return self.run.mode
 
     @property
