@@ -61,6 +61,13 @@ def test_a_wrong_sign_controller_fails_the_assertions_readably(rig_run) -> None:
         RigAssertionError, match=r'tracking error below 2 mm after 0\.5 s: FAILED: \|error\| '
     ):
         run.assert_tracking_error_below(2e-3, after_s=0.5)
+    # a bound no chamber keeps: each chamber's extreme, named as its min (or max)
+    low_a, low_b = float(np.min(run.run.pressure_a.y)), float(np.min(run.run.pressure_b.y))
+    with pytest.raises(RigAssertionError) as failure:
+        run.assert_pressures_within(min_pa=max(low_a, low_b) + 1.0)
+    first = str(failure.value).splitlines()[0]
+    assert f'chamber a min {low_a / 1e5:.3f} bar at ' in first
+    assert f'chamber b min {low_b / 1e5:.3f} bar at ' in first
 
 
 class SilentController(Node):

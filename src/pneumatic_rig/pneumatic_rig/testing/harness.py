@@ -382,16 +382,15 @@ class RigRun:
                 problems.append(f'chamber {chamber}: no pressure published')
                 continue
             y = series.y.astype(float)
-            if min_pa is not None and y.min() < min_pa:
-                k = int(np.argmin(y))
-                problems.append(
-                    f'chamber {chamber}: {y[k] / 1e5:.3f} bar at {series.t[k] - self.t0:.3f} s'
-                )
-            if max_pa is not None and y.max() > max_pa:
-                k = int(np.argmax(y))
-                problems.append(
-                    f'chamber {chamber}: {y[k] / 1e5:.3f} bar at {series.t[k] - self.t0:.3f} s'
-                )
+            for bound, k, below in (
+                (min_pa, int(np.argmin(y)), True),
+                (max_pa, int(np.argmax(y)), False),
+            ):
+                if bound is not None and (y[k] < bound if below else y[k] > bound):
+                    problems.append(
+                        f'chamber {chamber} {"min" if below else "max"} {y[k] / 1e5:.3f} bar '
+                        f'at {series.t[k] - self.t0:.3f} s'
+                    )
         if problems:
             self._fail(check, 'FAILED: ' + '; '.join(problems))
         return self
