@@ -88,6 +88,9 @@ def check_file(path: Path) -> None:
 
 def test_the_shipped_config_directory_is_found() -> None:
     assert (config_directory() / 'laship.yaml').is_file()
+    # the workspace's config/, not the package's link to it: the path error messages and
+    # `identify`'s outputs show
+    assert config_directory() == CONFIG
 
 
 @pytest.mark.parametrize('path', RIG_FILES, ids=lambda p: p.name)

@@ -81,7 +81,9 @@ def config_directory() -> Path:
         pass
     for candidate in candidates:
         if (candidate / 'laship.yaml').is_file():
-            return candidate
+            # the real folder (a source checkout's package links to the workspace's config/):
+            # the path the messages show is then the one the user knows
+            return candidate.resolve()
     return candidates[-1]
 
 
