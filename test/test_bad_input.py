@@ -621,3 +621,25 @@ def test_a_sensor_filter_above_the_nyquist_frequency_is_one_fatal_line(
     )  # 100 Hz filters, 75 Hz Nyquist
     proc = _start('plant_simulator', path, ros_domain_id)
     _one_fatal_line(proc, 'sensors', 'Nyquist', 'publish_rate_hz = 150.0')
+
+
+def test_a_failed_run_is_one_error_line_and_exit_1(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """`pneumatic-rig run` turns a failed run of the processes into one line, exit status 1."""
+    from pneumatic_rig.cli import main, run
+    from pneumatic_rig.runtime import processes
+
+    def failing(*args, **kwargs) -> None:  # noqa: ANN002, ANN003
+        raise processes.RigRunError(
+            'controller exited with code 1 (log: /tmp/logs/controller.log)\n'
+            'Traceback (most recent call last):\n  ...'
+        )
+
+    monkeypatch.setattr(run, 'run_to', failing)
+    assert main.main(['run', 'laship_step_10mm', '--out', str(tmp_path)]) == 1
+    lines = capsys.readouterr().err.strip().splitlines()
+    # the first line only: what failed and where its log is (the log's tail stays in the log)
+    assert lines == [
+        'error: the run failed: controller exited with code 1 (log: /tmp/logs/controller.log)'
+    ]

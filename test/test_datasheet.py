@@ -125,6 +125,17 @@ def test_a_pwm_period_above_an_eighth_of_the_natural_period_is_noted() -> None:
     assert [w for w in f.warnings if 'an eighth of the natural period' in w]
 
 
+def test_a_rig_that_cannot_extend_against_chamber_b_at_the_supply_is_warned() -> None:
+    """A through-rod cylinder (A_a = A_b) with IPA's wiring: chamber b at the supply cancels
+    chamber a at the supply, the +x force is 0: warned, no division by it."""
+    nodes = load_rig_file(config_directory() / 'ipa.yaml')
+    area = nodes['plant_simulator']['cylinder.piston_area_a_m2']
+    through = dict(nodes['plant_simulator'], **{'cylinder.piston_area_b_m2': area})
+    f = rig_figures(dict(nodes, plant_simulator=through), source='through-rod ipa')
+    assert f['force_positive'] == 0.0
+    assert any('cannot extend' in w for w in f.warnings)
+
+
 def test_largest_speed_by_hand_laship() -> None:
     # meter-out: the choked flow out of chamber b through flow-control valve b's path
     # 1-2 (2.74e-9 m^3/(s Pa)): v = R T C rho0 / A (the pressure cancels)

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from pneumatic_rig.testing.harness import RigAssertionError
 from rclpy.node import Node
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,6 +93,45 @@ def test_a_controller_that_never_commands_fails_the_run_and_keeps_its_bag(rig_ru
         'laship_step_10mm', controller=SilentController, duration_s=0.6, expect_commands=False
     )
     assert len(quiet.run.duty_a) == 0 and len(quiet.run.gate_a) > 0
+
+
+def test_an_open_loop_run_refuses_the_tracking_checks(rig_run) -> None:  # noqa: ANN001
+    """Open loop the setpoint is the command u: no tracking error to check (not u - x)."""
+    run = rig_run('ipa_open_loop_multisine', duration_s=0.5)
+    assert run.mode == 'open_loop' and len(run.run.duty_a) > 0
+    for check in (
+        lambda: run.assert_settles(within_s=0.1, tolerance=1.0),
+        lambda: run.assert_tracking_error_below(1.0, after_s=0.1),
+        lambda: run.assert_overshoot_below(100.0),
+        lambda: run.assert_steady_state_error_below(1.0),
+    ):
+        with pytest.raises(RigAssertionError, match='NOT CHECKED: an open-loop run'):
+            check()
+    run.assert_pressures_within(min_pa=0.5e5, max_pa=7.5e5)  # the rest still applies
+
+
+class QuietController(Node):
+    """Publishers on the rig's duty topics, never a command: the fail-safe's test subject."""
+
+    def __init__(self, **kwargs) -> None:  # noqa: ANN003
+        super().__init__('controller', **kwargs)
+        self.create_publisher(Float64, 'valve_a/duty_cycle', 10)
+        self.create_publisher(Float64, 'valve_b/duty_cycle', 10)
+        self.create_subscription(Float64, 'setpoint', lambda msg: None, 10)
+        self.create_subscription(JointState, 'encoder/position', lambda msg: None, 10)
+
+
+@pytest.mark.realtime
+def test_a_silent_controller_runs_to_its_end_in_processes_when_expected(rig_run) -> None:  # noqa: ANN001
+    run = rig_run(
+        'laship_step_10mm',
+        controller=QuietController,
+        execution='processes',
+        duration_s=2.5,  # past the 2 s within which a run waits for a command
+        expect_commands=False,
+        startup_timeout_s=60.0,  # generous for a loaded 2-core machine: not a figure
+    )
+    assert len(run.run.duty_a) == 0 and run.time.size > 0
 
 
 USER_EXECUTABLE = """

@@ -160,20 +160,3 @@ def test_a_controller_that_exits_fails_the_run_naming_it_and_its_log(
     assert str(tmp_path / 'logs' / 'controller.log') in str(e.value)
     assert len(started) == 1 and len(started[0].procs) == 3
     assert all(proc.poll() is not None for proc in started[0].procs.values())
-
-
-def test_a_failed_run_is_one_error_line_and_exit_1(
-    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
-) -> None:
-    """`pneumatic-rig run` turns a failed run of the processes into one line, exit status 1."""
-    from pneumatic_rig.cli import main, run
-
-    def failing(*args, **kwargs) -> None:  # noqa: ANN002, ANN003
-        raise processes.RigRunError('no message on /valve_a/duty_cycle 2.0 s after the start')
-
-    monkeypatch.setattr(run, 'run_to', failing)
-    assert main.main(['run', 'laship_step_10mm', '--out', str(tmp_path)]) == 1
-    lines = capsys.readouterr().err.strip().splitlines()
-    assert lines == [
-        'error: the run failed: no message on /valve_a/duty_cycle 2.0 s after the start'
-    ]

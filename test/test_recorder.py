@@ -24,6 +24,7 @@ import pytest
 from pneumatic_rig.analysis import topics as tp
 from pneumatic_rig.analysis.bag_recovery import (
     RecoveryError,
+    describe_unfinished,
     is_unfinished,
     recover_bag,
     scan_mcap,
@@ -341,6 +342,11 @@ def test_a_sqlite3_bag_without_metadata_gets_it_back(tmp_path: Path) -> None:
     shutil.copy(tmp_path / 'db' / 'metadata.yaml', tmp_path / 'original.yaml')
     (tmp_path / 'db' / 'metadata.yaml').unlink()
     assert is_unfinished(tmp_path / 'db')
+    # a storage file already named rosbag2's way (ros2 bag record's <name>_0): no rename asked
+    (tmp_path / 'db' / 'db.db3').rename(tmp_path / 'db' / 'db_0.db3')
+    hint = describe_unfinished(tmp_path / 'db')
+    assert f'ROS 2: ros2 bag reindex {tmp_path / "db"})' in hint and 'rename' not in hint
+    (tmp_path / 'db' / 'db_0.db3').rename(tmp_path / 'db' / 'db.db3')
     report = recover_bag(tmp_path / 'db')
     assert report.storage == 'sqlite3' and report.message_count > 0
     back = read_bag(tmp_path / 'db')

@@ -505,6 +505,14 @@ def test_read_directory_without_bag(tmp_path: Path) -> None:
         read_bag(tmp_path / 'empty')
 
 
+def test_a_recording_killed_before_its_first_flush_is_one_bag_error(tmp_path: Path) -> None:
+    """An empty storage file and no metadata.yaml (a recorder killed at once): a BagError."""
+    (tmp_path / 'run').mkdir()
+    (tmp_path / 'run' / 'run.mcap').write_bytes(b'')
+    with pytest.raises(BagError, match=r'run: cannot read bag: .*an unfinished recording'):
+        read_bag(tmp_path / 'run')
+
+
 def test_reading_an_output_folder_names_the_bag_inside(tmp_path: Path) -> None:
     """``simulate --out DIR`` writes the bag to ``DIR/run``: given ``DIR``, the error says so."""
     write_bag(tmp_path / 'out' / 'run', make_run())

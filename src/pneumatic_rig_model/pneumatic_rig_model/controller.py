@@ -13,14 +13,10 @@ from dataclasses import dataclass
 from typing import Any
 
 from .duty_cycle import DUTY_CYCLE_LAWS, DutyCycleLaw, duty_cycle_law
+from .modes import MODES
 from .parameter_reader import ParameterReader
 from .pid import Pid, PidGains
 
-#: Controlled variables of :class:`RigController`.
-MODES = ('position', 'force')
-#: Modes of the rig's controller node: :data:`MODES`, or ``open_loop`` (u = the setpoint
-#: through the duty-cycle law, no PID: :class:`ControllerParameters` read as ``position``).
-CONTROLLER_MODES = (*MODES, 'open_loop')
 #: When the controller node samples: on the sensor reading (``sensor``) or on a timer.
 SAMPLE_TRIGGERS = ('sensor', 'timer')
 

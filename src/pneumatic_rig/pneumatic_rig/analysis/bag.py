@@ -40,7 +40,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
 from pneumatic_rig.analysis import topics as tp
-from pneumatic_rig.analysis.bag_recovery import describe_unfinished, is_unfinished
+from pneumatic_rig.analysis.bag_recovery import RecoveryError, describe_unfinished, is_unfinished
 from pneumatic_rig.analysis.run_data import MODES, SIGNAL_TOPICS, RunData, TimeSeries
 
 if TYPE_CHECKING:
@@ -640,7 +640,10 @@ def read_bag(path: Path, *, namespace: str | None = None) -> RunData:
         msg = f'{path}: cannot read bag: {exc}'
         inside = sorted(p for p in path.glob('*/metadata.yaml')) if path.is_dir() else []
         if is_unfinished(path):  # a recording killed before it closed
-            msg = describe_unfinished(path)
+            try:
+                msg = describe_unfinished(path)
+            except RecoveryError as error:  # not even that: say why, with the plain message
+                msg += f' (an unfinished recording: {error})'
         elif inside and not (path / 'metadata.yaml').exists():  # an output folder, not its bag
             msg += f' (the bag is the folder {", ".join(str(p.parent) for p in inside)})'
         raise BagError(msg) from None

@@ -24,6 +24,7 @@ it), which :func:`recover_bag` then says, with what is readable.
 from __future__ import annotations
 
 import errno
+import re
 import shutil
 import sqlite3
 import struct
@@ -557,9 +558,12 @@ def describe_unfinished(bag: Path) -> str:
             f'(no metadata.yaml; sqlite3 keeps what was committed): {readable(bag)}'
         )
     # rosbag2's reindexer finds only storage files named <anything>_<number>.<extension>
-    rosbag2_name = f'{storage_file.stem}_0{storage_file.suffix}'
+    if re.fullmatch(r'.+_\d+', storage_file.stem):  # so named (ros2 bag record's own)
+        reindex = f'ros2 bag reindex {bag}'
+    else:
+        rosbag2_name = f'{storage_file.stem}_0{storage_file.suffix}'
+        reindex = f'rename {storage_file.name} to {rosbag2_name}, then ros2 bag reindex {bag}'
     return (
         text + f'. Recover it with: pneumatic-rig record --recover {bag}   '
-        f'(or into a new directory: --out DIR; ROS 2: rename {storage_file.name} to '
-        f'{rosbag2_name}, then ros2 bag reindex {bag})'
+        f'(or into a new directory: --out DIR; ROS 2: {reindex})'
     )

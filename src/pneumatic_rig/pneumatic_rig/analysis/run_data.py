@@ -15,7 +15,7 @@ from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from pneumatic_rig_model.controller import CONTROLLER_MODES
+from pneumatic_rig_model.modes import CONTROLLER_MODES
 
 __all__ = ['MODES', 'SIGNAL_TOPICS', 'RunData', 'TimeSeries']
 
@@ -114,7 +114,8 @@ class RunData:
     """One run: every signal of the rig topic table, any of them possibly empty.
 
     Attributes:
-        setpoint: Reference, position [m] or force [N] (``mode``).
+        setpoint: Reference, position [m] or force [N], or open loop the command u [-]
+            (``mode``).
         control_effort: Controller output u in [-1, 1].
         duty_a, duty_b: PWM duty cycles in [0, 1].
         gate_a, gate_b: Solenoid energised (bool ``y``).
@@ -124,7 +125,7 @@ class RunData:
         piston_position, piston_velocity, piston_effort: Ground truth from
             ``piston/state``: [m], [m/s], net pneumatic force [N]; empty for a
             real rig's bag.
-        mode: ``'position'`` or ``'force'``.
+        mode: ``'position'``, ``'force'`` or ``'open_loop'`` (:data:`MODES`).
         scenario: Scenario name ('' if unknown).
         air_consumption_kg: Air mass drawn from the supply [kg] if known (the
             plant knows it; a real rig's bag does not).

@@ -59,8 +59,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, BagError, OSError) as error:
         print(f'error: {error}', file=sys.stderr)
         return EXIT_CONFIG
-    except RigRunError as error:
-        print(f'error: the run failed: {error}', file=sys.stderr)
+    except RigRunError as error:  # the first line: what and where the logs are
+        print(f'error: the run failed: {str(error).splitlines()[0]}', file=sys.stderr)
         return EXIT_RUN
     except KeyboardInterrupt:
         print('interrupted', file=sys.stderr)

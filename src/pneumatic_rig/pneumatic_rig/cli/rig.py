@@ -16,27 +16,6 @@ DESCRIPTION = (
 )
 
 
-#: ``rig new`` datasheet values outside these [SI] are refused. The cylinders modelled run
-#: from ISO 6432 minis (8 mm bore) to ISO 15552's 320 mm, with strokes up to a few metres and
-#: industrial supplies up to 16 bar; the margins are wide, so that only a value in the wrong
-#: unit (25 for a 25 mm bore, 6 for 6 bar) lands outside. The lower bound 0 where 0 means none.
-DATASHEET_RANGES: dict[str, tuple[float, float, str]] = {
-    '--bore': (0.002, 0.5, 'm'),
-    '--rod': (0.0, 0.5, 'm'),
-    '--stroke': (0.001, 6.0, 'm'),
-    '--mass': (0.001, 1.0e4, 'kg'),
-    '--supply-gauge': (1.0e4, 2.0e6, 'Pa'),
-    '--second-rod': (0.0, 0.5, 'm'),
-    '--tube-inner-diameter': (0.0005, 0.05, 'm'),
-    '--tube-length': (0.0, 50.0, 'm'),
-}
-UNIT_HINTS = {
-    'm': 'metres: a 25 mm bore is 0.025',
-    'kg': 'kilograms: 500 g is 0.5',
-    'Pa': 'pascals, gauge: 6 bar is 6.0e5',
-}
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest='rig_command', required=True, metavar='SUBCOMMAND')
     new = sub.add_parser(
@@ -153,24 +132,6 @@ def main(args: argparse.Namespace) -> int:
         check_rig(nodes, source=str(path))
         print(format_figures(rig_figures(nodes, source=str(path)), f'{path}:'))
         return 0
-    for option, value in (
-        ('--bore', args.bore),
-        ('--rod', args.rod),
-        ('--stroke', args.stroke),
-        ('--mass', args.mass),
-        ('--supply-gauge', args.supply_gauge),
-        ('--second-rod', args.second_rod),
-        ('--tube-inner-diameter', args.tube_inner_diameter),
-        ('--tube-length', args.tube_length),
-    ):
-        low, high, unit = DATASHEET_RANGES[option]
-        if not low <= value <= high:  # a value in mm, bar or g lands far outside
-            raise ConfigError(
-                '<command line>',
-                option,
-                f'{value:g} {unit} is outside {low:g}..{high:g} {unit}, the range of the '
-                f'cylinders this models; the values are SI ({UNIT_HINTS[unit]})',
-            )
     if args.out.exists() and not args.force:
         raise ConfigError(str(args.out), '', 'exists; give --force to overwrite it')
     sheet = Datasheet(

@@ -180,17 +180,17 @@ def rig_figures(nodes: Mapping[str, Mapping[str, Any]], *, source: str) -> RigFi
     out.add('swept_volume_a', c.piston_area_a_m2 * c.stroke_m, 'm^3', 1e6, 'cm^3', 'A_a L')
     out.add('swept_volume_b', c.piston_area_b_m2 * c.stroke_m, 'm^3', 1e6, 'cm^3', 'A_b L')
     out.add('supply_gauge', gauge, 'Pa', 1e-5, 'bar g', 'p_s - p_0')
-    force_neg = gauge * c.piston_area_b_m2
-    if plant.wiring == 'inlet_outlet_chamber_a':  # chamber b always at the supply
+    inlet_outlet = plant.wiring == 'inlet_outlet_chamber_a'  # chamber b always at the supply
+    if inlet_outlet:
         force_pos = gauge * (c.piston_area_a_m2 - c.piston_area_b_m2)
         out.add(
             'force_positive', force_pos, 'N', 1.0, 'N', '+x: (p_s - p_0)(A_a - A_b), b at supply'
         )
-        out.add('force_negative', force_neg, 'N', 1.0, 'N', '-x: (p_s - p_0) A_b, a exhausted')
     else:
         force_pos = gauge * c.piston_area_a_m2
         out.add('force_positive', force_pos, 'N', 1.0, 'N', '+x: (p_s - p_0) A_a, b exhausted')
-        out.add('force_negative', force_neg, 'N', 1.0, 'N', '-x: (p_s - p_0) A_b, a exhausted')
+    force_neg = gauge * c.piston_area_b_m2
+    out.add('force_negative', force_neg, 'N', 1.0, 'N', '-x: (p_s - p_0) A_b, a exhausted')
     fr = plant.friction
     speed_pos, speed_neg = largest_speeds(plant)
     out.add(
@@ -225,14 +225,21 @@ def rig_figures(nodes: Mapping[str, Mapping[str, Any]], *, source: str) -> RigFi
     vb = c.dead_volume_b_m3 + c.piston_area_b_m2 * (c.stroke_m - mid)
     ka = n * pa * c.piston_area_a_m2**2 / va
     out.add('stiffness_a', ka, 'N/m', 1e-3, 'N/mm', 'n p_a A_a^2 / V_a at mid-stroke, at rest')
-    if plant.wiring == 'inlet_outlet_chamber_a':
+    if inlet_outlet:
         kb = 0.0  # the regulator holds chamber b's pressure whatever its volume: no spring
         out.add('stiffness_b', kb, 'N/m', 1e-3, 'N/mm', 'chamber b held at the supply: no spring')
     else:
         kb = n * pb * c.piston_area_b_m2**2 / vb
         out.add('stiffness_b', kb, 'N/m', 1e-3, 'N/mm', 'n p_b A_b^2 / V_b at mid-stroke, at rest')
     stiffness = ka + kb
-    out.add('stiffness', stiffness, 'N/m', 1e-3, 'N/mm', 'both chambers together')
+    out.add(
+        'stiffness',
+        stiffness,
+        'N/m',
+        1e-3,
+        'N/mm',
+        'chamber a alone (b at supply)' if inlet_outlet else 'both chambers together',
+    )
     fn = math.sqrt(stiffness / plant.moving_mass_kg) / (2.0 * math.pi)
     out.add('natural_frequency', fn, 'Hz', 1.0, 'Hz', 'sqrt(k / M) / (2 pi)')
     out.add('natural_period', 1.0 / fn, 's', 1e3, 'ms', '1 / f_n')
@@ -251,7 +258,11 @@ def rig_figures(nodes: Mapping[str, Mapping[str, Any]], *, source: str) -> RigFi
     out.add('pwm_period', period, 's', 1e3, 'ms', 'pwm.period_s')
     out.add('pwm_per_natural_period', period * fn, '-', 1.0, '-', 'T_pwm f_n')
     out.add('pwm_per_filling_time', period / tau, '-', 1.0, '-', 'T_pwm / tau')
-    share = max(fr.static_positive_n / force_pos, fr.static_negative_n / force_neg)
+    # (a force at supply of zero or less: the rig cannot move that way, warned below)
+    share = max(
+        fr.static_positive_n / force_pos if force_pos > 0.0 else 0.0,
+        fr.static_negative_n / force_neg,
+    )
     out.add(
         'static_friction_share',
         share,
@@ -274,6 +285,11 @@ def rig_figures(nodes: Mapping[str, Mapping[str, Any]], *, source: str) -> RigFi
             'slipping at rest (a stick-slip cycle of some 0.1 mm); a shorter period if the '
             'valves switch fast enough, or more moving mass'
         )
+    if force_pos <= 0.0:
+        out.warnings.append(
+            f'the force at supply in +x is {force_pos:.0f} N: chamber b held at the supply '
+            'pushes at least as hard as chamber a can (A_b >= A_a), so the piston cannot extend'
+        )
     if share > FRICTION_SHARE:
         out.warnings.append(
             f'static friction is {share:.0%} of the force at supply (more than 20 %): '
@@ -288,7 +304,9 @@ def rig_figures(nodes: Mapping[str, Mapping[str, Any]], *, source: str) -> RigFi
                 f'dead volume of chamber {chamber} ({dead * 1e6:.1f} cm^3) is larger than its '
                 f'swept volume ({swept * 1e6:.1f} cm^3): a long tube or a wrong unit?'
             )
-    if plant.external_force_n and abs(plant.external_force_n) > 0.5 * min(force_pos, force_neg):
+    if plant.external_force_n and abs(plant.external_force_n) > 0.5 * max(
+        0.0, min(force_pos, force_neg)
+    ):
         out.warnings.append(
             'the external force is more than half the force at supply: little is left to '
             'accelerate and hold'
@@ -375,7 +393,7 @@ VELOCITY_GAIN_SHARE = 1.0 / 8.0
 def starting_pwm_period(natural_frequency_hz: float, like_pwm_period_s: float) -> float:
     """Rule 1 of :func:`starting_tuning`: ``min(T_like, 1 / (8 f_n))`` rounded down to
     1 ms, at least 5 ms."""
-    period = min(like_pwm_period_s, 0.125 / natural_frequency_hz)
+    period = min(like_pwm_period_s, PWM_SHARE_AIMED_AT / natural_frequency_hz)
     return max(5.0e-3, math.floor(period * 1e3 + 1e-9) / 1e3)
 
 
@@ -420,7 +438,8 @@ def starting_tuning(
     reasons = {
         'period': (
             f'derived: min(like-rig {like_pwm_period_s * 1e3:.0f} ms, 1 / (8 f_n) = '
-            f'{0.125e3 / natural_frequency_hz:.1f} ms) rounded down to 1 ms, >= 5 ms'
+            f'{PWM_SHARE_AIMED_AT * 1e3 / natural_frequency_hz:.1f} ms) rounded down to 1 ms, '
+            '>= 5 ms'
         ),
         'p': (
             f'derived: K_v / v_max, K_v = omega_n / 8 = {velocity_gain:.3g} 1/s (below '
@@ -513,7 +532,8 @@ def starting_tuning_inlet_outlet(
     reasons = {
         'period': (
             f'derived: min(like-rig {like_pwm_period_s * 1e3:.0f} ms, 1 / (8 f_a) = '
-            f'{0.125e3 / f_a:.1f} ms) rounded down to 1 ms, >= 5 ms; f_a = {f_a:.1f} Hz, '
+            f'{PWM_SHARE_AIMED_AT * 1e3 / f_a:.1f} ms) rounded down to 1 ms, >= 5 ms; '
+            f'f_a = {f_a:.1f} Hz, '
             'chamber a alone (b is held at the supply)'
         ),
         'p': (
@@ -760,8 +780,46 @@ def _scaled(value: float, factor: float) -> float:
     return float(f'{value * factor:.3g}')
 
 
+#: ``rig new`` datasheet values outside these [SI] are refused: field -> (command-line option,
+#: lowest, highest, unit). The cylinders modelled run from ISO 6432 minis (8 mm bore) to ISO
+#: 15552's 320 mm, with strokes up to a few metres and industrial supplies up to 16 bar; the
+#: margins are wide, so that only a value in the wrong unit (25 for a 25 mm bore, 6 for
+#: 6 bar) lands outside. The lowest is 0 where 0 means none.
+DATASHEET_RANGES: dict[str, tuple[str, float, float, str]] = {
+    'bore_m': ('--bore', 0.002, 0.5, 'm'),
+    'rod_diameter_m': ('--rod', 0.0, 0.5, 'm'),
+    'stroke_m': ('--stroke', 0.001, 6.0, 'm'),
+    'moving_mass_kg': ('--mass', 0.001, 1.0e4, 'kg'),
+    'supply_gauge_pa': ('--supply-gauge', 1.0e4, 2.0e6, 'Pa'),
+    'second_rod_diameter_m': ('--second-rod', 0.0, 0.5, 'm'),
+    'tube_inner_diameter_m': ('--tube-inner-diameter', 0.0005, 0.05, 'm'),
+    'tube_length_m': ('--tube-length', 0.0, 50.0, 'm'),
+}
+_UNIT_HINTS = {
+    'm': 'metres: a 25 mm bore is 0.025',
+    'kg': 'kilograms: 500 g is 0.5',
+    'Pa': 'pascals, gauge: 6 bar is 6.0e5',
+}
+
+
+def check_datasheet_values(sheet: Datasheet) -> None:
+    """Refuse a value of ``sheet`` outside :data:`DATASHEET_RANGES`, naming its option and
+    the SI unit (a value typed in mm, bar or g)."""
+    for name, (option, low, high, unit) in DATASHEET_RANGES.items():
+        value = getattr(sheet, name)
+        if not low <= value <= high:
+            raise ConfigError(
+                '<command line>',
+                option,
+                f'{value:g} {unit} is outside {low:g}..{high:g} {unit}, the range of the '
+                f'cylinders this models; the values are SI ({_UNIT_HINTS[unit]})',
+            )
+
+
 def new_rig_text(sheet: Datasheet) -> str:
-    """A complete, commented rig file for the cylinder of ``sheet``, like ``sheet.like``."""
+    """A complete, commented rig file for the cylinder of ``sheet``, like ``sheet.like``
+    (values checked first: :func:`check_datasheet_values`)."""
+    check_datasheet_values(sheet)
     if sheet.like not in LIKE_RIGS:
         raise ConfigError('--like', 'like', f'expected one of {", ".join(LIKE_RIGS)}')
     like = LIKE_RIGS[sheet.like]

@@ -26,10 +26,11 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from pneumatic_rig_model.controller import CONTROLLER_MODES, SAMPLE_TRIGGERS
+from pneumatic_rig_model.controller import SAMPLE_TRIGGERS
 from pneumatic_rig_model.cylinder_geometry import ROD_SIDES
 from pneumatic_rig_model.duty_cycle import DUTY_CYCLE_LAWS
 from pneumatic_rig_model.faults import PLANT_FAULTS, SENSOR_FAULTS
+from pneumatic_rig_model.modes import CONTROLLER_MODES
 from pneumatic_rig_model.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_SOURCES
 from pneumatic_rig_model.plant_parameters import FLOW_LAWS, WIRINGS
 from pneumatic_rig_model.reference import PROFILE_KINDS

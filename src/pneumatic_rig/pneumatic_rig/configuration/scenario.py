@@ -31,10 +31,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pneumatic_rig_model.controller import CONTROLLER_MODES
 from pneumatic_rig_model.cylinder_geometry import with_datasheet_geometry
 from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.faults import Fault, faults_from_parameters, faults_to_parameters
+from pneumatic_rig_model.modes import CONTROLLER_MODES
 from pneumatic_rig_model.parameter_reader import ParameterReader, close_match
 from pneumatic_rig_model.reference import (
     PROFILE_KINDS,

@@ -141,7 +141,8 @@ class NodeProcesses:
             code = proc.poll()
             if code is not None:
                 tail = self.logs[name].read_text(errors='replace')[-2000:]
-                raise RigRunError(f'{name} exited with code {code}:\n{tail}')
+                log = self.logs[name]
+                raise RigRunError(f'{name} exited with code {code} (log: {log})\n{tail}')
 
     def stop(self, timeout_s: float = 30.0) -> dict[str, int | None]:
         """SIGINT every child, wait; SIGTERM the stragglers, wait; SIGKILL what is left."""
@@ -213,15 +214,18 @@ def run_processes(
     progress: bool = False,
     label: str = 'run',
     startup_timeout_s: float = 60.0,
+    expect_commands: bool = True,
 ) -> ProcessRun:
     """Run the rig's nodes as processes for ``duration_s`` [s] of wall clock, recorded in ``bag``.
 
     ``nodes``: the flat parameters of the four nodes. ``controller``: None (ours, as a
     process), an executable as an argument list (started as ``ros2 run`` would start it,
-    with the rig's params file and namespace), or an rclpy node factory (called with
-    ``context``, ``namespace``, ``parameter_overrides``; it runs in this process beside the
-    recorder). ``strict``: a callback error in one of our nodes ends its process, so the
-    run fails with its traceback (:mod:`pneumatic_rig.nodes.callback_guard`).
+    with a params file of its own keyed ``/**`` and the rig's namespace), or an rclpy node
+    factory (called with ``context``, ``namespace``, ``parameter_overrides``; it runs in this
+    process beside the recorder). ``expect_commands``: the run fails if no duty command arrived
+    :data:`FIRST_COMMAND_S` after the start (``False``: a silent controller's test waits
+    for the setpoint only). ``strict``: a callback error in one of our nodes ends its process,
+    so the run fails with its traceback (:mod:`pneumatic_rig.nodes.callback_guard`).
 
     The run starts as an operator starts an experiment on a powered rig: every node is
     started with ``wait_for_start`` (the plant holds its initial state, the reference
@@ -351,10 +355,10 @@ def run_processes(
                 # 0.42 s after its publication once: after the lead, the plant began late): the
                 # recorder's own readers and the start's writer count what has matched
                 missing += [
-                    f'{topic} (the recorder matched {matched} of {pubs} publishers)'
+                    f'{topic} (the recorder matched {writers} of {pubs} publishers)'
                     for topic, pubs, _ in endpoints
                     if topic in recorder.topics
-                    and (matched := recorder.topics[topic].subscription.get_publisher_count())
+                    and (writers := recorder.topics[topic].subscription.get_publisher_count())
                     < pubs
                 ]
                 matched = start_publisher.get_subscription_count()
@@ -382,7 +386,11 @@ def run_processes(
             start_publisher.publish(message)
             result.setup_s = time.perf_counter() - start
             spin_until(lambda: now_ns() >= t0_ns, time.monotonic() + 10.0, lambda: 'no start')
-            first = [tp.resolve(t, ns) for t in ('setpoint', 'valve_a/duty_cycle')]
+            # the first messages a run waits for (a silent controller's test: the setpoint only)
+            first = [
+                tp.resolve(t, ns)
+                for t in ('setpoint', 'valve_a/duty_cycle')[: 2 if expect_commands else 1]
+            ]
             t_run = time.monotonic()
             with progress_bar(duration_s, label, enabled=progress) as bar:
                 while (t_ns := now_ns()) < end_ns:

@@ -221,6 +221,15 @@ class RigRun:
             )
         return self
 
+    def _closed_loop(self, check: str) -> None:
+        """Fail ``check`` for an open-loop run: its setpoint is the command u, not a target."""
+        if self.mode == 'open_loop':
+            self._fail(
+                check,
+                'NOT CHECKED: an open-loop run (its setpoint is the command u, not a position '
+                'to reach): no tracking error; check run.position against what you expect',
+            )
+
     def _error(self) -> Any:
         """``setpoint - measured`` as the metrics take it (force mode: PWM-period means)."""
         from pneumatic_rig.analysis.metrics import measured_series, tracking_error
@@ -266,8 +275,9 @@ class RigRun:
         from pneumatic_rig.analysis.metrics import constant_segments
 
         scale, unit = self._units()
-        error = self._error()
         check = f'settles within {within_s:g} s to within {tolerance * scale:g} {unit}'
+        self._closed_loop(check)
+        error = self._error()
         if not len(error):
             self._fail(check, 'no setpoint or no measured position in the run')
         segments = constant_segments(self.run.setpoint, float(error.t[-1]))
@@ -316,6 +326,7 @@ class RigRun:
         """Overshoot of the first setpoint step below ``percent`` [%]."""
         value = self.metrics.get('overshoot_percent')
         check = f'overshoot below {percent:g} %'
+        self._closed_loop(check)
         if value is None:
             self._fail(check, 'the setpoint has no step')
         if value >= percent:
@@ -406,6 +417,7 @@ class RigRun:
         key = 'steady_state_error_' + ('n' if self.mode == 'force' else 'm')
         value = self.metrics.get(key)
         check = f'steady-state error below {limit * scale:g} {unit}'
+        self._closed_loop(check)
         if value is None:
             error = self._error()
             did = self._what_it_did(error, limit) if len(error) else 'no error samples'
@@ -421,9 +433,10 @@ class RigRun:
     def assert_tracking_error_below(self, max_abs: float, *, after_s: float = 1.0) -> RigRun:
         """|setpoint - measured| below ``max_abs`` from ``after_s`` [s] after the start on."""
         scale, unit = self._units()
+        check = f'tracking error below {max_abs * scale:g} {unit} after {after_s:g} s'
+        self._closed_loop(check)
         error = self._error()
         late = error.t >= self.t0 + after_s
-        check = f'tracking error below {max_abs * scale:g} {unit} after {after_s:g} s'
         if not np.any(late):
             self._fail(check, 'no error samples after that time')
         e, t = np.abs(error.y[late]), error.t[late]
@@ -597,6 +610,7 @@ def run_rig(
             strict=True,  # a callback error in one of our nodes fails the run
             label=sc.name,
             startup_timeout_s=startup_timeout_s,
+            expect_commands=expect_commands,
         )
         setup, run_wall = timing.setup_s, timing.run_s
     from pneumatic_rig.analysis.bag import read_bag

@@ -1,0 +1,8 @@
+"""The control modes, in a module of their own (no numba): the ROS-free tools read them too."""
+
+#: Controlled variables of :class:`~pneumatic_rig_model.controller.RigController`: the setpoint
+#: is a position [m] or a force [N].
+MODES = ('position', 'force')
+#: Modes of the rig's controller node: :data:`MODES`, or ``open_loop`` (u [-] = the setpoint
+#: through the duty-cycle law, no PID).
+CONTROLLER_MODES = (*MODES, 'open_loop')
