@@ -4,10 +4,12 @@ The bag: ``simulate laship_identification`` (15 s, sensor noise on) from a rig w
 truth (static friction +30 %, both meter-out conductances -20 %, dead volume a +50 %); the fit
 starts from the shipped rig and fits those four values (``identify``'s code path, no plots).
 
-Batch evaluation: the candidates of one forward-difference Jacobian are replayed in one
-kernel call (``Replay.states``, ``replay_many``: the plant's ``advance_sampled`` per candidate,
-spread over the cores by numba's ``prange``). Compared, per candidate, with one candidate at
-a time two ways:
+Batch evaluation: N candidate parameter sets are replayed in one kernel call
+(``Replay.states``: from ``BLOCK_LANES`` = 16 candidates of a LASHIP-like rig on, blocks of 16
+on the vector units, ``plant_block.replay_blocks``, the blocks spread over the cores; fewer,
+the plant's ``advance_sampled`` per candidate over the cores, ``replay_many``). Default 32
+candidates: one block per core. Compared, per candidate, with one candidate at a time two
+ways:
 
 * ``compiled``: the same compiled replay, one candidate per call (what a fit without batches
   would do with this project's kernel);
@@ -18,7 +20,7 @@ Targets: the fit under 60 s on this machine; batch >= 10x faster per candidate t
 time. Prints figures, asserts nothing. Wall-clock figures depend on the machine's load (the
 number of numba threads is printed).
 
-    .venv/bin/python bench/bench_identify.py [--candidates 8] [--json out.json]
+    .venv/bin/python bench/bench_identify.py [--candidates 32] [--json out.json]
 """
 
 from __future__ import annotations
@@ -86,7 +88,7 @@ def python_driven(replay: object, parameters: PlantParameters) -> float:
 
 def main() -> None:
     parser = bench_parser(__doc__, 160)
-    parser.add_argument('--candidates', type=int, default=8)
+    parser.add_argument('--candidates', type=int, default=32)
     args = parser.parse_args()
     shipped = load_rig_file(RIG)['plant_simulator']
     with tempfile.TemporaryDirectory() as directory:
@@ -96,7 +98,8 @@ def main() -> None:
     base = PlantParameters.from_parameters(shipped, source=str(RIG))
     n = args.candidates
     candidates = [dataclasses.replace(base, moving_mass_kg=2.0 + 0.1 * k) for k in range(n)]
-    replay.states(candidates[:2])  # compile / load the numba cache
+    replay.states(candidates[:2])  # compile / load the numba cache, both kernels
+    replay.states(candidates)
     python_driven(replay, base)
 
     def best(f: object, repeats: int = 3) -> float:

@@ -22,12 +22,13 @@ from pneumatic_rig.analysis.identification import (
 )
 from pneumatic_rig.analysis.run_data import RunData, TimeSeries
 from pneumatic_rig.cli.main import main
-from pneumatic_rig.configuration.rig_file import load_rig_file, resolve_rig_file
+from pneumatic_rig.configuration.rig_file import config_directory, load_rig_file, resolve_rig_file
 from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.runtime.simulation import simulate_scenario
 from pneumatic_rig_model.plant import Plant, advance_sampled
+from pneumatic_rig_model.plant_block import BLOCK_LANES, block_supported
 from pneumatic_rig_model.plant_parameters import PlantParameters
-from pneumatic_rig_model.replay import GateSchedule
+from pneumatic_rig_model.replay import GateSchedule, Replay
 
 pytestmark = pytest.mark.xdist_group('replay')
 
@@ -105,6 +106,22 @@ def test_a_real_rig_bag_without_ground_truth_and_on_epoch_time_replays_alike(
     )
 
 
+def _alone(replay: Replay, p: PlantParameters) -> np.ndarray:
+    """The sampled states of candidate ``p`` replayed alone by the scalar plant kernel."""
+    out = np.zeros((len(replay.sample_time_s), 5))
+    advance_sampled(
+        replay.initial_state(p),
+        Plant(p).packed_parameters,
+        replay.schedule.end_s,
+        replay.schedule.gate_a,
+        replay.schedule.gate_b,
+        replay.sample_time_s,
+        p.integration_step_s,
+        out,
+    )
+    return out
+
+
 def test_the_batch_kernel_gives_each_candidate_what_the_plant_alone_gives(
     laship_run: RunData, laship_plant: dict
 ) -> None:
@@ -119,21 +136,36 @@ def test_the_batch_kernel_gives_each_candidate_what_the_plant_alone_gives(
     ]
     batch = replay.states(candidates)
     for k, p in enumerate(candidates):
-        plant = Plant(p)
-        state = replay.initial_state(p)
-        out = np.zeros((len(recording.sample_time_s), 5))
-        advance_sampled(
-            state,
-            plant.packed_parameters,
-            replay.schedule.end_s,
-            replay.schedule.gate_a,
-            replay.schedule.gate_b,
-            replay.sample_time_s,
-            p.integration_step_s,
-            out,
-        )
-        assert np.array_equal(batch[k], out)
+        assert np.array_equal(batch[k], _alone(replay, p))
     assert not np.array_equal(batch[0], batch[1])
+
+
+def test_blocks_on_the_vector_units_give_each_candidate_what_the_plant_alone_gives(
+    laship_run: RunData, laship_plant: dict
+) -> None:
+    """17 candidates: a block of 16 and one filled up with copies, masses and loads far apart
+    (their pistons stick, slip and stop at different instants: the lanes disagree on the
+    branches), each bit for bit the scalar kernel's replay."""
+    recording = recording_from_run(laship_run, name='run', plant=laship_plant, source='laship')
+    from pneumatic_rig.analysis.identification import _replay_for
+
+    replay = _replay_for(recording, laship_plant, 'laship')
+    base = PlantParameters.from_parameters(laship_plant, source='laship')
+    candidates = [
+        dataclasses.replace(base, moving_mass_kg=1.0 + 0.25 * k, external_force_n=15.0 * (k - 8))
+        for k in range(BLOCK_LANES + 1)
+    ]
+    assert block_supported(np.stack([Plant(p).packed_parameters for p in candidates]))
+    batch = replay.states(candidates)
+    for k, p in enumerate(candidates):
+        assert np.array_equal(batch[k], _alone(replay, p)), k
+    assert len({batch[k].tobytes() for k in range(len(candidates))}) == len(candidates)
+    # a configuration the blocks do not cover (IPA: orifice law, inlet/outlet valves) is not
+    # taken for one
+    ipa = PlantParameters.from_parameters(
+        load_rig_file(config_directory() / 'ipa.yaml')['plant_simulator'], source='ipa'
+    )
+    assert not block_supported(np.stack([Plant(ipa).packed_parameters]))
 
 
 def test_gate_schedule_holds_off_before_the_first_message_and_merges_repeats() -> None:

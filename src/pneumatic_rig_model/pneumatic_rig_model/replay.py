@@ -10,7 +10,10 @@ readings the sensors would have given: the calibration loop of docs/CALIBRATION.
 * :func:`replay_many`: the compiled kernel; candidate ``i`` (a row of ``states`` /
   ``parameters``) is integrated through the schedule by the plant's own
   :func:`~pneumatic_rig_model.plant.advance_sampled`, the candidates spread over the cores
-  (``prange``). The plant kernel is used as it is: nothing here changes or slows it.
+  (``prange``). The plant kernel is used as it is: nothing here changes or slows it. From
+  :data:`~pneumatic_rig_model.plant_block.BLOCK_LANES` candidates of a configuration it
+  covers on, :mod:`~pneumatic_rig_model.plant_block` integrates them in blocks on the vector
+  units instead, bit for bit the same results.
 * :class:`Replay`: the schedule, the reading times, the initial state and the sensor models;
   :meth:`Replay.readings` gives the noise-free readings of N parameter sets, ``(N, n, 3)``.
 
@@ -45,6 +48,7 @@ from .plant import (
     advance_sampled,
     pack_parameters,
 )
+from .plant_block import BLOCK_LANES, block_supported, replay_blocks
 from .plant_parameters import PlantParameters
 from .sensors import SensorParameters
 
@@ -245,6 +249,8 @@ class Replay:
             raise ValueError(f'candidates need one integration_step_s, got {sorted(steps)}')
         states = np.stack([self.initial_state(p) for p in candidates])
         packed = np.stack([pack_parameters(p) for p in candidates])
+        if len(candidates) >= BLOCK_LANES and block_supported(packed):
+            return self._states_in_blocks(states, packed, steps.pop())
         out = np.zeros((len(candidates), len(self.sample_time_s), 5))
         replay_many(
             states,
@@ -257,6 +263,34 @@ class Replay:
             out,
         )
         return out
+
+    def _states_in_blocks(
+        self, states: np.ndarray, packed: np.ndarray, step_s: float
+    ) -> np.ndarray:
+        """:meth:`states` by :func:`~pneumatic_rig_model.plant_block.replay_blocks`: the
+        candidates in blocks of ``BLOCK_LANES`` (the last one filled up with copies of the
+        last candidate), bit for bit the scalar kernel's results."""
+        n = states.shape[0]
+        blocks = -(-n // BLOCK_LANES)
+        fill = blocks * BLOCK_LANES - n
+
+        def soa(rows: np.ndarray) -> np.ndarray:
+            rows = np.concatenate([rows, np.repeat(rows[-1:], fill, axis=0)])
+            by_block = rows.reshape(blocks, BLOCK_LANES, rows.shape[1]).transpose(0, 2, 1)
+            return np.ascontiguousarray(by_block.reshape(blocks, -1))
+
+        out = np.zeros((blocks, BLOCK_LANES, len(self.sample_time_s), 5))
+        replay_blocks(
+            soa(states),
+            soa(packed),
+            self.schedule.end_s,
+            self.schedule.gate_a,
+            self.schedule.gate_b,
+            self.sample_time_s,
+            step_s,
+            out,
+        )
+        return out.reshape(blocks * BLOCK_LANES, len(self.sample_time_s), 5)[:n]
 
     def readings(self, candidates: Sequence[PlantParameters]) -> np.ndarray:
         """Noise-free readings ``(N, n, 3)`` (:data:`CHANNELS`: m, Pa, Pa) of N candidates."""
