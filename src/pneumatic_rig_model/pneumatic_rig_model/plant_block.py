@@ -35,7 +35,7 @@ __all__ = ['BLOCK_LANES', 'block_supported', 'replay_blocks']
 #: Candidates per block. LLVM's cost model leaves a loop of 8 lanes scalar; 16 vectorise
 #: (16 and 32 measured alike: 11.7 ns per candidate-step against the scalar 50 ns).
 BLOCK_LANES = 16
-L = BLOCK_LANES
+L = BLOCK_LANES  # short for the row stride in the index arithmetic below (a compile-time constant)
 
 
 def block_supported(parameters: np.ndarray) -> bool:
