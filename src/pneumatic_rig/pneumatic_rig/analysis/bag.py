@@ -638,14 +638,15 @@ def read_bag(path: Path, *, namespace: str | None = None) -> RunData:
         reader.open()
     except (ReaderError, OSError, KeyError, ValueError) as exc:
         msg = f'{path}: cannot read bag: {exc}'
-        inside = sorted(p for p in path.glob('*/metadata.yaml')) if path.is_dir() else []
         if is_unfinished(path):  # a recording killed before it closed
             try:
                 msg = describe_unfinished(path)
             except RecoveryError as error:  # not even that: say why, with the plain message
                 msg += f' (an unfinished recording: {error})'
-        elif inside and not (path / 'metadata.yaml').exists():  # an output folder, not its bag
-            msg += f' (the bag is the folder {", ".join(str(p.parent) for p in inside)})'
+        elif path.is_dir() and not (path / 'metadata.yaml').exists():
+            inside = sorted(path.glob('*/metadata.yaml'))  # an output folder, not its bag
+            if inside:
+                msg += f' (the bag is the folder {", ".join(str(p.parent) for p in inside)})'
         raise BagError(msg) from None
     try:
         return _read(reader, path, namespace)
