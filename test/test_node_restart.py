@@ -5,6 +5,9 @@
   tracks a step the reference made while the controller was dead);
 * plant killed and restarted: it publishes from its initial state and the loop closes again.
 
+A node whose middleware shutdown hangs (seen in rcl's node destruction after a peer was
+killed, on a loaded machine) ends after ``SHUTDOWN_GRACE_S`` with its stacks and exit status 1.
+
 A probe node in this process listens to the gates, ``valve_b/duty_cycle``, ``setpoint`` and
 ``piston/state``. Only the processes the test started are ended, by PID
 (:class:`NodeProcesses`); the ones running at the end must exit with 0 on SIGINT.
@@ -16,6 +19,8 @@ bench/bench_realtime_latency.py (``failsafe``).
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -87,8 +92,29 @@ class Probe:
         end = time.monotonic() + timeout_s
         while not condition():
             children.check_alive(skip=skip)
-            assert time.monotonic() < end, f'{what} within {timeout_s} s'
+            assert time.monotonic() < end, (
+                f'{what} within {timeout_s} s\n{self.rig_state(children)}'
+            )
             self.h.spin_for(0.05)
+
+    def rig_state(self, children: NodeProcesses) -> str:
+        """What a failed wait saw: the loop topics' endpoints as this process's graph knows
+        them, how much the probe heard, and the end of every node's log (a restarted node the
+        middleware never connected shows up here: its endpoints discovered, nothing heard)."""
+        lines = [
+            f'probe heard: {len(self.duty)} duty, {len(self.states)} states, '
+            f'{len(self.setpoints)} setpoints'
+        ]
+        node = self.h.probe
+        for topic in ('setpoint', 'encoder/position', 'valve_b/duty_cycle', 'valve_b/gate'):
+            publishers = [i.node_name for i in node.get_publishers_info_by_topic(topic)]
+            readers = [i.node_name for i in node.get_subscriptions_info_by_topic(topic)]
+            lines.append(f'{topic}: publishers {publishers}, subscriptions {readers}')
+        for name, log in children.logs.items():
+            tail = log.read_text(errors='replace').splitlines()[-4:] if log.exists() else []
+            lines.append(f'{name} (exit code {children.procs[name].poll()}):')
+            lines.extend(f'  {line[:200]}' for line in tail)
+        return '\n'.join(lines)
 
     def position_since(self, t: float) -> np.ndarray:
         return np.array([x for ts, x in self.states if ts >= t])
@@ -158,7 +184,12 @@ def _failsafe_logged_since(log: Path, offset: int) -> bool:
 def _stopped_cleanly(children: NodeProcesses) -> None:
     """SIGINT to every node still running: each exits with 0 (waited for generously)."""
     codes = children.stop(timeout_s=30.0)
-    assert codes == dict.fromkeys(children.procs, 0), codes
+    tails = {
+        name: log.read_text(errors='replace').splitlines()[-3:]
+        for name, log in children.logs.items()
+        if codes[name] != 0
+    }
+    assert codes == dict.fromkeys(children.procs, 0), (codes, tails)
 
 
 def _ended(children: NodeProcesses) -> None:
@@ -267,3 +298,19 @@ def test_plant_restarted_publishes_from_its_initial_state_and_the_loop_closes_ag
         _stopped_cleanly(children)
     finally:
         _ended(children)
+
+
+def test_a_shutdown_that_hangs_in_the_middleware_ends_the_process_with_its_stacks_and_1() -> None:
+    """The hang: a C call that holds the interpreter's lock (``ctypes.PyDLL`` keeps it), as a
+    call into rcl does, inside the node's shutdown block."""
+    program = (
+        'import ctypes\n'
+        'from pneumatic_rig.nodes.common import shutdown_deadline\n'
+        'with shutdown_deadline(0.5):\n'
+        '    ctypes.PyDLL(None).sleep(600)\n'
+    )
+    done = subprocess.run(
+        [sys.executable, '-c', program], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 1, done
+    assert 'Timeout' in done.stderr and 'line 4 in <module>' in done.stderr, done.stderr

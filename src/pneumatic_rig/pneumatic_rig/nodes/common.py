@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import faulthandler
 import math
 import os
 import signal
@@ -30,6 +31,7 @@ from .node_statistics import (
 )
 
 __all__ = [
+    'SHUTDOWN_GRACE_S',
     'ParameterRule',
     'StartupInterrupted',
     'command_line_overrides',
@@ -45,6 +47,7 @@ __all__ = [
     'reduce_timer_slack',
     'reset_service',
     'run_node',
+    'shutdown_deadline',
     'spin_node',
     'spin_nodes',
     'stamp',
@@ -494,6 +497,27 @@ def interruptible_start_up() -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
 
 
+#: How long a node's process gives the middleware to finish its shutdown (the node's and the
+#: context's destruction) once it stopped spinning [s]: rcl's node destruction was seen to hang
+#: after a peer had been killed, on a 2-core machine with both cores busy (2 of 60 restarts).
+SHUTDOWN_GRACE_S = 10.0
+
+
+@contextlib.contextmanager
+def shutdown_deadline(grace_s: float = SHUTDOWN_GRACE_S) -> Iterator[None]:
+    """A block that has not returned after ``grace_s`` [s] ends the process: the stacks of its
+    threads to stderr, then exit status 1.
+
+    :func:`faulthandler.dump_traceback_later` watches from a thread of its own in C, so it
+    fires even while a call into the middleware holds the interpreter's lock.
+    """
+    faulthandler.dump_traceback_later(grace_s, exit=True)
+    try:
+        yield
+    finally:
+        faulthandler.cancel_dump_traceback_later()
+
+
 def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> int:
     """The ``main()`` of every rig node: init, build, spin until SIGINT/SIGTERM, clean up.
 
@@ -501,7 +525,9 @@ def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> 
     (:class:`~pneumatic_rig_model.errors.ConfigError`); 130 with one line for a SIGINT before
     the node spins (:func:`interruptible_start_up`); 1 when a strict node's callback
     raised (:mod:`~pneumatic_rig.nodes.callback_guard`: the traceback is logged, then the
-    node stops); 0 otherwise (a production node logs its callback errors and lives on).
+    node stops), or when the middleware's shutdown hangs for :data:`SHUTDOWN_GRACE_S` after
+    the spinning stopped (:func:`shutdown_deadline`: the stacks are logged); 0 otherwise (a
+    production node logs its callback errors and lives on).
 
     A ``-p name:=value`` (or ``-p <node>:name:=value``) of ``args`` wins over every
     ``--params-file``, wherever it stands; of several for one parameter the last wins
@@ -560,6 +586,7 @@ def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> 
         if summary is not None:
             logger.error(summary)
         write_and_linger([node])
-        node.destroy_node()
-        rclpy.try_shutdown()
+        with shutdown_deadline():
+            node.destroy_node()
+            rclpy.try_shutdown()
     return status
