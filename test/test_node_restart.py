@@ -185,7 +185,7 @@ def _stopped_cleanly(children: NodeProcesses) -> None:
     """SIGINT to every node still running: each exits with 0 (waited for generously)."""
     codes = children.stop(timeout_s=30.0)
     tails = {
-        name: log.read_text(errors='replace').splitlines()[-3:]
+        name: log.read_text(errors='replace').splitlines()[-12:]  # a hang's stacks
         for name, log in children.logs.items()
         if codes[name] != 0
     }

@@ -455,7 +455,8 @@ def compose_main(argv: list[str] | None = None) -> int:
     reference) under its ``NAMESPACE``; the ``--ros-args`` (a ``--params-file`` keyed by
     fully qualified node names) apply to all. Exit status 2 with one FATAL line for an
     unusable parameter file or parameter; statistics of every node at exit as the single
-    nodes write them (``$PNEUMATIC_RIG_STATS_DIR``).
+    nodes write them (``$PNEUMATIC_RIG_STATS_DIR``); exit status 1 when the middleware's
+    shutdown hangs (as :func:`~pneumatic_rig.nodes.common.run_node`).
     """
     from pneumatic_rig.nodes.node_statistics import install_reset_handler, write_and_linger
 
@@ -464,7 +465,12 @@ def compose_main(argv: list[str] | None = None) -> int:
     from pneumatic_rig_model.errors import ConfigError
     from rclpy.signals import SignalHandlerOptions
 
-    from pneumatic_rig.nodes.common import params_file_error, reduce_timer_slack, spin_nodes
+    from pneumatic_rig.nodes.common import (
+        params_file_error,
+        reduce_timer_slack,
+        shutdown_deadline,
+        spin_nodes,
+    )
     from pneumatic_rig.nodes.registry import NODE_CLASSES as classes
 
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -505,9 +511,10 @@ def compose_main(argv: list[str] | None = None) -> int:
         pass
     finally:
         write_and_linger(made)  # the statistics windows end with the spinning
-        for node in made:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        with shutdown_deadline():  # a middleware shutdown that hangs: stacks, exit status 1
+            for node in made:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return 0
 
 
