@@ -300,17 +300,54 @@ def test_plant_restarted_publishes_from_its_initial_state_and_the_loop_closes_ag
         _ended(children)
 
 
-def test_a_shutdown_that_hangs_in_the_middleware_ends_the_process_with_its_stacks_and_1() -> None:
-    """The hang: a C call that holds the interpreter's lock (``ctypes.PyDLL`` keeps it), as a
-    call into rcl does, inside the node's shutdown block."""
-    program = (
-        'import ctypes\n'
-        'from pneumatic_rig.nodes.common import shutdown_deadline\n'
-        'with shutdown_deadline(0.5):\n'
-        '    ctypes.PyDLL(None).sleep(600)\n'
+# A rig node whose destruction hangs as rcl's was seen to: in a C call that holds the
+# interpreter's lock (``ctypes.PyDLL`` keeps it). It asks for its own SIGINT once spinning.
+_HANGING_NODE = """
+import ctypes, os, signal, sys
+from pneumatic_rig.nodes import common, registry
+from pneumatic_rig.nodes.reference import Reference
+
+class HangingReference(Reference):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.create_timer(0.2, lambda: os.kill(os.getpid(), signal.SIGINT))
+
+    def destroy_node(self):
+        ctypes.PyDLL(None).sleep(600)
+
+common.SHUTDOWN_GRACE_S = 1.0
+"""
+_RUNNERS = {
+    'run_node': "raise SystemExit(common.run_node(HangingReference, 'reference', sys.argv))",
+    'compose_main': (
+        "registry.NODE_CLASSES['reference'] = HangingReference\n"
+        'from pneumatic_rig.runtime.processes import compose_main\n'
+        "raise SystemExit(compose_main(['reference@/', *sys.argv[1:]]))"
+    ),
+}
+
+
+@pytest.mark.parametrize('runner', sorted(_RUNNERS))
+def test_a_node_whose_shutdown_hangs_in_the_middleware_ends_with_its_stacks_and_1(
+    runner: str, tmp_path: Path, ros_domain_id: int
+) -> None:
+    """A node's ``main()`` (``run_node``) and the group runner (``compose_main``, several
+    nodes in one process): the hung destruction ends after the grace with exit status 1 and
+    the stack of the hang."""
+    params = write_params_file(
+        tmp_path / 'params.yaml', node_parameters(load_scenario('laship_step_10mm'))
     )
+    env = loopback_environment()
+    env['ROS_DOMAIN_ID'] = str(ros_domain_id)
     done = subprocess.run(
-        [sys.executable, '-c', program], capture_output=True, text=True, timeout=120
+        [sys.executable, '-c', _HANGING_NODE + _RUNNERS[runner]]
+        + ['--ros-args', '--params-file', str(params)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+        stdin=subprocess.DEVNULL,
     )
     assert done.returncode == 1, done
-    assert 'Timeout' in done.stderr and 'line 4 in <module>' in done.stderr, done.stderr
+    assert 'Timeout' in done.stderr and 'in destroy_node' in done.stderr, done.stderr
+    assert f'in {runner}' in done.stderr, done.stderr

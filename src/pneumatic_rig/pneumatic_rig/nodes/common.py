@@ -504,14 +504,15 @@ SHUTDOWN_GRACE_S = 10.0
 
 
 @contextlib.contextmanager
-def shutdown_deadline(grace_s: float = SHUTDOWN_GRACE_S) -> Iterator[None]:
-    """A block that has not returned after ``grace_s`` [s] ends the process: the stacks of its
-    threads to stderr, then exit status 1.
+def shutdown_deadline(grace_s: float | None = None) -> Iterator[None]:
+    """A block that has not returned after ``grace_s`` [s] (default :data:`SHUTDOWN_GRACE_S`,
+    read at the call) ends the process: the stacks of its threads to stderr, then exit
+    status 1.
 
     :func:`faulthandler.dump_traceback_later` watches from a thread of its own in C, so it
     fires even while a call into the middleware holds the interpreter's lock.
     """
-    faulthandler.dump_traceback_later(grace_s, exit=True)
+    faulthandler.dump_traceback_later(SHUTDOWN_GRACE_S if grace_s is None else grace_s, exit=True)
     try:
         yield
     finally:
