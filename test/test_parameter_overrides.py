@@ -269,6 +269,7 @@ def test_a_node_named_p_for_a_node_in_a_namespace_stops_it_naming_the_plain_form
     assert proc.returncode == 2 and len(fatal) == 1, output
     assert '-p controller:pid.p:=500.0 does not reach /rig9/controller' in fatal[0]
     assert 'plain -p pid.p:=500.0' in fatal[0]
+    assert '[rig9.controller]' in fatal[0]  # the logger of the rig's node, as its other lines
 
 
 @pytest.mark.parametrize('later', ['plain', 'named'])

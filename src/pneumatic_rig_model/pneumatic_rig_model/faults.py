@@ -162,8 +162,9 @@ def faults_from_arrays(params: Mapping[str, Any], *, source: str) -> list[Fault]
         raise ConfigError(
             source,
             'faults',
-            'faults.kind, .target, .start_s, .end_s, .value must have equal lengths, '
-            f'got {sorted(lengths)}',
+            'faults.kind, .target, .start_s, .end_s, .value must have equal lengths (set them '
+            'together, atomically), got '
+            + ', '.join(f'{key.split(".")[1]} {len(v)}' for key, v in columns.items()),
         )
     entries = []
     for i in range(lengths.pop() if lengths else 0):

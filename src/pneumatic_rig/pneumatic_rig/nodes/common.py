@@ -563,8 +563,8 @@ def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> 
                 logger.fatal(f'cannot start: {error}')
                 rclpy.try_shutdown()
                 return 2
-            if problem is not None:
-                logger.fatal(f'cannot start: {problem}')
+            if problem is not None:  # under the name the node has (its namespace's)
+                node.get_logger().fatal(f'cannot start: {problem}')
                 node = None
                 rclpy.try_shutdown()
                 return 2
