@@ -136,6 +136,12 @@ def test_plant_status_is_ok_then_warns_while_a_fault_injected_at_run_time_is_act
     )
     assert rig.h.spin_until(future.done)
     assert future.result().result.successful
+    # as `ros2 param load` of a file with another fault: one array at a time, so each alone
+    # is refused (a new kind with the old times would start a fault now) and nothing changes
+    future = rig.parameters.set_parameters([Parameter('faults.kind', value=['valve_stuck_open'])])
+    assert rig.h.spin_until(future.done)
+    (refused,) = future.result().results
+    assert not refused.successful and 'change together' in refused.reason, refused
     rig.run_to(0.15)
     status = rig.status('plant_simulator: plant')
     assert status.level == b'\x01', status.message

@@ -617,7 +617,8 @@ CYLINDER_NAMESPACES = sa(
 FAULT_SPECS: tuple[ParameterSpec, ...] = (
     sa(
         'faults.kind',
-        f'Fault kinds ({", ".join(PLANT_FAULTS + SENSOR_FAULTS)})',
+        f'Fault kinds ({", ".join(PLANT_FAULTS + SENSOR_FAULTS)}); the five faults.* '
+        'arrays change together (set_parameters_atomically), one alone is refused',
         [],
         read_only=False,
     ),

@@ -48,7 +48,8 @@ by default: a lockstep run must publish the same messages whoever joins when.
 
 Faults (``faults.kind``, ``.target``, ``.start_s``, ``.end_s``, ``.value``: parallel arrays,
 the table of :mod:`pneumatic_rig_model.faults`; empty by default, changeable at run time,
-validated as a whole, so change them together with ``set_parameters_atomically``). Fault
+validated as a whole; a change sets all five in one ``set_parameters_atomically`` call, one
+alone is refused: :data:`TIMED_FAULTS_TOGETHER`). Fault
 times are seconds of the node's clock since the node started (0 under sim time). They
 apply to every cylinder of the node. Plant faults take effect exactly at their instants:
 an advance that crosses a fault's start or end integrates up to it with the old
@@ -149,6 +150,14 @@ STATE_JOINTS = (JOINT_NAME, 'valve_a', 'valve_b')
 #: A piston this close to either end of the stroke is at the end stop [m] (1 um: the encoder
 #: pitches of the rigs are 5 um and more, so a reading cannot tell closer).
 ENDSTOP_M = 1.0e-6
+#: Why a change of some of the timed faults' arrays alone is refused: with the others' old
+#: values it can make a valid table nobody asked for (``ros2 param load`` sets a file's values
+#: one after the other: a new kind and target with the old times start a fault at once).
+TIMED_FAULTS_TOGETHER = (
+    'faults.kind, .target, .start_s, .end_s, .value change together, in one call of the '
+    "node's set_parameters_atomically service (one alone, as ros2 param set and ros2 param "
+    "load set them, would combine with the others' old values)"
+)
 
 
 _NAMESPACE = re.compile(r'^[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$')
@@ -791,6 +800,10 @@ class PlantSimulator(Node):
         now_ns = self._now_ns()
         try:
             scheduled = faults_from_arrays(would_be, source=self._source)
+            if would_be != self._fault_flat and {c.name for c in ours} != set(
+                FAULT_PARAMETER_KEYS
+            ):
+                raise ConfigError(self._source, 'faults', TIMED_FAULTS_TOGETHER)
             new = self._injection(injected[-1].value, now_ns) if injected else self._injected
         except (ConfigError, TypeError, ValueError) as error:
             return SetParametersResult(successful=False, reason=str(error))
