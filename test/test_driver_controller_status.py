@@ -16,6 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from pneumatic_rig.nodes.controller import Controller
 from pneumatic_rig.nodes.qos import rig_qos
 from pneumatic_rig.nodes.valve_driver import ValveDriver
+from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -78,6 +79,32 @@ def driver(ros: Any) -> Probe:
 @pytest.fixture
 def controller(ros: Any) -> Probe:
     return Probe(ros, Controller)
+
+
+def test_a_valve_driver_waiting_for_its_first_command_is_no_fault(driver: Probe) -> None:
+    """A driver up before its controller (every rig brought up by hand or in processes): its
+    watchdog's time-out before any command warns of nothing and counts no fail-safe; the first
+    command arms the valves."""
+    logs = driver.h.capture_rosout()
+    driver.run_to(0.7)  # past command_timeout_s (0.5 s), no command
+    status = driver.latest('valves')
+    assert (status.level, status.message) == (
+        OK,
+        'waiting for duty commands (valves de-energised)',
+    )
+    assert driver.node.failsafe_count == 0
+    assert driver.h.spin_until(lambda: any('since the start' in log.msg for log in logs))
+    assert [log.msg for log in logs if log.level >= Log.WARN] == []
+    duty = {
+        v: driver.h.probe.create_publisher(Float64, f'valve_{v}/duty_cycle', rig_qos())
+        for v in 'ab'
+    }
+    assert driver.h.spin_until(lambda: all(p.get_subscription_count() for p in duty.values()))
+    for pub in duty.values():
+        pub.publish(Float64(data=0.5))
+    assert driver.h.spin_until(lambda: not driver.node.failsafe_active)
+    assert driver.latest('valves').message == 'driving valves'
+    assert driver.h.spin_until(lambda: any('valves armed' in log.msg for log in logs))
 
 
 def test_valve_driver_status_ok_warn_on_a_rejected_command_error_on_fail_safe(

@@ -267,7 +267,12 @@ class ValveDriver(Node):
                 if not self._commanded[other]:
                     self._commanded_ns[other] = now_ns
             self._arm_watchdog(now_ns)
-            self.get_logger().info('duty commands again: valves re-armed')
+            first = self.commands_received == 1
+            self.get_logger().info(
+                'first duty command: valves armed'
+                if first
+                else 'duty commands again: valves re-armed'
+            )
         self._schedule(valve, now_s)
 
     @guarded('valve_{0} PWM edge', on_error='_on_pwm_error')
@@ -342,13 +347,17 @@ class ValveDriver(Node):
             self._watchdog.cancel()
             what = 'no new' if self._commanded[valve] else 'no'
             self._failsafe(
-                f'{what} duty command on valve_{valve}/duty_cycle within {self._timeout_s} s'
+                f'{what} duty command on valve_{valve}/duty_cycle within {self._timeout_s} s',
+                self.commands_received == 0,  # waiting (the guard passes positional arguments)
             )
         else:
             self._arm_watchdog(now_ns)  # commands came meanwhile: the deadline moved
 
     @guarded('fail-safe')
-    def _failsafe(self, reason: str) -> None:
+    def _failsafe(self, reason: str, waiting: bool = False) -> None:
+        """Both valves off until the next command. ``waiting``: no command yet since the start
+        (or a reset): the valves were off already, a controller still coming up is no fault
+        (logged as information, as the status says ``waiting for duty commands``)."""
         now_s = self._now_s()
         for valve in VALVES:
             pwm = self.pwm[valve]
@@ -357,9 +366,15 @@ class ValveDriver(Node):
             self._scheduled_s[valve] = None
         self._publish_states()  # both off, whatever they were
         self.failsafe_active = True
-        self.failsafe_count += 1
+        self.failsafe_count += 0 if waiting else 1  # fail-safes after commands stopped
         self._commanded = {v: False for v in VALVES}  # commands from before no longer count
-        self.get_logger().warning(f'fail-safe: {reason}; both valves de-energised')
+        if waiting:
+            self.get_logger().info(
+                f'{reason} since the start (or reset): both valves stay de-energised until the '
+                'first command'
+            )
+        else:
+            self.get_logger().warning(f'fail-safe: {reason}; both valves de-energised')
 
     @guarded('clock reset')
     def _on_clock_reset(self, now_ns: int) -> None:
