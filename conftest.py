@@ -3,7 +3,7 @@
 * Discovery stays on this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``,
   and ``ROS_LOCALHOST_ONLY=1`` on Humble) unless the caller set them.
 * ``ros_domain_id``: a domain id of its own for each test
-  (:func:`pneumatic_rig.testing.domains.next_domain_id`, shared with the harness plugin), so
+  (:func:`pneumatic_rig.testing.domains.leased_domain`, shared with the harness plugin), so
   tests on the two workers (and a second pytest session beside this one) do not hear each other.
 * Every rig node is strict (``PNEUMATIC_RIG_STRICT_CALLBACKS=1``, inherited by the node
   processes tests start): an exception in a callback fails the test that exercises it.
@@ -20,7 +20,7 @@ from typing import Any
 
 import pytest
 from pneumatic_rig.nodes.callback_guard import STRICT_ENV
-from pneumatic_rig.testing.domains import next_domain_id
+from pneumatic_rig.testing.domains import leased_domain
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault(STRICT_ENV, '1')
@@ -28,16 +28,12 @@ if os.environ.get('ROS_DISTRO') == 'humble':  # Jazzy deprecates it (and warns a
     os.environ.setdefault('ROS_LOCALHOST_ONLY', '1')
 
 
-@pytest.fixture(scope='session')
-def domain_ids() -> Callable[[], int]:
-    """A factory of fresh ROS domain ids, for fixtures wider than one test."""
-    return next_domain_id
-
-
 @pytest.fixture
-def ros_domain_id() -> int:
-    """A ROS domain id no other test of this session uses at the same time."""
-    return next_domain_id()
+def ros_domain_id() -> Iterator[int]:
+    """A ROS domain id no other test on this machine uses at the same time (held until the
+    test's end; a module fixture takes its own with ``leased_domain``)."""
+    with leased_domain() as domain:
+        yield domain
 
 
 class RosHarness:

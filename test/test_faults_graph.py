@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +16,7 @@ import yaml
 from pneumatic_rig.analysis.bag import read_bag
 from pneumatic_rig.configuration.scenario import Scenario, load_scenario
 from pneumatic_rig.runtime.graph_runner import run_scenario_graph
+from pneumatic_rig.testing.domains import leased_domain
 from pneumatic_rig_model.faults import Fault, faults_to_parameters
 from pneumatic_rig_model.reference import reference_from_parameters
 from rosbags.rosbag2 import Reader
@@ -197,12 +197,13 @@ def test_every_fault_with_a_direct_observable_shows_in_the_bag(
 
 @pytest.fixture(scope='module')
 def step_baseline(
-    tmp_path_factory: pytest.TempPathFactory, domain_ids: Callable[[], int]
+    tmp_path_factory: pytest.TempPathFactory,
 ) -> tuple[dict[str, Any], Any]:
     scenario = _scenario(
         'ipa_step', duration_s=0.5, reference={'step_time_s': 0.1, 'final_value': 0.07}, faults=[]
     )
-    bag = _run(scenario, tmp_path_factory.mktemp('baseline'), domain_ids())
+    with leased_domain() as domain:
+        bag = _run(scenario, tmp_path_factory.mktemp('baseline'), domain)
     return _joint_states(bag), read_bag(bag)
 
 

@@ -6,7 +6,7 @@ namespaces not interfering: test_lockstep.py::test_rigs_in_namespaces_do_not_int
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -14,6 +14,7 @@ import pytest
 from pneumatic_rig.configuration.params_file import node_parameters
 from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.runtime.many_cylinders import GraphLockstep, cylinder_graph
+from pneumatic_rig.testing.domains import leased_domain
 
 pytestmark = pytest.mark.xdist_group('many_cylinders')  # one module fixture, built once
 
@@ -28,9 +29,9 @@ def _graph(way: str, count: int, targets=TARGETS):  # noqa: ANN001, ANN202
 
 
 @pytest.fixture(scope='module')
-def three_in_one_plant(domain_ids: Callable[[], int]) -> Iterator[tuple[Any, ...]]:
+def three_in_one_plant() -> Iterator[tuple[Any, ...]]:
     specs = _graph('vectorised', 3)
-    with GraphLockstep(specs, domain_id=domain_ids()) as graph:
+    with leased_domain() as domain, GraphLockstep(specs, domain_id=domain) as graph:
         names = {name for name, _ in graph.clock_node.get_topic_names_and_types()}
         trace = {k: [] for k in range(3)}
         plant = graph.nodes['/plant_simulator']

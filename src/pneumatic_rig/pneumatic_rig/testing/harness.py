@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from pneumatic_rig.testing.domains import next_domain_id
+from pneumatic_rig.testing.domains import leased_domain
 
 __all__ = ['RigAssertionError', 'RigRun', 'run_rig']
 
@@ -697,12 +697,14 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 @pytest.fixture
-def rig_domain_id(request: pytest.FixtureRequest) -> int:
-    """This test's ROS domain: the project's ``ros_domain_id`` if defined, else a fresh one."""
+def rig_domain_id(request: pytest.FixtureRequest) -> Iterator[int]:
+    """This test's ROS domain: the project's ``ros_domain_id`` if defined, else a fresh one
+    (held until the test's end)."""
     try:
-        return int(request.getfixturevalue('ros_domain_id'))
+        yield int(request.getfixturevalue('ros_domain_id'))
     except pytest.FixtureLookupError:
-        return next_domain_id()
+        with leased_domain() as domain:
+            yield domain
 
 
 @pytest.fixture
