@@ -270,9 +270,34 @@ def test_parallel(rig_run, rig_domain_id):
 """
 
 FAILING_TEST = """
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+
 def test_a_plain_assert_failure_keeps_bag_and_plots(rig_run):
     run = rig_run('laship_step_10mm', duration_s=0.5, name='failing')
     assert run.metrics['valve_a_switches'] == -1, 'deliberately failing'
+
+
+class CrashingController(Node):
+    def __init__(self, **kwargs):
+        super().__init__('controller', **kwargs)
+        self.a = self.create_publisher(Float64, 'valve_a/duty_cycle', 10)
+        self.b = self.create_publisher(Float64, 'valve_b/duty_cycle', 10)
+        self.create_subscription(JointState, 'encoder/position', self.on_position, 10)
+        self.readings = 0
+
+    def on_position(self, msg):
+        self.readings += 1
+        if self.readings > 200:
+            raise RuntimeError('boom from my callback')
+        self.a.publish(Float64(data=0.6))
+        self.b.publish(Float64(data=0.4))
+
+
+def test_a_controller_that_raises_keeps_what_its_run_recorded(rig_run):
+    rig_run('laship_step_10mm', controller=CrashingController, duration_s=0.5, name='crashing')
 """
 
 
@@ -324,7 +349,7 @@ def test_parallel_harness_tests_do_not_hear_each_other_and_failures_keep_artifac
         timeout=300,
     )
     out = inner.stdout + inner.stderr
-    assert re.search(r'1 failed, 4 passed', out), out
+    assert re.search(r'2 failed, 4 passed', out), out
     import json
 
     a, b = (json.loads((tmp_path / f'{f}.json').read_text()) for f in ('0.075', '0.065'))
@@ -337,3 +362,12 @@ def test_parallel_harness_tests_do_not_hear_each_other_and_failures_keep_artifac
         artifacts / 'test_failing.py_test_a_plain_assert_failure_keeps_bag_and_plots' / 'failing'
     )
     assert (kept / 'run' / 'metadata.yaml').is_file() and (kept / 'overview.png').is_file(), out
+    # a run that raised (the controller's callback): its bag up to there, plotted, kept too
+    assert 'boom from my callback' in out and 'its bag up to the failure' in out, out
+    crashed = (
+        artifacts
+        / 'test_failing.py_test_a_controller_that_raises_keeps_what_its_run_recorded'
+        / 'crashing'
+    )
+    assert (crashed / 'run' / 'metadata.yaml').is_file(), out
+    assert (crashed / 'overview.png').is_file(), out

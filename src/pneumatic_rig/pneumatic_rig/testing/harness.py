@@ -57,6 +57,8 @@ __all__ = ['RigAssertionError', 'RigRun', 'run_rig']
 
 EXECUTIONS = ('lockstep', 'processes')
 _RUNS_KEY = pytest.StashKey[list]()
+#: the runs of a test that raised (a node's callback, a crashed process): (out_dir, title)
+_CRASHED_KEY = pytest.StashKey[list]()
 
 
 class RigAssertionError(AssertionError):
@@ -716,6 +718,7 @@ def rig_run(
     The options are those of :func:`run_rig`.
     """
     runs: list[RigRun] = request.node.stash.setdefault(_RUNS_KEY, [])
+    crashed: list[tuple[Path, str]] = request.node.stash.setdefault(_CRASHED_KEY, [])
     names: set[str] = set()
 
     def factory(
@@ -731,11 +734,16 @@ def rig_run(
             unique = f'{label}-{k}'
         names.add(unique)
         options.setdefault('domain_id', rig_domain_id)
+        out_dir = tmp_path / 'rig' / unique
         try:
-            result = run_rig(scenario, out_dir=tmp_path / 'rig' / unique, **options)
+            result = run_rig(scenario, out_dir=out_dir, **options)
         except RigAssertionError as failure:  # the run's own check: its bag and plots kept
             if failure.run is not None:
                 runs.append(failure.run)
+            raise
+        except Exception:  # the run itself failed: what it left (bag so far, logs) is kept
+            controller = options.get('controller', 'controller')
+            crashed.append((out_dir, f'{unique} ({getattr(controller, "__name__", controller)})'))
             raise
         runs.append(result)
         return result
@@ -762,27 +770,48 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) ->
     if report.when != 'call' or not report.failed:
         return
     runs = item.stash.get(_RUNS_KEY, [])
-    if not runs:
+    crashed = item.stash.get(_CRASHED_KEY, [])
+    if not runs and not crashed:
         return
     lines = []
     artifacts = item.config.getoption('--rig-artifacts', default=None)
+
+    def kept(out_dir: Path) -> Path:
+        """Where the run's files are for the report: copied under --rig-artifacts if given."""
+        if not artifacts or not out_dir.exists():
+            return out_dir
+        target = Path(artifacts) / re.sub(r'[^A-Za-z0-9_.-]+', '_', item.nodeid) / out_dir.name
+        if target.exists():
+            shutil.rmtree(target)
+        shutil.copytree(out_dir, target)
+        return target
+
     for result in runs:
         try:
             result.save_plots()
         except Exception as error:  # noqa: BLE001
             lines.append(f'(plots of {result.out_dir} failed: {error})')
-        where = result.out_dir
-        if artifacts:
-            target = (
-                Path(artifacts)
-                / re.sub(r'[^A-Za-z0-9_.-]+', '_', item.nodeid)
-                / result.out_dir.name
-            )
-            if target.exists():
-                shutil.rmtree(target)
-            shutil.copytree(result.out_dir, target)
-            where = target
+        where = kept(result.out_dir)
         lines.append(
             f'{result.scenario} ({result.controller}): bag {where / "run"}, plots {where}/*.png'
         )
+    for out_dir, title in crashed:
+        what = _plot_what_was_recorded(out_dir, title)
+        where = kept(out_dir)
+        lines.append(f'{title}, failed: {what}; in {where} (bag run/, logs/ if any)')
     report.sections.append(('rig runs of this test (bag and plots kept)', '\n'.join(lines)))
+
+
+def _plot_what_was_recorded(out_dir: Path, title: str) -> str:
+    """The papers' panels of a failed run's bag up to where it stopped, into ``out_dir``."""
+    from pneumatic_rig.analysis.bag import read_bag
+    from pneumatic_rig.analysis.plots import plot_run
+
+    bag = out_dir / 'run'
+    if not bag.exists():
+        return 'no bag (the run stopped before recording)'
+    try:
+        plots = list(plot_run(read_bag(bag), out_dir, title=f'{title}, failed'))
+    except Exception as error:  # noqa: BLE001 - the report must not hide the test's failure
+        return f'its bag, no plots ({type(error).__name__}: {error})'
+    return f'its bag up to the failure and {len(plots)} plots'
