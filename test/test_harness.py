@@ -58,6 +58,8 @@ def test_a_wrong_sign_controller_fails_the_assertions_readably(rig_run) -> None:
     ), text
     assert f'bag:   {run.bag}' in text and 'plots:' in text
     assert (run.bag / 'metadata.yaml').is_file() and (run.out_dir / 'position.png').is_file()
+    with pytest.raises(ValueError, match="steps='frist': expected 'all' or 'first'"):
+        run.assert_settles(within_s=1.0, tolerance=5e-4, steps='frist')  # not taken for 'all'
     with pytest.raises(
         RigAssertionError, match=r'tracking error below 2 mm after 0\.5 s: FAILED: \|error\| '
     ):

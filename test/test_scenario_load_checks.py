@@ -256,3 +256,10 @@ def test_a_misspelt_name_or_key_is_answered_with_the_closest_known_one(
         load_scenario(str(scenario))
     assert caught.value.key.endswith('friction.static_positve_n')
     assert caught.value.reason.endswith('did you mean friction.static_positive_n?')
+    # a scenario naming a rig that is not there: the scenario file, its key, what was typed
+    scenario.write_text(scenario.read_text().replace(f'rig: {rig}', 'rig: lashp'))
+    with pytest.raises(ConfigError) as caught:
+        load_scenario(str(scenario))
+    assert (caught.value.source, caught.value.key) == (str(scenario), 'scenario.rig')
+    assert caught.value.reason.startswith('lashp: no such rig file or name; did you mean laship?')
+    assert f'(a path: beside {tmp_path})' in caught.value.reason

@@ -152,7 +152,12 @@ def load_scenario(name_or_path: str) -> Scenario:
     if not isinstance(rig_name, str):
         raise ConfigError(source, 'scenario.rig', 'expected a rig file name (e.g. laship) or path')
     relative = path.parent / rig_name
-    rig_path = relative if relative.is_file() else resolve_rig_file(rig_name)
+    try:
+        rig_path = relative if relative.is_file() else resolve_rig_file(rig_name)
+    except ConfigError as error:  # which scenario asked for it, and where a path was looked for
+        raise ConfigError(
+            source, 'scenario.rig', f'{rig_name}: {error.reason} (a path: beside {path.parent})'
+        ) from None
     nodes = load_rig_file(rig_path)
     overrides = body.get('overrides', {}) or {}
     if not isinstance(overrides, Mapping):

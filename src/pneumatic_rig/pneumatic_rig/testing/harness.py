@@ -276,6 +276,8 @@ class RigRun:
         """
         from pneumatic_rig.analysis.metrics import constant_segments
 
+        if steps not in ('all', 'first'):
+            raise ValueError(f"assert_settles: steps={steps!r}: expected 'all' or 'first'")
         scale, unit = self._units()
         check = f'settles within {within_s:g} s to within {tolerance * scale:g} {unit}'
         self._closed_loop(check)
