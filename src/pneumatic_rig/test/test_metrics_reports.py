@@ -93,3 +93,16 @@ def test_a_controller_that_never_switched_shows_zero_switches(tmp_path: Path) ->
     run = rig_run_of(offset_step_run(3.0, 1.0, 0.0), tmp_path)
     assert run.metrics['valve_a_switches'] is None  # no gate message in the run
     assert 'valve switches a 0, b 0' in run.summary()
+
+
+def test_a_wall_clock_run_whose_plant_fell_behind_is_reported_not_passed_off() -> None:
+    """``run`` in real time on a starved machine: its figures are not the rig's, and it says so
+    (the piston state comes once per plant tick, whatever the sensor faults)."""
+    from pneumatic_rig.cli.run import missed_states_warning
+
+    ticks = 100.0 + np.arange(15000) * 1e-3  # 15 s at 1 kHz
+    assert missed_states_warning(ticks) is None
+    assert missed_states_warning(np.delete(ticks, slice(0, None, 50))) is None  # 2 % late
+    starved = np.delete(ticks, slice(5000, 10000))  # 5 s without a tick
+    warning = missed_states_warning(starved)
+    assert warning is not None and '10000 of the 15000 states of 15.0 s (66.7 %)' in warning

@@ -8,9 +8,12 @@ clock (default, as ``ros2 run`` starts them), ``--in-process`` (lockstep sim tim
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from pneumatic_rig.cli.outputs import (
     add_scenario_arguments,
@@ -53,7 +56,35 @@ def run_to(
     run = read_bag(bag)
     run.scenario = scenario.name
     run.mode = scenario.mode
+    if realtime or not in_process:
+        warning = missed_states_warning(run.piston_position.t)
+        if warning is not None:
+            print(f'warning: {warning}', file=sys.stderr)
     return finish_outputs(run, out_dir, wall_time_s=wall, plots=plots)
+
+
+#: A wall-clock run whose plant published less than this share of its states is reported:
+#: its figures are those of a starved machine (a quiet 2-core machine: 99.9 % and more).
+STATES_RECEIVED_WARN = 0.95
+
+
+def missed_states_warning(state_times_s: np.ndarray) -> str | None:
+    """What to say of a wall-clock run whose ``piston/state`` times [s] (one per plant tick,
+    no sensor fault applies to it) miss more than 1 - :data:`STATES_RECEIVED_WARN` of the ticks
+    at their usual spacing; None when they do not."""
+    t = np.asarray(state_times_s, dtype=float)
+    if t.size < 3:
+        return None
+    tick_s = float(np.median(np.diff(t)))
+    expected = round((t[-1] - t[0]) / tick_s) + 1
+    if t.size >= STATES_RECEIVED_WARN * expected:
+        return None
+    return (
+        f'the plant published {t.size} of the {expected} states of {t[-1] - t[0]:.1f} s '
+        f'({100 * t.size / expected:.1f} %): the machine did not keep up with real time '
+        "(other load?), so these figures are not the rig's; run it again on a quieter "
+        'machine, or --in-process (lockstep) for exact ones'
+    )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -246,7 +246,9 @@ class RigRun:
         from pneumatic_rig.analysis.metrics import constant_segments
 
         t, e = error.t, error.y
-        last = constant_segments(self.run.setpoint, float(t[-1]))[-1]
+        segments = constant_segments(self.run.setpoint, float(t[-1]))
+        last = segments[-1]
+        since_what = 'last setpoint change' if len(segments) > 1 else 'first setpoint'
         outside = np.flatnonzero(np.abs(e) > tolerance)
         if not outside.size:
             band = f'inside the band all run long ({t[-1] - t[0]:.3f} s)'
@@ -261,7 +263,7 @@ class RigRun:
             band = 'outside the band at the end'
         return (
             f'the run ends at {t[-1] - self.t0:.3f} s, {t[-1] - last.start_s:.3f} s after its '
-            f'last setpoint change (at {last.start_s - self.t0:.3f} s): final |error| '
+            f'{since_what} (at {last.start_s - self.t0:.3f} s): final |error| '
             f'{self._length(abs(float(e[-1])))}; {band}'
         )
 
