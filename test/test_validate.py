@@ -46,12 +46,13 @@ def report(tmp_path_factory: pytest.TempPathFactory) -> str:
     """
 
     def simulate(name: str, out_dir: Path, *, progress: bool) -> dict:
-        if name == 'ipa_sine':
+        if name in ('ipa_sine', 'laship_identification'):
             return {'max_abs_error_m': 0.0035, 'rms_error_m': 0.0009, 'overshoot_percent': None}
         return simulate_to(name, out_dir, plots=False, progress=progress)
 
     out = tmp_path_factory.mktemp('validate')
-    path = validate(out, scenarios=['ipa_step', 'ipa_sine'], simulate=simulate, progress=False)
+    scenarios = ['ipa_step', 'ipa_sine', 'laship_identification']
+    path = validate(out, scenarios=scenarios, simulate=simulate, progress=False)
     return Path(path).read_text(encoding='utf-8')
 
 
@@ -119,3 +120,10 @@ def test_a_reason_beside_the_figure_in_the_scenario_file_is_used(tmp_path: Path)
     report = Path(validate(tmp_path / 'out', scenarios=[str(scenario)], simulate=simulate))
     section = _sections(report.read_text())['slow_step']
     assert _remarks(section)['settling_time_s'] == '**off:** the test wants it off'
+
+
+def test_a_scenario_of_no_paper_asked_for_by_name_is_not_passed_off_as_one(report: str) -> None:
+    """``validate --scenarios laship_identification``: an identification run, no paper figure."""
+    assert _summary(report)['laship_identification'] == 'not a paper scenario: its plots below'
+    section = _sections(report)['laship_identification']
+    assert 'Not a paper scenario' in section and 'figure' not in section, section

@@ -70,6 +70,15 @@ def test_a_run_stopped_early_says_so() -> None:
     )
 
 
+def test_a_wall_clock_run_whose_last_tick_came_says_done() -> None:
+    """Its last reading stamped a tick before the end (19.999 of 20 s): shown as 20.0 / 20.0,
+    and done, not stopped."""
+    stream = io.StringIO()
+    with progress_bar(20.0, 'laship_sine_8mm', stream=stream, clock=_FakeClock(0.01)) as bar:
+        bar.update(19.999)
+    assert stream.getvalue().splitlines()[-1].startswith('laship_sine_8mm: done, 20.0 / 20.0 s')
+
+
 def test_a_terminal_gets_a_tqdm_bar() -> None:
     stream = _Terminal()
     bar = progress_bar(15.0, 'laship_step_10mm', stream=stream)

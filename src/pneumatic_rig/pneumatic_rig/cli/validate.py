@@ -161,6 +161,10 @@ def _scenario_section(
         scenario.description + (f' — paper: {shown_source}' if shown_source else ''),
         '',
     ]
+    if not source:  # asked for by --scenarios: a scenario of no paper (an identification run)
+        lines += ['**Not a paper scenario**: nothing to compare with.', '']
+        lines += [f'![overview]({name}/overview.png)', '']
+        return lines, 'not a paper scenario: its plots below'
     if not figures:
         gives = str(paper.get('gives') or PAPER_GIVES.get(name, ''))
         lines += [

@@ -109,7 +109,7 @@ class ProgressBar:
             self._tqdm.close()
             return
         wall = self._clock() - self._start
-        done = self._t_s >= self.total_s - 1e-9
+        done = self._t_s >= self.total_s - 0.05  # shown as the total: its last tick came
         state = 'done' if done else 'stopped'
         self._write(
             f'{self.description}: {state}, {self._t_s:.1f} / {self.total_s:.1f} s simulated '
