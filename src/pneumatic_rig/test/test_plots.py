@@ -154,10 +154,10 @@ def test_decimate_minmax_keeps_envelope() -> None:
     assert short_t.size == 100 and np.array_equal(short_y, y[:100])
 
 
-def test_the_error_axis_is_scaled_to_the_data_after_the_start_up() -> None:
+def test_the_error_and_force_axes_are_scaled_to_the_data_after_the_start_up() -> None:
     """A -100 N start-up spike in the first second does not stretch an axis of +-35 N data."""
     from matplotlib.figure import Figure
-    from pneumatic_rig.analysis.plots import _draw_error
+    from pneumatic_rig.analysis.plots import _draw_error, _draw_position
 
     t = np.arange(5000) * 1e-3
     force = 35.0 * np.sin(2 * np.pi * 3.0 * t)
@@ -171,6 +171,12 @@ def test_the_error_axis_is_scaled_to_the_data_after_the_start_up() -> None:
     assert -40.0 < low < -35.0 and 35.0 < high < 40.0
     notes = [text.get_text() for text in ax.texts]
     assert notes == ['start-up off the axis: -100 N at 0.07 s']
+    # and the force panel of the same run (ipa_force_multistep's spans -100..550 N otherwise)
+    ax = Figure().add_subplot()
+    _draw_position(ax, run, 0.0, float(t[-1]))
+    low, high = ax.get_ylim()
+    assert -40.0 < low < -35.0 and 35.0 < high < 40.0
+    assert [text.get_text() for text in ax.texts] == ['start-up off the axis: 100 N at 0.07 s']
 
 
 def test_plot_titles_name_the_scenario_of_the_bag(

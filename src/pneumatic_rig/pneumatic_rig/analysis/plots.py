@@ -226,6 +226,8 @@ def _draw_position(ax: Axes, run: RunData, t0: float, t1: float, label: str = ''
         _line(ax, mean, t0, scale, color=_COLORS['mean'], label=f'{prefix}{name}, PWM-period mean')
     if not len(meas) and not len(run.setpoint):
         _no_data(ax)
+    elif run.mode == 'force':  # the chambers' filling at the start spikes the force, as the error
+        _scale_to_data(ax, [(meas, t0), (run.setpoint, t0)], scale, unit)
     ax.set_ylabel(f'{quantity} [{unit}]')
 
 
