@@ -142,6 +142,10 @@ def test_plant_status_is_ok_then_warns_while_a_fault_injected_at_run_time_is_act
     assert rig.h.spin_until(future.done)
     (refused,) = future.result().results
     assert not refused.successful and 'change together' in refused.reason, refused
+    # the same value again alone, as `ros2 param load` of a `ros2 param dump` sends it: no change
+    future = rig.parameters.set_parameters([Parameter('faults.value', value=[2.0e-9])])
+    assert rig.h.spin_until(future.done)
+    assert future.result().results[0].successful
     rig.run_to(0.15)
     status = rig.status('plant_simulator: plant')
     assert status.level == b'\x01', status.message

@@ -262,4 +262,4 @@ def test_a_misspelt_name_or_key_is_answered_with_the_closest_known_one(
         load_scenario(str(scenario))
     assert (caught.value.source, caught.value.key) == (str(scenario), 'scenario.rig')
     assert caught.value.reason.startswith('lashp: no such rig file or name; did you mean laship?')
-    assert f'(a path: beside {tmp_path})' in caught.value.reason
+    assert f'(a path: beside {tmp_path} or from the current directory)' in caught.value.reason

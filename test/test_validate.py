@@ -51,7 +51,11 @@ def report(tmp_path_factory: pytest.TempPathFactory) -> str:
         return simulate_to(name, out_dir, plots=False, progress=progress)
 
     out = tmp_path_factory.mktemp('validate')
-    scenarios = ['ipa_step', 'ipa_sine', 'laship_identification']
+    # a user's scenario with the paper's figures and no source line: still compared
+    shipped = load_scenario('ipa_step').path.read_text(encoding='utf-8')
+    mine = out / 'my_step.yaml'
+    mine.write_text(shipped.replace('    source: Faudzi 2012 Table II (Fig. 7)\n', ''))
+    scenarios = ['ipa_step', 'ipa_sine', 'laship_identification', str(mine)]
     path = validate(out, scenarios=scenarios, simulate=simulate, progress=False)
     return Path(path).read_text(encoding='utf-8')
 
@@ -67,6 +71,8 @@ def test_the_ipa_settling_time_is_off_and_says_why(report: str) -> None:
 
 def test_every_row_that_is_off_says_why(report: str) -> None:
     for name, section in _sections(report).items():
+        if name not in available_scenarios():
+            continue  # a user's scenario: an unexplained deviation is flagged as such
         remarks = _remarks(section)
         for key, verdict in _rows(section).items():
             if 'off' in verdict:
@@ -127,3 +133,4 @@ def test_a_scenario_of_no_paper_asked_for_by_name_is_not_passed_off_as_one(repor
     assert _summary(report)['laship_identification'] == 'not a paper scenario: its plots below'
     section = _sections(report)['laship_identification']
     assert 'Not a paper scenario' in section and 'figure' not in section, section
+    assert '| metric | paper | ours |' in _sections(report)['my_step']  # figures, no source

@@ -100,9 +100,14 @@ def test_a_wall_clock_run_whose_plant_fell_behind_is_reported_not_passed_off() -
     (the piston state comes once per plant tick, whatever the sensor faults)."""
     from pneumatic_rig.cli.run import missed_states_warning
 
-    ticks = 100.0 + np.arange(15000) * 1e-3  # 15 s at 1 kHz
-    assert missed_states_warning(ticks) is None
-    assert missed_states_warning(np.delete(ticks, slice(0, None, 50))) is None  # 2 % late
+    ticks = 100.0 + np.arange(1, 15001) * 1e-3  # 15 s at 1 kHz
+    assert missed_states_warning(ticks, 15.0) is None
+    assert missed_states_warning(np.delete(ticks, slice(0, None, 50)), 15.0) is None  # 2 % late
     starved = np.delete(ticks, slice(5000, 10000))  # 5 s without a tick
-    warning = missed_states_warning(starved)
-    assert warning is not None and '10000 of the 15000 states of 15.0 s (66.7 %)' in warning
+    warning = missed_states_warning(starved, 15.0)
+    assert warning is not None and '10000 of the 15000 plant states of the 15 s run (66.7 %)' in (
+        warning
+    )
+    stopped = missed_states_warning(ticks[:9000], 15.0)  # the last 6 s missing
+    assert stopped is not None and '9000 of the 15000' in stopped
+    assert 'next to no plant state' in missed_states_warning(np.full(5, 100.0), 15.0)

@@ -77,6 +77,10 @@ def test_a_wall_clock_run_whose_last_tick_came_says_done() -> None:
     with progress_bar(20.0, 'laship_sine_8mm', stream=stream, clock=_FakeClock(0.01)) as bar:
         bar.update(19.999)
     assert stream.getvalue().splitlines()[-1].startswith('laship_sine_8mm: done, 20.0 / 20.0 s')
+    stream = io.StringIO()
+    with progress_bar(0.04, 'short', stream=stream, clock=_FakeClock(0.01)) as bar:
+        bar.update(0.0)  # shown as 0.0 / 0.0, but it never advanced
+    assert stream.getvalue().splitlines()[-1].startswith('short: stopped, 0.0 / 0.0 s')
 
 
 def test_a_terminal_gets_a_tqdm_bar() -> None:

@@ -57,7 +57,7 @@ def run_to(
     run.scenario = scenario.name
     run.mode = scenario.mode
     if realtime or not in_process:
-        warning = missed_states_warning(run.piston_position.t)
+        warning = missed_states_warning(run.piston_position.t, scenario.duration_s)
         if warning is not None:
             print(f'warning: {warning}', file=sys.stderr)
     return finish_outputs(run, out_dir, wall_time_s=wall, plots=plots)
@@ -68,22 +68,24 @@ def run_to(
 STATES_RECEIVED_WARN = 0.95
 
 
-def missed_states_warning(state_times_s: np.ndarray) -> str | None:
-    """What to say of a wall-clock run whose ``piston/state`` times [s] (one per plant tick,
-    no sensor fault applies to it) miss more than 1 - :data:`STATES_RECEIVED_WARN` of the ticks
-    at their usual spacing; None when they do not."""
+def missed_states_warning(state_times_s: np.ndarray, duration_s: float) -> str | None:
+    """What to say of a wall-clock run of ``duration_s`` [s] whose recorded ``piston/state``
+    times [s] (one per plant tick; no sensor fault applies to it) miss more than
+    1 - :data:`STATES_RECEIVED_WARN` of the ticks at their usual spacing; None otherwise."""
     t = np.asarray(state_times_s, dtype=float)
-    if t.size < 3:
-        return None
-    tick_s = float(np.median(np.diff(t)))
-    expected = round((t[-1] - t[0]) / tick_s) + 1
+    steps = np.diff(t)
+    steps = steps[steps > 0.0]
+    if steps.size < 2:
+        return "the bag holds next to no plant state: see the plant's log"
+    tick_s = float(np.median(steps))
+    expected = round(duration_s / tick_s)
     if t.size >= STATES_RECEIVED_WARN * expected:
         return None
     return (
-        f'the plant published {t.size} of the {expected} states of {t[-1] - t[0]:.1f} s '
+        f'the bag holds {t.size} of the {expected} plant states of the {duration_s:g} s run '
         f'({100 * t.size / expected:.1f} %): the machine did not keep up with real time '
-        "(other load?), so these figures are not the rig's; run it again on a quieter "
-        'machine, or --in-process (lockstep) for exact ones'
+        "(other load?), or the plant stopped (its log), so these figures are not the rig's; "
+        'run it again on a quieter machine, or --in-process (lockstep) for exact ones'
     )
 
 

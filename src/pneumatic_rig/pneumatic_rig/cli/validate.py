@@ -161,7 +161,7 @@ def _scenario_section(
         scenario.description + (f' — paper: {shown_source}' if shown_source else ''),
         '',
     ]
-    if not source:  # asked for by --scenarios: a scenario of no paper (an identification run)
+    if not source and not figures:  # by --scenarios: a scenario of no paper (identification)
         lines += ['**Not a paper scenario**: nothing to compare with.', '']
         lines += [f'![overview]({name}/overview.png)', '']
         return lines, 'not a paper scenario: its plots below'

@@ -156,7 +156,10 @@ def load_scenario(name_or_path: str) -> Scenario:
         rig_path = relative if relative.is_file() else resolve_rig_file(rig_name)
     except ConfigError as error:  # which scenario asked for it, and where a path was looked for
         raise ConfigError(
-            source, 'scenario.rig', f'{rig_name}: {error.reason} (a path: beside {path.parent})'
+            source,
+            'scenario.rig',
+            f'{rig_name}: {error.reason} (a path: beside {path.parent} or from the current '
+            'directory)',
         ) from None
     nodes = load_rig_file(rig_path)
     overrides = body.get('overrides', {}) or {}

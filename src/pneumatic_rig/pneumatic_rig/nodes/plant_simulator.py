@@ -150,6 +150,17 @@ STATE_JOINTS = (JOINT_NAME, 'valve_a', 'valve_b')
 #: A piston this close to either end of the stroke is at the end stop [m] (1 um: the encoder
 #: pitches of the rigs are 5 um and more, so a reading cannot tell closer).
 ENDSTOP_M = 1.0e-6
+
+
+def _same_table(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    """Whether two ``faults.*`` tables hold the same values (a NaN value equals a NaN)."""
+    return a.keys() == b.keys() and all(
+        len(a[k]) == len(b[k])
+        and all(x == y or (x != x and y != y) for x, y in zip(a[k], b[k], strict=True))
+        for k in a
+    )
+
+
 #: Why a change of some of the timed faults' arrays alone is refused: with the others' old
 #: values it can make a valid table nobody asked for (``ros2 param load`` sets a file's values
 #: one after the other: a new kind and target with the old times start a fault at once).
@@ -800,7 +811,7 @@ class PlantSimulator(Node):
         now_ns = self._now_ns()
         try:
             scheduled = faults_from_arrays(would_be, source=self._source)
-            if would_be != self._fault_flat and {c.name for c in ours} != set(
+            if not _same_table(would_be, self._fault_flat) and {c.name for c in ours} != set(
                 FAULT_PARAMETER_KEYS
             ):
                 raise ConfigError(self._source, 'faults', TIMED_FAULTS_TOGETHER)

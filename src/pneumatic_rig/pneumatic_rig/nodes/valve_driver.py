@@ -20,7 +20,8 @@ register latched at each period start; LASHIP period 0.033 s):
   asserts it from its own thread, so a plant watching it de-energises the valves of a
   driver that was killed or stopped (``plant_simulator``).
 * Fail-safe: if a valve's duty command is older than ``command_timeout_s``, both valves
-  are de-energised at once (PWMs reset, gates off) with a warning; the next command
+  are de-energised at once (PWMs reset, gates off) with a warning (before the first command
+  since the start or a reset, when they are off anyway, as information); the next command
   re-arms them from the next period start. A command only notes its time: one watchdog
   timer is armed at the deadline (the older of the two last commands + the timeout) and,
   when it fires, fails safe or re-arms at the deadline the commands meanwhile moved it to
@@ -267,12 +268,10 @@ class ValveDriver(Node):
                 if not self._commanded[other]:
                     self._commanded_ns[other] = now_ns
             self._arm_watchdog(now_ns)
-            first = self.commands_received == 1
-            self.get_logger().info(
-                'first duty command: valves armed'
-                if first
-                else 'duty commands again: valves re-armed'
-            )
+            if self.commands_received > 1:
+                self.get_logger().info('duty commands again: valves re-armed')
+        if self.commands_received == 1:
+            self.get_logger().info('first duty command: valves armed')
         self._schedule(valve, now_s)
 
     @guarded('valve_{0} PWM edge', on_error='_on_pwm_error')

@@ -109,7 +109,8 @@ class ProgressBar:
             self._tqdm.close()
             return
         wall = self._clock() - self._start
-        done = self._t_s >= self.total_s - 0.05  # shown as the total: its last tick came
+        # done when shown as the total (a wall-clock run's last tick stamped just before it)
+        done = self._t_s > 0.0 and round(self._t_s, 1) >= round(self.total_s, 1)
         state = 'done' if done else 'stopped'
         self._write(
             f'{self.description}: {state}, {self._t_s:.1f} / {self.total_s:.1f} s simulated '

@@ -785,9 +785,13 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) ->
         if not artifacts or not out_dir.exists():
             return out_dir
         target = Path(artifacts) / re.sub(r'[^A-Za-z0-9_.-]+', '_', item.nodeid) / out_dir.name
-        if target.exists():
-            shutil.rmtree(target)
-        shutil.copytree(out_dir, target)
+        try:
+            if target.exists():
+                shutil.rmtree(target)
+            shutil.copytree(out_dir, target)
+        except OSError as error:  # a full disk must not turn the failure into pytest's own
+            lines.append(f'(copy of {out_dir} to {target} failed: {error})')
+            return out_dir
         return target
 
     for result in runs:
