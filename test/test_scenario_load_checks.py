@@ -263,3 +263,12 @@ def test_a_misspelt_name_or_key_is_answered_with_the_closest_known_one(
     assert (caught.value.source, caught.value.key) == (str(scenario), 'scenario.rig')
     assert caught.value.reason.startswith('lashp: no such rig file or name; did you mean laship?')
     assert f'(a path: beside {tmp_path} or from the current directory)' in caught.value.reason
+    # a reference key is named as the scenario file spells it, as every other scenario key
+    scenario.write_text(
+        scenario.read_text()
+        .replace('rig: lashp', 'rig: laship')
+        .replace('kind: step,', 'kind: stepp,')
+    )
+    with pytest.raises(ConfigError) as caught:
+        load_scenario(str(scenario))
+    assert caught.value.key == 'scenario.reference.kind', caught.value

@@ -200,7 +200,12 @@ def load_scenario(name_or_path: str) -> Scenario:
             ),
         )
     reference_parameters = flatten(reference_tree, source=source, prefix='reference.')
-    profile = reference_from_parameters(reference_parameters, source=source, prefix='reference.')
+    try:
+        profile = reference_from_parameters(
+            reference_parameters, source=source, prefix='reference.'
+        )
+    except ConfigError as error:  # the key as the scenario file spells it, as every other
+        raise ConfigError(source, f'scenario.{error.key}', error.reason) from None
     nodes['reference'].update(reference_parameters)
     mode = reader.choice('mode', SCENARIO_MODES)
     if mode != 'open_loop':
