@@ -181,3 +181,17 @@ def test_a_key_that_is_no_plant_parameter_is_one_line_naming_it(
     # a misspelt key: the closest written one, not "write it there"
     with pytest.raises(ConfigError, match=r'did you mean friction.static_positive_n\?$'):
         fit_keys(['plant_simulator.friction.static_positve_n'], SHIPPED, source='laship')
+
+
+def test_a_fit_stopped_before_it_converged_determines_nothing(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    """``--max-evaluations`` too small: the values are where the fit stopped, none of them
+    reported as determined (they were, with a std of the unfinished fit's Jacobian)."""
+    directory = tmp_path_factory.mktemp('stopped')
+    bag = _bag(directory, TRUTH)
+    recording = recording_from_run(read_bag(bag), name='truth', plant=SHIPPED, source='laship')
+    keys = fit_keys(list(FACTORS), SHIPPED, source='laship')
+    result = identify(recording, SHIPPED, keys, source='laship', max_evaluations=2)
+    assert not any(result.determined), result.reasons
+    assert all('the fit stopped after 2 evaluations' in r for r in result.reasons), result.reasons

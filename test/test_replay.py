@@ -233,3 +233,43 @@ def test_a_bag_whose_gates_are_missing_or_too_sparse_is_one_line_naming_the_topi
     assert topic in err and words in err and 'broken' in err
     with pytest.raises(BagError, match=topic):
         recording_from_run(broken, name='broken', plant={}, source='x')
+
+
+def test_a_bag_without_a_chamber_sensor_starts_that_chamber_at_the_rigs_start_value(
+    laship_run: RunData, laship_plant: dict
+) -> None:
+    """A rig written by ``rig new`` (``initial.equilibrium: true``, no start pressures): the
+    missing chamber starts where the plant would, at its equilibrium (it raised KeyError)."""
+    plant = {k: v for k, v in laship_plant.items() if not k.startswith('initial.pressure_')}
+    plant['initial.equilibrium'] = True
+    no_b = _without(_first(laship_run, 2.0), pressure_b=TimeSeries.empty())
+    recording = recording_from_run(no_b, name='no_b', plant=plant, source='rig new file')
+    rig = PlantParameters.from_parameters(plant, source='rig new file')
+    assert recording.initial.pressure_b_pa == rig.initial_pressure_b_pa
+    assert rig.ambient_pressure_pa < recording.initial.pressure_b_pa <= rig.supply_pressure_pa
+    assert np.isfinite(replay_recording(recording, plant, source='x').summary['duration_s'])
+
+
+def test_a_recording_beyond_the_rigs_stroke_is_refused_as_another_cylinders(
+    laship_run: RunData, laship_plant: dict
+) -> None:
+    reached = float(np.max(laship_run.encoder_position.y))
+    short_stroke = {**laship_plant, 'cylinder.stroke_m': reached - 0.01}
+    with pytest.raises(BagError, match=r'encoder/position: reaches .* outside the stroke'):
+        recording_from_run(laship_run, name='run', plant=short_stroke, source='short.yaml')
+
+
+def test_gates_heard_after_the_readings_start_the_replay_once_both_are_known(
+    laship_run: RunData, laship_plant: dict
+) -> None:
+    """A recorder that joined a running rig: the gates come ~0.1 s after the readings."""
+    short = _first(laship_run, 2.0)
+    gate = short.gate_b
+    late = gate.t > 0.3  # the state at 0.3 s is what the driver sends the joining recorder
+    state = gate.y[np.searchsorted(gate.t, 0.3, side='right') - 1]
+    heard = TimeSeries(np.r_[0.3, gate.t[late]], np.r_[state, gate.y[late]])
+    joined = _without(short, gate_b=heard)
+    recording = recording_from_run(joined, name='joined', plant=laship_plant, source='laship')
+    assert recording.start_s == 0.3
+    full = recording_from_run(short, name='full', plant=laship_plant, source='laship')
+    assert full.start_s == float(short.encoder_position.t[0])  # gates with the first command

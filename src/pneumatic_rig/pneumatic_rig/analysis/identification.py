@@ -60,6 +60,7 @@ from pneumatic_rig.analysis.run_data import RunData, TimeSeries
 
 __all__ = [
     'FIT_PREFIXES',
+    'GATE_SOON_S',
     'MAX_GATE_START_S',
     'REST_WINDOW_S',
     'UNDETERMINED_RELATIVE_STD',
@@ -81,8 +82,12 @@ __all__ = [
 REST_WINDOW_S = 0.02
 #: A gate whose first message comes later than this after the first reading leaves the valve
 #: state unknown for too long to replay (the driver publishes both gates at its first command
-#: and to a recorder that joins; a controller at 1 kHz commands within ms).
-MAX_GATE_START_S = 0.1
+#: and to a recorder that joins, which hears them within ~0.1 s: the replay starts once both
+#: are known, the readings before left out).
+MAX_GATE_START_S = 1.0
+#: Gates heard within this of the first reading are taken as known from it [s] (the valve
+#: driver's first command follows the first reading by a controller sample, 1 ms).
+GATE_SOON_S = 0.05
 #: A fitted value whose standard deviation exceeds 10 % of it is reported as not determined:
 #: a calibration that moves a value by tens of percent must be able to tell it to 10 %.
 UNDETERMINED_RELATIVE_STD = 0.10
@@ -161,12 +166,6 @@ def recording_from_run(
         )
     t0 = float(position.t[0])
     t1 = float(position.t[-1])
-    series = {'position': position, 'pressure_a': run.pressure_a, 'pressure_b': run.pressure_b}
-    kept = {}
-    for channel, ts in series.items():
-        inside = (ts.t >= t0) & (ts.t <= t1) & np.isfinite(ts.y)
-        if np.count_nonzero(inside) >= 2:
-            kept[channel] = TimeSeries(ts.t[inside], ts.y[inside])
     for valve, ts in (('a', run.gate_a), ('b', run.gate_b)):
         topic = f'valve_{valve}/gate'
         if len(ts) == 0:
@@ -181,6 +180,20 @@ def recording_from_run(
                 f'too sparse: first message {late:.3f} s after the first reading (more than '
                 f'{MAX_GATE_START_S} s with the valve state unknown)',
             )
+    # a recorder that joined a running rig hears the gates ~0.1 s after the readings: the
+    # replay then starts once both valve states are known (a run recorded from its start has
+    # them with the first command, within GATE_SOON_S)
+    both_known = max(float(run.gate_a.t[0]), float(run.gate_b.t[0]))
+    if both_known - t0 > GATE_SOON_S:
+        t0 = both_known
+    series = {'position': position, 'pressure_a': run.pressure_a, 'pressure_b': run.pressure_b}
+    kept = {}
+    for channel, ts in series.items():
+        inside = (ts.t >= t0) & (ts.t <= t1) & np.isfinite(ts.y)
+        if np.count_nonzero(inside) >= 2:
+            kept[channel] = TimeSeries(ts.t[inside], ts.y[inside])
+    if 'position' not in kept:
+        raise _bag_error(name, _TOPICS['position'], 'fewer than 2 readings after both gates')
     times = np.unique(np.concatenate([ts.t for ts in kept.values()]))
     sample_time = times - t0
     indices = {c: np.searchsorted(times, ts.t).astype(np.int64) for c, ts in kept.items()}
@@ -195,15 +208,18 @@ def recording_from_run(
         sample_time[indices['position'][window]], readings['position'][window]
     )
 
-    def first_pressure(channel: str, key: str) -> float:
+    rig = PlantParameters.from_parameters(plant, source=source)
+    _check_within_stroke(name, kept['position'].y, rig.cylinder.stroke_m, plant, source)
+
+    def first_pressure(channel: str, rig_start_pa: float) -> float:
         if channel in readings:
             return float(readings[channel][0])
-        return float(plant[key])  # no such sensor: the rig file's start value
+        return rig_start_pa  # no such sensor: the rig's start value (given, or equilibrium)
 
     initial = InitialState(
         position_m=initial_position,
-        pressure_a_pa=first_pressure('pressure_a', 'initial.pressure_a_pa'),
-        pressure_b_pa=first_pressure('pressure_b', 'initial.pressure_b_pa'),
+        pressure_a_pa=first_pressure('pressure_a', rig.initial_pressure_a_pa),
+        pressure_b_pa=first_pressure('pressure_b', rig.initial_pressure_b_pa),
     )
     schedule = GateSchedule.from_edges(
         run.gate_a.t, run.gate_a.y, run.gate_b.t, run.gate_b.y, start_s=t0, end_s=t1
@@ -219,6 +235,23 @@ def recording_from_run(
         initial=initial,
         sample_rate_hz=rate,
     )
+
+
+def _check_within_stroke(
+    name: str, position_m: np.ndarray, stroke_m: float, plant: Mapping[str, Any], source: str
+) -> None:
+    """Refuse a recording whose positions [m] leave the rig's stroke by more than the sensor
+    could (5 noise std, at least 0.5 mm): a recording of another cylinder, or the wrong rig."""
+    margin = max(5.0 * channel_sigmas(plant, source=source)['position'], 5e-4)
+    low, high = float(np.min(position_m)), float(np.max(position_m))
+    if low < -margin or high > stroke_m + margin:
+        raise _bag_error(
+            name,
+            _TOPICS['position'],
+            f'reaches {low:.4g} to {high:.4g} m, outside the stroke of {source} (0 to '
+            f'{stroke_m:g} m, cylinder.stroke_m): a recording of another cylinder, or another '
+            'rig file',
+        )
 
 
 def _start_value(t: np.ndarray, y: np.ndarray) -> float:
@@ -746,7 +779,13 @@ def identify(
         at_bound = (x[k] - low[k] < 1e-6 * max(1.0, abs(low[k]))) or (
             high[k] - x[k] < 1e-6 * max(1.0, abs(high[k]))
         )
-        if not math.isfinite(std[k]):
+        if result.status == 0:  # scipy's: the evaluations ran out before any tolerance held
+            determined.append(False)
+            reasons.append(
+                f'not determined: the fit stopped after {result.nfev} evaluations, before it '
+                'converged (a larger --max-evaluations)'
+            )
+        elif not math.isfinite(std[k]):
             determined.append(False)
             reasons.append(
                 'not determined: the recording does not show it (rank-deficient Jacobian)'
