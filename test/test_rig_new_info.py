@@ -294,3 +294,16 @@ def test_like_ipa_rig_step_settles_without_hunting(
     last = t >= 5.0
     assert np.max(np.abs(x[last] - final)) < 1.0e-3
     assert np.ptp(x[last]) < 5.0e-6
+
+
+def test_tubes_given_on_the_command_line_are_labelled_given(tmp_path: Path) -> None:
+    out = tmp_path / 'tubes.yaml'
+    done = cli(
+        'rig', 'new', str(out), *NEW, '--tube-inner-diameter', '0.004', '--tube-length', '1.0'
+    )
+    assert done.returncode == 0, done.stderr
+    lines: dict[str, str] = {}  # the first line of each key: tube_a's (tube_b's say 'as tube_a')
+    for line in out.read_text().splitlines():
+        lines.setdefault(line.split(':', 1)[0].strip(), line)
+    assert '# given (--tube-inner-diameter)' in lines['inner_diameter_m']
+    assert 'length_m: 1.0' in lines['length_m'] and '# given (--tube-length)' in lines['length_m']

@@ -20,8 +20,8 @@
       end_volume_a_m3: 1.21e-06              # assumed: A_a x 2.46 mm, the like-rig's dead volume per area (config/laship.yaml: V_0 / A); measure it (docs/YOUR_CYLINDER.md)
       end_volume_b_m3: 1.02e-06              # assumed: A_b x 2.46 mm, the like-rig's dead volume per area (config/laship.yaml: V_0 / A); measure it (docs/YOUR_CYLINDER.md)
       tube_a:
-        inner_diameter_m: 0.004              # assumed: 6 x 1 mm tube (the valves' QS-6 push-in fittings), unless given
-        length_m: 0.3                        # assumed: valve 0.3 m from the port, unless given
+        inner_diameter_m: 0.004              # assumed: 6 x 1 mm tube (the valves' QS-6 push-in fittings)
+        length_m: 0.3                        # assumed: valve 0.3 m from the port
       tube_b:
         inner_diameter_m: 0.004              # as tube_a
         length_m: 0.3                        # as tube_a

@@ -72,14 +72,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     new.add_argument(
         '--tube-inner-diameter',
         type=float,
-        default=4.0e-3,
+        default=None,
         help='inner diameter of the tubes from the valves to the ports [m] '
         '(default 0.004: a 6 x 1 mm tube)',
     )
     new.add_argument(
         '--tube-length',
         type=float,
-        default=0.3,
+        default=None,
         help='length of each tube from valve to port [m] (default 0.3)',
     )
     new.add_argument(

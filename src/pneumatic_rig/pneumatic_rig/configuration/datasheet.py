@@ -675,6 +675,12 @@ def resting_command(
     return float(brentq(force, low, high, xtol=1.0e-4))
 
 
+#: The tubes from the valves to the ports when the datasheet does not give them [m]: a 6 x 1 mm
+#: tube (the valves' QS-6 push-in fittings), the valve 0.3 m from the port.
+ASSUMED_TUBE_INNER_DIAMETER_M = 4.0e-3
+ASSUMED_TUBE_LENGTH_M = 0.3
+
+
 @dataclass(frozen=True)
 class Datasheet:
     """What ``rig new`` is given (SI units; None: derived by the rule written beside it)."""
@@ -689,12 +695,23 @@ class Datasheet:
     rod_side: str = 'b'
     end_volume_a_m3: float | None = None
     end_volume_b_m3: float | None = None
-    tube_inner_diameter_m: float = 4.0e-3
-    tube_length_m: float = 0.3
+    tube_inner_diameter_m: float | None = None
+    tube_length_m: float | None = None
     external_force_n: float = 0.0
     position_m: float | None = None
     static_friction_n: float | None = None
     description: str = ''
+
+
+def _tube_diameter_m(sheet: Datasheet) -> float:
+    """The tubes' inner diameter [m]: given, else :data:`ASSUMED_TUBE_INNER_DIAMETER_M`."""
+    given = sheet.tube_inner_diameter_m
+    return ASSUMED_TUBE_INNER_DIAMETER_M if given is None else given
+
+
+def _tube_length_m(sheet: Datasheet) -> float:
+    """Each tube's length [m]: given, else :data:`ASSUMED_TUBE_LENGTH_M`."""
+    return ASSUMED_TUBE_LENGTH_M if sheet.tube_length_m is None else sheet.tube_length_m
 
 
 def _number(value: float) -> str:
@@ -807,7 +824,7 @@ def check_datasheet_values(sheet: Datasheet) -> None:
     the SI unit (a value typed in mm, bar or g)."""
     for name, (option, low, high, unit) in DATASHEET_RANGES.items():
         value = getattr(sheet, name)
-        if not low <= value <= high:
+        if value is not None and not low <= value <= high:
             raise ConfigError(
                 '<command line>',
                 option,
@@ -888,10 +905,10 @@ def new_rig_text(sheet: Datasheet) -> str:
         'cylinder.stroke_m': sheet.stroke_m,
         'cylinder.end_volume_a_m3': ends[0],
         'cylinder.end_volume_b_m3': ends[1],
-        'cylinder.tube_a.inner_diameter_m': sheet.tube_inner_diameter_m,
-        'cylinder.tube_a.length_m': sheet.tube_length_m,
-        'cylinder.tube_b.inner_diameter_m': sheet.tube_inner_diameter_m,
-        'cylinder.tube_b.length_m': sheet.tube_length_m,
+        'cylinder.tube_a.inner_diameter_m': _tube_diameter_m(sheet),
+        'cylinder.tube_a.length_m': _tube_length_m(sheet),
+        'cylinder.tube_b.inner_diameter_m': _tube_diameter_m(sheet),
+        'cylinder.tube_b.length_m': _tube_length_m(sheet),
         'supply_pressure_pa': supply,
         'ambient_pressure_pa': ambient,
     }
@@ -1023,16 +1040,20 @@ def new_rig_text(sheet: Datasheet) -> str:
         ('cylinder.end_volume_b_m3', ends[1], end_reasons[1]),
         (
             'cylinder.tube_a.inner_diameter_m',
-            sheet.tube_inner_diameter_m,
-            "assumed: 6 x 1 mm tube (the valves' QS-6 push-in fittings), unless given",
+            _tube_diameter_m(sheet),
+            "assumed: 6 x 1 mm tube (the valves' QS-6 push-in fittings)"
+            if sheet.tube_inner_diameter_m is None
+            else 'given (--tube-inner-diameter)',
         ),
         (
             'cylinder.tube_a.length_m',
-            sheet.tube_length_m,
-            'assumed: valve 0.3 m from the port, unless given',
+            _tube_length_m(sheet),
+            'assumed: valve 0.3 m from the port'
+            if sheet.tube_length_m is None
+            else 'given (--tube-length)',
         ),
-        ('cylinder.tube_b.inner_diameter_m', sheet.tube_inner_diameter_m, 'as tube_a'),
-        ('cylinder.tube_b.length_m', sheet.tube_length_m, 'as tube_a'),
+        ('cylinder.tube_b.inner_diameter_m', _tube_diameter_m(sheet), 'as tube_a'),
+        ('cylinder.tube_b.length_m', _tube_length_m(sheet), 'as tube_a'),
         (
             'supply_pressure_pa',
             supply,
