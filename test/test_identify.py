@@ -181,6 +181,10 @@ def test_a_key_that_is_no_plant_parameter_is_one_line_naming_it(
     # a misspelt key: the closest written one, not "write it there"
     with pytest.raises(ConfigError, match=r'did you mean friction.static_positive_n\?$'):
         fit_keys(['plant_simulator.friction.static_positve_n'], SHIPPED, source='laship')
+    # bounds beyond what the plant takes (a critical ratio up to 2): refused, not fitted to 1e-16
+    ratio = 'flow_control_a.from_chamber_critical_ratio'
+    with pytest.raises(ConfigError, match=r'0:2 leaves the range the plant takes, 0 to 0.999'):
+        fit_keys([ratio], SHIPPED, source='laship', bounds={ratio: (0.0, 2.0)})
 
 
 def test_a_fit_stopped_before_it_converged_determines_nothing(

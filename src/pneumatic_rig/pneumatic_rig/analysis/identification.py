@@ -376,6 +376,24 @@ class FitKey:
         return 1.0
 
 
+def _check_declared_range(name: str, flat: str, span: tuple[float, float]) -> None:
+    """Refuse ``--bounds`` that leave the range the plant node declares for ``flat``
+    (docs/PARAMETERS.md: a ratio inside [0, 0.999], a conductance >= 0, ...)."""
+    from pneumatic_rig.configuration.node_parameters import PLANT_SIMULATOR_PARAMETERS
+
+    spec = next((s for s in PLANT_SIMULATOR_PARAMETERS if s.name == flat), None)
+    if spec is None:
+        return
+    low = -math.inf if spec.minimum is None else spec.minimum
+    high = math.inf if spec.maximum is None else spec.maximum
+    if span[0] < low or span[1] > high:
+        raise ConfigError(
+            '--bounds',
+            name,
+            f'{span[0]:g}:{span[1]:g} leaves the range the plant takes, {low:g} to {high:g}',
+        )
+
+
 def _default_bounds(flat: str, initial: float) -> tuple[float, float]:
     """A decade either way of a positive value; ratios kept inside (0, 1); signed ones free."""
     if flat.endswith('_ratio'):
@@ -458,7 +476,10 @@ def fit_keys(
             raise ConfigError(source, name, 'listed twice')
         seen.add((flat, index))
         initial = float(value)
-        span = bounds.pop(name, None) or bounds.pop(flat, None) or _default_bounds(flat, initial)
+        given = bounds.pop(name, None) or bounds.pop(flat, None)
+        if given is not None:
+            _check_declared_range(name, flat, given)
+        span = given or _default_bounds(flat, initial)
         if not span[0] <= initial <= span[1]:
             raise ConfigError(
                 source,
