@@ -155,7 +155,8 @@ def plot_fit(identification: Identification, out_dir: Path) -> list[Path]:
             math.sqrt(float(np.mean(r[which == k] ** 2))) if np.any(which == k) else np.nan
             for k in range(len(edges) - 1)
         ]
-        ax.step(edges[:-1], rms, where='post', color='tab:red', label='RMS over 0.5 s')
+        # each window's RMS over the whole window, the last (partial) one included
+        ax.stairs(rms, edges, baseline=None, color='tab:red', label='RMS over 0.5 s')
         ax.set_ylabel(f'{_LABEL[channel]} [std]')
         ax.grid(alpha=0.3)
         ax.legend(loc='best', fontsize=8)
