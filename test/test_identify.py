@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import re
+from math import inf
 from pathlib import Path
 
 import pytest
@@ -185,6 +186,14 @@ def test_a_key_that_is_no_plant_parameter_is_one_line_naming_it(
     ratio = 'flow_control_a.from_chamber_critical_ratio'
     with pytest.raises(ConfigError, match=r'0:2 leaves the range the plant takes, 0 to 0.999'):
         fit_keys([ratio], SHIPPED, source='laship', bounds={ratio: (0.0, 2.0)})
+    # an open side is the declared limit; the default decade stays inside the declared range
+    conductance = 'flow_control_a.from_chamber_conductance_m3_per_s_pa'
+    (key,) = fit_keys([conductance], SHIPPED, source='laship', bounds={conductance: (-inf, 1e-7)})
+    assert key.bounds == (0.0, 1e-7)
+    (key,) = fit_keys(['gas.polytropic_index'], SHIPPED, source='laship')
+    assert key.bounds == (1.0, 1.7)  # not 0.14:14
+    (key,) = fit_keys(['pneumatics.laminar_ratio'], SHIPPED, source='laship')
+    assert key.bounds[0] <= key.initial <= key.bounds[1] <= 0.99999  # was refused (above 0.99)
 
 
 def test_a_fit_stopped_before_it_converged_determines_nothing(

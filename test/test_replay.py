@@ -257,6 +257,12 @@ def test_a_recording_beyond_the_rigs_stroke_is_refused_as_another_cylinders(
     short_stroke = {**laship_plant, 'cylinder.stroke_m': reached - 0.01}
     with pytest.raises(BagError, match=r'encoder/position: reaches .* outside the stroke'):
         recording_from_run(laship_run, name='run', plant=short_stroke, source='short.yaml')
+    # the rig's own recording with a glitch far beyond the stroke: not refused for it
+    position = laship_run.encoder_position
+    glitched = position.y.copy()
+    glitched[len(glitched) // 2] = 1.0
+    one_glitch = _without(laship_run, encoder_position=TimeSeries(position.t, glitched))
+    recording_from_run(one_glitch, name='run', plant=laship_plant, source='laship')
 
 
 def test_gates_heard_after_the_readings_start_the_replay_once_both_are_known(
@@ -268,8 +274,13 @@ def test_gates_heard_after_the_readings_start_the_replay_once_both_are_known(
     late = gate.t > 0.3  # the state at 0.3 s is what the driver sends the joining recorder
     state = gate.y[np.searchsorted(gate.t, 0.3, side='right') - 1]
     heard = TimeSeries(np.r_[0.3, gate.t[late]], np.r_[state, gate.y[late]])
-    joined = _without(short, gate_b=heard)
+    position = short.encoder_position
+    gap = (position.t < 0.3) | (position.t >= 0.33)  # and a 30 ms gap in the readings then
+    joined = _without(
+        short, gate_b=heard, encoder_position=TimeSeries(position.t[gap], position.y[gap])
+    )
     recording = recording_from_run(joined, name='joined', plant=laship_plant, source='laship')
     assert recording.start_s == 0.3
+    assert abs(recording.initial.position_m - float(position.y[0])) < 1e-3  # still at rest
     full = recording_from_run(short, name='full', plant=laship_plant, source='laship')
     assert full.start_s == float(short.encoder_position.t[0])  # gates with the first command

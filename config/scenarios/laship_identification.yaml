@@ -23,7 +23,7 @@
 #   3.2-4.2  u = -1   breakaway at F_S- (static friction, negative), ~24 mm/s set by meter-out a
 #   4.2-4.7  u =  0   sticks
 #   4.7-11.8 u = +1   a full stroke to the stop at x = L (the shipped rig reaches it at ~11.4 s;
-#                     a slower rig may not: the worked example's peaks at 137 mm): near it chamber b's
+#                     a rig with slower meter-out may not): near it chamber b's
 #                     volume is mostly V_B0, and at the stop b exhausts into V_B0 alone
 #  11.8-12.2 u =  0   chamber b refills into V_B0 (check-valve path)
 #  12.2-13.2 u = -0.5 PWM at 50 %: retraction at a medium 7-9 mm/s (the friction curve there)

@@ -125,7 +125,8 @@ _UNITS = {'position': 'm', 'pressure_a': 'Pa', 'pressure_b': 'Pa'}
 class Recording:
     """What a replay needs from a run: reading times and values, gates, the start state.
 
-    Times are plant time [s] from the first position reading (``start_s`` on the run's clock).
+    Times are plant time [s] from the replay's start (``start_s`` on the run's clock): the first
+    position reading, or the instant both gates are known when they came later.
     ``readings[c]`` / ``indices[c]``: channel ``c``'s recorded values and their positions in
     ``sample_time_s``; a channel the run lacks is absent.
     """
@@ -178,7 +179,7 @@ def recording_from_run(
                 name,
                 topic,
                 f'too sparse: first message {late:.3f} s after the first reading (more than '
-                f'{MAX_GATE_START_S} s with the valve state unknown)',
+                f'{MAX_GATE_START_S} s: a replay needs both valve states from its start)',
             )
     # a recorder that joined a running rig hears the gates ~0.1 s after the readings: the
     # replay then starts once both valve states are known (a run recorded from its start has
@@ -203,7 +204,7 @@ def recording_from_run(
         readings['position'] = readings['position'] + ENCODER_OFFSET_PITCHES * (
             sensors.encoder_pitch_m
         )
-    window = kept['position'].t <= t0 + REST_WINDOW_S
+    window = kept['position'].t <= kept['position'].t[0] + REST_WINDOW_S  # its first readings
     initial_position = _start_value(
         sample_time[indices['position'][window]], readings['position'][window]
     )
@@ -241,9 +242,12 @@ def _check_within_stroke(
     name: str, position_m: np.ndarray, stroke_m: float, plant: Mapping[str, Any], source: str
 ) -> None:
     """Refuse a recording whose positions [m] leave the rig's stroke by more than the sensor
-    could (5 noise std, at least 0.5 mm): a recording of another cylinder, or the wrong rig."""
-    margin = max(5.0 * channel_sigmas(plant, source=source)['position'], 5e-4)
-    low, high = float(np.min(position_m)), float(np.max(position_m))
+    could (5 noise std, at least 2 % of the stroke; the 0.1 and 99.9 percentiles of the
+    readings): a recording of another cylinder, or the wrong rig."""
+    # 2 % of the stroke beyond it: an analog transducer's filter overshoots a stop hit at speed
+    # (~1 mm at 1 m/s through 20 Hz), and a glitch or two must not refuse the bag
+    margin = max(5.0 * channel_sigmas(plant, source=source)['position'], 0.02 * stroke_m)
+    low, high = (float(v) for v in np.percentile(position_m, [0.1, 99.9]))
     if low < -margin or high > stroke_m + margin:
         raise _bag_error(
             name,
@@ -376,31 +380,38 @@ class FitKey:
         return 1.0
 
 
-def _check_declared_range(name: str, flat: str, span: tuple[float, float]) -> None:
-    """Refuse ``--bounds`` that leave the range the plant node declares for ``flat``
-    (docs/PARAMETERS.md: a ratio inside [0, 0.999], a conductance >= 0, ...)."""
+def _declared_range(flat: str) -> tuple[float, float]:
+    """The range the plant node declares for ``flat`` (docs/PARAMETERS.md; unbounded if none)."""
     from pneumatic_rig.configuration.node_parameters import PLANT_SIMULATOR_PARAMETERS
 
     spec = next((s for s in PLANT_SIMULATOR_PARAMETERS if s.name == flat), None)
-    if spec is None:
-        return
-    low = -math.inf if spec.minimum is None else spec.minimum
-    high = math.inf if spec.maximum is None else spec.maximum
-    if span[0] < low or span[1] > high:
+    low = -math.inf if spec is None or spec.minimum is None else spec.minimum
+    high = math.inf if spec is None or spec.maximum is None else spec.maximum
+    return low, high
+
+
+def _fit_bounds(
+    name: str, flat: str, initial: float, given: tuple[float, float] | None
+) -> tuple[float, float]:
+    """The bounds of one fitted value, inside the range the plant declares for it.
+
+    Given (``--bounds``): an open side is the declared limit; a side beyond it is refused.
+    Else a decade either way of a positive value (signed ones free), within the declared range
+    (a critical ratio inside [0, 0.999], a polytropic index in [1, 1.7], ...).
+    """
+    low, high = _declared_range(flat)
+    if given is None:
+        lo, hi = (initial / 10.0, initial * 10.0) if initial > 0.0 else (-math.inf, math.inf)
+        return max(lo, low), min(hi, high)
+    lo = low if given[0] == -math.inf else given[0]
+    hi = high if given[1] == math.inf else given[1]
+    if lo < low or hi > high:
         raise ConfigError(
             '--bounds',
             name,
-            f'{span[0]:g}:{span[1]:g} leaves the range the plant takes, {low:g} to {high:g}',
+            f'{given[0]:g}:{given[1]:g} leaves the range the plant takes, {low:g} to {high:g}',
         )
-
-
-def _default_bounds(flat: str, initial: float) -> tuple[float, float]:
-    """A decade either way of a positive value; ratios kept inside (0, 1); signed ones free."""
-    if flat.endswith('_ratio'):
-        return max(initial / 10.0, 1e-3), min(max(initial * 10.0, 0.5), 0.99)
-    if initial > 0.0:
-        return initial / 10.0, initial * 10.0
-    return -math.inf, math.inf
+    return lo, hi
 
 
 def parse_bounds(
@@ -476,10 +487,7 @@ def fit_keys(
             raise ConfigError(source, name, 'listed twice')
         seen.add((flat, index))
         initial = float(value)
-        given = bounds.pop(name, None) or bounds.pop(flat, None)
-        if given is not None:
-            _check_declared_range(name, flat, given)
-        span = given or _default_bounds(flat, initial)
+        span = _fit_bounds(name, flat, initial, bounds.pop(name, None) or bounds.pop(flat, None))
         if not span[0] <= initial <= span[1]:
             raise ConfigError(
                 source,

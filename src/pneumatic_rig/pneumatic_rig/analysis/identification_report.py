@@ -77,7 +77,7 @@ def _panels(
         ax.set_ylabel(f'{_LABEL[channel]} [{unit}]')
         ax.grid(alpha=0.3)
         ax.legend(loc='best', fontsize=8)
-    axes[-1].set_xlabel('time from the first reading [s]')
+    axes[-1].set_xlabel("time from the replay's start [s]")
     return [_save(fig, path)]
 
 
@@ -150,7 +150,7 @@ def plot_fit(identification: Identification, out_dir: Path) -> list[Path]:
         r = err[channel] / identification.sigmas[channel]
         ax.plot(t, r, color='0.5', lw=0.5, label='residual')
         edges = np.arange(0.0, rec.duration_s + 0.5, 0.5)
-        which = np.digitize(t, edges) - 1
+        which = np.minimum(np.digitize(t, edges) - 1, len(edges) - 2)  # the end in the last
         rms = [
             math.sqrt(float(np.mean(r[which == k] ** 2))) if np.any(which == k) else np.nan
             for k in range(len(edges) - 1)
@@ -160,7 +160,7 @@ def plot_fit(identification: Identification, out_dir: Path) -> list[Path]:
         ax.set_ylabel(f'{_LABEL[channel]} [std]')
         ax.grid(alpha=0.3)
         ax.legend(loc='best', fontsize=8)
-    axes[-1].set_xlabel('time from the first reading [s]')
+    axes[-1].set_xlabel("time from the replay's start [s]")
     paths.append(_save(fig, out_dir / 'fit_residuals.png'))
     return paths
 
