@@ -151,11 +151,22 @@ def test_plant_status_is_ok_then_warns_while_a_fault_injected_at_run_time_is_act
     assert status.level == b'\x01', status.message
     assert 'fault active: leak_to_atmosphere a' in status.message
     assert _values(status)['active_faults'] == 'leak_to_atmosphere a'
+    # a fault injected beside it, and cleared: the leak goes on through both changes (it
+    # ended and started again, "replaced", and a frozen sensor froze anew)
+    for t_s, text in (
+        (0.15, '[{kind: sensor_bias, target: position, value: 1.0e-3}]'),
+        (0.18, ''),
+    ):
+        rig.run_to(t_s)
+        future = rig.parameters.set_parameters([Parameter('inject_faults', value=text)])
+        assert rig.h.spin_until(future.done) and future.result().results[0].successful
     rig.run_to(0.25)
     assert rig.status('plant_simulator: plant').level == b'\x00'
-    # the fault's start and end reached the probe on fault_events, at their instants
+    # the faults' starts and ends reached the probe on fault_events, at their instants
     assert [(e['event'], e['t_s'], e['kind']) for e in rig.events] == [
         ('start', 0.1, 'leak_to_atmosphere'),
+        ('start', 0.15, 'sensor_bias'),
+        ('end', 0.18, 'sensor_bias'),
         ('end', 0.2, 'leak_to_atmosphere'),
     ]
 

@@ -290,6 +290,13 @@ class SensorFaults:
         """Forget the last readings kept."""
         self.has_last[:] = False
 
+    def continue_from(self, before: SensorFaults) -> None:
+        """Go on where ``before`` (the faults this set replaces) was: the last readings kept
+        (a sensor frozen under both keeps its value) and the noise bursts' generator."""
+        self.last[:] = before.last
+        self.has_last[:] = before.has_last
+        self._rng = before._rng
+
     def noise_draws(self, times: np.ndarray, channels: Sequence[int] | None = None) -> np.ndarray:
         """The noise bursts' standard-normal draws at ``times`` [s], shape ``(n, faults)``.
 

@@ -119,6 +119,19 @@ def test_sensor_faults_drop_freeze_bias_and_miss_counts() -> None:
     assert x[6] == pytest.approx(6.0 - 3 * 1.69e-4)
 
 
+def test_a_frozen_sensor_stays_frozen_when_the_fault_list_around_it_changes() -> None:
+    """The plant node rebuilds the sensor faults at every change of its fault list: a sensor
+    frozen under both lists keeps the value it froze at (it re-froze at the reading then)."""
+    frozen = Fault('sensor_frozen', 0.0, math.inf, 'position')
+    before = SensorFaults([frozen], seed=1)
+    x, _ = before.apply('position', np.array([0.0, 0.1]), np.array([5.0, 6.0]))
+    assert list(x) == [5.0, 5.0]
+    after = SensorFaults([frozen, Fault('load_force', 0.2, 1.0, value=100.0)], seed=1)
+    after.continue_from(before)
+    x, _ = after.apply('position', np.array([0.2, 0.3]), np.array([7.0, 8.0]))
+    assert list(x) == [5.0, 5.0]
+
+
 def test_fault_entries_are_validated_naming_the_entry() -> None:
     entries = [
         {'kind': 'valve_stuck_closed', 'target': 'b', 'start_s': 1.0, 'end_s': 2.0},

@@ -417,8 +417,22 @@ class PlantSimulator(Node):
         The fault times are relative to the node's origin.
         """
         origin = self._origin_ns
-        for k in self._active:  # the faults replaced while active end here
-            self._fault_event((now_ns - origin) / 1e9, 'end', self.faults[k], ' (replaced)')
+        # an active fault that is in the new list too goes on (no end and start, a frozen
+        # sensor keeps its value); the others replaced while active end here
+        continuing: dict[int, int] = {}
+        for k in self._active:
+            j = next(
+                (
+                    j
+                    for j, f in enumerate(faults)
+                    if f == self.faults[k] and j not in continuing.values()
+                ),
+                None,
+            )
+            if j is None:
+                self._fault_event((now_ns - origin) / 1e9, 'end', self.faults[k], ' (replaced)')
+            else:
+                continuing[k] = j
         self.faults = list(faults)
         self._fault_ns = [
             (
@@ -438,13 +452,16 @@ class PlantSimulator(Node):
                 if any(f.kind in SENSOR_FAULTS and f.target == c for f in self.faults)
             )
             cyl.faulted_channels = channels
+            before = cyl.sensor_faults
             cyl.sensor_faults = (
                 SensorFaults(self.faults, seed=cyl.seed, encoder_pitch_m=pitch)
                 if channels
                 else None
             )
+            if before is not None and cyl.sensor_faults is not None:
+                cyl.sensor_faults.continue_from(before)
         self._active_plant = ()
-        self._active = ()
+        self._active = tuple(sorted(continuing.values()))
         self._apply_faults(now_ns, force=True)
 
     def _fault_event(self, t_s: float, event: str, fault: Fault, why: str = '') -> None:
