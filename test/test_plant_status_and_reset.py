@@ -152,9 +152,10 @@ def test_plant_status_is_ok_then_warns_while_a_fault_injected_at_run_time_is_act
     assert 'fault active: leak_to_atmosphere a' in status.message
     assert _values(status)['active_faults'] == 'leak_to_atmosphere a'
     # a fault injected beside it, and cleared: the leak goes on through both changes (it
-    # ended and started again, "replaced", and a frozen sensor froze anew)
+    # ended and started again, "replaced", and a frozen sensor froze anew); 1e-3 a number, as
+    # rcl and a scenario file read it (YAML 1.1 reads a string)
     for t_s, text in (
-        (0.15, '[{kind: sensor_bias, target: position, value: 1.0e-3}]'),
+        (0.15, '[{kind: sensor_bias, target: position, value: 1e-3}]'),
         (0.18, ''),
     ):
         rig.run_to(t_s)

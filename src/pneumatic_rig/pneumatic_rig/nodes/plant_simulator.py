@@ -136,6 +136,7 @@ from ..configuration.node_parameters import (
     sample_every,
 )
 from ..configuration.node_parameters import PLANT_NODE_SPECS as NODE_SPECS
+from ..configuration.rig_file import load_yaml
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
 from .common import fast_now_ns, on_clock_reset, run_node, stamp, stamp_ns
@@ -862,8 +863,8 @@ class PlantSimulator(Node):
             for f in self._injected
             if f.start_s < now_s
         ]
-        try:
-            entries = yaml.safe_load(text) if text.strip() else []
+        try:  # numbers as a scenario's faults: list reads them (rcl's reading: 5.0e5 a double)
+            entries = load_yaml(text) if text.strip() else []
         except yaml.YAMLError as error:
             problem = str(error).splitlines()[0]
             raise ConfigError(self._source, INJECT_FAULTS.name, f'not YAML: {problem}') from None
