@@ -110,6 +110,21 @@ def test_run_agrees_with_simulate_under_a_valve_fault(tmp_path: Path, ros_domain
     assert json.loads(_custom(bag)['pneumatic_rig.faults']) == [
         {'kind': 'valve_stuck_closed', 'target': 'b', 'start_s': 2.0, 'end_s': 3.0, 'value': 0.0}
     ]
+    # simulate's bag of the shipped scenario lists its faults the same way
+    from pneumatic_rig.cli.simulate import simulate_to
+
+    name = 'laship_step_10mm_valve_b_stuck_closed'
+    simulate_to(name, tmp_path / 'simulate', plots=False, progress=False)
+    (shipped,) = load_scenario(name).faults
+    assert json.loads(_custom(tmp_path / 'simulate' / 'run')['pneumatic_rig.faults']) == [
+        {
+            'kind': shipped.kind,
+            'target': shipped.target,
+            'start_s': shipped.start_s,
+            'end_s': shipped.end_s,
+            'value': shipped.value,
+        }
+    ]
     # the stuck valve itself, in piston/state: spool b closed throughout, though its gate still
     # switches
     state = _joint_states(bag)

@@ -21,6 +21,7 @@ about 1.1 s per 100k messages with either storage.
 from __future__ import annotations
 
 import struct
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -419,6 +420,7 @@ def write_bag(
     namespace: str = '',
     storage: str = 'mcap',
     qos_depth: int = 10,
+    custom_data: Mapping[str, str] | None = None,
 ) -> None:
     """Write ``run`` as a rosbag2 bag directory at ``path`` (which must not exist).
 
@@ -438,6 +440,8 @@ def write_bag(
         storage: ``'mcap'`` (default) or ``'sqlite3'``.
         qos_depth: Offered QoS history depth recorded for each topic
             (reliable, volatile, keep-last).
+        custom_data: More metadata ``custom_data`` (a scenario's faults:
+            ``runtime.graph_runner.bag_custom_data``).
 
     Raises:
         BagError: The bag cannot be created (path exists, unknown storage, I/O).
@@ -472,6 +476,8 @@ def write_bag(
         writer.set_custom_data(CUSTOM_MODE, run.mode)
         if run.air_consumption_kg is not None:
             writer.set_custom_data(CUSTOM_AIR, repr(float(run.air_consumption_kg)))
+        for key, value in (custom_data or {}).items():
+            writer.set_custom_data(key, value)
         writer.open()
     except (WriterError, OSError) as exc:
         msg = f'{path}: cannot create bag: {exc}'

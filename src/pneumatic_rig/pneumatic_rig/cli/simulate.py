@@ -22,6 +22,7 @@ def simulate_to(
     """Closed loop in the core; bag, metrics.json and plots in ``out_dir``; the metrics."""
     from pneumatic_rig.analysis.bag import write_bag
     from pneumatic_rig.configuration.scenario import load_scenario
+    from pneumatic_rig.runtime.graph_runner import bag_custom_data
     from pneumatic_rig.runtime.progress import progress_bar
     from pneumatic_rig.runtime.simulation import simulate_scenario
 
@@ -34,7 +35,7 @@ def simulate_to(
         run = simulate_scenario(scenario, progress=bar.update if bar.enabled else None)
     wall = time.perf_counter() - start
     replace_bag_dir(out_dir / 'run')
-    write_bag(out_dir / 'run', run)
+    write_bag(out_dir / 'run', run, custom_data=bag_custom_data(scenario))  # its faults too
     return finish_outputs(run, out_dir, wall_time_s=wall, plots=plots)
 
 

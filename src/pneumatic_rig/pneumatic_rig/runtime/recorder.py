@@ -17,7 +17,8 @@ out, one of before the end taken after it kept).
 
 The plant's ``fault_events`` (latched) are not a bag topic: the recorder subscribes to them
 under its namespace and writes what it received into the bag's metadata at :meth:`close`
-(``pneumatic_rig.fault_events``, a JSON list, as ``simulate`` and the in-process graph do).
+(``pneumatic_rig.fault_events``, a JSON list, as the in-process graph does; ``simulate``
+writes the scenario's faults, ``pneumatic_rig.faults``, whose instants it applies exactly).
 
 Two ways to drive it:
 
