@@ -575,3 +575,39 @@ def test_write_refuses_mismatched_piston_state(tmp_path: Path) -> None:
 
 
 # ---------------------------------------------------------------- no middleware
+
+
+def test_metrics_and_plot_of_a_bag_of_several_rigs_ask_which_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A bag of a fleet (two rigs, as over two hosts): ``metrics`` and ``plot`` refuse to pick
+    one silently (they took the first); ``--namespace`` chooses."""
+    import json
+
+    from pneumatic_rig.cli.main import main
+
+    types = TYPESTORE.types
+    Time, Header = types['builtin_interfaces/msg/Time'], types['std_msgs/msg/Header']
+    writer = Writer(tmp_path / 'fleet', version=8)
+    writer.open()
+    for k, ns in enumerate(('/rig1', '/rig2')):
+        enc = writer.add_connection(f'{ns}/encoder/position', tp.JOINT_STATE, typestore=TYPESTORE)
+        sp = writer.add_connection(f'{ns}/setpoint', tp.FLOAT64, typestore=TYPESTORE)
+        for i in range(200):
+            t = (i + 1) * 1_000_000
+            js = types[tp.JOINT_STATE](
+                Header(Time(0, t), ''), ['piston'], np.array([0.05 + 0.01 * k]), np.empty(0),
+                np.empty(0),
+            )  # fmt: skip
+            writer.write(enc, t, TYPESTORE.serialize_cdr(js, tp.JOINT_STATE))
+            if i % 50 == 0:
+                setpoint = types[tp.FLOAT64](0.05 + 0.01 * k)
+                writer.write(sp, t, TYPESTORE.serialize_cdr(setpoint, tp.FLOAT64))
+    writer.close()
+    bag = str(tmp_path / 'fleet')
+    for verb in (['metrics', bag], ['plot', bag, '--out', str(tmp_path / 'png')]):
+        assert main(verb) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.endswith('holds 2 rigs (/rig1, /rig2): choose one with --namespace'), err
+    assert main(['metrics', bag, '--namespace', '/rig2']) == 0
+    assert json.loads(capsys.readouterr().out)['scenario'] == 'fleet'

@@ -196,5 +196,7 @@ def test_plot_titles_name_the_scenario_of_the_bag(
     monkeypatch.setattr(
         plots, '_new_figure', lambda rows, title: titles.append(title) or new_figure(rows, title)
     )
-    plot_cli.main(argparse.Namespace(bag=tmp_path / 'bag', out=tmp_path / 'png', mode=None))
+    plot_cli.main(
+        argparse.Namespace(bag=tmp_path / 'bag', out=tmp_path / 'png', mode=None, namespace=None)
+    )
     assert titles and set(titles) == {'laship_step_10mm'}

@@ -660,6 +660,18 @@ def read_bag(path: Path, *, namespace: str | None = None) -> RunData:
         reader.close()
 
 
+def rig_namespaces(path: Path) -> list[str]:
+    """The namespaces of the rigs a bag holds (those with an ``encoder/position``), sorted;
+    [] for a bag that cannot be read (:func:`read_bag` then says why)."""
+    try:
+        with Reader(Path(path)) as reader:
+            names = {c.topic for c in reader.connections}
+    except (ReaderError, OSError):
+        return []
+    suffix = '/' + 'encoder/position'
+    return sorted(tp.normalize_namespace(n[: -len(suffix)]) for n in names if n.endswith(suffix))
+
+
 def _read(reader: Reader, path: Path, namespace: str | None) -> RunData:
     names = {c.topic for c in reader.connections}
     ns = detect_namespace(names) if namespace is None else tp.normalize_namespace(namespace)

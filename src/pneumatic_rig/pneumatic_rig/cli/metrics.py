@@ -4,29 +4,19 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
+
+from pneumatic_rig.cli.outputs import add_bag_arguments, read_run_bag
 
 HELP = 'print the metrics of a bag with the rig topics'
 DESCRIPTION = 'print the metrics (JSON) of a bag with the rig topics'
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from pneumatic_rig.analysis.run_data import MODES
-
-    parser.add_argument('bag', type=Path, metavar='BAG')
-    parser.add_argument(
-        '--mode',
-        choices=MODES,
-        help='control mode of the run (default: from the bag, else position)',
-    )
+    add_bag_arguments(parser)
 
 
 def main(args: argparse.Namespace) -> int:
-    from pneumatic_rig.analysis.bag import read_bag
     from pneumatic_rig.analysis.metrics import compute_metrics
 
-    run = read_bag(args.bag)
-    if args.mode:
-        run.mode = args.mode
-    print(json.dumps(compute_metrics(run), indent=2))
+    print(json.dumps(compute_metrics(read_run_bag(args)), indent=2))
     return 0

@@ -59,6 +59,41 @@ def replace_bag_dir(bag_dir: Path) -> None:
     )
 
 
+def add_bag_arguments(parser: argparse.ArgumentParser) -> None:
+    """``BAG``, ``--mode`` and ``--namespace`` of a verb that reads one run from a bag."""
+    from pneumatic_rig.analysis.run_data import MODES
+
+    parser.add_argument('bag', type=Path, metavar='BAG')
+    parser.add_argument(
+        '--mode',
+        choices=MODES,
+        help='control mode of the run (default: from the bag, else position)',
+    )
+    parser.add_argument(
+        '--namespace',
+        metavar='NS',
+        help='the rig of a bag with several (e.g. /rig2; default: the only one)',
+    )
+
+
+def read_run_bag(args: argparse.Namespace) -> RunData:
+    """The run of ``args.bag`` (:func:`add_bag_arguments`): the rig ``args.namespace``, or
+    the only one; a bag of several rigs without ``--namespace`` is refused naming them."""
+    from pneumatic_rig.analysis.bag import BagError, read_bag, rig_namespaces
+
+    if args.namespace is None:
+        rigs = rig_namespaces(args.bag)
+        if len(rigs) > 1:
+            shown = ', '.join(ns or '/' for ns in rigs)
+            raise BagError(
+                f'{args.bag}: holds {len(rigs)} rigs ({shown}): choose one with --namespace'
+            )
+    run = read_bag(args.bag, namespace=args.namespace)
+    if args.mode:
+        run.mode = args.mode
+    return run
+
+
 def finish_outputs(run: RunData, out_dir: Path, *, wall_time_s: float | None, plots: bool) -> dict:
     """Write ``out_dir/metrics.json`` (and the plots) of ``run``; return the metrics."""
     from pneumatic_rig.analysis.metrics import compute_metrics, write_metrics
