@@ -628,8 +628,20 @@ FAULT_SPECS: tuple[ParameterSpec, ...] = (
         [],
         read_only=False,
     ),
-    da('faults.start_s', 'Fault starts [s since the node started]', [], read_only=False),
-    da('faults.end_s', 'Fault ends [s since the node started] (.inf: never)', [], read_only=False),
+    da(
+        'faults.start_s',
+        'Fault starts [s of the node clock since the start: the node start, the last reset or '
+        'the run start of wait_for_start]',
+        [],
+        read_only=False,
+    ),
+    da(
+        'faults.end_s',
+        'Fault ends [s since the start, as faults.start_s] (.inf: never); a fault set to end '
+        'before now does nothing',
+        [],
+        read_only=False,
+    ),
     da(
         'faults.value',
         'Fault values (switching time [s], conductance [m^3/(s*Pa)], pressure [Pa], force [N], '
@@ -645,7 +657,9 @@ INJECT_FAULTS = s(
     "Faults that start when this is set, as a scenario's faults: list in YAML flow style, "
     'times relative to now (start_s default 0, end_s default: until changed), e.g. '
     "'[{kind: valve_stuck_closed, target: b}]'; setting it again ends the injected faults "
-    "still active and starts the new ones; '' or '[]': none. A reset clears them",
+    'still active and starts the new ones; \'\' (ros2 param set ... inject_faults ""): none '
+    '(a bare [] is an array, refused). They apply to every cylinder of the node. A reset '
+    'clears them (the parameter keeps its text)',
     '',
     read_only=False,
 )
