@@ -272,3 +272,12 @@ def test_a_misspelt_name_or_key_is_answered_with_the_closest_known_one(
     with pytest.raises(ConfigError) as caught:
         load_scenario(str(scenario))
     assert caught.value.key == 'scenario.reference.kind', caught.value
+    # a fault that starts at or after the run's end would never act: refused
+    scenario.write_text(
+        scenario.read_text().replace('kind: stepp,', 'kind: step,')
+        + '  faults:\n  - {kind: valve_stuck_closed, target: b, start_s: 20.0, end_s: 25.0}\n'
+    )
+    with pytest.raises(ConfigError) as caught:
+        load_scenario(str(scenario))
+    assert caught.value.key == 'scenario.faults[0].start_s', caught.value
+    assert "after the run's end (1 s)" in caught.value.reason

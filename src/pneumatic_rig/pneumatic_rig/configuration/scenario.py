@@ -224,6 +224,14 @@ def load_scenario(name_or_path: str) -> Scenario:
         profile=profile,
     )
     faults = faults_from_parameters(body.get('faults', []) or [], source=source)
+    for k, fault in enumerate(faults):
+        if fault.start_s >= duration_s:
+            raise ConfigError(
+                source,
+                f'scenario.faults[{k}].start_s',
+                f"{fault.start_s:g} s: at or after the run's end ({duration_s:g} s), so it "
+                'would never act',
+            )
     if faults:  # the graph's plant_simulator applies them from its parameters
         nodes['plant_simulator'].update(faults_to_parameters(faults))
     paper = body.get('paper', {}) or {}
