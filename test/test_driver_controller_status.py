@@ -159,5 +159,10 @@ def test_controller_status_warns_on_a_rejected_setpoint_and_reset_restarts_it(
     controller.run_to(0.05)
     warned = [s for s in controller.since(before, 'control') if s.level == WARN]
     assert [s.message for s in warned] == ['1 inputs rejected']
+    # a valid setpoint and no reading (the sensors in another namespace): says what it awaits
+    setpoint.publish(Float64(data=0.08))
+    assert controller.h.spin_until(lambda: controller.node._sp == 0.08)
+    status = controller.latest('control')
+    assert (status.level, status.message) == (OK, 'waiting for readings (/encoder/position)')
     response = controller.call_reset()
     assert response.success and controller.node.resets >= 1

@@ -169,6 +169,10 @@ class Controller(Node):
         self.create_subscription(Float64, 'setpoint', self._on_setpoint, qos)
         trigger = self._flat['trigger']
         sensor_trigger = self._sensor_trigger = trigger == 'sensor'
+        #: what the status names while no reading came (its full name: a namespace typo shows)
+        self._reading_topic = self.resolve_topic_name(
+            'chamber_a/pressure' if self.mode == 'force' else 'encoder/position'
+        )
         if self.mode == 'force':
             self.create_subscription(
                 FluidPressure,
@@ -388,6 +392,8 @@ class Controller(Node):
             level, message = WARN, '; '.join(warnings)
         elif self._sp is None:
             level, message = OK, 'waiting for a setpoint'
+        elif self.sample_count == 0:  # a setpoint, no reading yet: its sensors elsewhere?
+            level, message = OK, f'waiting for readings ({self._reading_topic})'
         else:
             level, message = OK, f'{self.mode} control'
         return Status(
