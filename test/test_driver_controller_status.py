@@ -29,16 +29,14 @@ OK, WARN, ERROR = b'\x00', b'\x01', b'\x02'
 class Probe:
     """One node of ours in sim time, and what a user hears of it."""
 
-    def __init__(self, ros: Any, node_class: type) -> None:
+    def __init__(self, ros: Any, node_class: type, **parameters: Any) -> None:
         self.h = ros(
             args=['--ros-args', '--params-file', str(LASHIP), '-p', 'diagnostics_period_s:=0.01']
         )
-        self.node = self.h.add(
-            node_class(
-                context=self.h.context,
-                parameter_overrides=[Parameter('use_sim_time', value=True)],
-            )
-        )
+        overrides = [
+            Parameter(k, value=v) for k, v in {'use_sim_time': True, **parameters}.items()
+        ]
+        self.node = self.h.add(node_class(context=self.h.context, parameter_overrides=overrides))
         self.statuses: list[Any] = []
         self.h.probe.create_subscription(
             DiagnosticArray, '/diagnostics', lambda m: self.statuses.extend(m.status), 100
@@ -159,10 +157,30 @@ def test_controller_status_warns_on_a_rejected_setpoint_and_reset_restarts_it(
     controller.run_to(0.05)
     warned = [s for s in controller.since(before, 'control') if s.level == WARN]
     assert [s.message for s in warned] == ['1 inputs rejected']
-    # a valid setpoint and no reading (the sensors in another namespace): says what it awaits
-    setpoint.publish(Float64(data=0.08))
-    assert controller.h.spin_until(lambda: controller.node._sp == 0.08)
-    status = controller.latest('control')
-    assert (status.level, status.message) == (OK, 'waiting for readings (/encoder/position)')
+    _waits_for_readings(controller, setpoint)
     response = controller.call_reset()
     assert response.success and controller.node.resets >= 1
+
+
+def _no_readings_status(controller: Probe, setpoint: Any) -> Any:
+    """The status after a valid setpoint and no reading (the sensors in another namespace)."""
+    setpoint.publish(Float64(data=0.08))
+    assert controller.h.spin_until(lambda: controller.node._sp == 0.08)
+    controller.run_to(controller.t_ns * 1e-9 + 0.05)
+    return controller.latest('control')
+
+
+def _waits_for_readings(controller: Probe, setpoint: Any) -> None:
+    status = _no_readings_status(controller, setpoint)  # sensor-triggered: it waits, says so
+    assert (status.level, status.message) == (OK, 'waiting for readings (/encoder/position)')
+
+
+def test_a_timer_triggered_controller_without_readings_warns_it_samples_none(ros: Any) -> None:
+    """It samples on its timer with no reading at all: a warning, not 'position control'."""
+    controller = Probe(ros, Controller, trigger='timer')
+    setpoint = controller.h.probe.create_publisher(Float64, 'setpoint', rig_qos())
+    assert controller.h.spin_until(lambda: setpoint.get_subscription_count() > 0)
+    status = _no_readings_status(controller, setpoint)
+    assert status.level == WARN, status.message
+    assert status.message.startswith('sampling with no reading on /encoder/position'), status
+    assert controller.node.sample_count > 0

@@ -373,3 +373,12 @@ def test_parallel_harness_tests_do_not_hear_each_other_and_failures_keep_artifac
     )
     assert (crashed / 'run' / 'metadata.yaml').is_file(), out
     assert (crashed / 'overview.png').is_file(), out
+
+
+def test_a_run_shorter_than_its_scenarios_faults_is_refused(tmp_path: Path) -> None:
+    """``duration_s`` below a fault's start: the fault would never act (refused, not run)."""
+    from pneumatic_rig.testing.harness import run_rig
+    from pneumatic_rig_model.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r'faults\[0\].start_s: 6 s: .* would never act'):
+        run_rig('laship_step_10mm_valve_b_stuck_closed', out_dir=tmp_path, duration_s=1.0)

@@ -611,3 +611,5 @@ def test_metrics_and_plot_of_a_bag_of_several_rigs_ask_which_one(
         assert err.endswith('holds 2 rigs (/rig1, /rig2): choose one with --namespace'), err
     assert main(['metrics', bag, '--namespace', '/rig2']) == 0
     assert json.loads(capsys.readouterr().out)['scenario'] == 'fleet'
+    assert main(['metrics', bag, '--namespace', '/rig3']) == 2  # not all nulls from no rig
+    assert capsys.readouterr().err.strip().endswith('no rig /rig3 (it holds /rig1, /rig2)')

@@ -291,10 +291,12 @@ class SensorFaults:
         self.has_last[:] = False
 
     def continue_from(self, before: SensorFaults) -> None:
-        """Go on where ``before`` (the faults this set replaces) was: the last readings kept
-        (a sensor frozen under both keeps its value) and the noise bursts' generator."""
-        self.last[:] = before.last
-        self.has_last[:] = before.has_last
+        """Go on where ``before`` (the faults this set replaces) was: the last readings kept of
+        the channels both fault (a sensor frozen under both keeps its value; another channel's
+        reading ``before`` no longer kept is forgotten) and the noise bursts' generator."""
+        for c in set(self.faulted_channels) & set(before.faulted_channels):
+            self.last[c] = before.last[c]
+            self.has_last[c] = before.has_last[c]
         self._rng = before._rng
 
     def noise_draws(self, times: np.ndarray, channels: Sequence[int] | None = None) -> np.ndarray:

@@ -130,6 +130,14 @@ def test_a_frozen_sensor_stays_frozen_when_the_fault_list_around_it_changes() ->
     after.continue_from(before)
     x, _ = after.apply('position', np.array([0.2, 0.3]), np.array([7.0, 8.0]))
     assert list(x) == [5.0, 5.0]
+    # a list without a position fault in between: a later freeze takes the reading then, not
+    # the value kept from before
+    between = SensorFaults([Fault('sensor_bias', 0.0, math.inf, 'pressure_a', 1.0)], seed=1)
+    between.continue_from(after)
+    again = SensorFaults([frozen], seed=1)
+    again.continue_from(between)
+    x, _ = again.apply('position', np.array([0.4]), np.array([9.0]))
+    assert list(x) == [9.0]
 
 
 def test_fault_entries_are_validated_naming_the_entry() -> None:

@@ -661,14 +661,16 @@ def read_bag(path: Path, *, namespace: str | None = None) -> RunData:
 
 
 def rig_namespaces(path: Path) -> list[str]:
-    """The namespaces of the rigs a bag holds (those with an ``encoder/position``), sorted;
-    [] for a bag that cannot be read (:func:`read_bag` then says why)."""
+    """The namespaces of the rigs in a bag: those with an ``encoder/position``, sorted.
+
+    [] for a bag that cannot be read (:func:`read_bag` then says why).
+    """
     try:
         with Reader(Path(path)) as reader:
             names = {c.topic for c in reader.connections}
     except (ReaderError, OSError):
         return []
-    suffix = '/' + 'encoder/position'
+    suffix = '/encoder/position'
     return sorted(tp.normalize_namespace(n[: -len(suffix)]) for n in names if n.endswith(suffix))
 
 

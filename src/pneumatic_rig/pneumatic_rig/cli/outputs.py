@@ -80,14 +80,16 @@ def read_run_bag(args: argparse.Namespace) -> RunData:
     """The run of ``args.bag`` (:func:`add_bag_arguments`): the rig ``args.namespace``, or
     the only one; a bag of several rigs without ``--namespace`` is refused naming them."""
     from pneumatic_rig.analysis.bag import BagError, read_bag, rig_namespaces
+    from pneumatic_rig.analysis.topics import normalize_namespace
 
-    if args.namespace is None:
-        rigs = rig_namespaces(args.bag)
-        if len(rigs) > 1:
-            shown = ', '.join(ns or '/' for ns in rigs)
-            raise BagError(
-                f'{args.bag}: holds {len(rigs)} rigs ({shown}): choose one with --namespace'
-            )
+    rigs = rig_namespaces(args.bag)
+    shown = ', '.join(ns or '/' for ns in rigs)
+    if args.namespace is None and len(rigs) > 1:
+        raise BagError(
+            f'{args.bag}: holds {len(rigs)} rigs ({shown}): choose one with --namespace'
+        )
+    if args.namespace is not None and rigs and normalize_namespace(args.namespace) not in rigs:
+        raise BagError(f'{args.bag}: no rig {args.namespace} (it holds {shown})')
     run = read_bag(args.bag, namespace=args.namespace)
     if args.mode:
         run.mode = args.mode

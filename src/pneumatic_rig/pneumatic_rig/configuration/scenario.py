@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import inspect
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -224,14 +224,7 @@ def load_scenario(name_or_path: str) -> Scenario:
         profile=profile,
     )
     faults = faults_from_parameters(body.get('faults', []) or [], source=source)
-    for k, fault in enumerate(faults):
-        if fault.start_s >= duration_s:
-            raise ConfigError(
-                source,
-                f'scenario.faults[{k}].start_s',
-                f"{fault.start_s:g} s: at or after the run's end ({duration_s:g} s), so it "
-                'would never act',
-            )
+    check_faults(faults, duration_s, source=source)
     if faults:  # the graph's plant_simulator applies them from its parameters
         nodes['plant_simulator'].update(faults_to_parameters(faults))
     paper = body.get('paper', {}) or {}
@@ -399,6 +392,19 @@ def check_setpoints(
             f'{extreme.t_s:g} s, outside {limits.what}: {limits.text()} in {mode} mode '
             '(the controller would reject it and hold)',
         )
+
+
+def check_faults(faults: Sequence[Fault], duration_s: float, *, source: str) -> None:
+    """Refuse a fault that starts at or after the run's end (``duration_s`` [s]): it would
+    never act. One :class:`ConfigError` naming ``scenario.faults[k].start_s``."""
+    for k, fault in enumerate(faults):
+        if fault.start_s >= duration_s:
+            raise ConfigError(
+                source,
+                f'scenario.faults[{k}].start_s',
+                f"{fault.start_s:g} s: at or after the run's end ({duration_s:g} s), so it "
+                'would never act',
+            )
 
 
 def _reference_profile(flat: Mapping[str, Any], source: str, key_prefix: str) -> Profile:

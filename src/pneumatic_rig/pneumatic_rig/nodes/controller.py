@@ -113,6 +113,7 @@ class Controller(Node):
         self._period_s = self._period_ns * 1e-9
         self.callback_count = 0
         self.sample_count = 0
+        self.readings_heard = 0  # accepted readings (a timer-triggered loop samples without)
         self.missed_deadlines = 0
         self.late_readings = 0
         self.rejected: dict[str, int] = {
@@ -263,6 +264,7 @@ class Controller(Node):
             return False
         self._x = x
         self._x_ns = t
+        self.readings_heard += 1
         return True
 
     def _pa_value(self, msg: FluidPressure) -> bool:
@@ -279,6 +281,7 @@ class Controller(Node):
             return False
         self._pa = p
         self._pa_ns = t
+        self.readings_heard += 1
         return True
 
     def _pb_value(self, msg: FluidPressure) -> bool:
@@ -295,6 +298,7 @@ class Controller(Node):
             return False
         self._pb = p
         self._pb_ns = t
+        self.readings_heard += 1
         return True
 
     @guarded('encoder/position')
@@ -380,6 +384,8 @@ class Controller(Node):
         )
         self._reported = now
         warnings = []
+        if samples and self.readings_heard == 0:  # on its timer, with no reading at all
+            warnings.append(f'sampling with no reading on {self._reading_topic}')
         if missed:
             warnings.append(f'{missed} samples missed')
         if new_rejected:
@@ -392,7 +398,7 @@ class Controller(Node):
             level, message = WARN, '; '.join(warnings)
         elif self._sp is None:
             level, message = OK, 'waiting for a setpoint'
-        elif self.sample_count == 0:  # a setpoint, no reading yet: its sensors elsewhere?
+        elif self.readings_heard == 0:  # a setpoint, no reading yet: its sensors elsewhere?
             level, message = OK, f'waiting for readings ({self._reading_topic})'
         else:
             level, message = OK, f'{self.mode} control'

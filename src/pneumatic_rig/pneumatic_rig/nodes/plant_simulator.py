@@ -412,21 +412,21 @@ class PlantSimulator(Node):
         )
 
     # -- faults ----------------------------------------------------------------------
-    def _set_faults(self, faults: list[Fault], now_ns: int) -> None:
+    def _set_faults(self, faults: list[Fault], now_ns: int, *, go_on: bool = True) -> None:
         """Install ``faults`` and apply those active at ``now_ns``.
 
-        The fault times are relative to the node's origin.
+        The fault times are relative to the node's origin. ``go_on``: an active fault that is
+        in the new list too goes on (no end and start; a frozen sensor keeps its value); else
+        (a reset: a new origin) every active one ends here and the sensors' faults start anew.
         """
         origin = self._origin_ns
-        # an active fault that is in the new list too goes on (no end and start, a frozen
-        # sensor keeps its value); the others replaced while active end here
-        continuing: dict[int, int] = {}
+        continuing: dict[int, int] = {}  # the others replaced while active end here
         for k in self._active:
             j = next(
                 (
                     j
                     for j, f in enumerate(faults)
-                    if f == self.faults[k] and j not in continuing.values()
+                    if go_on and f == self.faults[k] and j not in continuing.values()
                 ),
                 None,
             )
@@ -459,7 +459,7 @@ class PlantSimulator(Node):
                 if channels
                 else None
             )
-            if before is not None and cyl.sensor_faults is not None:
+            if go_on and before is not None and cyl.sensor_faults is not None:
                 cyl.sensor_faults.continue_from(before)
         self._active_plant = ()
         self._active = tuple(sorted(continuing.values()))
@@ -748,7 +748,7 @@ class PlantSimulator(Node):
             self._gates[:] = False
             self._gate_heard[:] = False
         self._injected = []  # a reset clears the injected faults
-        self._set_faults(self._scheduled, now_ns)
+        self._set_faults(self._scheduled, now_ns, go_on=False)
         self.array.reset()
         for cyl in self.cylinders:
             cyl.sensors.reset()

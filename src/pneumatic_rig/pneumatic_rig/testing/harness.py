@@ -539,7 +539,7 @@ def run_rig(
     """
     from pneumatic_rig.analysis.bag import CUSTOM_AIR
     from pneumatic_rig.configuration.params_file import node_parameters
-    from pneumatic_rig.configuration.scenario import check_setpoints
+    from pneumatic_rig.configuration.scenario import check_faults, check_setpoints
     from pneumatic_rig.runtime.environment import domain_id_or_default
     from pneumatic_rig.runtime.graph_runner import bag_custom_data
 
@@ -578,6 +578,8 @@ def run_rig(
             duration_s=sc.duration_s,
             source=f'{sc.path} (with the run_rig arguments)',
         )
+    if duration_s is not None:  # a shorter run than the scenario's: its faults still act
+        check_faults(sc.faults, sc.duration_s, source=f'{sc.path} (with duration_s={duration_s})')
     domain_id = domain_id_or_default(domain_id)
     bag = out_dir / 'run'  # RigRun.bag
     if bag.exists():
