@@ -59,9 +59,12 @@ def test_colcon_build_and_start_a_node_from_the_install_space(tmp_path: Path, ro
     assert executable.is_file()
     for name in ('valve_driver', 'controller', 'reference'):
         assert (executable.parent / name).is_file()
-    assert (
-        work / 'install' / 'pneumatic_rig' / 'share' / 'pneumatic_rig' / 'config' / 'laship.yaml'
-    ).is_file()
+    # every shipped config file is installed (a scenario's rig under config/examples/ was not:
+    # `ros2 run pneumatic_rig pneumatic-rig simulate dsnu_25_200_step_20mm` failed)
+    share = work / 'install' / 'pneumatic_rig' / 'share' / 'pneumatic_rig'
+    shipped = {p.relative_to(ROOT) for p in (ROOT / 'config').rglob('*.yaml')}
+    installed = {p.relative_to(share) for p in (share / 'config').rglob('*.yaml')}
+    assert shipped <= installed, sorted(shipped - installed)
 
     harness = ros()
     got: list[JointState] = []

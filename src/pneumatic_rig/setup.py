@@ -13,6 +13,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/config/scenarios', glob('config/scenarios/*.yaml')),
+        ('share/' + package_name + '/config/examples', glob('config/examples/*.yaml')),
     ],
     install_requires=['setuptools', 'pneumatic_rig_model', 'numpy', 'scipy', 'pyyaml'],
     zip_safe=True,
