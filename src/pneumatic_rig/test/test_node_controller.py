@@ -87,6 +87,20 @@ def test_sensor_triggered_pid_and_laship_duty_law(loop) -> None:  # noqa: ANN001
     assert node.missed_deadlines == 2
 
 
+def test_a_controller_waiting_for_a_setpoint_misses_no_samples(loop) -> None:  # noqa: ANN001
+    """Readings with gaps before any setpoint: nothing is controlled, so nothing is missed (a
+    loaded machine's controller warned of samples missed while it waited); then it counts."""
+    h, node, _, setpoint, reading = loop
+    reading(1_000_000, 0.070)
+    reading(4_000_000, 0.070)  # two sample instants without a reading, no setpoint yet
+    assert node.missed_deadlines == 0
+    setpoint.publish(Float64(data=0.0705))
+    assert h.spin_until(lambda: node._sp == 0.0705)
+    reading(5_000_000, 0.070)
+    reading(8_000_000, 0.070)  # the same gap while controlling
+    assert node.missed_deadlines == 2
+
+
 def test_gains_change_at_run_time_validated(loop) -> None:  # noqa: ANN001
     h, node, out, setpoint, reading = loop
     assert not node.set_parameters([Parameter('pid.p', value=-5.0)])[0].successful

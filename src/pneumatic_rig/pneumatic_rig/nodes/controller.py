@@ -438,18 +438,17 @@ class Controller(Node):
             self._restart()
             last = None
         self._grid.place(t_ns)
-        dt = self._period_s
-        if last is not None:
-            slots = round((t_ns - last) / period)
-            if slots > 1:
-                self.missed_deadlines += slots - 1
-                self._timing.missed(slots - 1)
-                dt = slots * self._period_s
+        slots = 1 if last is None else round((t_ns - last) / period)
         self._last_sample_ns = t_ns
         # the latest setpoint received strictly before the sample (never one of the same instant)
         setpoint = self._sp if self._sp_ns < t_ns else self._sp_prev
         if setpoint is None:
             return  # nothing to track yet: no command (the valve driver stays de-energised)
+        dt = self._period_s
+        if slots > 1:  # samples of a loop that controls; waiting for a setpoint misses none
+            self.missed_deadlines += slots - 1
+            self._timing.missed(slots - 1)
+            dt = slots * self._period_s
         if self.mode == 'open_loop':
             u = -1.0 if setpoint < -1.0 else (1.0 if setpoint > 1.0 else float(setpoint))
             duty_a, duty_b = self._law(u)
