@@ -200,3 +200,22 @@ def test_plot_titles_name_the_scenario_of_the_bag(
         argparse.Namespace(bag=tmp_path / 'bag', out=tmp_path / 'png', mode=None, namespace=None)
     )
     assert titles and set(titles) == {'laship_step_10mm'}
+
+
+def test_a_long_title_and_a_six_entry_legend_stay_inside_the_figure() -> None:
+    """``compare``'s plots: a 150-character title and six labelled lines (they were cut at
+    both edges of the figure)."""
+    from pneumatic_rig.analysis.plots import _legend, _new_figure
+
+    title = 'sim vs graph, aligned on the first reference change (sim 2.999 s, graph 2.999 s)'
+    fig, (ax,) = _new_figure(1, title + ': graph is +0.000 s from sim')
+    for label in ('chamber a', 'chamber b', 'supply'):
+        for run in ('sim', 'graph'):
+            ax.plot([0.0, 1.0], [0.0, 1.0], label=f'{run} {label}')
+    _legend(ax)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    inside = fig.bbox
+    for artist in (ax.get_legend(), fig._suptitle):
+        box = artist.get_window_extent(renderer)
+        assert inside.x0 <= box.x0 and box.x1 <= inside.x1, (artist, box, inside)

@@ -14,6 +14,8 @@ exact. No rclpy here.
 
 from __future__ import annotations
 
+import math
+import textwrap
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -38,6 +40,8 @@ PANELS: tuple[str, ...] = ('position', 'error', 'pressures', 'control', 'valves'
 
 _DPI = 110
 _PANEL_SIZE_IN = (7.0, 2.4)
+#: A title longer than this many characters goes over lines (what 7 in hold at 10 pt)
+_TITLE_CHARS = 95
 _PA_PER_BAR = 1e5
 _COLORS = {
     'a': 'tab:blue',
@@ -144,18 +148,23 @@ def _no_data(ax: Axes) -> None:
 
 
 def _legend(ax: Axes) -> None:
-    """Legend in one row above the panel (never over the data)."""
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(
-            loc='lower right',
-            bbox_to_anchor=(1.0, 1.0),
-            ncols=6,
-            fontsize='small',
-            frameon=False,
-            borderaxespad=0.1,
-            handlelength=1.8,
-            columnspacing=1.2,
-        )
+    """Legend in one row above the panel (never over the data); two smaller rows where one
+    would be wider than the panel (a comparison's six entries)."""
+    handles = ax.get_legend_handles_labels()[0]
+    if not handles:
+        return
+    style = {
+        'loc': 'lower right',
+        'bbox_to_anchor': (1.0, 1.0),
+        'frameon': False,
+        'borderaxespad': 0.1,
+        'handlelength': 1.8,
+        'columnspacing': 1.2,
+    }
+    legend = ax.legend(ncols=6, fontsize='small', **style)
+    renderer = ax.figure.canvas.get_renderer()
+    if legend.get_window_extent(renderer).width > ax.get_window_extent(renderer).width:
+        ax.legend(ncols=math.ceil(len(handles) / 2), fontsize='x-small', **style)
 
 
 def _scale_to_data(
@@ -301,7 +310,8 @@ def _new_figure(rows: int, title: str) -> tuple[Figure, list[Axes]]:
     if rows > 1:
         panel_in = 1.9
     gap_in, bottom_in = 0.45, 0.5
-    top_in = 0.3 + (0.3 if title else 0.0)
+    lines = textwrap.wrap(title, _TITLE_CHARS) if title else []  # a long one over lines
+    top_in = 0.3 + (0.3 + 0.18 * (len(lines) - 1) if lines else 0.0)
     height_in = top_in + bottom_in + rows * panel_in + (rows - 1) * gap_in
     fig = Figure(figsize=(width_in, height_in), dpi=_DPI)
     FigureCanvasAgg(fig)
@@ -312,7 +322,7 @@ def _new_figure(rows: int, title: str) -> tuple[Figure, list[Axes]]:
         ax.grid(True, linewidth=0.4, alpha=0.5)
     axes[-1].set_xlabel('Time [s]')
     if title:
-        fig.suptitle(title, fontsize='medium', y=1.0 - 0.08 / height_in, va='top')
+        fig.suptitle('\n'.join(lines), fontsize='medium', y=1.0 - 0.08 / height_in, va='top')
     fig.subplots_adjust(
         left=0.85 / width_in,
         right=1.0 - 0.2 / width_in,
