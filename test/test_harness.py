@@ -15,6 +15,7 @@ import re
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -382,3 +383,23 @@ def test_a_run_shorter_than_its_scenarios_faults_is_refused(tmp_path: Path) -> N
 
     with pytest.raises(ConfigError, match=r'faults\[0\].start_s: 6 s: .* would never act'):
         run_rig('laship_step_10mm_valve_b_stuck_closed', out_dir=tmp_path, duration_s=1.0)
+
+
+@pytest.mark.realtime
+def test_another_rig_in_the_domain_fails_a_processes_run_not_mixed_into_it(
+    rig_run: Any, ros: Any
+) -> None:
+    """A setpoint publisher of someone else's rig in this domain and namespace: the run says so
+    (its messages were recorded as this run's, silently)."""
+    from pneumatic_rig.nodes.qos import rig_qos
+    from pneumatic_rig.runtime.processes import RigRunError
+
+    foreign = ros().probe.create_publisher(Float64, 'setpoint', rig_qos())
+    foreign.publish(Float64(data=0.09))
+    with pytest.raises(RigRunError, match=r'another rig publishes in ROS domain \d+ .*setpoint'):
+        rig_run(
+            'laship_step_10mm',
+            execution='processes',
+            duration_s=1.0,
+            startup_timeout_s=60.0,  # generous for a loaded 2-core machine: not a figure
+        )

@@ -160,3 +160,34 @@ def test_a_controller_that_exits_fails_the_run_naming_it_and_its_log(
     assert str(tmp_path / 'logs' / 'controller.log') in str(e.value)
     assert len(started) == 1 and len(started[0].procs) == 3
     assert all(proc.poll() is not None for proc in started[0].procs.values())
+
+
+def test_sigterm_to_a_run_stops_its_node_processes(tmp_path: Path, rig_domain_id: int) -> None:
+    """``pneumatic-rig run`` ended by SIGTERM (a CI job cancelled, ``kill PID``): it stops the
+    nodes it started and exits 143 (they ran on under PID 1 and fed later runs)."""
+    import subprocess
+    import time
+
+    import psutil
+    from pneumatic_rig.runtime.environment import loopback_environment
+
+    command = [sys.executable, '-m', 'pneumatic_rig.cli.main', 'run', 'laship_step_10mm']
+    command += ['--out', str(tmp_path / 'out'), '--domain-id', str(rig_domain_id), '--quiet']
+    run = subprocess.Popen(command, env=loopback_environment(), stdin=subprocess.DEVNULL)
+    nodes: list[psutil.Process] = []
+    try:
+        deadline = time.monotonic() + 120.0  # start-up on a loaded machine: not a figure
+        while len(nodes) < 4:
+            assert time.monotonic() < deadline and run.poll() is None, 'the nodes never started'
+            nodes = psutil.Process(run.pid).children(recursive=True)
+            time.sleep(0.2)
+        run.terminate()
+        assert run.wait(timeout=120) == 143
+        _, alive = psutil.wait_procs(nodes, timeout=30)
+        assert alive == [], alive
+    finally:  # only what this test started: the run, and the nodes it had started
+        for proc in nodes:
+            if proc.is_running():
+                proc.kill()
+        if run.poll() is None:
+            run.kill()

@@ -8,9 +8,12 @@ did not come up, nothing commanded after the start) with the reason and its logs
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
 
 from pneumatic_rig_model.errors import ConfigError
 
@@ -48,6 +51,26 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@contextlib.contextmanager
+def _sigterm_as_exit() -> Iterator[None]:
+    """SIGTERM ends a verb as SIGINT does, through its clean-up (a run stops the node
+    processes it started, a recording closes its bag), exit status 143; the default handler
+    ended the process at once and left a run's nodes running. Main thread only (a verb that
+    installs its own handler, as ``record``, replaces this one for its time)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def terminated(signum: int, frame: object) -> None:
+        raise SystemExit(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from pneumatic_rig.analysis.bag import BagError
     from pneumatic_rig.runtime.processes import RigRunError
@@ -55,7 +78,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        with _sigterm_as_exit():
+            return int(args.func(args) or 0)
     except (ConfigError, BagError, OSError) as error:
         print(f'error: {error}', file=sys.stderr)
         return EXIT_CONFIG

@@ -369,6 +369,21 @@ def run_processes(
                     )
                 return missing
 
+            def check_no_foreign_rig() -> None:
+                """More publishers on a loop topic than this rig has: another rig (a run
+                beside this one, nodes a killed run left) would mix its messages into ours."""
+                extra = [
+                    f'{topic} ({n} publishers, {pubs} expected)'
+                    for topic, pubs, _ in endpoints
+                    if pubs and (n := listener.count_publishers(topic)) > pubs
+                ]
+                if extra:
+                    raise RigRunError(
+                        f'another rig publishes in ROS domain {listener.context.get_domain_id()} '
+                        f'under this namespace: {", ".join(extra)}; its messages would mix with '
+                        f"this run's (stop it, or choose another domain; logs in {log_dir})"
+                    )
+
             spin_until(
                 lambda: not unmatched(),
                 time.monotonic() + startup_timeout_s,
@@ -377,6 +392,7 @@ def run_processes(
                     + ', '.join(unmatched())
                 ),
             )
+            check_no_foreign_rig()
             now_ns = fast_now_ns(listener.get_clock())
             t0_ns = now_ns() + round(START_LEAD_S * 1e9)
             end_ns = t0_ns + round(duration_s * 1e9)
@@ -399,6 +415,7 @@ def run_processes(
                     bar.update(elapsed)
                     if int(elapsed * 4) != int((elapsed - 0.05) * 4):
                         check_alive()
+                        check_no_foreign_rig()
                         silent = [t for t in first if not recorder.counts.get(t, 0)]
                         if elapsed > FIRST_COMMAND_S and silent:
                             raise RigRunError(
