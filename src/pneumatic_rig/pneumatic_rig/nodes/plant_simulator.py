@@ -422,14 +422,8 @@ class PlantSimulator(Node):
         origin = self._origin_ns
         continuing: dict[int, int] = {}  # the others replaced while active end here
         for k in self._active:
-            j = next(
-                (
-                    j
-                    for j, f in enumerate(faults)
-                    if go_on and f == self.faults[k] and j not in continuing.values()
-                ),
-                None,
-            )
+            same = (j for j, f in enumerate(faults) if f == self.faults[k])
+            j = next((j for j in same if j not in continuing.values()), None) if go_on else None
             if j is None:
                 self._fault_event((now_ns - origin) / 1e9, 'end', self.faults[k], ' (replaced)')
             else:
