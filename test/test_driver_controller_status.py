@@ -90,6 +90,9 @@ def test_a_valve_driver_waiting_for_its_first_command_is_no_fault(driver: Probe)
         OK,
         'waiting for duty commands (valves de-energised)',
     )
+    # what it has no publisher of, as it sees it (what pneumatic-rig run waits on)
+    values = {kv.key: kv.value for kv in status.values}
+    assert values['inputs_without_publisher'] == '/valve_a/duty_cycle, /valve_b/duty_cycle'
     assert driver.node.failsafe_count == 0
     assert driver.h.spin_until(lambda: any('since the start' in log.msg for log in logs))
     assert [log.msg for log in logs if log.level >= Log.WARN] == []
@@ -101,7 +104,9 @@ def test_a_valve_driver_waiting_for_its_first_command_is_no_fault(driver: Probe)
     for pub in duty.values():
         pub.publish(Float64(data=0.5))
     assert driver.h.spin_until(lambda: not driver.node.failsafe_active)
-    assert driver.latest('valves').message == 'driving valves'
+    status = driver.latest('valves')
+    assert status.message == 'driving valves'
+    assert {kv.key: kv.value for kv in status.values}['inputs_without_publisher'] == 'none'
     assert driver.h.spin_until(lambda: any('valves armed' in log.msg for log in logs))
 
 

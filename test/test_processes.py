@@ -162,6 +162,55 @@ def test_a_controller_that_exits_fails_the_run_naming_it_and_its_log(
     assert all(proc.poll() is not None for proc in started[0].procs.values())
 
 
+#: A user's controller whose duty commands are best effort: the rig's reliable subscriptions
+#: (the valve driver's, the recorder's) refuse them
+BEST_EFFORT_CONTROLLER = """
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+rclpy.init()
+node = rclpy.create_node('my_controller')
+node.create_subscription(Float64, 'setpoint', lambda m: None, 10)
+node.create_subscription(JointState, 'encoder/position', lambda m: None, 10)
+qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+duty = [node.create_publisher(Float64, f'valve_{v}/duty_cycle', qos) for v in 'ab']
+node.create_timer(0.01, lambda: [p.publish(Float64(data=0.5)) for p in duty])
+rclpy.spin(node)
+"""
+
+
+def test_a_node_that_refuses_its_commanders_qos_fails_the_start_naming_node_and_topic(
+    tmp_path: Path, rig_domain_id: int
+) -> None:
+    """The graph lists every endpoint of the loop, but the valve driver has matched no
+    publisher of its duty commands (best effort against its reliable subscription): the run
+    does not start (its valves would never open); the error names the node as it reports
+    itself on /diagnostics, both topics and the likely cause."""
+    script = tmp_path / 'my_controller.py'
+    script.write_text(BEST_EFFORT_CONTROLLER, encoding='utf-8')
+    with pytest.raises(processes.RigRunError, match='did not come up') as e:
+        processes.run_processes(
+            load_scenario('laship_step_10mm').nodes,
+            tmp_path / 'run',
+            duration_s=2.0,
+            log_dir=tmp_path / 'logs',
+            domain_id=rig_domain_id,
+            controller=[sys.executable, str(script)],
+            startup_timeout_s=15.0,  # the nodes' first statuses on a loaded machine: no figure
+        )
+    missing = str(e.value).partition('not matched: ')[2].partition(' (logs in')[0]
+    cause = '(its publisher in the graph: an incompatible QoS? the rig topics are reliable'
+    assert (
+        f'valve_driver has no publisher of /valve_a/duty_cycle {cause}, volatile), '
+        f'/valve_b/duty_cycle {cause}, volatile)'
+    ) in missing
+    # the rest of the loop is connected: nothing else is reported
+    assert 'plant_simulator' not in missing and 'reference' not in missing
+    assert 'setpoint' not in missing and 'gate' not in missing
+
+
 def test_sigterm_to_a_run_stops_its_node_processes(tmp_path: Path, rig_domain_id: int) -> None:
     """``pneumatic-rig run`` ended by SIGTERM (a CI job cancelled, ``kill PID``): it stops the
     nodes it started and exits 143 (they ran on under PID 1 and fed later runs)."""

@@ -6,7 +6,10 @@ aggregator read): a ``diagnostic_msgs/msg/DiagnosticArray`` on the absolute topi
 (``<node>`` the node's name without the leading slash, as diagnostic_updater names it), with
 ``hardware_id``, a level (OK, WARN, ERROR), a one-line message and the figures as
 ``KeyValue`` pairs (strings). Each node gives one task (:class:`Status` from its ``check``
-function); the level rules of every node are in docs/DIAGNOSTICS.md.
+function); the level rules of every node are in docs/DIAGNOSTICS.md. Every status also
+names the node's inputs that no publisher is matched to (:data:`INPUTS_WITHOUT_PUBLISHER`):
+what DDS discovery has connected as the node itself sees it, which no other participant's
+graph shows (``pneumatic-rig run`` starts a run only when every node reports ``none``).
 
 The period is the node's ``diagnostics_period_s`` (0: no diagnostics); the timer runs on the
 node's clock, so under sim time the status comes every simulated second.
@@ -24,11 +27,23 @@ from rclpy.node import Node
 from .callback_guard import guarded
 from .common import fast_now_ns, stamp
 
-__all__ = ['DIAGNOSTICS_TOPIC', 'ERROR', 'OK', 'WARN', 'NodeDiagnostics', 'Status']
+__all__ = [
+    'DIAGNOSTICS_TOPIC',
+    'ERROR',
+    'INPUTS_WITHOUT_PUBLISHER',
+    'OK',
+    'WARN',
+    'NodeDiagnostics',
+    'Status',
+    'inputs_without_publisher',
+]
 
 DIAGNOSTICS_TOPIC = '/diagnostics'
 #: The levels of ``diagnostic_msgs/msg/DiagnosticStatus`` (a byte each in rclpy).
 OK, WARN, ERROR = 0, 1, 2
+#: The key of every status that lists the node's subscriptions with no matched publisher
+#: (their full topic names, comma-separated; ``none`` when every input has one).
+INPUTS_WITHOUT_PUBLISHER = 'inputs_without_publisher'
 
 
 @dataclass
@@ -50,6 +65,15 @@ def _text(value: Any) -> str:
     return str(value)
 
 
+def inputs_without_publisher(node: Node) -> list[str]:
+    """The full topic names of ``node``'s subscriptions that no publisher is matched to, sorted.
+
+    Matched as DDS matches a reader with a writer (discovered, QoS compatible): a publisher
+    that the graph lists but whose QoS the subscription refuses counts as none.
+    """
+    return sorted(s.topic_name for s in node.subscriptions if s.get_publisher_count() == 0)
+
+
 class NodeDiagnostics:
     """Publish ``check()`` of ``node`` on ``/diagnostics`` every ``diagnostics_period_s`` [s]
     (the node's parameter; 0: never), history the node's ``qos_depth``.
@@ -62,6 +86,7 @@ class NodeDiagnostics:
         period_s = node.get_parameter('diagnostics_period_s').value
         depth = node.get_parameter('qos_depth').value
         self.callback_errors = node.callback_errors  # type: ignore[attr-defined]
+        self._node = node
         self._check = check
         self._now_ns = fast_now_ns(node.get_clock())
         self.name = f'{node.get_fully_qualified_name().lstrip("/")}: {task}'
@@ -73,6 +98,10 @@ class NodeDiagnostics:
     def message(self) -> DiagnosticArray:
         """The node's status now as a ``DiagnosticArray``."""
         status = self._check()
+        values = {
+            **status.values,
+            INPUTS_WITHOUT_PUBLISHER: inputs_without_publisher(self._node) or 'none',
+        }
         array = DiagnosticArray()
         stamp(array.header.stamp, self._now_ns())
         array.status = [
@@ -81,7 +110,7 @@ class NodeDiagnostics:
                 name=self.name,
                 message=status.message,
                 hardware_id=self.hardware_id,
-                values=[KeyValue(key=k, value=_text(v)) for k, v in status.values.items()],
+                values=[KeyValue(key=k, value=_text(v)) for k, v in values.items()],
             )
         ]
         return array

@@ -230,7 +230,11 @@ def run_processes(
     The run starts as an operator starts an experiment on a powered rig: every node is
     started with ``wait_for_start`` (the plant holds its initial state, the reference
     publishes nothing, so the controller commands nothing); once the recorder sees every
-    topic of the loop with its publisher and all its subscriptions (:data:`LOOP_ENDPOINTS`),
+    topic of the loop with its publisher and all its subscriptions (:data:`LOOP_ENDPOINTS`)
+    and every node of ours reports on ``/diagnostics`` a publisher matched to each of its
+    inputs (:func:`~pneumatic_rig.nodes.diagnostics.inputs_without_publisher`: two nodes
+    that Fast DDS connects seconds after the others show in no graph; a node with
+    ``diagnostics_period_s`` 0 is not waited for),
     the run's ``start`` (latched) is published with t = 0 :data:`START_LEAD_S` ahead, and the
     bag holds exactly ``[t0, t0 + duration_s]`` of log time. Node logs go to
     ``log_dir/<node>.log``. The plant's applied faults reach the bag's metadata through its
@@ -239,15 +243,18 @@ def run_processes(
     import tempfile
 
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.context import Context
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
     from std_msgs.msg import Header
 
+    from pneumatic_rig.configuration.node_parameters import DIAGNOSTICS_PERIOD
     from pneumatic_rig.configuration.params_file import write_node_params_file, write_params_file
     from pneumatic_rig.nodes.callback_guard import STRICT_ENV
     from pneumatic_rig.nodes.common import fast_now_ns, make_executor, reduce_timer_slack, stamp
-    from pneumatic_rig.nodes.qos import latched_qos
+    from pneumatic_rig.nodes.diagnostics import DIAGNOSTICS_TOPIC, INPUTS_WITHOUT_PUBLISHER
+    from pneumatic_rig.nodes.qos import latched_qos, rig_qos
     from pneumatic_rig.runtime.lockstep import parameter_overrides
     from pneumatic_rig.runtime.progress import progress_bar
     from pneumatic_rig.runtime.recorder import Recorder
@@ -287,6 +294,27 @@ def run_processes(
             recorder.window[1] = -1  # nothing is written before the start
             start_publisher = listener.create_publisher(
                 Header, tp.resolve(tp.START.name, ns), latched_qos()
+            )
+            # each node's own view of its inputs: '<ns>/<node>' -> the topics it has no
+            # publisher of ('none'), from its latest status
+            reporting = {
+                f'{ns}/{n}'.lstrip('/')
+                for n in names
+                if nodes[n].get(DIAGNOSTICS_PERIOD.name, DIAGNOSTICS_PERIOD.default) > 0.0
+            }
+            without_publisher: dict[str, str] = {}
+
+            def on_diagnostics(array: DiagnosticArray) -> None:
+                for status in array.status:
+                    node_name = status.name.partition(': ')[0]
+                    if node_name in reporting:
+                        without_publisher[node_name] = next(
+                            (v.value for v in status.values if v.key == INPUTS_WITHOUT_PUBLISHER),
+                            'none',
+                        )
+
+            listener.create_subscription(
+                DiagnosticArray, DIAGNOSTICS_TOPIC, on_diagnostics, rig_qos(100)
             )
             if not ours and not executable:
                 made.append(
@@ -367,6 +395,23 @@ def run_processes(
                         f'{start_publisher.topic_name} (matched by {matched} of '
                         f'{len(START_WAITERS)} readers)'
                     )
+                # what no graph shows: two nodes that have not connected (Fast DDS found a
+                # pair seconds after the rest in about 1 run in 10), or a publisher whose QoS
+                # a node refuses
+                missing += [
+                    f'{node_name} (no status on {DIAGNOSTICS_TOPIC} yet)'
+                    for node_name in sorted(reporting - without_publisher.keys())
+                ]
+                for node_name, inputs in sorted(without_publisher.items()):
+                    if inputs != 'none':
+                        listed = [
+                            f'{topic} (its publisher in the graph: an incompatible QoS? the '
+                            'rig topics are reliable, volatile)'
+                            if listener.count_publishers(topic)
+                            else topic
+                            for topic in inputs.split(', ')
+                        ]
+                        missing.append(f'{node_name} has no publisher of {", ".join(listed)}')
                 return missing
 
             def check_no_foreign_rig() -> None:
