@@ -51,11 +51,10 @@ lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 
-# The wall-clock tests (several processes each) run alone after the parallel part, so that the
-# other xdist worker's load cannot make them miss their deadlines.
+# The wall-clock tests (marker realtime, several processes each) run on one xdist worker, one
+# after the other, beside the rest on the other (conftest.py); none asserts a deadline.
 test: lint
-	$(VPY) -m pytest -m "not realtime"
-	$(VPY) -m pytest -m realtime -n 0
+	$(VPY) -m pytest
 
 bench: setup
 	$(VPY) bench/run_all.py

@@ -28,6 +28,17 @@ if os.environ.get('ROS_DISTRO') == 'humble':  # Jazzy deprecates it (and warns a
     os.environ.setdefault('ROS_LOCALHOST_ONLY', '1')
 
 
+@pytest.hookimpl(tryfirst=True)  # before xdist's loadgroup reads the groups
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The wall-clock tests (marker ``realtime``, several processes each) in one xdist group,
+    first: one worker runs them one after the other while the other runs the rest (the load
+    of about one busy core, which every test has to stand)."""
+    realtime = [item for item in items if item.get_closest_marker('realtime')]
+    for item in realtime:
+        item.add_marker(pytest.mark.xdist_group('realtime'))
+    items[:] = realtime + [item for item in items if not item.get_closest_marker('realtime')]
+
+
 @pytest.fixture
 def ros_domain_id() -> Iterator[int]:
     """A ROS domain id no other test on this machine uses at the same time (held until the

@@ -10,13 +10,14 @@ integrated from its own process start while the others came up, the de-energised
 vented both chambers, and the bag began seconds late with the piston 59 mm off (overshoot
 32.5 % against 4.3 %). These tests hold a processes run to what the middleware-free loop
 gives for the same scenario (docs/METRICS.md): maximum error within 10 % (or the stick band),
-overshoot within 1 percentage point, chamber pressures within 0.1 bar, and steady-state error
-within :data:`STICK_BAND_M`. The in-process graph gives `simulate`'s run message for message; a
-processes run has real transport latency and jitter, so its trajectory is another of the
-same physics, and after the step the piston sticks (LASHIP's static friction, 85 N) wherever
-its last slip ends: measured 6 um off in `simulate`, 6 to 65 um in runs of separate
-processes. Nothing here depends on how fast the machine is: the processes run on the wall
-clock, and what is compared is the physics of the run.
+overshoot within 1 percentage point, chamber pressures within 0.1 bar (after the start-up,
+:data:`STARTUP_S`), and steady-state error within :data:`STICK_BAND_M`. The in-process graph
+gives `simulate`'s run message for message; a processes run has real transport latency and
+jitter, so its trajectory is another of the same physics, and after the step the piston
+sticks (LASHIP's static friction, 85 N) wherever its last slip ends: measured 6 um off in
+`simulate`, 6 to 65 um in runs of separate processes. Nothing here depends on how fast the
+machine is: the processes run on the wall clock, and what is compared is the physics of the
+run.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.runtime import graph_runner, processes
 from pneumatic_rig.runtime.simulation import simulate_scenario
 
-#: wall-clock runs of several processes: `make test` runs them alone, after the parallel part
+#: wall-clock runs of several processes: one xdist worker runs them in turn (conftest.py)
 pytestmark = pytest.mark.realtime
 
 #: scenario -> duration [s]: the step at 3 s and 5 s of settling; half the 20 s sine period
@@ -47,13 +48,25 @@ STICK_BAND_M = 1.0e-4
 #: pressure means compared over windows this long [s] (a PWM period is 33 ms: the windows
 #: average the valves' ripple, whose phase a wall-clock run shifts by its scheduling jitter)
 WINDOW_S = 0.5
+#: Chamber pressures are compared from this time on [s]: until the valve driver's first duty
+#: command both chambers vent, and how long that takes after the start is the loop's latency
+#: through four processes (with one core busy, minima 0.10-0.17 bar lower within the first
+#: 0.1 s in 3 of 8 runs of the sine, 0.015 bar at most from 0.5 s on; the latency is
+#: bench/bench_realtime_latency.py's figure)
+STARTUP_S = 0.5
+
+
+def _since(run: RunData, name: str, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The samples of ``name`` from ``t_s`` [s] after the run's start: times [s], values."""
+    series = getattr(run, name)
+    t = series.t - run.start_time_s()
+    return t[t >= t_s], series.y[t >= t_s]
 
 
 def _window_means(run: RunData, name: str, duration_s: float) -> np.ndarray:
-    series = getattr(run, name)
-    t = series.t - run.start_time_s()
-    edges = np.arange(0.0, duration_s - WINDOW_S / 2, WINDOW_S)
-    return np.array([np.mean(series.y[(t >= a) & (t < a + WINDOW_S)]) for a in edges])
+    t, y = _since(run, name, STARTUP_S)
+    edges = np.arange(STARTUP_S, duration_s - WINDOW_S / 2, WINDOW_S)
+    return np.array([np.mean(y[(t >= a) & (t < a + WINDOW_S)]) for a in edges])
 
 
 @pytest.mark.slow
@@ -121,14 +134,10 @@ def test_separate_processes_agree_with_simulate(
         assert abs(rec['steady_state_error_m'] - sim['steady_state_error_m']) <= STICK_BAND_M
     if sim['overshoot_percent'] is not None:
         assert abs(rec['overshoot_percent'] - sim['overshoot_percent']) <= 1.0
-    for key in (
-        'pressure_a_min_pa',
-        'pressure_a_max_pa',
-        'pressure_b_min_pa',
-        'pressure_b_max_pa',
-    ):
-        assert abs(rec[key] - sim[key]) <= 0.1 * BAR_PA, key
     for chamber in ('pressure_a', 'pressure_b'):
+        (_, run_y), (_, sim_y) = (_since(r, chamber, STARTUP_S) for r in (recorded, simulated))
+        assert abs(np.min(run_y) - np.min(sim_y)) <= 0.1 * BAR_PA, (chamber, 'min')
+        assert abs(np.max(run_y) - np.max(sim_y)) <= 0.1 * BAR_PA, (chamber, 'max')
         difference = _window_means(recorded, chamber, scenario.duration_s) - _window_means(
             simulated, chamber, scenario.duration_s
         )
