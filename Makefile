@@ -52,7 +52,8 @@ lint: setup
 	$(VENV)/bin/ruff format --check .
 
 # The wall-clock tests (marker realtime, several processes each) run on one xdist worker, one
-# after the other, beside the rest on the other (conftest.py); none asserts a deadline.
+# after the other, beside the rest on the other (conftest.py): about one busy core beside them,
+# the load every test has to stand.
 test: lint
 	$(VPY) -m pytest
 

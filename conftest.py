@@ -9,6 +9,7 @@
   processes tests start): an exception in a callback fails the test that exercises it.
 * ``ros``: a factory of :class:`RosHarness` (private ``Context`` in that domain, an
   EventsExecutor, a probe node, ``/clock`` publishing for sim-time tests).
+* ``restart_process``: start a killed node process again, once more if Fast DDS left it deaf.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Any
 
 import pytest
 from pneumatic_rig.nodes.callback_guard import STRICT_ENV
+from pneumatic_rig.runtime.processes import NodeProcesses
 from pneumatic_rig.testing.domains import leased_domain
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -28,15 +30,14 @@ if os.environ.get('ROS_DISTRO') == 'humble':  # Jazzy deprecates it (and warns a
     os.environ.setdefault('ROS_LOCALHOST_ONLY', '1')
 
 
-@pytest.hookimpl(tryfirst=True)  # before xdist's loadgroup reads the groups
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The wall-clock tests (marker ``realtime``, several processes each) in one xdist group,
-    first: one worker runs them one after the other while the other runs the rest (the load
-    of about one busy core, which every test has to stand)."""
-    realtime = [item for item in items if item.get_closest_marker('realtime')]
-    for item in realtime:
-        item.add_marker(pytest.mark.xdist_group('realtime'))
-    items[:] = realtime + [item for item in items if not item.get_closest_marker('realtime')]
+    """The wall-clock tests (marker ``realtime``, several processes each) in one xdist group:
+    one worker runs them one after the other while the other runs the rest (the load of about
+    one busy core, which every test has to stand). It is the largest group, so xdist
+    (``--dist loadgroup``, which reads the groups after collection) hands it out first."""
+    for item in items:
+        if item.get_closest_marker('realtime'):
+            item.add_marker(pytest.mark.xdist_group('realtime'))
 
 
 @pytest.fixture
@@ -171,3 +172,60 @@ def ros(ros_domain_id: int) -> Iterator[Callable[..., RosHarness]]:
     yield factory
     for harness in made:
         harness.close()
+
+
+#: A node process restarted after ``kill -9`` that is not heard this long [s] is looked at for
+#: the middleware's deafness (generous for a loaded machine: a restart is heard within seconds)
+DEAF_AFTER_S = 20.0
+#: What rclpy's graph names an endpoint whose participant never sent its ROS node names
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
+
+
+def _deaf_endpoints(graph: Any) -> list[str]:
+    """The topics on which ``graph`` (a node) knows endpoints of no known node."""
+    return sorted(
+        topic
+        for topic, _ in graph.get_topic_names_and_types()
+        if any(
+            info.node_name == UNKNOWN_NODE
+            for info in graph.get_publishers_info_by_topic(topic)
+            + graph.get_subscriptions_info_by_topic(topic)
+        )
+    )
+
+
+@pytest.fixture
+def restart_process() -> Callable[..., None]:
+    """``restart_process(children, label, graph, wait, timeout_s)``: start the killed process
+    ``label`` of ``children`` (a :class:`NodeProcesses`) again, and ``wait(seconds)`` (raises
+    AssertionError when it times out) until it is heard, ``timeout_s`` [s] at most.
+
+    Fast DDS's shared-memory transport, which rmw_fastrtps always adds under localhost
+    discovery, sometimes leaves a process restarted after ``kill -9`` deaf (eProsima/Fast-DDS
+    issue 5053; 3 in about 300 restarts here): ``graph`` (the test's probe node) knows its
+    endpoints but never its node names, and no data goes either way. That case, and only it,
+    gets one more restart (as the README tells a user), with a note; anything else fails.
+    """
+
+    def restart(
+        children: NodeProcesses,
+        label: str,
+        graph: Any,
+        wait: Callable[[float], None],
+        timeout_s: float,
+    ) -> None:
+        children.start(label)
+        try:
+            wait(min(DEAF_AFTER_S, timeout_s))
+            return
+        except AssertionError:
+            deaf = _deaf_endpoints(graph)
+            if not deaf:
+                raise
+        # (a warning would be an error here: pytest.ini's filterwarnings)
+        print(f'{label} restarted deaf (endpoints of an unknown node on {deaf}): once more')
+        children.kill(label)
+        children.start(label)
+        wait(timeout_s)
+
+    return restart

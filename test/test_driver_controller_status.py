@@ -15,6 +15,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from pneumatic_rig.nodes.controller import Controller
 from pneumatic_rig.nodes.qos import rig_qos
+from pneumatic_rig.nodes.reference import Reference
 from pneumatic_rig.nodes.valve_driver import ValveDriver
 from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
@@ -108,6 +109,21 @@ def test_a_valve_driver_waiting_for_its_first_command_is_no_fault(driver: Probe)
     assert status.message == 'driving valves'
     assert {kv.key: kv.value for kv in status.values}['inputs_without_publisher'] == 'none'
     assert driver.h.spin_until(lambda: any('valves armed' in log.msg for log in logs))
+
+
+def test_the_latched_start_a_node_waits_for_is_no_missing_input(ros: Any) -> None:
+    """A reference with ``wait_for_start`` before anyone sends the start (by hand: ``ros2 topic
+    pub --once``, gone after it): its start has no publisher, yet it is not listed, or a user
+    who waits for ``none`` before sending the start would wait forever."""
+    profile = {'kind': 'step', 'initial_value': 0.07, 'final_value': 0.08, 'step_time_s': 1.0}
+    overrides = [Parameter(f'reference.{k}', value=v) for k, v in profile.items()]
+    h = ros()
+    waiting = Parameter('wait_for_start', value=True)
+    node = h.add(Reference(context=h.context, parameter_overrides=[*overrides, waiting]))
+    start = [s for s in node.subscriptions if s.topic_name == '/start']
+    assert len(start) == 1 and start[0].get_publisher_count() == 0
+    values = {kv.key: kv.value for kv in node.diagnostics.message().status[0].values}
+    assert values['inputs_without_publisher'] == 'none'
 
 
 def test_valve_driver_status_ok_warn_on_a_rejected_command_error_on_fail_safe(

@@ -53,12 +53,18 @@ class Controller:
             v: h.probe.create_publisher(Float64, f'valve_{v}/duty_cycle', rig_qos()) for v in 'ab'
         }
 
-    def wait(self, condition: Callable[[], object], what: str, skip: tuple[str, ...] = ()) -> None:
-        """Command both valves every 10 ms until ``condition`` holds."""
-        end = time.monotonic() + WAIT_S
+    def wait(
+        self,
+        condition: Callable[[], object],
+        what: str,
+        skip: tuple[str, ...] = (),
+        timeout_s: float = WAIT_S,
+    ) -> None:
+        """Command both valves every 10 ms until ``condition`` holds, ``timeout_s`` [s] at most."""
+        end = time.monotonic() + timeout_s
         while not condition():
             self.children.check_alive(skip=skip)
-            assert time.monotonic() < end, f'{what} within {WAIT_S} s'
+            assert time.monotonic() < end, f'{what} within {timeout_s} s'
             self.duty['a'].publish(Float64(data=1.0))
             self.duty['b'].publish(Float64(data=0.0))
             self.h.spin_for(0.01)
@@ -73,7 +79,10 @@ def _logged_since(log: Path, offset: int, text: str) -> bool:
 
 
 def test_a_killed_driver_releases_its_valve_and_a_restarted_one_drives_it_again(
-    tmp_path: Path, ros: Callable[..., Any], ros_domain_id: int
+    tmp_path: Path,
+    ros: Callable[..., Any],
+    ros_domain_id: int,
+    restart_process: Callable[..., None],
 ) -> None:
     nodes = node_parameters(load_scenario('laship_step_10mm'))
     params = write_params_file(tmp_path / 'params.yaml', nodes)
@@ -118,8 +127,15 @@ def test_a_killed_driver_releases_its_valve_and_a_restarted_one_drives_it_again(
         assert text.count('valve_a/gate: no publisher alive') == 1, text  # logged once
 
         # restarted: the gates are followed again
-        children.start('valve_driver')
-        probe.wait(probe.valve_a(OPEN, 1.0), 'valve a energised by the new driver')
+        restart_process(
+            children,
+            'valve_driver',
+            probe.h.probe,
+            lambda timeout_s: probe.wait(
+                probe.valve_a(OPEN, 1.0), 'valve a energised by the new driver', (), timeout_s
+            ),
+            WAIT_S,
+        )
         codes = children.stop(timeout_s=30.0)
         assert codes == dict.fromkeys(children.procs, 0), codes
     finally:

@@ -207,7 +207,10 @@ def _ended(children: NodeProcesses) -> None:
 
 
 def test_controller_killed_the_valves_fail_safe_then_restarted_the_loop_closes(
-    tmp_path: Path, ros: Callable[..., Any], ros_domain_id: int
+    tmp_path: Path,
+    ros: Callable[..., Any],
+    ros_domain_id: int,
+    restart_process: Callable[..., None],
 ) -> None:
     probe = Probe(ros())
     # the reference holds INITIAL_M (its step is an hour away) until the test moves the step
@@ -246,8 +249,18 @@ def test_controller_killed_the_valves_fail_safe_then_restarted_the_loop_closes(
             )
         assert probe.states and abs(probe.states[-1][1] - FINAL_M) > BAND_M  # nothing moved it
         t_restart = time.monotonic()
-        children.start('controller')
-        probe.wait(lambda: probe.duty and probe.duty[-1] > t_restart, 'duty commands', children)
+        restart_process(
+            children,
+            'controller',
+            probe.h.probe,
+            lambda timeout_s: probe.wait(
+                lambda: probe.duty and probe.duty[-1] > t_restart,
+                'duty commands',
+                children,
+                timeout_s=timeout_s,
+            ),
+            WAIT_S,
+        )
         probe.wait(lambda: probe.settled_at(FINAL_M), 'the loop closed on the new step', children)
         assert any(g for t, g in probe.gates['a'] + probe.gates['b'] if t > t_restart)
         _stopped_cleanly(children)
@@ -256,7 +269,10 @@ def test_controller_killed_the_valves_fail_safe_then_restarted_the_loop_closes(
 
 
 def test_plant_restarted_publishes_from_its_initial_state_and_the_loop_closes_again(
-    tmp_path: Path, ros: Callable[..., Any], ros_domain_id: int
+    tmp_path: Path,
+    ros: Callable[..., Any],
+    ros_domain_id: int,
+    restart_process: Callable[..., None],
 ) -> None:
     """The controller is stopped with the plant: nothing moves the new plant before it is heard.
 
@@ -289,19 +305,35 @@ def test_plant_restarted_publishes_from_its_initial_state_and_the_loop_closes_ag
         probe.wait(lambda: probe.quiet(0.5), 'the piston states stop', children, dead)
         probe.wait(lambda: _failsafe_logged_since(log, offset), 'the fail-safe', children, dead)
         heard = len(probe.states)
-        children.start('plant_simulator')
-        probe.wait(
-            lambda: len(probe.states) - heard > 100,
-            'the plant publishes again',
+        restart_process(
             children,
-            ('controller',),
+            'plant_simulator',
+            probe.h.probe,
+            lambda timeout_s: probe.wait(
+                lambda: len(probe.states) - heard > 100,
+                'the plant publishes again',
+                children,
+                ('controller',),
+                timeout_s,
+            ),
+            WAIT_S,
         )
         again = np.array([x for _, x in probe.states[heard:]])
         # initial.position_m, not FINAL_M where it was killed
         assert np.all(np.abs(again - INITIAL_M) < 1e-5), again[:5]
         t_controller = time.monotonic()
-        children.start('controller')
-        probe.wait(lambda: probe.duty and probe.duty[-1] > t_controller, 'duty commands', children)
+        restart_process(
+            children,
+            'controller',
+            probe.h.probe,
+            lambda timeout_s: probe.wait(
+                lambda: probe.duty and probe.duty[-1] > t_controller,
+                'duty commands',
+                children,
+                timeout_s=timeout_s,
+            ),
+            WAIT_S,
+        )
         probe.wait(lambda: probe.settled_at(FINAL_M), 'the loop closed again', children)
         _stopped_cleanly(children)
     finally:

@@ -210,10 +210,10 @@ def test_a_node_that_refuses_its_commanders_qos_fails_the_start_naming_node_and_
             startup_timeout_s=15.0,  # the nodes' first statuses on a loaded machine: no figure
         )
     missing = str(e.value).partition('not matched: ')[2].partition(' (logs in')[0]
-    cause = '(its publisher in the graph: an incompatible QoS? the rig topics are reliable'
+    cause = '(its publisher is in the graph: an incompatible QoS? ros2 topic info -v'
     assert (
-        f'valve_driver has no publisher of /valve_a/duty_cycle {cause}, volatile), '
-        f'/valve_b/duty_cycle {cause}, volatile)'
+        f'valve_driver has no publisher of /valve_a/duty_cycle {cause} /valve_a/duty_cycle '
+        f'shows both sides), /valve_b/duty_cycle {cause} /valve_b/duty_cycle shows both sides)'
     ) in missing
     # the rest of the loop is connected: nothing else is reported
     assert 'plant_simulator' not in missing and 'reference' not in missing

@@ -7,7 +7,7 @@ aggregator read): a ``diagnostic_msgs/msg/DiagnosticArray`` on the absolute topi
 ``hardware_id``, a level (OK, WARN, ERROR), a one-line message and the figures as
 ``KeyValue`` pairs (strings). Each node gives one task (:class:`Status` from its ``check``
 function); the level rules of every node are in docs/DIAGNOSTICS.md. Every status also
-names the node's inputs that no publisher is matched to (:data:`INPUTS_WITHOUT_PUBLISHER`):
+names the node's live inputs that no publisher is matched to (:data:`INPUTS_WITHOUT_PUBLISHER`):
 what DDS discovery has connected as the node itself sees it, which no other participant's
 graph shows (``pneumatic-rig run`` starts a run only when every node reports ``none``).
 
@@ -23,6 +23,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy
 
 from .callback_guard import guarded
 from .common import fast_now_ns, stamp
@@ -66,12 +67,20 @@ def _text(value: Any) -> str:
 
 
 def inputs_without_publisher(node: Node) -> list[str]:
-    """The full topic names of ``node``'s subscriptions that no publisher is matched to, sorted.
+    """The full topic names of ``node``'s live inputs that no publisher is matched to, sorted.
 
     Matched as DDS matches a reader with a writer (discovered, QoS compatible): a publisher
-    that the graph lists but whose QoS the subscription refuses counts as none.
+    that the graph lists but whose QoS the subscription refuses counts as none. Latched
+    subscriptions (transient local: the run's ``start``) are left out: their message comes
+    whenever its publisher does (``ros2 topic pub --once`` is gone after it), while every
+    input of the loop is volatile and needs its publisher now.
     """
-    return sorted(s.topic_name for s in node.subscriptions if s.get_publisher_count() == 0)
+    return sorted(
+        s.topic_name
+        for s in node.subscriptions
+        if s.qos_profile.durability != DurabilityPolicy.TRANSIENT_LOCAL
+        and s.get_publisher_count() == 0
+    )
 
 
 class NodeDiagnostics:

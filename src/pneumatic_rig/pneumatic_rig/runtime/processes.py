@@ -189,6 +189,9 @@ LOOP_ENDPOINTS: tuple[tuple[str, int, int], ...] = (
 START_LEAD_S = 0.5
 #: A run fails when no setpoint or duty command was recorded this long after its start [s].
 FIRST_COMMAND_S = 2.0
+#: The start waits for the inputs of nodes whose status comes at least this often [s] (a node
+#: with a longer ``diagnostics_period_s``, or 0, is not waited for: it would hold the start).
+STATUS_WAIT_MAX_PERIOD_S = 5.0
 
 
 @dataclass
@@ -233,8 +236,8 @@ def run_processes(
     topic of the loop with its publisher and all its subscriptions (:data:`LOOP_ENDPOINTS`)
     and every node of ours reports on ``/diagnostics`` a publisher matched to each of its
     inputs (:func:`~pneumatic_rig.nodes.diagnostics.inputs_without_publisher`: two nodes
-    that Fast DDS connects seconds after the others show in no graph; a node with
-    ``diagnostics_period_s`` 0 is not waited for),
+    that Fast DDS connects seconds after the others show in no graph; a node whose
+    ``diagnostics_period_s`` is 0 or above :data:`STATUS_WAIT_MAX_PERIOD_S` is not waited for),
     the run's ``start`` (latched) is published with t = 0 :data:`START_LEAD_S` ahead, and the
     bag holds exactly ``[t0, t0 + duration_s]`` of log time. Node logs go to
     ``log_dir/<node>.log``. The plant's applied faults reach the bag's metadata through its
@@ -300,7 +303,9 @@ def run_processes(
             reporting = {
                 f'{ns}/{n}'.lstrip('/')
                 for n in names
-                if nodes[n].get(DIAGNOSTICS_PERIOD.name, DIAGNOSTICS_PERIOD.default) > 0.0
+                if 0.0
+                < nodes[n].get(DIAGNOSTICS_PERIOD.name, DIAGNOSTICS_PERIOD.default)
+                <= STATUS_WAIT_MAX_PERIOD_S
             }
             without_publisher: dict[str, str] = {}
 
@@ -405,8 +410,8 @@ def run_processes(
                 for node_name, inputs in sorted(without_publisher.items()):
                     if inputs != 'none':
                         listed = [
-                            f'{topic} (its publisher in the graph: an incompatible QoS? the '
-                            'rig topics are reliable, volatile)'
+                            f'{topic} (its publisher is in the graph: an incompatible QoS? '
+                            f'ros2 topic info -v {topic} shows both sides)'
                             if listener.count_publishers(topic)
                             else topic
                             for topic in inputs.split(', ')
