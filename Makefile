@@ -33,14 +33,9 @@ $(STAMP): requirements.txt src/pneumatic_rig_model/setup.py src/pneumatic_rig/se
 
 $(KERNELS): $(STAMP) $(MODEL_SOURCES)
 	find src -name '*.nbi' -delete -o -name '*.nbc' -delete
-	@# compile the numba kernels into their cache (about 20 s), so that no first run and
-	@# no test worker pays for it
-	@# (the closed loop's kernel, and the valve driver's Pwm.advance, which it does not call)
-	$(VPY) -c "from pneumatic_rig.configuration.scenario import load_scenario; \
-	  from pneumatic_rig.runtime.simulation import simulate_scenario; \
-	  from pneumatic_rig_model.pwm import Pwm; \
-	  s = load_scenario('laship_step_2mm'); s.duration_s = 0.05; simulate_scenario(s); \
-	  w = Pwm(0.01); w.set_duty_cycle(0.5); w.advance(0.1)"
+	@# compile every numba kernel into its cache (about 50 s), so that no first run, node
+	@# process or test worker pays for it (src/pneumatic_rig/pneumatic_rig/runtime/warm_up.py)
+	$(VPY) -m pneumatic_rig.runtime.warm_up
 	touch $(KERNELS)
 
 demo: setup

@@ -97,6 +97,25 @@ class Probe:
             )
             self.h.spin_for(0.05)
 
+    def restart_controller(
+        self, children: NodeProcesses, restart_process: Callable[..., None]
+    ) -> float:
+        """Start the killed controller again and wait for its duty commands; when [s]."""
+        t_restart = time.monotonic()
+        restart_process(
+            children,
+            'controller',
+            self.h.probe,
+            lambda timeout_s: self.wait(
+                lambda: self.duty and self.duty[-1] > t_restart,
+                'duty commands',
+                children,
+                timeout_s=timeout_s,
+            ),
+            WAIT_S,
+        )
+        return t_restart
+
     def rig_state(self, children: NodeProcesses) -> str:
         """What a failed wait saw: the loop topics' endpoints as this process's graph knows
         them, how much the probe heard, and the end of every node's log (a restarted node the
@@ -248,19 +267,7 @@ def test_controller_killed_the_valves_fail_safe_then_restarted_the_loop_closes(
                 f'valve {v} energised after the fail-safe: {edges[heard[v] :]}'
             )
         assert probe.states and abs(probe.states[-1][1] - FINAL_M) > BAND_M  # nothing moved it
-        t_restart = time.monotonic()
-        restart_process(
-            children,
-            'controller',
-            probe.h.probe,
-            lambda timeout_s: probe.wait(
-                lambda: probe.duty and probe.duty[-1] > t_restart,
-                'duty commands',
-                children,
-                timeout_s=timeout_s,
-            ),
-            WAIT_S,
-        )
+        t_restart = probe.restart_controller(children, restart_process)
         probe.wait(lambda: probe.settled_at(FINAL_M), 'the loop closed on the new step', children)
         assert any(g for t, g in probe.gates['a'] + probe.gates['b'] if t > t_restart)
         _stopped_cleanly(children)
@@ -321,19 +328,7 @@ def test_plant_restarted_publishes_from_its_initial_state_and_the_loop_closes_ag
         again = np.array([x for _, x in probe.states[heard:]])
         # initial.position_m, not FINAL_M where it was killed
         assert np.all(np.abs(again - INITIAL_M) < 1e-5), again[:5]
-        t_controller = time.monotonic()
-        restart_process(
-            children,
-            'controller',
-            probe.h.probe,
-            lambda timeout_s: probe.wait(
-                lambda: probe.duty and probe.duty[-1] > t_controller,
-                'duty commands',
-                children,
-                timeout_s=timeout_s,
-            ),
-            WAIT_S,
-        )
+        probe.restart_controller(children, restart_process)
         probe.wait(lambda: probe.settled_at(FINAL_M), 'the loop closed again', children)
         _stopped_cleanly(children)
     finally:

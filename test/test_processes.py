@@ -144,6 +144,19 @@ def test_separate_processes_agree_with_simulate(
         assert np.max(np.abs(difference)) <= 0.1 * BAR_PA, (chamber, difference / BAR_PA)
 
 
+def _run_step(tmp_path: Path, domain_id: int, controller: list[str], **options: float) -> None:
+    """2 s of laship_step_10mm in processes with the executable ``controller``."""
+    processes.run_processes(
+        load_scenario('laship_step_10mm').nodes,
+        tmp_path / 'run',
+        duration_s=2.0,
+        log_dir=tmp_path / 'logs',
+        domain_id=domain_id,
+        controller=controller,
+        **options,
+    )
+
+
 def test_a_controller_that_exits_fails_the_run_naming_it_and_its_log(
     tmp_path: Path, rig_domain_id: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -158,14 +171,7 @@ def test_a_controller_that_exits_fails_the_run_naming_it_and_its_log(
 
     monkeypatch.setattr(processes, 'NodeProcesses', Noted)
     with pytest.raises(processes.RigRunError, match='the controller exited with code 3') as e:
-        processes.run_processes(
-            load_scenario('laship_step_10mm').nodes,
-            tmp_path / 'run',
-            duration_s=2.0,
-            log_dir=tmp_path / 'logs',
-            domain_id=rig_domain_id,
-            controller=[sys.executable, '-c', 'import sys; sys.exit(3)'],
-        )
+        _run_step(tmp_path, rig_domain_id, [sys.executable, '-c', 'import sys; sys.exit(3)'])
     assert str(tmp_path / 'logs' / 'controller.log') in str(e.value)
     assert len(started) == 1 and len(started[0].procs) == 3
     assert all(proc.poll() is not None for proc in started[0].procs.values())
@@ -200,15 +206,8 @@ def test_a_node_that_refuses_its_commanders_qos_fails_the_start_naming_node_and_
     script = tmp_path / 'my_controller.py'
     script.write_text(BEST_EFFORT_CONTROLLER, encoding='utf-8')
     with pytest.raises(processes.RigRunError, match='did not come up') as e:
-        processes.run_processes(
-            load_scenario('laship_step_10mm').nodes,
-            tmp_path / 'run',
-            duration_s=2.0,
-            log_dir=tmp_path / 'logs',
-            domain_id=rig_domain_id,
-            controller=[sys.executable, str(script)],
-            startup_timeout_s=15.0,  # the nodes' first statuses on a loaded machine: no figure
-        )
+        # the nodes' first statuses on a loaded machine: generous, no figure
+        _run_step(tmp_path, rig_domain_id, [sys.executable, str(script)], startup_timeout_s=15.0)
     missing = str(e.value).partition('not matched: ')[2].partition(' (logs in')[0]
     cause = '(its publisher is in the graph: an incompatible QoS? ros2 topic info -v'
     assert (
