@@ -46,11 +46,12 @@ lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 
-# The wall-clock tests (marker realtime, several processes each) run on one xdist worker, one
-# after the other, beside the rest on the other (conftest.py): about one busy core beside them,
-# the load every test has to stand.
+# The wall-clock tests (several processes each) run alone after the parallel part: beside the
+# other xdist worker (its own node processes, colcon builds) a step's overshoot grew from 4.3 to
+# 6.2 % with the loop's latency, beyond what one busy core does (tested: they pass beside one).
 test: lint
-	$(VPY) -m pytest
+	$(VPY) -m pytest -m "not realtime"
+	$(VPY) -m pytest -m realtime -n 0
 
 bench: setup
 	$(VPY) bench/run_all.py

@@ -30,16 +30,6 @@ if os.environ.get('ROS_DISTRO') == 'humble':  # Jazzy deprecates it (and warns a
     os.environ.setdefault('ROS_LOCALHOST_ONLY', '1')
 
 
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The wall-clock tests (marker ``realtime``, several processes each) in one xdist group:
-    one worker runs them one after the other while the other runs the rest (the load of about
-    one busy core, which every test has to stand). It is the largest group, so xdist
-    (``--dist loadgroup``, which reads the groups after collection) hands it out first."""
-    for item in items:
-        if item.get_closest_marker('realtime'):
-            item.add_marker(pytest.mark.xdist_group('realtime'))
-
-
 @pytest.fixture
 def ros_domain_id() -> Iterator[int]:
     """A ROS domain id no other test on this machine uses at the same time (held until the

@@ -35,7 +35,7 @@ from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.runtime import graph_runner, processes
 from pneumatic_rig.runtime.simulation import simulate_scenario
 
-#: wall-clock runs of several processes: one xdist worker runs them in turn (conftest.py)
+#: wall-clock runs of several processes: `make test` runs them alone, after the parallel part
 pytestmark = pytest.mark.realtime
 
 #: scenario -> duration [s]: the step at 3 s and 5 s of settling; half the 20 s sine period

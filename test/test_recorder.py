@@ -35,7 +35,7 @@ from rosbags.rosbag2 import Reader
 RIG_TOPICS = [t for t in tp.TOPICS if t.name != tp.CLOCK_TOPIC]
 WAIT_S = 60.0  # discovery, acknowledgements, exits: generous for a loaded 2-core machine
 
-#: wall-clock runs of several processes: one xdist worker runs them in turn (conftest.py)
+#: wall-clock runs of several processes: `make test` runs them alone, after the parallel part
 pytestmark = pytest.mark.realtime
 
 
