@@ -35,10 +35,10 @@ import numpy as np
 import yaml
 from _common import bench_parser, report
 from pneumatic_rig.analysis.identification import (
-    _replay_for,
     fit_keys,
     identify,
     recording_from_run,
+    replay_for,
 )
 from pneumatic_rig.configuration.rig_file import load_rig_file
 from pneumatic_rig.configuration.scenario import load_scenario
@@ -94,7 +94,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as directory:
         run, truth = truth_run(shipped, Path(directory))
     recording = recording_from_run(run, name='truth', plant=shipped, source=str(RIG))
-    replay = _replay_for(recording, shipped, str(RIG))
+    replay = replay_for(recording, shipped, str(RIG))
     base = PlantParameters.from_parameters(shipped, source=str(RIG))
     n = args.candidates
     candidates = [dataclasses.replace(base, moving_mass_kg=2.0 + 0.1 * k) for k in range(n)]

@@ -126,9 +126,9 @@ def test_the_batch_kernel_gives_each_candidate_what_the_plant_alone_gives(
     laship_run: RunData, laship_plant: dict
 ) -> None:
     recording = recording_from_run(laship_run, name='run', plant=laship_plant, source='laship')
-    from pneumatic_rig.analysis.identification import _replay_for
+    from pneumatic_rig.analysis.identification import replay_for
 
-    replay = _replay_for(recording, laship_plant, 'laship')
+    replay = replay_for(recording, laship_plant, 'laship')
     base = PlantParameters.from_parameters(laship_plant, source='laship')
     candidates = [
         dataclasses.replace(base, moving_mass_kg=m, external_force_n=f)
@@ -147,9 +147,9 @@ def test_blocks_on_the_vector_units_give_each_candidate_what_the_plant_alone_giv
     (their pistons stick, slip and stop at different instants: the lanes disagree on the
     branches), each bit for bit the scalar kernel's replay."""
     recording = recording_from_run(laship_run, name='run', plant=laship_plant, source='laship')
-    from pneumatic_rig.analysis.identification import _replay_for
+    from pneumatic_rig.analysis.identification import replay_for
 
-    replay = _replay_for(recording, laship_plant, 'laship')
+    replay = replay_for(recording, laship_plant, 'laship')
     base = PlantParameters.from_parameters(laship_plant, source='laship')
     candidates = [
         dataclasses.replace(base, moving_mass_kg=1.0 + 0.25 * k, external_force_n=15.0 * (k - 8))

@@ -73,6 +73,7 @@ __all__ = [
     'fit_keys',
     'identify',
     'recording_from_run',
+    'replay_for',
     'replay_recording',
 ]
 
@@ -286,7 +287,9 @@ def channel_sigmas(plant: Mapping[str, Any], *, source: str) -> dict[str, float]
     return {c: max(v, MIN_SIGMA[c]) for c, v in values.items()}
 
 
-def _replay_for(recording: Recording, plant: Mapping[str, Any], source: str) -> Replay:
+def replay_for(recording: Recording, plant: Mapping[str, Any], source: str) -> Replay:
+    """The replay of ``recording`` ready for candidates, with the sensors of ``plant`` (flat
+    plant_simulator parameters; ``source`` names them in errors)."""
     return Replay(
         recording.schedule,
         recording.sample_time_s,
@@ -350,7 +353,7 @@ def replay_recording(
 ) -> ReplayResult:
     """Replay ``recording`` with the plant parameters ``plant`` (flat, plant_simulator)."""
     parameters = PlantParameters.from_parameters(plant, source=source)
-    predicted = _replay_for(recording, plant, source).readings([parameters])[0]
+    predicted = replay_for(recording, plant, source).readings([parameters])[0]
     summary = replay_summary(recording, predicted, channel_sigmas(plant, source=source))
     return ReplayResult(recording, predicted, summary)
 
@@ -650,7 +653,7 @@ class _Problem:
         self.plant = dict(plant)
         self.keys = list(keys)
         self.source = source
-        self.replay = _replay_for(recording, plant, source)
+        self.replay = replay_for(recording, plant, source)
         self.sigmas = channel_sigmas(plant, source=source)
         self.channels = [c for c in CHANNELS if c in recording.readings]
         self.scale = np.array([k.scale for k in keys])

@@ -42,8 +42,8 @@ __all__ = [
 DIAGNOSTICS_TOPIC = '/diagnostics'
 #: The levels of ``diagnostic_msgs/msg/DiagnosticStatus`` (a byte each in rclpy).
 OK, WARN, ERROR = 0, 1, 2
-#: The key of every status that lists the node's subscriptions with no matched publisher
-#: (their full topic names, comma-separated; ``none`` when every input has one).
+#: The key of every status that lists the node's live inputs with no matched publisher
+#: (:func:`inputs_without_publisher`, comma-separated; ``none`` when every input has one).
 INPUTS_WITHOUT_PUBLISHER = 'inputs_without_publisher'
 
 

@@ -1,9 +1,9 @@
 """Compile every numba kernel into its on-disk cache: ``python -m pneumatic_rig.runtime.warm_up``.
 
-``make setup`` runs it (about 30 s), so that no first run, node process or test worker
-compiles a kernel: a cold cache cost the fresh-clone test suite about 100 s, several node
-processes compiling the same kernel at once. Each call below is the smallest that reaches a
-kernel with the argument types the product gives it:
+``make setup`` runs it (about 50 s), so that no first run, node process or test worker
+compiles a kernel: 10 of the 57 were compiled during a fresh clone's tests, by several node
+processes at once (its parallel part took 169 s, 115 s with this). Each call below is the
+smallest that reaches a kernel with the argument types the product gives it:
 
 * the closed loop (``simulate``) and the valve driver's PWM;
 * the plant node's :class:`~pneumatic_rig_model.plant.PlantArray` and its sensors;
@@ -21,10 +21,9 @@ def main() -> None:
     from pneumatic_rig_model.plant_block import BLOCK_LANES
     from pneumatic_rig_model.plant_parameters import PlantParameters
     from pneumatic_rig_model.pwm import Pwm
-    from pneumatic_rig_model.replay import Replay
     from pneumatic_rig_model.sensors import SensorParameters, SensorSuite
 
-    from pneumatic_rig.analysis.identification import recording_from_run
+    from pneumatic_rig.analysis.identification import recording_from_run, replay_for
     from pneumatic_rig.configuration.scenario import load_scenario
     from pneumatic_rig.runtime.simulation import simulate_scenario
 
@@ -41,13 +40,8 @@ def main() -> None:
     PlantArray([parameters]).advance(0.001)
     suite = SensorSuite(sensors, sample_rate_hz=1000.0, seed=0)
     suite.pressure_a.read_block(run.pressure_a.y)
-    recording = recording_from_run(run, name=source, plant=plant, source=source)
-    replay = Replay(
-        recording.schedule,
-        recording.sample_time_s,
-        recording.initial,
-        sensors,
-        sample_rate_hz=recording.sample_rate_hz,
+    replay = replay_for(
+        recording_from_run(run, name=source, plant=plant, source=source), plant, source
     )
     replay.readings([parameters])
     replay.readings([parameters] * BLOCK_LANES)
