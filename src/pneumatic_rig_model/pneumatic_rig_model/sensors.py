@@ -20,7 +20,6 @@ from typing import Any
 
 import numpy as np
 from numba import njit
-from scipy import signal
 
 from .parameter_reader import ParameterReader
 
@@ -107,6 +106,10 @@ class FilteredTransducer:
         self._next = 0
         self.filtered = cutoff_hz > 0.0 and filter_order > 0
         if self.filtered:
+            # imported here: scipy.signal takes ~0.7 s to import (scipy.stats with it), which
+            # only a process that designs a filter pays, not every node that imports sensors
+            from scipy import signal
+
             self._b, self._a = (
                 np.asarray(v, dtype=float)
                 for v in signal.butter(filter_order, cutoff_hz, fs=sample_rate_hz)
