@@ -21,7 +21,7 @@ from typing import Any
 
 import pytest
 from pneumatic_rig.nodes.callback_guard import STRICT_ENV
-from pneumatic_rig.runtime.processes import NodeProcesses
+from pneumatic_rig.runtime.processes import NODE_NAME_UNKNOWN, NodeProcesses
 from pneumatic_rig.testing.domains import leased_domain
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -167,8 +167,6 @@ def ros(ros_domain_id: int) -> Iterator[Callable[..., RosHarness]]:
 #: A node process restarted after ``kill -9`` that is not heard this long [s] is looked at for
 #: the middleware's deafness (generous for a loaded machine: a restart is heard within seconds)
 DEAF_AFTER_S = 20.0
-#: What rclpy's graph names an endpoint whose participant never sent its ROS node names
-UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
 
 
 def _deaf_endpoints(graph: Any) -> list[str]:
@@ -177,7 +175,7 @@ def _deaf_endpoints(graph: Any) -> list[str]:
         topic
         for topic, _ in graph.get_topic_names_and_types()
         if any(
-            info.node_name == UNKNOWN_NODE
+            info.node_name == NODE_NAME_UNKNOWN
             for info in graph.get_publishers_info_by_topic(topic)
             + graph.get_subscriptions_info_by_topic(topic)
         )

@@ -202,27 +202,28 @@ rclpy.spin(node)
 """
 
 
-def test_a_node_that_refuses_its_commanders_qos_fails_the_start_naming_node_and_topic(
+def test_a_node_that_refuses_its_commanders_qos_fails_the_start_naming_node_topic_and_why(
     tmp_path: Path, rig_domain_id: int
 ) -> None:
     """The graph lists every endpoint of the loop, but the valve driver has matched no
     publisher of its duty commands (best effort against its reliable subscription): the run
-    does not start (its valves would never open); the error names the node as it reports
-    itself on /diagnostics, both topics and the likely cause."""
+    does not start (its valves would never open), and fails as soon as the node reports it,
+    naming the node as it reports itself on /diagnostics, the topic, the publisher and the
+    policy, not after the start-up timeout."""
     script = tmp_path / 'my_controller.py'
     script.write_text(BEST_EFFORT_CONTROLLER, encoding='utf-8')
-    with pytest.raises(processes.RigRunError, match='did not come up') as e:
-        # the nodes' first statuses on a loaded machine: generous, no figure
-        _run_step(tmp_path, rig_domain_id, [sys.executable, str(script)], startup_timeout_s=15.0)
-    missing = str(e.value).partition('not matched: ')[2].partition(' (logs in')[0]
-    cause = '(its publisher is in the graph: an incompatible QoS? ros2 topic info -v'
-    assert (
-        f'valve_driver has no publisher of /valve_a/duty_cycle {cause} /valve_a/duty_cycle '
-        f'shows both sides), /valve_b/duty_cycle {cause} /valve_b/duty_cycle shows both sides)'
-    ) in missing
-    # the rest of the loop is connected: nothing else is reported
-    assert 'plant_simulator' not in missing and 'reference' not in missing
-    assert 'setpoint' not in missing and 'gate' not in missing
+    with pytest.raises(processes.RigRunError, match='refuses the QoS') as e:
+        # the timeout is long enough for the nodes' first statuses on a loaded machine (no
+        # figure): without the QoS check the run would fail with 'did not come up' after it
+        _run_step(tmp_path, rig_domain_id, [sys.executable, str(script)], startup_timeout_s=30.0)
+    refused = str(e.value).partition('): ')[2].partition(' (logs in')[0].split(', ')
+    why = '/my_controller: ERROR: Best effort publisher and reliable subscription'
+    # both inputs, or the one whose publisher the graph listed first (the check fails the
+    # start on the first it can tell)
+    assert refused and set(refused) <= {
+        f'valve_driver on /valve_a/duty_cycle: {why}',
+        f'valve_driver on /valve_b/duty_cycle: {why}',
+    }, refused
 
 
 def test_sigterm_to_a_run_stops_its_node_processes(tmp_path: Path, rig_domain_id: int) -> None:

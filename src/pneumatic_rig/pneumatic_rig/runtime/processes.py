@@ -168,6 +168,8 @@ class NodeProcesses:
         return {name: proc.poll() for name, proc in self.procs.items()}
 
 
+#: The node name in the graph of an endpoint whose participant's node names are not known yet
+NODE_NAME_UNKNOWN = '_NODE_NAME_UNKNOWN_'
 #: The nodes :func:`run_processes` starts with ``wait_for_start`` (they hold until the start).
 START_WAITERS = ('plant_simulator', 'reference')
 #: The loop's topics (relative) with the publishers and subscriptions a run waits for before
@@ -201,6 +203,41 @@ class ProcessRun:
     setup_s: float
     run_s: float
     fault_events: list[dict[str, Any]] = field(default_factory=list)
+
+
+def refused_publishers(graph: Any, topic: str, node_name: str) -> list[str]:
+    """Why ``node_name``'s subscription to ``topic`` refuses every publisher of it in the graph
+    of ``graph`` (an rclpy node), one reason per publisher (``rclpy.qos.qos_check_compatible``,
+    e.g. ``'/my_controller: ERROR: Best effort publisher and reliable subscription'``); empty
+    if the graph lists no publisher, or one that the subscription accepts (still to be
+    matched) or one whose node the graph does not know yet (``_NODE_NAME_UNKNOWN_``: Fast DDS
+    can list an endpoint before its participant's node names). ``node_name`` as a status
+    names it: ``'<namespace>/<name>'`` without the leading slash."""
+    from rclpy.qos import QoSCompatibility, qos_check_compatible
+
+    def full_name(info: Any) -> str:
+        return f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+
+    subscriptions = [
+        info
+        for info in graph.get_subscriptions_info_by_topic(topic)
+        if full_name(info).lstrip('/') == node_name
+    ]
+    publishers = graph.get_publishers_info_by_topic(topic)
+    reasons = []
+    if any(p.node_name == NODE_NAME_UNKNOWN for p in publishers):
+        return []  # named in a moment: the error names the publisher
+    for publisher in publishers:
+        for subscription in subscriptions:
+            compatibility, reason = qos_check_compatible(
+                publisher.qos_profile, subscription.qos_profile
+            )
+            if compatibility == QoSCompatibility.ERROR:
+                reasons.append(f'{full_name(publisher)}: {reason.rstrip(";")}')
+                break
+        else:
+            return []  # a publisher it accepts (or no subscription in the graph yet)
+    return reasons
 
 
 def run_processes(
@@ -237,7 +274,9 @@ def run_processes(
     and every node of ours reports on ``/diagnostics`` a publisher matched to each of its
     inputs (:func:`~pneumatic_rig.nodes.diagnostics.inputs_without_publisher`: two nodes
     that Fast DDS connects seconds after the others show in no graph; a node whose
-    ``diagnostics_period_s`` is 0 or above :data:`STATUS_WAIT_MAX_PERIOD_S` is not waited for),
+    ``diagnostics_period_s`` is 0 or above :data:`STATUS_WAIT_MAX_PERIOD_S` is not waited for;
+    one whose publishers all offer a QoS it refuses fails the start at once,
+    :func:`refused_publishers`),
     the run's ``start`` (latched) is published with t = 0 :data:`START_LEAD_S` ahead, and the
     bag holds exactly ``[t0, t0 + duration_s]`` of log time. Node logs go to
     ``log_dir/<node>.log``. The plant's applied faults reach the bag's metadata through its
@@ -362,10 +401,14 @@ def run_processes(
                     )
 
             def spin_until(
-                done: Callable[[], bool], deadline: float, missing: Callable[[], str]
+                done: Callable[[], bool],
+                deadline: float,
+                missing: Callable[[], str],
+                check: Callable[[], None] = lambda: None,
             ) -> None:
                 while not done():
                     check_alive()
+                    check()
                     if time.monotonic() > deadline:
                         raise RigRunError(f'{missing()} (logs in {log_dir})')
                     executor.spin_once(timeout_sec=0.05)
@@ -419,6 +462,23 @@ def run_processes(
                         missing.append(f'{node_name} has no publisher of {", ".join(listed)}')
                 return missing
 
+            def check_no_refused_publisher() -> None:
+                """A node of ours that hears no publisher of an input whose every publisher in
+                the graph offers a QoS its subscription refuses (a best-effort controller for
+                the reliable valve driver): it never will, so the start fails now."""
+                refused = []
+                for node_name, inputs in sorted(without_publisher.items()):
+                    for topic in inputs.split(', ') if inputs != 'none' else ():
+                        reasons = refused_publishers(listener, topic, node_name)
+                        if reasons:
+                            refused.append(f'{node_name} on {topic}: {"; ".join(reasons)}')
+                if refused:
+                    raise RigRunError(
+                        'a node refuses the QoS of its publishers (no message will reach it; '
+                        f'the rig topics are reliable, docs/RECORDING.md): {", ".join(refused)} '
+                        f'(logs in {log_dir})'
+                    )
+
             def check_no_foreign_rig() -> None:
                 """More publishers on a loop topic than this rig has: another rig (a run
                 beside this one, nodes a killed run left) would mix its messages into ours."""
@@ -441,6 +501,7 @@ def run_processes(
                     f'the rig did not come up within {startup_timeout_s} s: not matched: '
                     + ', '.join(unmatched())
                 ),
+                check_no_refused_publisher,
             )
             check_no_foreign_rig()
             now_ns = fast_now_ns(listener.get_clock())
