@@ -5,6 +5,7 @@ Deterministic, identical across executors, rigs in namespaces independent, close
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -16,6 +17,7 @@ from pneumatic_rig.configuration.params_file import node_parameters
 from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.runtime.graph_runner import run_scenario_graph
 from pneumatic_rig.runtime.lockstep import Lockstep
+from pneumatic_rig.runtime.processes import RigRunError
 
 
 def _short_step(duration_s: float = 0.6, step_time_s: float = 0.1, final: float = 0.075):  # noqa: ANN202
@@ -90,6 +92,64 @@ def test_rigs_in_namespaces_do_not_interfere(tmp_path: Path, ros_domain_id: int)
     }
     assert all(topic.startswith(('/rig2/', '/clock')) for topic in rig2)
     assert rig2['/rig2/setpoint'][-1] != rig1['/rig1/setpoint'][-1]
+
+
+def _wait_for_publishers(lockstep: Lockstep, topic: str, count: int) -> None:
+    """Until ``lockstep``'s graph lists ``count`` publishers of ``topic`` (discovery; the
+    timeout is generous, no figure)."""
+    deadline = time.monotonic() + 30.0
+    while lockstep.clock_node.count_publishers(topic) < count:
+        assert time.monotonic() < deadline, f'{topic}: not discovered'
+        time.sleep(0.02)
+
+
+def test_a_second_lockstep_run_in_the_domain_fails_the_run_naming_clock(
+    ros_domain_id: int,
+) -> None:
+    """Two `run --in-process` in one domain: each would step its nodes on the other's /clock."""
+    _, nodes, duration = _short_step(duration_s=0.4)
+    with (
+        Lockstep([('/rig1', nodes)], domain_id=ros_domain_id) as first,
+        Lockstep([('/rig2', nodes)], domain_id=ros_domain_id),
+    ):
+        _wait_for_publishers(first, '/clock', 2)
+        with pytest.raises(RigRunError) as e:
+            first.run(duration)
+    assert str(e.value).startswith(
+        f"another rig publishes in ROS domain {ros_domain_id} on this run's topics: "
+        '/clock (2 publishers, 1 expected); its messages would mix'
+    )
+
+
+def test_a_publisher_that_joins_a_lockstep_run_on_its_topics_stops_it(ros_domain_id: int) -> None:
+    """A `ros2 topic pub` of a setpoint into a running lockstep run: the run stops within the
+    next second of sim time, naming the topic, instead of recording a mixed run."""
+    import rclpy
+    from rclpy.context import Context
+    from std_msgs.msg import Float64
+
+    _, nodes, _ = _short_step()
+    other = Context()
+    rclpy.init(context=other, domain_id=ros_domain_id)
+    try:
+        intruder = rclpy.create_node('intruder', context=other)
+        with Lockstep([('/rig1', nodes)], domain_id=ros_domain_id) as lockstep:
+            joined: list[object] = []
+
+            def join(sim_time_s: float) -> None:  # the first progress call: at the start
+                if not joined:
+                    joined.append(intruder.create_publisher(Float64, '/rig1/setpoint', 10))
+                    _wait_for_publishers(lockstep, '/rig1/setpoint', 2)
+
+            with pytest.raises(RigRunError) as e:
+                lockstep.run(3.0, progress=join)
+        message = str(e.value)
+        assert '/rig1/setpoint (2 publishers, 1 expected)' in message
+        # the first check after the start: one second of sim time later
+        sim_time_s = float(message.partition('at sim time ')[2].partition(' s)')[0])
+        assert 0.9 < sim_time_s < 1.1
+    finally:
+        rclpy.shutdown(context=other)
 
 
 @pytest.mark.slow

@@ -55,6 +55,7 @@ from pneumatic_rig.nodes.common import make_executor, reduce_timer_slack
 from pneumatic_rig.nodes.qos import clock_qos
 from pneumatic_rig.nodes.registry import NODE_CLASSES
 from pneumatic_rig.runtime.environment import domain_id_or_default
+from pneumatic_rig.runtime.processes import RigRunError, foreign_rig_error
 from pneumatic_rig.runtime.recorder import Recorder
 
 __all__ = [
@@ -68,6 +69,9 @@ __all__ = [
 ]
 
 EXECUTORS = ('lockstep', 'events', 'single')
+#: A run looks for another rig's publishers on its topics (:meth:`Lockstep.foreign_publishers`)
+#: at its start and every this long of sim time [ns] (a few graph queries each time)
+FOREIGN_CHECK_NS = 1_000_000_000
 
 
 def parameter_overrides(flat: Mapping[str, Any], *, use_sim_time: bool) -> list[Parameter]:
@@ -718,6 +722,34 @@ class Lockstep:
                     )
         return out
 
+    def foreign_publishers(self) -> list[str]:
+        """The topics the stepped nodes subscribe to (and ``/clock``) with more publishers in
+        the graph than this run has, ``'<topic> (<n> publishers, <k> expected)'``: another
+        rig, a second lockstep run (its ``/clock``) or a ``ros2 topic pub`` in this domain,
+        whose messages would mix with this run's."""
+        own: dict[str, int] = {}
+        for node in self._all_nodes:
+            for publisher in node.publishers:
+                own[publisher.topic_name] = own.get(publisher.topic_name, 0) + 1
+        topics = {tp.CLOCK_TOPIC} | {
+            subscription.topic_name
+            for node in self._stepped
+            for subscription in node.subscriptions
+        }
+        graph = self.clock_node
+        return [
+            f'{topic} ({n} publishers, {own.get(topic, 0)} expected)'
+            for topic in sorted(topics)
+            if (n := graph.count_publishers(topic)) > own.get(topic, 0)
+        ]
+
+    def _check_no_foreign_rig(self) -> None:
+        extra = self.foreign_publishers()
+        if extra:
+            raise foreign_rig_error(
+                self.context.get_domain_id(), extra, f'at sim time {self._now_ns * 1e-9:.3f} s'
+            )
+
     def _wait_for_matching(self, timeout_s: float = 60.0) -> None:
         """Discovery inside the process.
 
@@ -834,6 +866,8 @@ class Lockstep:
         stats = LockstepStats(executor=self.executor_kind)
         wall0 = time.perf_counter()
         next_progress = 0.0
+        self._check_no_foreign_rig()
+        next_check_ns = self._now_ns + FOREIGN_CHECK_NS
         try:
             self.publish_clock(self._now_ns)
             stats.spins += self.settle()
@@ -842,6 +876,9 @@ class Lockstep:
                 due, timers = self._due()
                 if due is None or due > end_ns:
                     break
+                if due >= next_check_ns:
+                    self._check_no_foreign_rig()
+                    next_check_ns = due + FOREIGN_CHECK_NS
                 # a timer still due now (created or re-armed in a callback)
                 if due <= self._now_ns:
                     stalled += 1
@@ -858,6 +895,8 @@ class Lockstep:
                     if wall >= next_progress:
                         progress(due * 1e-9)
                         next_progress = wall + progress_interval_s
+        except RigRunError:
+            raise  # another rig in the domain: its own one-line error
         except Exception as error:
             raise LockstepRunError(self._now_ns * 1e-9, error) from error
         if self._now_ns < end_ns:

@@ -17,7 +17,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,8 +31,10 @@ __all__ = [
     'ProcessRun',
     'RigRunError',
     'compose_main',
+    'foreign_rig_error',
     'node_command',
     'read_stats',
+    'refused_publishers',
     'run_processes',
 ]
 
@@ -203,6 +205,17 @@ class ProcessRun:
     setup_s: float
     run_s: float
     fault_events: list[dict[str, Any]] = field(default_factory=list)
+
+
+def foreign_rig_error(domain_id: int, extra: Sequence[str], note: str = '') -> RigRunError:
+    """The error of a run that finds more publishers on its topics than it has (``extra``:
+    ``'<topic> (<n> publishers, <k> expected)'``): another rig in ``domain_id`` (a run beside
+    it, nodes a killed run left) whose messages would mix with its own."""
+    return RigRunError(
+        f'another rig publishes in ROS domain {domain_id} on this run\'s topics: '
+        f'{", ".join(extra)}; its messages would mix with this run\'s (stop it, or choose '
+        f'another domain: --domain-id or ROS_DOMAIN_ID{"; " + note if note else ""})'
+    )
 
 
 def refused_publishers(graph: Any, topic: str, node_name: str) -> list[str]:
@@ -488,10 +501,8 @@ def run_processes(
                     if pubs and (n := listener.count_publishers(topic)) > pubs
                 ]
                 if extra:
-                    raise RigRunError(
-                        f'another rig publishes in ROS domain {listener.context.get_domain_id()} '
-                        f'under this namespace: {", ".join(extra)}; its messages would mix with '
-                        f"this run's (stop it, or choose another domain; logs in {log_dir})"
+                    raise foreign_rig_error(
+                        listener.context.get_domain_id(), extra, f'logs in {log_dir}'
                     )
 
             spin_until(
