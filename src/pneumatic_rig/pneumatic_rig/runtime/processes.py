@@ -212,8 +212,8 @@ def foreign_rig_error(domain_id: int, extra: Sequence[str], note: str = '') -> R
     ``'<topic> (<n> publishers, <k> expected)'``): another rig in ``domain_id`` (a run beside
     it, nodes a killed run left) whose messages would mix with its own."""
     return RigRunError(
-        f'another rig publishes in ROS domain {domain_id} on this run\'s topics: '
-        f'{", ".join(extra)}; its messages would mix with this run\'s (stop it, or choose '
+        f"another rig publishes in ROS domain {domain_id} on this run's topics: "
+        f"{', '.join(extra)}; its messages would mix with this run's (stop it, or choose "
         f'another domain: --domain-id or ROS_DOMAIN_ID{"; " + note if note else ""})'
     )
 

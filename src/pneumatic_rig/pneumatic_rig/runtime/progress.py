@@ -112,9 +112,10 @@ class ProgressBar:
         # done when shown as the total (a wall-clock run's last tick stamped just before it)
         done = self._t_s > 0.0 and round(self._t_s, 1) >= round(self.total_s, 1)
         state = 'done' if done else 'stopped'
+        took = f'{wall:.1f} s' if wall >= 0.1 else f'{wall * 1e3:.0f} ms'  # not "in 0.0 s"
         self._write(
             f'{self.description}: {state}, {self._t_s:.1f} / {self.total_s:.1f} s simulated '
-            f'in {wall:.1f} s'
+            f'in {took}'
         )
 
     def _write(self, line: str) -> None:
