@@ -392,7 +392,7 @@ def test_another_rig_in_the_domain_fails_a_processes_run_not_mixed_into_it(
     """A setpoint publisher of someone else's rig in this domain and namespace: the run says so
     (its messages were recorded as this run's, silently)."""
     from pneumatic_rig.nodes.qos import rig_qos
-    from pneumatic_rig.runtime.processes import RigRunError
+    from pneumatic_rig.runtime.run_errors import RigRunError
 
     foreign = ros().probe.create_publisher(Float64, 'setpoint', rig_qos())
     foreign.publish(Float64(data=0.09))

@@ -130,9 +130,9 @@ def test_the_written_rig_holds_the_fitted_values_commented_and_the_rest_unchange
     assert (truth_fit / 'fit_residuals.png').stat().st_size > 10_000
 
 
-# a group of its own (xdist joins this mark with the module's: 'identify_replay'), so that it
+# a group of its own (xdist joins this mark with the module's: 'identify_leak'), so that it
 # can run on the other worker while the module's group runs
-@pytest.mark.xdist_group('replay')
+@pytest.mark.xdist_group('leak')
 def test_a_bag_with_a_leak_fits_worse_and_the_report_shows_where(
     tmp_path_factory: pytest.TempPathFactory,
 ) -> None:

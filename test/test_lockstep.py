@@ -17,7 +17,7 @@ from pneumatic_rig.configuration.params_file import node_parameters
 from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.runtime.graph_runner import run_scenario_graph
 from pneumatic_rig.runtime.lockstep import Lockstep
-from pneumatic_rig.runtime.processes import RigRunError
+from pneumatic_rig.runtime.run_errors import RigRunError
 
 
 def _short_step(duration_s: float = 0.6, step_time_s: float = 0.1, final: float = 0.075):  # noqa: ANN202
@@ -150,6 +150,77 @@ def test_a_publisher_that_joins_a_lockstep_run_on_its_topics_stops_it(ros_domain
         assert 0.9 < sim_time_s < 1.1
     finally:
         rclpy.shutdown(context=other)
+
+
+def test_topics_every_node_shares_and_inputs_from_outside_stop_no_lockstep_run(
+    ros_domain_id: int,
+) -> None:
+    """A node of the run that listens to /rosout, /parameter_events, /diagnostics (published
+    by every ROS node, here by one outside the run too) and to a topic only others publish
+    (/tf from outside): none is another rig, and the run goes to its end."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rcl_interfaces.msg import Log, ParameterEvent
+    from rclpy.context import Context
+    from std_msgs.msg import Float64
+
+    _, nodes, duration = _short_step(duration_s=1.5)
+    other = Context()
+    rclpy.init(context=other, domain_id=ros_domain_id)
+    try:
+        outsider = rclpy.create_node('outsider', context=other)
+        outsider.create_publisher(Float64, '/tf', 10)
+        outsider.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        types = {
+            '/rosout': Log,
+            '/parameter_events': ParameterEvent,
+            '/diagnostics': DiagnosticArray,
+            '/tf': Float64,
+        }
+
+        def listening(context: Context) -> list[Any]:
+            node = rclpy.create_node('listening', context=context)
+            for topic, msgtype in types.items():
+                node.create_subscription(msgtype, topic, lambda m: None, 10)
+            return [node]
+
+        with Lockstep([('', nodes)], domain_id=ros_domain_id, build_nodes=listening) as lockstep:
+            _wait_for_publishers(lockstep, '/tf', 1)  # the outsider's endpoints are known
+            stats = lockstep.run(duration)
+        assert stats.sim_time_s == pytest.approx(duration)
+    finally:
+        rclpy.shutdown(context=other)
+
+
+@pytest.mark.realtime
+def test_a_publisher_on_its_topics_stops_an_in_process_wall_clock_run(
+    tmp_path: Path, ros_domain_id: int
+) -> None:
+    """`run --in-process --realtime` checks for another rig every second of its run too."""
+    import rclpy
+    from pneumatic_rig.nodes.qos import rig_qos
+    from rclpy.context import Context
+    from std_msgs.msg import Float64
+
+    scenario, _, _ = _short_step()
+    scenario.duration_s = 20.0  # ends at the first check that sees the publisher (~1 s)
+    other = Context()
+    rclpy.init(context=other, domain_id=ros_domain_id)
+    try:
+        intruder = rclpy.create_node('intruder', context=other)
+        intruder.create_publisher(Float64, '/setpoint', rig_qos())
+        with pytest.raises(RigRunError) as e:
+            run_scenario_graph(
+                scenario,
+                tmp_path,
+                realtime=True,
+                in_process=True,
+                progress=False,
+                domain_id=ros_domain_id,
+            )
+    finally:
+        rclpy.shutdown(context=other)
+    assert '/setpoint (2 publishers, 1 expected)' in str(e.value)
 
 
 @pytest.mark.slow

@@ -33,12 +33,12 @@ print(' '.join(sorted(sys.modules)))
 
 
 @pytest.mark.parametrize('module', NODE_MODULES)
-def test_importing_a_node_module_imports_no_scipy_signal(module: str) -> None:
+def test_importing_a_node_module_imports_no_heavy_scipy_subpackage(module: str) -> None:
     result = subprocess.run(
         [sys.executable, '-c', IMPORTED, module], capture_output=True, text=True, timeout=120
     )
     assert result.returncode == 0, result.stderr
     modules = result.stdout.split()
     assert 'rclpy' in modules  # the node module itself was imported
-    heavy = [m for m in modules if m.split('.')[0] == 'scipy' and m.startswith(HEAVY_SCIPY)]
+    heavy = [m for m in modules if '.'.join(m.split('.')[:2]) in HEAVY_SCIPY]
     assert heavy == [], f'{module} imports {heavy[:5]}'

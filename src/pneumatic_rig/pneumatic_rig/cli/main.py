@@ -73,7 +73,7 @@ def _sigterm_as_exit() -> Iterator[None]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     from pneumatic_rig.analysis.bag import BagError
-    from pneumatic_rig.runtime.processes import RigRunError
+    from pneumatic_rig.runtime.run_errors import RigRunError
 
     parser = build_parser()
     args = parser.parse_args(argv)

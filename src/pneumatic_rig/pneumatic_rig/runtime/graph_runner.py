@@ -178,6 +178,7 @@ def _run_in_process_realtime(
     from pneumatic_rig.nodes.common import make_executor, reduce_timer_slack
     from pneumatic_rig.runtime.lockstep import NODE_CLASSES, parameter_overrides
     from pneumatic_rig.runtime.recorder import Recorder
+    from pneumatic_rig.runtime.run_errors import foreign_publishers, foreign_rig_error
 
     reduce_timer_slack()
     context = Context()
@@ -209,11 +210,19 @@ def _run_in_process_realtime(
             ex.add_node(node)
         update, close = _progress(progress, scenario.duration_s, scenario.name)
         start = time.monotonic()
+        next_check = 0.0
         try:
             while (elapsed := time.monotonic() - start) < scenario.duration_s:
                 ex.spin_once(timeout_sec=0.05)
                 if update is not None:
                     update(elapsed)
+                if elapsed >= next_check:  # another rig on the rig's topics (run_errors.py)
+                    extra = foreign_publishers(made, listener)
+                    if extra:
+                        raise foreign_rig_error(
+                            context.get_domain_id(), extra, f'after {elapsed:.1f} s'
+                        )
+                    next_check = elapsed + 1.0
         finally:
             close()
         recorder.set_custom_data(CUSTOM_AIR, repr(rig['plant_simulator'].supply_air_mass_kg))

@@ -20,8 +20,10 @@ stamp, setpoint strictly older than the sample): two runs record identical messa
 TimeSource, drive every node clock of the process (rclpy's ``TimeSource.attach_clock``)
 instead of one subscription per node: same times, four fewer deliveries per step.
 
-Each :class:`Lockstep` has its own rclpy ``Context`` (and domain id), so runs can go on
-side by side in one process or in parallel tests.
+Each :class:`Lockstep` has its own rclpy ``Context`` and domain id, so runs can go on side
+by side in one process or in parallel tests, each in a domain of its own: a run that finds
+another rig publishing on its topics in its domain (a second run's ``/clock``) stops with a
+``RigRunError`` (checked at its start and every second of sim time).
 
 Any node can stand in for one of ours (``node_factories``): a user's own controller node
 class, built with this run's context, the rig's namespace and ``use_sim_time``; its
@@ -55,8 +57,8 @@ from pneumatic_rig.nodes.common import make_executor, reduce_timer_slack
 from pneumatic_rig.nodes.qos import clock_qos
 from pneumatic_rig.nodes.registry import NODE_CLASSES
 from pneumatic_rig.runtime.environment import domain_id_or_default
-from pneumatic_rig.runtime.processes import RigRunError, foreign_rig_error
 from pneumatic_rig.runtime.recorder import Recorder
+from pneumatic_rig.runtime.run_errors import RigRunError, foreign_publishers, foreign_rig_error
 
 __all__ = [
     'Lockstep',
@@ -69,8 +71,8 @@ __all__ = [
 ]
 
 EXECUTORS = ('lockstep', 'events', 'single')
-#: A run looks for another rig's publishers on its topics (:meth:`Lockstep.foreign_publishers`)
-#: at its start and every this long of sim time [ns] (a few graph queries each time)
+#: A run looks for another rig's publishers on its topics (``run_errors.foreign_publishers``)
+#: at its start and every this long of sim time [ns] (a few graph queries, ~80 us each time)
 FOREIGN_CHECK_NS = 1_000_000_000
 
 
@@ -722,29 +724,10 @@ class Lockstep:
                     )
         return out
 
-    def foreign_publishers(self) -> list[str]:
-        """The topics the stepped nodes subscribe to (and ``/clock``) with more publishers in
-        the graph than this run has, ``'<topic> (<n> publishers, <k> expected)'``: another
-        rig, a second lockstep run (its ``/clock``) or a ``ros2 topic pub`` in this domain,
-        whose messages would mix with this run's."""
-        own: dict[str, int] = {}
-        for node in self._all_nodes:
-            for publisher in node.publishers:
-                own[publisher.topic_name] = own.get(publisher.topic_name, 0) + 1
-        topics = {tp.CLOCK_TOPIC} | {
-            subscription.topic_name
-            for node in self._stepped
-            for subscription in node.subscriptions
-        }
-        graph = self.clock_node
-        return [
-            f'{topic} ({n} publishers, {own.get(topic, 0)} expected)'
-            for topic in sorted(topics)
-            if (n := graph.count_publishers(topic)) > own.get(topic, 0)
-        ]
-
     def _check_no_foreign_rig(self) -> None:
-        extra = self.foreign_publishers()
+        """Fail the run if another rig publishes on its topics in its domain (a second lockstep
+        run's ``/clock``, a ``ros2 topic pub`` of a setpoint): :func:`foreign_publishers`."""
+        extra = foreign_publishers(self._all_nodes, self.clock_node)
         if extra:
             raise foreign_rig_error(
                 self.context.get_domain_id(), extra, f'at sim time {self._now_ns * 1e-9:.3f} s'
@@ -861,7 +844,11 @@ class Lockstep:
         progress: Callable[[float], None] | None = None,
         progress_interval_s: float = 0.5,
     ) -> LockstepStats:
-        """Advance sim time from now to ``duration_s`` [s]; return the statistics."""
+        """Advance sim time from now to ``duration_s`` [s]; return the statistics.
+
+        Raises :class:`LockstepRunError` when a callback raises, and ``RigRunError`` when
+        another rig publishes on the run's topics in its domain (:meth:`_check_no_foreign_rig`).
+        """
         end_ns = round(duration_s * 1e9)
         stats = LockstepStats(executor=self.executor_kind)
         wall0 = time.perf_counter()

@@ -17,7 +17,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,23 +25,18 @@ from typing import Any
 from pneumatic_rig.analysis import topics as tp
 from pneumatic_rig.configuration.rig_file import NODE_NAMES
 from pneumatic_rig.runtime.environment import loopback_environment
+from pneumatic_rig.runtime.run_errors import RigRunError, foreign_rig_error
 
 __all__ = [
     'NodeProcesses',
     'ProcessRun',
     'RigRunError',
     'compose_main',
-    'foreign_rig_error',
     'node_command',
     'read_stats',
     'refused_publishers',
     'run_processes',
 ]
-
-
-class RigRunError(RuntimeError):
-    """A run of the rig's node processes failed: a node exited, the rig did not come up, or
-    nothing was commanded after the start. The message names the node or topics and the logs."""
 
 
 def node_command(name: str) -> list[str]:
@@ -207,49 +202,36 @@ class ProcessRun:
     fault_events: list[dict[str, Any]] = field(default_factory=list)
 
 
-def foreign_rig_error(domain_id: int, extra: Sequence[str], note: str = '') -> RigRunError:
-    """The error of a run that finds more publishers on its topics than it has (``extra``:
-    ``'<topic> (<n> publishers, <k> expected)'``): another rig in ``domain_id`` (a run beside
-    it, nodes a killed run left) whose messages would mix with its own."""
-    return RigRunError(
-        f"another rig publishes in ROS domain {domain_id} on this run's topics: "
-        f"{', '.join(extra)}; its messages would mix with this run's (stop it, or choose "
-        f'another domain: --domain-id or ROS_DOMAIN_ID{"; " + note if note else ""})'
-    )
-
-
 def refused_publishers(graph: Any, topic: str, node_name: str) -> list[str]:
-    """Why ``node_name``'s subscription to ``topic`` refuses every publisher of it in the graph
+    """Why ``node_name``'s subscriptions to ``topic`` refuse every publisher of it in the graph
     of ``graph`` (an rclpy node), one reason per publisher (``rclpy.qos.qos_check_compatible``,
-    e.g. ``'/my_controller: ERROR: Best effort publisher and reliable subscription'``); empty
-    if the graph lists no publisher, or one that the subscription accepts (still to be
-    matched) or one whose node the graph does not know yet (``_NODE_NAME_UNKNOWN_``: Fast DDS
-    can list an endpoint before its participant's node names). ``node_name`` as a status
-    names it: ``'<namespace>/<name>'`` without the leading slash."""
+    e.g. ``'/my_controller: ERROR: Best effort publisher and reliable subscription'``).
+
+    Empty (nothing to tell yet) if the graph lists no such subscription or no publisher, a
+    publisher that one of them accepts (still to be matched), or one whose node it does not
+    name yet (``_NODE_NAME_UNKNOWN_``: Fast DDS can list an endpoint before its participant's
+    node names). ``node_name`` as a status names it: ``'<namespace>/<name>'`` without the
+    leading slash.
+    """
     from rclpy.qos import QoSCompatibility, qos_check_compatible
 
     def full_name(info: Any) -> str:
         return f'{info.node_namespace.rstrip("/")}/{info.node_name}'
 
     subscriptions = [
-        info
+        info.qos_profile
         for info in graph.get_subscriptions_info_by_topic(topic)
         if full_name(info).lstrip('/') == node_name
     ]
     publishers = graph.get_publishers_info_by_topic(topic)
+    if not subscriptions or any(p.node_name == NODE_NAME_UNKNOWN for p in publishers):
+        return []
     reasons = []
-    if any(p.node_name == NODE_NAME_UNKNOWN for p in publishers):
-        return []  # named in a moment: the error names the publisher
     for publisher in publishers:
-        for subscription in subscriptions:
-            compatibility, reason = qos_check_compatible(
-                publisher.qos_profile, subscription.qos_profile
-            )
-            if compatibility == QoSCompatibility.ERROR:
-                reasons.append(f'{full_name(publisher)}: {reason.rstrip(";")}')
-                break
-        else:
-            return []  # a publisher it accepts (or no subscription in the graph yet)
+        checks = [qos_check_compatible(publisher.qos_profile, qos) for qos in subscriptions]
+        if any(compatibility != QoSCompatibility.ERROR for compatibility, _ in checks):
+            return []  # accepted by one of them: it will match
+        reasons.append(f'{full_name(publisher)}: {checks[0][1].rstrip(";")}')
     return reasons
 
 
@@ -488,18 +470,18 @@ def run_processes(
                 if refused:
                     raise RigRunError(
                         'a node refuses the QoS of its publishers (no message will reach it; '
-                        f'the rig topics are reliable, docs/RECORDING.md): {", ".join(refused)} '
+                        f'the rig topics: docs/RECORDING.md): {", ".join(refused)} '
                         f'(logs in {log_dir})'
                     )
 
             def check_no_foreign_rig() -> None:
                 """More publishers on a loop topic than this rig has: another rig (a run
                 beside this one, nodes a killed run left) would mix its messages into ours."""
-                extra = [
-                    f'{topic} ({n} publishers, {pubs} expected)'
+                extra = {
+                    topic: (n, pubs)
                     for topic, pubs, _ in endpoints
                     if pubs and (n := listener.count_publishers(topic)) > pubs
-                ]
+                }
                 if extra:
                     raise foreign_rig_error(
                         listener.context.get_domain_id(), extra, f'logs in {log_dir}'
