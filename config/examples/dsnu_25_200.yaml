@@ -8,7 +8,7 @@
 # x > 0 towards the b-side end, up to the stroke. Chamber b is the rod side, so x = 0 is the retracted end (the piston at the cap), x > 0 extends the rod.
 #
 # Derived figures (rig info): A_a = 490.9 mm^2, A_b = 412.3 mm^2, V_a0 = 4.98 cm^3, V_b0 = 4.79 cm^3,
-# force at supply 295 N (+x) / 247 N (-x), natural frequency at mid-stroke 13.7 Hz, largest speed 23 mm/s.
+# force at supply 295 N (+x) / 247 N (-x), natural frequency at mid-stroke 13.7 Hz, largest speed 27 mm/s (+x) / 23 mm/s (-x).
 /**:
   ros__parameters:
     cylinder:

@@ -1018,7 +1018,8 @@ def new_rig_text(sheet: Datasheet) -> str:
         f'# force at supply {fig["force_positive"].value:.0f} N (+x) / '
         f'{fig["force_negative"].value:.0f} N (-x), natural frequency at mid-stroke '
         f'{fig["natural_frequency"].value:.1f} Hz, largest speed '
-        f'{speed(figures) * 1e3:.0f} mm/s.',
+        f'{figures["speed_max_positive"] * 1e3:.0f} mm/s (+x) / '
+        f'{figures["speed_max_negative"] * 1e3:.0f} mm/s (-x).',
     ]
     like_text = f'as {like_source}'
 
