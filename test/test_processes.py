@@ -18,7 +18,9 @@ so its trajectory is another of the same physics, and after the step the piston 
 (LASHIP's static friction, 85 N) wherever its last slip ends: measured 6 um off in `simulate`,
 6 to 125 um in runs of separate processes. Where it sticks is a figure of the run's timing,
 so it is held to the bound the paper states for the rig, not to `simulate`'s point (a
-documented difference, docs/ARCHITECTURE.md). Nothing here depends on how fast the
+documented difference, docs/ARCHITECTURE.md). `run --in-process --realtime` (the nodes on
+one executor in this process, on the wall clock) is held to the same figures. Nothing here
+depends on how fast the
 machine is: the processes run on the wall clock, and what is compared is the physics of the
 run.
 """
@@ -34,7 +36,7 @@ import pytest
 from pneumatic_rig.analysis.bag import read_bag
 from pneumatic_rig.analysis.metrics import compute_metrics
 from pneumatic_rig.analysis.run_data import RunData
-from pneumatic_rig.configuration.scenario import load_scenario
+from pneumatic_rig.configuration.scenario import Scenario, load_scenario
 from pneumatic_rig.runtime import graph_runner, processes
 from pneumatic_rig.runtime.simulation import simulate_scenario
 
@@ -70,6 +72,30 @@ def _window_means(run: RunData, name: str, duration_s: float) -> np.ndarray:
     t, y = _since(run, name, STARTUP_S)
     edges = np.arange(STARTUP_S, duration_s - WINDOW_S / 2, WINDOW_S)
     return np.array([np.mean(y[(t >= a) & (t < a + WINDOW_S)]) for a in edges])
+
+
+def _assert_agrees(name: str, scenario: Scenario, simulated: RunData, recorded: RunData) -> None:
+    """A wall-clock run's figures against `simulate`'s (the module docstring)."""
+    sim, rec = compute_metrics(simulated), compute_metrics(recorded)
+    # within 10 %, or the stick band for a loop whose largest error is where it sticks (the
+    # sine's reversals: 0.36 mm in simulate, 0.36 to 0.40 mm measured in processes runs)
+    tolerance = max(0.1 * sim['max_abs_error_m'], STICK_BAND_M)
+    assert abs(rec['max_abs_error_m'] - sim['max_abs_error_m']) <= tolerance
+    bound = scenario.paper.get('steady_state_error_m', {}).get('max')
+    if sim['steady_state_error_m'] is not None:
+        assert bound is not None, f'{name} has no paper.steady_state_error_m bound'
+        assert sim['steady_state_error_m'] <= bound
+        assert rec['steady_state_error_m'] <= bound, (rec['steady_state_error_m'], bound)
+    if sim['overshoot_percent'] is not None:
+        assert abs(rec['overshoot_percent'] - sim['overshoot_percent']) <= 1.0
+    for chamber in ('pressure_a', 'pressure_b'):
+        (_, run_y), (_, sim_y) = (_since(r, chamber, STARTUP_S) for r in (recorded, simulated))
+        assert abs(np.min(run_y) - np.min(sim_y)) <= 0.1 * BAR_PA, (chamber, 'min')
+        assert abs(np.max(run_y) - np.max(sim_y)) <= 0.1 * BAR_PA, (chamber, 'max')
+        difference = _window_means(recorded, chamber, scenario.duration_s) - _window_means(
+            simulated, chamber, scenario.duration_s
+        )
+        assert np.max(np.abs(difference)) <= 0.1 * BAR_PA, (chamber, difference / BAR_PA)
 
 
 @pytest.mark.slow
@@ -128,26 +154,31 @@ def test_separate_processes_agree_with_simulate(
         t = x.t - recorded.start_time_s()
         holding = x.y[(t > step_s - 0.5) & (t < step_s)]
         assert np.max(np.abs(holding - x0)) < 2e-4
-    sim, rec = compute_metrics(simulated), compute_metrics(recorded)
-    # within 10 %, or the stick band for a loop whose largest error is where it sticks (the
-    # sine's reversals: 0.36 mm in simulate, 0.36 to 0.40 mm measured in processes runs)
-    tolerance = max(0.1 * sim['max_abs_error_m'], STICK_BAND_M)
-    assert abs(rec['max_abs_error_m'] - sim['max_abs_error_m']) <= tolerance
-    bound = scenario.paper.get('steady_state_error_m', {}).get('max')
-    if sim['steady_state_error_m'] is not None:
-        assert bound is not None, f'{name} has no paper.steady_state_error_m bound'
-        assert sim['steady_state_error_m'] <= bound
-        assert rec['steady_state_error_m'] <= bound, (rec['steady_state_error_m'], bound)
-    if sim['overshoot_percent'] is not None:
-        assert abs(rec['overshoot_percent'] - sim['overshoot_percent']) <= 1.0
-    for chamber in ('pressure_a', 'pressure_b'):
-        (_, run_y), (_, sim_y) = (_since(r, chamber, STARTUP_S) for r in (recorded, simulated))
-        assert abs(np.min(run_y) - np.min(sim_y)) <= 0.1 * BAR_PA, (chamber, 'min')
-        assert abs(np.max(run_y) - np.max(sim_y)) <= 0.1 * BAR_PA, (chamber, 'max')
-        difference = _window_means(recorded, chamber, scenario.duration_s) - _window_means(
-            simulated, chamber, scenario.duration_s
-        )
-        assert np.max(np.abs(difference)) <= 0.1 * BAR_PA, (chamber, difference / BAR_PA)
+    _assert_agrees(name, scenario, simulated, recorded)
+
+
+@pytest.mark.slow
+def test_an_in_process_wall_clock_run_agrees_with_simulate(
+    tmp_path: Path, ros_domain_id: int
+) -> None:
+    """`run --in-process --realtime`: the four nodes on one executor in this process, on the
+    wall clock. Its valve driver is in the plant's DDS participant, where Fast DDS keeps no
+    AUTOMATIC liveliness: the plant took the step's saturated duty (no gate edge for longer
+    than the lease) for a dead driver and de-energised both valves (steady-state error
+    32.9 mm, chambers at ambient) until it told a driver in its own process apart."""
+    name = 'laship_step_10mm'
+    scenario = load_scenario(name)
+    scenario.duration_s = DURATIONS_S[name]
+    simulated = simulate_scenario(scenario)
+    bag = graph_runner.run_scenario_graph(
+        scenario,
+        tmp_path,
+        realtime=True,
+        in_process=True,
+        progress=False,
+        domain_id=ros_domain_id,
+    )
+    _assert_agrees(name, scenario, simulated, read_bag(bag))
 
 
 def _run_step(tmp_path: Path, domain_id: int, controller: list[str], **options: float) -> None:

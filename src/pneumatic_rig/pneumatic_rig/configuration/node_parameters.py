@@ -596,7 +596,8 @@ PLANT_NODE_SPECS: tuple[ParameterSpec, ...] = (
         'a valve of a dead driver closes within 1.5 LASHIP PWM periods, and 2.5 of the '
         "driver's 20 ms leases keep a scheduling hiccup of a loaded machine from passing for "
         'a dead driver. Not watched under use_sim_time: liveliness runs on the wall clock, '
-        "and a lockstep run's pace is not the driver's health",
+        "and a lockstep run's pace is not the driver's health; nor for a driver in the "
+        "plant's own process (Fast DDS keeps no liveliness within one participant)",
         0.05,
         minimum=0.0,
         maximum=10.0,

@@ -19,7 +19,9 @@ namespace, under the cylinder's namespace when there are several):
   gates again: the state last received if the publisher that lapsed came back (a stalled
   driver), off if it is a new one (a restarted driver, which has sent nothing yet). A gate
   message also counts as a sign of life. Under ``use_sim_time`` the gates are not watched
-  (liveliness runs on the wall clock; in lockstep the driver is alive all along).
+  (liveliness runs on the wall clock; in lockstep the driver is alive all along), nor is a
+  driver in the plant's own process (Fast DDS keeps no liveliness within one participant:
+  :meth:`PlantSimulator._publishers_in_this_participant`).
 * a timer at ``1 / publish_rate_hz`` integrates from the last time to ``now`` and
   publishes ``encoder/position``, ``chamber_a/pressure``, ``chamber_b/pressure``,
   ``supply/pressure`` (the supply actually delivered: ``supply_pressure_pa``, or a supply
@@ -340,6 +342,7 @@ class PlantSimulator(Node):
         self._gate_heard = np.zeros((count, 2), dtype=np.bool_)
         self._driver_alive = np.ones((count, 2), dtype=np.bool_)
         self._incompatible_logged: set[str] = set()
+        self._same_participant_logged: set[str] = set()  # gates published in this process
         publisher = self.statistics.publisher  # counted topics
         for cyl in self.cylinders:
             ns = cyl.namespace
@@ -637,7 +640,7 @@ class PlantSimulator(Node):
         self.callback_count += 1
         alive = bool(self._driver_alive[index, valve])
         if info.alive_count == 0:
-            if not alive:
+            if not alive or self._publishers_in_this_participant(topic):
                 return
             self._driver_alive[index, valve] = False
             self.driver_losses += 1
@@ -655,6 +658,30 @@ class PlantSimulator(Node):
             self._gate_heard[index, valve] = False
         self._switch_gate(index, valve, bool(self._gate_heard[index, valve]))
         self._log_driver_back(index, valve)
+
+    def _publishers_in_this_participant(self, topic: str) -> bool:
+        """Whether ``topic`` has publishers in the graph and every one is in this node's DDS
+        participant (its process, its context: ``run --in-process --realtime``, nodes composed
+        in one process). Fast DDS does not keep AUTOMATIC liveliness between a writer and a
+        reader of one participant: it reports the writer lost a lease after its last message
+        (eProsima/Fast-DDS issue 6306), which a valve held on by a saturated duty (no edges)
+        would take for a dead driver. A driver in this process cannot die apart from the
+        plant, so such a loss is ignored (logged once); a destroyed one leaves the graph.
+        Participants are told apart by their GUID prefix, the endpoint GID's first 12 bytes."""
+        own = [
+            info.endpoint_gid[:12]
+            for info in self.get_subscriptions_info_by_topic(topic)
+            if info.node_name == self.get_name() and info.node_namespace == self.get_namespace()
+        ]
+        publishers = self.get_publishers_info_by_topic(topic)
+        same = bool(own and publishers) and all(p.endpoint_gid[:12] == own[0] for p in publishers)
+        if same and topic not in self._same_participant_logged:
+            self._same_participant_logged.add(topic)
+            self.get_logger().info(
+                f'{topic}: its publisher is in this process: a lapsed liveliness does not '
+                'de-energise the valve (Fast DDS keeps none within one participant)'
+            )
+        return same
 
     def _log_driver_back(self, index: int, valve: int) -> None:
         topic = _topic(self.cylinders[index].namespace, f'valve_{"ab"[valve]}/gate')
