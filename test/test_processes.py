@@ -194,6 +194,23 @@ def _run_step(tmp_path: Path, domain_id: int, controller: list[str], **options: 
     )
 
 
+def test_a_force_mode_run_starts_with_its_controller_on_the_chamber_pressures(
+    tmp_path: Path, rig_domain_id: int
+) -> None:
+    """A force-mode controller subscribes to the chamber pressures, not the encoder: the start
+    waited for a second encoder subscription that never came ('did not come up')."""
+    processes.run_processes(
+        load_scenario('ipa_force_multistep').nodes,
+        tmp_path / 'run',
+        duration_s=2.0,
+        log_dir=tmp_path / 'logs',
+        domain_id=rig_domain_id,
+        startup_timeout_s=30.0,  # generous for a loaded 2-core machine: not a figure
+    )
+    run = read_bag(tmp_path / 'run')
+    assert len(run.duty_a) > 0 and len(run.pressure_a) > 0 and len(run.pressure_b) > 0
+
+
 def test_a_controller_that_exits_fails_the_run_naming_it_and_its_log(
     tmp_path: Path, rig_domain_id: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:

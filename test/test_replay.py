@@ -212,6 +212,7 @@ def test_cli_replay_writes_replay_json_plots_and_the_table(
 )
 def test_a_bag_whose_gates_are_missing_or_too_sparse_is_one_line_naming_the_topic(
     laship_run: RunData,
+    laship_plant: dict,
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
     change: str,
@@ -221,7 +222,7 @@ def test_a_bag_whose_gates_are_missing_or_too_sparse_is_one_line_naming_the_topi
     short = _first(laship_run, 2.0)
     if change == 'no gate a':
         broken = _without(short, gate_a=TimeSeries.empty(boolean=True))
-    else:
+    else:  # the piston moves from 0.3 s on (laship_identification's first step)
         late = short.gate_b.t > MAX_GATE_START_S + 0.1
         broken = _without(short, gate_b=TimeSeries(short.gate_b.t[late], short.gate_b.y[late]))
     bag = tmp_path / 'broken'
@@ -232,7 +233,7 @@ def test_a_bag_whose_gates_are_missing_or_too_sparse_is_one_line_naming_the_topi
     assert len(err.splitlines()) == 1
     assert topic in err and words in err and 'broken' in err
     with pytest.raises(BagError, match=topic):
-        recording_from_run(broken, name='broken', plant={}, source='x')
+        recording_from_run(broken, name='broken', plant=laship_plant, source='x')
 
 
 def test_a_bag_without_a_chamber_sensor_starts_that_chamber_at_the_rigs_start_value(
@@ -263,6 +264,36 @@ def test_a_recording_beyond_the_rigs_stroke_is_refused_as_another_cylinders(
     glitched[len(glitched) // 2] = 1.0
     one_glitch = _without(laship_run, encoder_position=TimeSeries(position.t, glitched))
     recording_from_run(one_glitch, name='run', plant=laship_plant, source='laship')
+
+
+def test_a_recording_started_before_the_run_replays_from_the_first_gates(
+    laship_run: RunData, laship_plant: dict
+) -> None:
+    """`pneumatic-rig record` started before `pneumatic-rig run`: the plant publishes its held
+    state until the start (here 3 s), the driver its first gates at the first command. The
+    replay starts there and reproduces the readings within the noise, as from a bag of the run
+    alone; a piston that moved before the gates is refused (the test above)."""
+    hold_s = 3.0
+    short = _first(laship_run, 3.0)
+    shifted = {name: TimeSeries(ts.t + hold_s, ts.y) for name, ts in short.series().items()}
+    rng = np.random.default_rng(1)
+    sigma = channel_sigmas(laship_plant, source='laship')
+    held_t = np.arange(0.0, hold_s, 1e-3)
+    for name in ('encoder_position', 'pressure_a', 'pressure_b'):
+        ts = shifted[name]
+        noise = rng.normal(0.0, sigma[name.removeprefix('encoder_')], held_t.size)
+        shifted[name] = TimeSeries(np.r_[held_t, ts.t], np.r_[ts.y[0] + noise, ts.y])
+    early = dataclasses.replace(short, **shifted)
+    recording = recording_from_run(early, name='early', plant=laship_plant, source='laship')
+    assert recording.start_s == pytest.approx(hold_s + float(short.gate_a.t[0]), abs=1e-3)
+    summary = replay_recording(recording, laship_plant, source='laship').summary
+    alone = replay_recording(
+        recording_from_run(short, name='alone', plant=laship_plant, source='laship'),
+        laship_plant,
+        source='laship',
+    ).summary
+    assert summary['rms_position_error_m'] < 2.0 * sigma['position']
+    assert summary['duration_s'] == pytest.approx(alone['duration_s'], abs=2e-3)
 
 
 def test_gates_heard_after_the_readings_start_the_replay_once_both_are_known(

@@ -78,7 +78,7 @@ def session_main(argv: list[str]) -> int:
     from pneumatic_rig.analysis import topics as tp
     from pneumatic_rig.nodes.common import fast_now_ns, stamp
     from pneumatic_rig.nodes.qos import latched_qos
-    from pneumatic_rig.runtime.processes import LOOP_ENDPOINTS
+    from pneumatic_rig.runtime.processes import loop_endpoints
     from pneumatic_rig.runtime.recorder import Recorder
     from rclpy.context import Context
     from rclpy.node import Node
@@ -129,7 +129,7 @@ def session_main(argv: list[str]) -> int:
         endpoints = [
             (tp.resolve(topic, ns), publishers, subscriptions)
             for ns in namespaces
-            for topic, publishers, subscriptions in LOOP_ENDPOINTS
+            for topic, publishers, subscriptions in loop_endpoints()
             if topic != tp.START.name
         ] + [(name, 0, 1) for name in starts]
 

@@ -62,6 +62,7 @@ __all__ = [
     'FIT_PREFIXES',
     'GATE_SOON_S',
     'MAX_GATE_START_S',
+    'REST_BAND_SIGMAS',
     'REST_WINDOW_S',
     'UNDETERMINED_RELATIVE_STD',
     'FitKey',
@@ -84,8 +85,13 @@ REST_WINDOW_S = 0.02
 #: A gate whose first message comes later than this after the first reading leaves the valve
 #: state unknown for too long to replay (the driver publishes both gates at its first command
 #: and to a recorder that joins, which hears them within ~0.1 s: the replay starts once both
-#: are known, the readings before left out).
+#: are known, the readings before left out) ...
 MAX_GATE_START_S = 1.0
+#: ... unless the rig held still until then: the means of the position and chamber readings
+#: over windows of :data:`REST_WINDOW_S` stayed within this many noise standard deviations,
+#: peak to peak (a window's mean of 20 readings at 1 kHz has a fifth of the noise: a held
+#: rig's stay within ~2; an encoder's quantisation, pitch / sqrt(12), gives 1.4 pitches)
+REST_BAND_SIGMAS = 5.0
 #: Gates heard within this of the first reading are taken as known from it [s] (the valve
 #: driver's first command follows the first reading by a controller sample, 1 ms).
 GATE_SOON_S = 0.05
@@ -169,23 +175,32 @@ def recording_from_run(
     t0 = float(position.t[0])
     t1 = float(position.t[-1])
     for valve, ts in (('a', run.gate_a), ('b', run.gate_b)):
-        topic = f'valve_{valve}/gate'
         if len(ts) == 0:
             raise _bag_error(
-                name, topic, 'no messages: a replay drives the plant with the recorded gates'
-            )
-        late = float(ts.t[0]) - t0
-        if late > MAX_GATE_START_S:
-            raise _bag_error(
                 name,
-                topic,
-                f'too sparse: first message {late:.3f} s after the first reading (more than '
-                f'{MAX_GATE_START_S} s: a replay needs both valve states from its start)',
+                f'valve_{valve}/gate',
+                'no messages: a replay drives the plant with the recorded gates',
             )
     # a recorder that joined a running rig hears the gates ~0.1 s after the readings: the
     # replay then starts once both valve states are known (a run recorded from its start has
     # them with the first command, within GATE_SOON_S)
     both_known = max(float(run.gate_a.t[0]), float(run.gate_b.t[0]))
+    if both_known - t0 > MAX_GATE_START_S:
+        # long before both states are known: a rig holding for its start (a recorder started
+        # before `pneumatic-rig run`, whose plant publishes its held state until the start and
+        # whose driver its first gates at the first command) replays from then; a piston or a
+        # chamber that changed meanwhile did so under valve states the bag does not hold
+        changed = _changed_before(run, both_known, channel_sigmas(plant, source=source))
+        if changed:
+            valve = 'a' if run.gate_a.t[0] >= run.gate_b.t[0] else 'b'
+            raise _bag_error(
+                name,
+                f'valve_{valve}/gate',
+                f'too sparse: first message {both_known - t0:.3f} s after the first reading, '
+                f'and {changed} changed before it (more than {MAX_GATE_START_S} s with valve '
+                'states unknown: a replay needs both from its start, or the rig held still '
+                'until they come)',
+            )
     if both_known - t0 > GATE_SOON_S:
         t0 = both_known
     series = {'position': position, 'pressure_a': run.pressure_a, 'pressure_b': run.pressure_b}
@@ -237,6 +252,29 @@ def recording_from_run(
         initial=initial,
         sample_rate_hz=rate,
     )
+
+
+def _changed_before(run: RunData, until_s: float, sigmas: Mapping[str, float]) -> str:
+    """The channels (``'the position'``, ``'chamber a'``...) whose readings before ``until_s``
+    [s] did not hold still: the means over windows of :data:`REST_WINDOW_S` spread more than
+    :data:`REST_BAND_SIGMAS` noise standard deviations (``sigmas``, :func:`channel_sigmas`),
+    peak to peak; ``''`` if every channel held."""
+    labels = {'position': 'the position', 'pressure_a': 'chamber a', 'pressure_b': 'chamber b'}
+    series = {'position': run.encoder_position, 'pressure_a': run.pressure_a}
+    series['pressure_b'] = run.pressure_b
+    changed = []
+    for channel, ts in series.items():
+        before = ts.y[(ts.t <= until_s) & np.isfinite(ts.y)]
+        if len(before) < 2:
+            continue
+        per_window = max(1, round(REST_WINDOW_S / float(np.median(np.diff(ts.t)))))
+        windows = len(before) // per_window
+        if not windows:
+            continue
+        means = before[: windows * per_window].reshape(-1, per_window).mean(axis=1)
+        if float(np.ptp(means)) > REST_BAND_SIGMAS * sigmas[channel]:
+            changed.append(labels[channel])
+    return ' and '.join(changed)
 
 
 def _check_within_stroke(

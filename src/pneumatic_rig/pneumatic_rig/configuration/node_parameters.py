@@ -735,15 +735,18 @@ PID_SPECS: tuple[ParameterSpec, ...] = (
 )
 
 #: Everything controller declares, in its order (the PID gains last).
+#: The controller's mode: what it reads (the encoder, or the chamber pressures in force mode)
+CONTROLLER_MODE = s(
+    'mode',
+    'Controlled variable: position [m], force [N], or open_loop (u = setpoint)',
+    'position',
+    choices=CONTROLLER_MODES,
+)
+
 CONTROLLER_PARAMETERS: tuple[ParameterSpec, ...] = (
     # the same bounds as ControllerParameters reads (10 us: see there)
     d('sample_period_s', 'Controller sample period [s]', 0.001, minimum=1.0e-5, maximum=0.1),
-    s(
-        'mode',
-        'Controlled variable: position [m], force [N], or open_loop (u = setpoint)',
-        'position',
-        choices=CONTROLLER_MODES,
-    ),
+    CONTROLLER_MODE,
     s('duty_cycle_law', 'Law from u to the two duty cycles', choices=tuple(DUTY_CYCLE_LAWS)),
     s(
         'trigger',
@@ -927,6 +930,7 @@ _check_tables()
 __all__ = [
     'ARRAY_KINDS',
     'BOOL',
+    'CONTROLLER_MODE',
     'CONTROLLER_PARAMETERS',
     'CYLINDER_NAMESPACES',
     'DOUBLE',

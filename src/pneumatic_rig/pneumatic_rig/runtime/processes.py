@@ -32,6 +32,7 @@ __all__ = [
     'ProcessRun',
     'RigRunError',
     'compose_main',
+    'loop_endpoints',
     'node_command',
     'read_stats',
     'refused_publishers',
@@ -169,20 +170,26 @@ class NodeProcesses:
 NODE_NAME_UNKNOWN = '_NODE_NAME_UNKNOWN_'
 #: The nodes :func:`run_processes` starts with ``wait_for_start`` (they hold until the start).
 START_WAITERS = ('plant_simulator', 'reference')
-#: The loop's topics (relative) with the publishers and subscriptions a run waits for before
-#: it starts: each consumer of the loop and the recorder (``start``: the plant and the
-#: reference; the run's own publisher of it is not counted).
-LOOP_ENDPOINTS: tuple[tuple[str, int, int], ...] = (
-    ('setpoint', 1, 2),
-    ('encoder/position', 1, 2),
-    ('chamber_a/pressure', 1, 1),
-    ('chamber_b/pressure', 1, 1),
-    ('valve_a/duty_cycle', 1, 2),
-    ('valve_b/duty_cycle', 1, 2),
-    ('valve_a/gate', 1, 2),
-    ('valve_b/gate', 1, 2),
-    (tp.START.name, 0, len(START_WAITERS)),
-)
+def loop_endpoints(mode: str = 'position') -> tuple[tuple[str, int, int], ...]:
+    """The loop's topics (relative) with the publishers and subscriptions a run waits for
+    before it starts: each consumer of the loop and the recorder. The controller reads the
+    encoder in ``position`` and ``open_loop`` mode, the chamber pressures in ``force`` mode
+    (its ``mode``; ``start``: the plant and the reference, the run's own publisher of it not
+    counted)."""
+    force = mode == 'force'
+    return (
+        ('setpoint', 1, 2),
+        ('encoder/position', 1, 1 if force else 2),
+        ('chamber_a/pressure', 1, 2 if force else 1),
+        ('chamber_b/pressure', 1, 2 if force else 1),
+        ('valve_a/duty_cycle', 1, 2),
+        ('valve_b/duty_cycle', 1, 2),
+        ('valve_a/gate', 1, 2),
+        ('valve_b/gate', 1, 2),
+        (tp.START.name, 0, len(START_WAITERS)),
+    )
+
+
 #: t = 0 is this far ahead of the start's publication [s]: the start reaches every node first
 #: (its writer matched by every reader: 1 ms measured, once 126 ms, probably a resend).
 START_LEAD_S = 0.5
@@ -265,7 +272,7 @@ def run_processes(
     The run starts as an operator starts an experiment on a powered rig: every node is
     started with ``wait_for_start`` (the plant holds its initial state, the reference
     publishes nothing, so the controller commands nothing); once the recorder sees every
-    topic of the loop with its publisher and all its subscriptions (:data:`LOOP_ENDPOINTS`)
+    topic of the loop with its publisher and all its subscriptions (:func:`loop_endpoints`)
     and every node of ours reports on ``/diagnostics`` a publisher matched to each of its
     inputs (:func:`~pneumatic_rig.nodes.diagnostics.inputs_without_publisher`: two nodes
     that Fast DDS connects seconds after the others show in no graph; a node whose
@@ -286,7 +293,7 @@ def run_processes(
     from rclpy.signals import SignalHandlerOptions
     from std_msgs.msg import Header
 
-    from pneumatic_rig.configuration.node_parameters import DIAGNOSTICS_PERIOD
+    from pneumatic_rig.configuration.node_parameters import CONTROLLER_MODE, DIAGNOSTICS_PERIOD
     from pneumatic_rig.configuration.params_file import write_node_params_file, write_params_file
     from pneumatic_rig.nodes.callback_guard import STRICT_ENV
     from pneumatic_rig.nodes.common import fast_now_ns, make_executor, reduce_timer_slack, stamp
@@ -410,7 +417,9 @@ def run_processes(
 
             endpoints = [
                 (tp.resolve(topic, ns), publishers, subscriptions)
-                for topic, publishers, subscriptions in LOOP_ENDPOINTS
+                for topic, publishers, subscriptions in loop_endpoints(
+                    nodes['controller'].get(CONTROLLER_MODE.name, CONTROLLER_MODE.default)
+                )
             ]
 
             def unmatched() -> list[str]:
