@@ -191,6 +191,22 @@ def test_a_force_reference_beyond_the_force_the_rig_can_make_is_refused(tmp_path
         load_scenario(str(_scenario(tmp_path, reference, mode='force')))
 
 
+def test_with_chamber_b_held_at_the_supply_the_rig_pushes_with_the_area_difference() -> None:
+    """The IPA hardware (pneumatics.wiring inlet_outlet_chamber_a): chamber b stays at the
+    supply, so the largest push is (p_s - p_0)(A_a - A_b), 120.6 N as `rig info` gives it (the
+    limit was (p_s - p_0) A_a, 754 N, as if chamber b could exhaust)."""
+    nodes = load_scenario('ipa_force_multistep').nodes
+    plant = nodes['plant_simulator']
+    held = {**plant, 'pneumatics.wiring': 'inlet_outlet_chamber_a'}
+    limits = setpoint_range({**nodes, 'plant_simulator': held}, 'force')
+    gauge = plant['supply_pressure_pa'] - plant['ambient_pressure_pa']
+    area_a, area_b = plant['cylinder.piston_area_a_m2'], plant['cylinder.piston_area_b_m2']
+    assert limits is not None
+    assert limits.high == pytest.approx(gauge * (area_a - area_b))
+    assert limits.high == pytest.approx(120.6, abs=0.1)  # config/ipa.yaml's areas at 6 bar g
+    assert limits.low == pytest.approx(-gauge * area_b)
+
+
 def test_an_override_of_the_stroke_counts(tmp_path: Path) -> None:
     reference = {'kind': 'step', 'initial_value': 0.05, 'final_value': 0.15, 'step_time_s': 1.0}
     load_scenario(str(_scenario(tmp_path, reference)))

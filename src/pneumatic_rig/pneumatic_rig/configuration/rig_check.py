@@ -149,7 +149,10 @@ def _force_limits(params: Mapping[str, Any]) -> tuple[float, float] | None:
         return None
     supply, ambient, area_a, area_b = (float(params[key]) for key in keys)
     gauge = max(0.0, supply - ambient)
-    return -gauge * area_b, gauge * area_a
+    # chamber b held at the supply (pneumatics.wiring inlet_outlet_chamber_a: the IPA
+    # hardware) pushes back with all its area: (p_s - p_0)(A_a - A_b) pushing, as rig info
+    held_b = params.get('pneumatics.wiring') == 'inlet_outlet_chamber_a'
+    return -gauge * area_b, gauge * (area_a - area_b if held_b else area_a)
 
 
 def controller_setpoint_range(params: Mapping[str, Any], mode: str) -> tuple[float, float]:
@@ -179,7 +182,8 @@ def setpoint_range(nodes: Mapping[str, Mapping[str, Any]], mode: str) -> Setpoin
       each chamber pressure between the exhaust (ambient ``p_0``, ``ambient_pressure_pa``) and
       the supply (``supply_pressure_pa``): from ``-(p_s - p_0) A_b`` (chamber b at supply,
       chamber a exhausted: pulling) to ``(p_s - p_0) A_a`` (pushing), with ``A_a``, ``A_b``
-      the ``cylinder.piston_area_*_m2``.
+      the ``cylinder.piston_area_*_m2``; ``(p_s - p_0)(A_a - A_b)`` pushing when chamber b is
+      held at the supply (``pneumatics.wiring: inlet_outlet_chamber_a``).
 
     These are the bounds by which the controller node rejects a setpoint (it keeps the last
     valid one). The plant's values and the controller's (the same ``/**`` keys unless an
@@ -201,6 +205,7 @@ def setpoint_range(nodes: Mapping[str, Mapping[str, Any]], mode: str) -> Setpoin
             min(high for _, high in limits),
             'N',
             'the force the rig can make ((supply_pressure_pa - ambient_pressure_pa) x '
-            'cylinder.piston_area_b_m2 pulling, x cylinder.piston_area_a_m2 pushing)',
+            'cylinder.piston_area_b_m2 pulling, x cylinder.piston_area_a_m2 pushing, x their '
+            'difference with chamber b held at the supply)',
         )
     return None
