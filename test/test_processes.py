@@ -20,9 +20,8 @@ so its trajectory is another of the same physics, and after the step the piston 
 so it is held to the bound the paper states for the rig, not to `simulate`'s point (a
 documented difference, docs/ARCHITECTURE.md). `run --in-process --realtime` (the nodes on
 one executor in this process, on the wall clock) is held to the same figures. Nothing here
-depends on how fast the
-machine is: the processes run on the wall clock, and what is compared is the physics of the
-run.
+depends on how fast the machine is: the runs are on the wall clock, and what is compared is
+the physics of the run.
 """
 
 from __future__ import annotations

@@ -63,6 +63,7 @@ __all__ = [
     'GATE_SOON_S',
     'MAX_GATE_START_S',
     'REST_BAND_SIGMAS',
+    'REST_CHECK_S',
     'REST_WINDOW_S',
     'UNDETERMINED_RELATIVE_STD',
     'FitKey',
@@ -87,10 +88,11 @@ REST_WINDOW_S = 0.02
 #: and to a recorder that joins, which hears them within ~0.1 s: the replay starts once both
 #: are known, the readings before left out) ...
 MAX_GATE_START_S = 1.0
-#: ... unless the rig held still until then: the means of the position and chamber readings
-#: over windows of :data:`REST_WINDOW_S` stayed within this many noise standard deviations,
-#: peak to peak (a window's mean of 20 readings at 1 kHz has a fifth of the noise: a held
-#: rig's stay within ~2; an encoder's quantisation, pitch / sqrt(12), gives 1.4 pitches)
+#: ... unless the rig was at rest when they came: in the last REST_CHECK_S [s] before, no
+#: position or chamber reading drifts by more than REST_BAND_SIGMAS standard errors
+#: (:func:`_changed_before`; 5: white noise fails it in 1 of ~2 million per channel; a
+#: piston moving 0.1 mm/s or a chamber settling 1 kPa/s fails it at LASHIP's noise, 1 kHz)
+REST_CHECK_S = 0.5
 REST_BAND_SIGMAS = 5.0
 #: Gates heard within this of the first reading are taken as known from it [s] (the valve
 #: driver's first command follows the first reading by a controller sample, 1 ms).
@@ -188,8 +190,8 @@ def recording_from_run(
     if both_known - t0 > MAX_GATE_START_S:
         # long before both states are known: a rig holding for its start (a recorder started
         # before `pneumatic-rig run`, whose plant publishes its held state until the start and
-        # whose driver its first gates at the first command) replays from then; a piston or a
-        # chamber that changed meanwhile did so under valve states the bag does not hold
+        # whose driver its first gates at the first command) replays from then, at rest; one
+        # still moving then did so under valve states the bag does not hold
         changed = _changed_before(run, both_known, channel_sigmas(plant, source=source))
         if changed:
             valve = 'a' if run.gate_a.t[0] >= run.gate_b.t[0] else 'b'
@@ -197,9 +199,9 @@ def recording_from_run(
                 name,
                 f'valve_{valve}/gate',
                 f'too sparse: first message {both_known - t0:.3f} s after the first reading, '
-                f'and {changed} changed before it (more than {MAX_GATE_START_S} s with valve '
-                'states unknown: a replay needs both from its start, or the rig held still '
-                'until they come)',
+                f'and {changed} not at rest when it came (more than {MAX_GATE_START_S} s with '
+                'valve states unknown: a replay needs both from its start, or the rig at rest '
+                'when they come)',
             )
     if both_known - t0 > GATE_SOON_S:
         t0 = both_known
@@ -255,24 +257,26 @@ def recording_from_run(
 
 
 def _changed_before(run: RunData, until_s: float, sigmas: Mapping[str, float]) -> str:
-    """The channels (``'the position'``, ``'chamber a'``...) whose readings before ``until_s``
-    [s] did not hold still: the means over windows of :data:`REST_WINDOW_S` spread more than
-    :data:`REST_BAND_SIGMAS` noise standard deviations (``sigmas``, :func:`channel_sigmas`),
-    peak to peak; ``''`` if every channel held."""
+    """The channels (``'the position'``, ``'chamber a'``...) not at rest in the last
+    :data:`REST_CHECK_S` before ``until_s`` [s]: their readings drift (least-squares slope x
+    that time) by more than :data:`REST_BAND_SIGMAS` standard errors of that drift for white
+    noise of the channel's standard deviation (``sigmas``, :func:`channel_sigmas`),
+    ``sigma sqrt(12 / N)`` for N readings, whatever the sensor's rate; ``''`` if all rest."""
     labels = {'position': 'the position', 'pressure_a': 'chamber a', 'pressure_b': 'chamber b'}
-    series = {'position': run.encoder_position, 'pressure_a': run.pressure_a}
-    series['pressure_b'] = run.pressure_b
+    series = {
+        'position': run.encoder_position,
+        'pressure_a': run.pressure_a,
+        'pressure_b': run.pressure_b,
+    }
     changed = []
     for channel, ts in series.items():
-        before = ts.y[(ts.t <= until_s) & np.isfinite(ts.y)]
-        if len(before) < 2:
+        tail = (ts.t > until_s - REST_CHECK_S) & (ts.t <= until_s) & np.isfinite(ts.y)
+        if np.count_nonzero(tail) < 3:
             continue
-        per_window = max(1, round(REST_WINDOW_S / float(np.median(np.diff(ts.t)))))
-        windows = len(before) // per_window
-        if not windows:
-            continue
-        means = before[: windows * per_window].reshape(-1, per_window).mean(axis=1)
-        if float(np.ptp(means)) > REST_BAND_SIGMAS * sigmas[channel]:
+        t, y = ts.t[tail], ts.y[tail]
+        slope = float(np.polyfit(t - t.mean(), y, 1)[0])
+        limit = REST_BAND_SIGMAS * sigmas[channel] * math.sqrt(12.0 / len(y))
+        if abs(slope) * REST_CHECK_S > limit:
             changed.append(labels[channel])
     return ' and '.join(changed)
 

@@ -44,6 +44,8 @@ from pneumatic_rig_model.cylinder_geometry import circle_area, read_datasheet_cy
 from pneumatic_rig_model.errors import ConfigError
 from pneumatic_rig_model.plant_parameters import PlantParameters, equilibrium_pressures
 
+from pneumatic_rig.configuration.rig_check import force_limits_n
+
 __all__ = [
     'LIKE_RIGS',
     'Figure',
@@ -181,15 +183,16 @@ def rig_figures(nodes: Mapping[str, Mapping[str, Any]], *, source: str) -> RigFi
     out.add('swept_volume_b', c.piston_area_b_m2 * c.stroke_m, 'm^3', 1e6, 'cm^3', 'A_b L')
     out.add('supply_gauge', gauge, 'Pa', 1e-5, 'bar g', 'p_s - p_0')
     inlet_outlet = plant.wiring == 'inlet_outlet_chamber_a'  # chamber b always at the supply
+    pulling, force_pos = force_limits_n(
+        gauge, c.piston_area_a_m2, c.piston_area_b_m2, plant.wiring
+    )
     if inlet_outlet:
-        force_pos = gauge * (c.piston_area_a_m2 - c.piston_area_b_m2)
         out.add(
             'force_positive', force_pos, 'N', 1.0, 'N', '+x: (p_s - p_0)(A_a - A_b), b at supply'
         )
     else:
-        force_pos = gauge * c.piston_area_a_m2
         out.add('force_positive', force_pos, 'N', 1.0, 'N', '+x: (p_s - p_0) A_a, b exhausted')
-    force_neg = gauge * c.piston_area_b_m2
+    force_neg = -pulling
     out.add('force_negative', force_neg, 'N', 1.0, 'N', '-x: (p_s - p_0) A_b, a exhausted')
     fr = plant.friction
     speed_pos, speed_neg = largest_speeds(plant)

@@ -734,7 +734,6 @@ PID_SPECS: tuple[ParameterSpec, ...] = (
     ),
 )
 
-#: Everything controller declares, in its order (the PID gains last).
 #: The controller's mode: what it reads (the encoder, or the chamber pressures in force mode)
 CONTROLLER_MODE = s(
     'mode',
@@ -743,6 +742,7 @@ CONTROLLER_MODE = s(
     choices=CONTROLLER_MODES,
 )
 
+#: Everything controller declares, in its order (the PID gains last).
 CONTROLLER_PARAMETERS: tuple[ParameterSpec, ...] = (
     # the same bounds as ControllerParameters reads (10 us: see there)
     d('sample_period_s', 'Controller sample period [s]', 0.001, minimum=1.0e-5, maximum=0.1),

@@ -148,18 +148,31 @@ def _force_limits(params: Mapping[str, Any]) -> tuple[float, float] | None:
     if not all(_is_number(params.get(key)) for key in keys):
         return None
     supply, ambient, area_a, area_b = (float(params[key]) for key in keys)
-    gauge = max(0.0, supply - ambient)
-    # chamber b held at the supply (pneumatics.wiring inlet_outlet_chamber_a: the IPA
-    # hardware) pushes back with all its area: (p_s - p_0)(A_a - A_b) pushing, as rig info
-    held_b = params.get('pneumatics.wiring') == 'inlet_outlet_chamber_a'
-    return -gauge * area_b, gauge * (area_a - area_b if held_b else area_a)
+    return force_limits_n(
+        max(0.0, supply - ambient), area_a, area_b, params.get('pneumatics.wiring')
+    )
+
+
+def force_limits_n(
+    gauge_pa: float, area_a_m2: float, area_b_m2: float, wiring: str | None
+) -> tuple[float, float]:
+    """The net pneumatic force [N] the cylinder can make, pulling (negative) and pushing, at a
+    supply of ``gauge_pa`` above ambient: ``-(p_s - p_0) A_b`` (chamber b at the supply, a
+    exhausted) to ``(p_s - p_0) A_a`` (a at the supply, b exhausted), or ``(p_s - p_0)(A_a -
+    A_b)`` pushing when chamber b is held at the supply (``wiring`` ``inlet_outlet_chamber_a``,
+    the IPA hardware). ``rig info`` prints the same (its ``force_positive``, ``force_negative``).
+    """
+    held_b = wiring == 'inlet_outlet_chamber_a'
+    return -gauge_pa * area_b_m2, gauge_pa * (area_a_m2 - area_b_m2 if held_b else area_a_m2)
 
 
 def controller_setpoint_range(params: Mapping[str, Any], mode: str) -> tuple[float, float]:
     """The setpoints one controller accepts in ``mode`` (its own parameters), inclusive.
 
     Position: ``[0, cylinder.stroke_m]``; force: ``[-(p_s - p_0) A_b, (p_s - p_0) A_a]``
-    (:func:`setpoint_range`); unbounded where those values are not given, and in open loop.
+    (:func:`force_limits_n`; the controller's section has no ``pneumatics.wiring``, a plant
+    key, so with chamber b held at the supply it accepts pushes the plant's range refuses);
+    unbounded where those values are not given, and in open loop.
     """
     if mode == 'position' and (stroke := _stroke(params)) is not None:
         return 0.0, stroke
@@ -185,9 +198,11 @@ def setpoint_range(nodes: Mapping[str, Mapping[str, Any]], mode: str) -> Setpoin
       the ``cylinder.piston_area_*_m2``; ``(p_s - p_0)(A_a - A_b)`` pushing when chamber b is
       held at the supply (``pneumatics.wiring: inlet_outlet_chamber_a``).
 
-    These are the bounds by which the controller node rejects a setpoint (it keeps the last
-    valid one). The plant's values and the controller's (the same ``/**`` keys unless an
-    override sets one of them apart) both count: the range is where both allow it.
+    A scenario's reference must stay within them. The controller node rejects a setpoint
+    outside its own parameters' range (:func:`controller_setpoint_range`; it keeps the last
+    valid one), which knows no wiring. The plant's values and the controller's (the same
+    ``/**`` keys unless an override sets one of them apart) both count: the range is where
+    both allow it.
     """
     plant = nodes.get('plant_simulator', {})
     controller = nodes.get('controller', {})

@@ -665,16 +665,21 @@ class PlantSimulator(Node):
         in one process). Fast DDS does not keep AUTOMATIC liveliness between a writer and a
         reader of one participant: it reports the writer lost a lease after its last message
         (eProsima/Fast-DDS issue 6306), which a valve held on by a saturated duty (no edges)
-        would take for a dead driver. A driver in this process cannot die apart from the
-        plant, so such a loss is ignored (logged once); a destroyed one leaves the graph.
-        Participants are told apart by their GUID prefix, the endpoint GID's first 12 bytes."""
+        would take for a dead driver. Such a loss is ignored (logged once): a driver in this
+        process is not killed apart from the plant, and a destroyed one leaves the graph. Not
+        covered: a driver of this process that stalls while the plant runs (another
+        executor's thread) keeps its valve as it was, and one restarted in this process
+        starts from the last gate heard, not off. Participants are told apart by their GUID
+        prefix, the endpoint GID's first 12 bytes (Fast DDS and Cyclone DDS GIDs)."""
         own = [
             info.endpoint_gid[:12]
             for info in self.get_subscriptions_info_by_topic(topic)
             if info.node_name == self.get_name() and info.node_namespace == self.get_namespace()
         ]
         publishers = self.get_publishers_info_by_topic(topic)
-        same = bool(own and publishers) and all(p.endpoint_gid[:12] == own[0] for p in publishers)
+        same = bool(own and publishers) and all(
+            p.endpoint_gid[:12] == prefix for p in publishers for prefix in own
+        )
         if same and topic not in self._same_participant_logged:
             self._same_participant_logged.add(topic)
             self.get_logger().info(

@@ -170,6 +170,8 @@ class NodeProcesses:
 NODE_NAME_UNKNOWN = '_NODE_NAME_UNKNOWN_'
 #: The nodes :func:`run_processes` starts with ``wait_for_start`` (they hold until the start).
 START_WAITERS = ('plant_simulator', 'reference')
+
+
 def loop_endpoints(mode: str = 'position') -> tuple[tuple[str, int, int], ...]:
     """The loop's topics (relative) with the publishers and subscriptions a run waits for
     before it starts: each consumer of the loop and the recorder. The controller reads the
