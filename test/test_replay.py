@@ -207,7 +207,9 @@ def test_cli_replay_writes_replay_json_plots_and_the_table(
     ('change', 'topic', 'words'),
     [
         ('no gate a', 'valve_a/gate', 'no messages'),
-        ('late gate b', 'valve_b/gate', 'too sparse'),
+        # the piston pressed into its stop: only chamber a shows the unknown valve states
+        ('late gate b', 'valve_b/gate', 'too sparse: first message 1.220 s after the first'),
+        ('late gate b', 'valve_b/gate', 'and chamber a not at rest'),
     ],
 )
 def test_a_bag_whose_gates_are_missing_or_too_sparse_is_one_line_naming_the_topic(
