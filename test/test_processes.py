@@ -180,10 +180,17 @@ def test_an_in_process_wall_clock_run_agrees_with_simulate(
     _assert_agrees(name, scenario, simulated, read_bag(bag))
 
 
-def _run_step(tmp_path: Path, domain_id: int, controller: list[str], **options: float) -> None:
-    """2 s of laship_step_10mm in processes with the executable ``controller``."""
+def _run_step(
+    tmp_path: Path,
+    domain_id: int,
+    controller: list[str] | None,
+    *,
+    name: str = 'laship_step_10mm',
+    **options: float,
+) -> None:
+    """2 s of scenario ``name`` in processes with the executable ``controller`` (None: ours)."""
     processes.run_processes(
-        load_scenario('laship_step_10mm').nodes,
+        load_scenario(name).nodes,
         tmp_path / 'run',
         duration_s=2.0,
         log_dir=tmp_path / 'logs',
@@ -198,14 +205,8 @@ def test_a_force_mode_run_starts_with_its_controller_on_the_chamber_pressures(
 ) -> None:
     """A force-mode controller subscribes to the chamber pressures, not the encoder: the start
     waited for a second encoder subscription that never came ('did not come up')."""
-    processes.run_processes(
-        load_scenario('ipa_force_multistep').nodes,
-        tmp_path / 'run',
-        duration_s=2.0,
-        log_dir=tmp_path / 'logs',
-        domain_id=rig_domain_id,
-        startup_timeout_s=30.0,  # generous for a loaded 2-core machine: not a figure
-    )
+    # the timeout is generous for a loaded 2-core machine: not a figure
+    _run_step(tmp_path, rig_domain_id, None, name='ipa_force_multistep', startup_timeout_s=30.0)
     run = read_bag(tmp_path / 'run')
     assert len(run.duty_a) > 0 and len(run.pressure_a) > 0 and len(run.pressure_b) > 0
 
