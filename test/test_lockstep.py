@@ -6,7 +6,7 @@ Deterministic, identical across executors, rigs in namespaces independent, close
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -121,39 +121,34 @@ def test_a_second_lockstep_run_in_the_domain_fails_the_run_naming_clock(
     )
 
 
-def test_a_publisher_that_joins_a_lockstep_run_on_its_topics_stops_it(ros_domain_id: int) -> None:
+def test_a_publisher_that_joins_a_lockstep_run_on_its_topics_stops_it(
+    ros_domain_id: int, ros: Callable[..., Any]
+) -> None:
     """A `ros2 topic pub` of a setpoint into a running lockstep run: the run stops within the
     next second of sim time, naming the topic, instead of recording a mixed run."""
-    import rclpy
-    from rclpy.context import Context
     from std_msgs.msg import Float64
 
     _, nodes, _ = _short_step()
-    other = Context()
-    rclpy.init(context=other, domain_id=ros_domain_id)
-    try:
-        intruder = rclpy.create_node('intruder', context=other)
-        with Lockstep([('/rig1', nodes)], domain_id=ros_domain_id) as lockstep:
-            joined: list[object] = []
+    intruder = ros().probe  # a node of another context in this test's domain
+    with Lockstep([('/rig1', nodes)], domain_id=ros_domain_id) as lockstep:
+        joined: list[object] = []
 
-            def join(sim_time_s: float) -> None:  # the first progress call: at the start
-                if not joined:
-                    joined.append(intruder.create_publisher(Float64, '/rig1/setpoint', 10))
-                    _wait_for_publishers(lockstep, '/rig1/setpoint', 2)
+        def join(sim_time_s: float) -> None:  # the first progress call: at the start
+            if not joined:
+                joined.append(intruder.create_publisher(Float64, '/rig1/setpoint', 10))
+                _wait_for_publishers(lockstep, '/rig1/setpoint', 2)
 
-            with pytest.raises(RigRunError) as e:
-                lockstep.run(3.0, progress=join)
-        message = str(e.value)
-        assert '/rig1/setpoint (2 publishers, 1 expected)' in message
-        # the first check after the start: one second of sim time later
-        sim_time_s = float(message.partition('at sim time ')[2].partition(' s)')[0])
-        assert 0.9 < sim_time_s < 1.1
-    finally:
-        rclpy.shutdown(context=other)
+        with pytest.raises(RigRunError) as e:
+            lockstep.run(3.0, progress=join)
+    message = str(e.value)
+    assert '/rig1/setpoint (2 publishers, 1 expected)' in message
+    # the first check after the start: one second of sim time later
+    sim_time_s = float(message.partition('at sim time ')[2].partition(' s)')[0])
+    assert 0.9 < sim_time_s < 1.1
 
 
 def test_topics_every_node_shares_and_inputs_from_outside_stop_no_lockstep_run(
-    ros_domain_id: int,
+    ros_domain_id: int, ros: Callable[..., Any]
 ) -> None:
     """A node of the run that listens to /rosout, /parameter_events, /diagnostics (published
     by every ROS node, here by one outside the run too) and to a topic only others publish
@@ -165,61 +160,48 @@ def test_topics_every_node_shares_and_inputs_from_outside_stop_no_lockstep_run(
     from std_msgs.msg import Float64
 
     _, nodes, duration = _short_step(duration_s=1.5)
-    other = Context()
-    rclpy.init(context=other, domain_id=ros_domain_id)
-    try:
-        outsider = rclpy.create_node('outsider', context=other)
-        outsider.create_publisher(Float64, '/tf', 10)
-        outsider.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        types = {
-            '/rosout': Log,
-            '/parameter_events': ParameterEvent,
-            '/diagnostics': DiagnosticArray,
-            '/tf': Float64,
-        }
+    outsider = ros().probe  # a node of another context in this test's domain
+    outsider.create_publisher(Float64, '/tf', 10)
+    outsider.create_publisher(DiagnosticArray, '/diagnostics', 10)
+    types = {
+        '/rosout': Log,
+        '/parameter_events': ParameterEvent,
+        '/diagnostics': DiagnosticArray,
+        '/tf': Float64,
+    }
 
-        def listening(context: Context) -> list[Any]:
-            node = rclpy.create_node('listening', context=context)
-            for topic, msgtype in types.items():
-                node.create_subscription(msgtype, topic, lambda m: None, 10)
-            return [node]
+    def listening(context: Context) -> list[Any]:
+        node = rclpy.create_node('listening', context=context)
+        for topic, msgtype in types.items():
+            node.create_subscription(msgtype, topic, lambda m: None, 10)
+        return [node]
 
-        with Lockstep([('', nodes)], domain_id=ros_domain_id, build_nodes=listening) as lockstep:
-            _wait_for_publishers(lockstep, '/tf', 1)  # the outsider's endpoints are known
-            stats = lockstep.run(duration)
-        assert stats.sim_time_s == pytest.approx(duration)
-    finally:
-        rclpy.shutdown(context=other)
+    with Lockstep([('', nodes)], domain_id=ros_domain_id, build_nodes=listening) as lockstep:
+        _wait_for_publishers(lockstep, '/tf', 1)  # the outsider's endpoints are known
+        stats = lockstep.run(duration)
+    assert stats.sim_time_s == pytest.approx(duration)
 
 
 @pytest.mark.realtime
 def test_a_publisher_on_its_topics_stops_an_in_process_wall_clock_run(
-    tmp_path: Path, ros_domain_id: int
+    tmp_path: Path, ros_domain_id: int, ros: Callable[..., Any]
 ) -> None:
     """`run --in-process --realtime` checks for another rig every second of its run too."""
-    import rclpy
     from pneumatic_rig.nodes.qos import rig_qos
-    from rclpy.context import Context
     from std_msgs.msg import Float64
 
     scenario, _, _ = _short_step()
     scenario.duration_s = 20.0  # ends at the first check that sees the publisher (~1 s)
-    other = Context()
-    rclpy.init(context=other, domain_id=ros_domain_id)
-    try:
-        intruder = rclpy.create_node('intruder', context=other)
-        intruder.create_publisher(Float64, '/setpoint', rig_qos())
-        with pytest.raises(RigRunError) as e:
-            run_scenario_graph(
-                scenario,
-                tmp_path,
-                realtime=True,
-                in_process=True,
-                progress=False,
-                domain_id=ros_domain_id,
-            )
-    finally:
-        rclpy.shutdown(context=other)
+    ros().probe.create_publisher(Float64, '/setpoint', rig_qos())
+    with pytest.raises(RigRunError) as e:
+        run_scenario_graph(
+            scenario,
+            tmp_path,
+            realtime=True,
+            in_process=True,
+            progress=False,
+            domain_id=ros_domain_id,
+        )
     assert '/setpoint (2 publishers, 1 expected)' in str(e.value)
 
 

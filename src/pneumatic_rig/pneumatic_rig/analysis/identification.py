@@ -90,7 +90,7 @@ REST_WINDOW_S = 0.02
 MAX_GATE_START_S = 1.0
 #: ... unless the rig was at rest when they came: in the last REST_CHECK_S [s] before, no
 #: position or chamber reading drifts by more than REST_BAND_SIGMAS standard errors
-#: (:func:`_changed_before`; 5: white noise fails it in 1 of ~2 million per channel; a
+#: (:func:`_not_at_rest_before`; 5: white noise fails it in 1 of ~2 million per channel; a
 #: piston moving 0.1 mm/s or a chamber settling 1 kPa/s fails it at LASHIP's noise, 1 kHz)
 REST_CHECK_S = 0.5
 REST_BAND_SIGMAS = 5.0
@@ -192,14 +192,14 @@ def recording_from_run(
         # before `pneumatic-rig run`, whose plant publishes its held state until the start and
         # whose driver its first gates at the first command) replays from then, at rest; one
         # still moving then did so under valve states the bag does not hold
-        changed = _changed_before(run, both_known, channel_sigmas(plant, source=source))
-        if changed:
+        moving = _not_at_rest_before(run, both_known, channel_sigmas(plant, source=source))
+        if moving:
             valve = 'a' if run.gate_a.t[0] >= run.gate_b.t[0] else 'b'
             raise _bag_error(
                 name,
                 f'valve_{valve}/gate',
                 f'too sparse: first message {both_known - t0:.3f} s after the first reading, '
-                f'and {changed} not at rest when it came (more than {MAX_GATE_START_S} s with '
+                f'and {moving} not at rest when it came (more than {MAX_GATE_START_S} s with '
                 'valve states unknown: a replay needs both from its start, or the rig at rest '
                 'when they come)',
             )
@@ -256,7 +256,7 @@ def recording_from_run(
     )
 
 
-def _changed_before(run: RunData, until_s: float, sigmas: Mapping[str, float]) -> str:
+def _not_at_rest_before(run: RunData, until_s: float, sigmas: Mapping[str, float]) -> str:
     """The channels (``'the position'``, ``'chamber a'``...) not at rest in the last
     :data:`REST_CHECK_S` before ``until_s`` [s]: their readings drift (least-squares slope x
     that time) by more than :data:`REST_BAND_SIGMAS` standard errors of that drift for white
@@ -268,7 +268,7 @@ def _changed_before(run: RunData, until_s: float, sigmas: Mapping[str, float]) -
         'pressure_a': run.pressure_a,
         'pressure_b': run.pressure_b,
     }
-    changed = []
+    moving = []
     for channel, ts in series.items():
         tail = (ts.t > until_s - REST_CHECK_S) & (ts.t <= until_s) & np.isfinite(ts.y)
         if np.count_nonzero(tail) < 3:
@@ -277,8 +277,8 @@ def _changed_before(run: RunData, until_s: float, sigmas: Mapping[str, float]) -
         slope = float(np.polyfit(t - t.mean(), y, 1)[0])
         limit = REST_BAND_SIGMAS * sigmas[channel] * math.sqrt(12.0 / len(y))
         if abs(slope) * REST_CHECK_S > limit:
-            changed.append(labels[channel])
-    return ' and '.join(changed)
+            moving.append(labels[channel])
+    return ' and '.join(moving)
 
 
 def _check_within_stroke(
