@@ -17,10 +17,12 @@ ways:
   gate edge), as the closed loop drives its plant.
 
 Targets: the fit under 60 s on this machine; batch >= 10x faster per candidate than one at a
-time. Prints figures, asserts nothing. Wall-clock figures depend on the machine's load (the
+time: ``vs_compiled`` is the median over ``--rounds`` rounds of the ratio within a round (a
+batch call, then the same candidates one per call), ``per_candidate_s`` each way's fastest
+round. Prints figures, asserts nothing. Wall-clock figures depend on the machine's load (the
 number of numba threads is printed).
 
-    .venv/bin/python bench/bench_identify.py [--candidates 32] [--json out.json]
+    .venv/bin/python bench/bench_identify.py [--candidates 32] [--rounds 7] [--json out.json]
 """
 
 from __future__ import annotations
@@ -89,6 +91,7 @@ def python_driven(replay: object, parameters: PlantParameters) -> float:
 def main() -> None:
     parser = bench_parser(__doc__, 160)
     parser.add_argument('--candidates', type=int, default=32)
+    parser.add_argument('--rounds', type=int, default=7, help='batch / one-at-a-time rounds')
     args = parser.parse_args()
     shipped = load_rig_file(RIG)['plant_simulator']
     with tempfile.TemporaryDirectory() as directory:
@@ -102,16 +105,20 @@ def main() -> None:
     replay.states(candidates)
     python_driven(replay, base)
 
-    def best(f: object, repeats: int = 3) -> float:
-        times = []
-        for _ in range(repeats):
-            start = time.perf_counter()
-            f()
-            times.append(time.perf_counter() - start)
-        return min(times)
+    def seconds(f: object) -> float:
+        start = time.perf_counter()
+        f()
+        return time.perf_counter() - start
 
-    batch = best(lambda: replay.states(candidates)) / n
-    compiled = best(lambda: [replay.states([c]) for c in candidates]) / n
+    # the two ways in turn, round after round: this machine's speed drifts by tens of percent
+    # within seconds (a shared host), so a ratio is taken within a round and the rounds'
+    # median reported, beside each way's fastest round
+    batch_rounds, compiled_rounds = [], []
+    for _ in range(args.rounds):
+        batch_rounds.append(seconds(lambda: replay.states(candidates)) / n)
+        compiled_rounds.append(seconds(lambda: [replay.states([c]) for c in candidates]) / n)
+    ratios = [c / b for b, c in zip(batch_rounds, compiled_rounds, strict=True)]
+    batch, compiled = min(batch_rounds), min(compiled_rounds)
     driven = min(python_driven(replay, c) for c in candidates[:3])
     keys = fit_keys(list(FACTORS), shipped, source=str(RIG))
     start = time.perf_counter()
@@ -131,7 +138,8 @@ def main() -> None:
                 'one_at_a_time_python_driven': driven,
             },
             'batch_speedup_per_candidate': {
-                'vs_compiled': compiled / batch,
+                'vs_compiled': float(np.median(ratios)),
+                'vs_compiled_rounds_min_max': [min(ratios), max(ratios)],
                 'vs_python_driven': driven / batch,
                 'target': 10.0,
             },

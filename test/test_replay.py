@@ -27,7 +27,7 @@ from pneumatic_rig.configuration.scenario import load_scenario
 from pneumatic_rig.runtime.simulation import simulate_scenario
 from pneumatic_rig_model.plant import Plant, advance_sampled
 from pneumatic_rig_model.plant_block import BLOCK_LANES, block_supported
-from pneumatic_rig_model.plant_parameters import PlantParameters
+from pneumatic_rig_model.plant_parameters import PlantParameters, ValveParameters
 from pneumatic_rig_model.replay import GateSchedule, Replay
 
 pytestmark = pytest.mark.xdist_group('replay')
@@ -143,16 +143,34 @@ def test_the_batch_kernel_gives_each_candidate_what_the_plant_alone_gives(
 def test_blocks_on_the_vector_units_give_each_candidate_what_the_plant_alone_gives(
     laship_run: RunData, laship_plant: dict
 ) -> None:
-    """17 candidates: a block of 16 and one filled up with copies, masses and loads far apart
-    (their pistons stick, slip and stop at different instants: the lanes disagree on the
-    branches), each bit for bit the scalar kernel's replay."""
+    """17 candidates: a block of 16 and one filled up with copies, masses, loads and valve
+    timings far apart (their pistons stick, slip and stop at different instants, their spools
+    move at different instants: the lanes disagree on the branches, and a pass some lanes
+    need runs for all), each bit for bit the scalar kernel's replay."""
     recording = recording_from_run(laship_run, name='run', plant=laship_plant, source='laship')
     from pneumatic_rig.analysis.identification import replay_for
 
     replay = replay_for(recording, laship_plant, 'laship')
     base = PlantParameters.from_parameters(laship_plant, source='laship')
+
+    def valve(k: int, valve: ValveParameters) -> ValveParameters:
+        # a third of the lanes ideal (LASHIP's), the others a few ms of delay and travel (a
+        # real MHE3's order): both ports partly open while a spool travels
+        return dataclasses.replace(
+            valve,
+            opening_delay_s=1.0e-3 * (k % 3),
+            closing_delay_s=0.5e-3 * (k % 3),
+            switching_time_s=1.5e-3 * (k % 3),
+        )
+
     candidates = [
-        dataclasses.replace(base, moving_mass_kg=1.0 + 0.25 * k, external_force_n=15.0 * (k - 8))
+        dataclasses.replace(
+            base,
+            moving_mass_kg=1.0 + 0.25 * k,
+            external_force_n=15.0 * (k - 8),
+            valve_a=valve(k, base.valve_a),
+            valve_b=valve(k + 1, base.valve_b),
+        )
         for k in range(BLOCK_LANES + 1)
     ]
     assert block_supported(np.stack([Plant(p).packed_parameters for p in candidates]))
