@@ -734,13 +734,23 @@ PID_SPECS: tuple[ParameterSpec, ...] = (
     ),
 )
 
-#: The controller's mode: what it reads (the encoder, or the chamber pressures in force mode)
+#: The controller's mode: what it reads (:func:`controller_input_topics`)
 CONTROLLER_MODE = s(
     'mode',
     'Controlled variable: position [m], force [N], or open_loop (u = setpoint)',
     'position',
     choices=CONTROLLER_MODES,
 )
+
+
+def controller_input_topics(mode: str) -> tuple[str, ...]:
+    """The topics (relative) the rig's controller node reads its measurement from in
+    ``mode`` (:data:`CONTROLLER_MODE`): the chamber pressures in force mode, the encoder in
+    the others. The first is the one its status names while no reading has come."""
+    return (
+        ('chamber_a/pressure', 'chamber_b/pressure') if mode == 'force' else ('encoder/position',)
+    )
+
 
 #: Everything controller declares, in its order (the PID gains last).
 CONTROLLER_PARAMETERS: tuple[ParameterSpec, ...] = (
@@ -932,6 +942,7 @@ __all__ = [
     'BOOL',
     'CONTROLLER_MODE',
     'CONTROLLER_PARAMETERS',
+    'controller_input_topics',
     'CYLINDER_NAMESPACES',
     'DOUBLE',
     'DOUBLE_ARRAY',

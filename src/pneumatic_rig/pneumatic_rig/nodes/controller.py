@@ -62,7 +62,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64
 
 from ..configuration.node_parameters import CONTROLLER_PARAMETERS as SPECS
-from ..configuration.node_parameters import PID_SPECS
+from ..configuration.node_parameters import PID_SPECS, controller_input_topics
 from ..configuration.rig_check import controller_setpoint_range
 from . import parameters as P
 from .callback_guard import CallbackErrors, guarded
@@ -170,30 +170,26 @@ class Controller(Node):
         self.create_subscription(Float64, 'setpoint', self._on_setpoint, qos)
         trigger = self._flat['trigger']
         sensor_trigger = self._sensor_trigger = trigger == 'sensor'
+        inputs = controller_input_topics(self.mode)
         #: what the status names while no reading came (its full name: a namespace typo shows)
-        self._reading_topic = self.resolve_topic_name(
-            'chamber_a/pressure' if self.mode == 'force' else 'encoder/position'
-        )
-        if self.mode == 'force':
-            self.create_subscription(
-                FluidPressure,
-                'chamber_a/pressure',
-                self._on_pa_trigger if sensor_trigger else self._on_pa,
-                qos,
-            )
-            self.create_subscription(
-                FluidPressure,
-                'chamber_b/pressure',
-                self._on_pb_trigger if sensor_trigger else self._on_pb,
-                qos,
-            )
-        else:
-            self.create_subscription(
+        self._reading_topic = self.resolve_topic_name(inputs[0])
+        readings = {
+            'encoder/position': (
                 JointState,
-                'encoder/position',
                 self._on_encoder_trigger if sensor_trigger else self._on_encoder,
-                qos,
-            )
+            ),
+            'chamber_a/pressure': (
+                FluidPressure,
+                self._on_pa_trigger if sensor_trigger else self._on_pa,
+            ),
+            'chamber_b/pressure': (
+                FluidPressure,
+                self._on_pb_trigger if sensor_trigger else self._on_pb,
+            ),
+        }
+        for topic in inputs:
+            msgtype, callback = readings[topic]
+            self.create_subscription(msgtype, topic, callback, qos)
         if not sensor_trigger:
             self.create_timer(self._period_s, self._on_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)

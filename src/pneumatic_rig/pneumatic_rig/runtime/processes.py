@@ -174,16 +174,19 @@ START_WAITERS = ('plant_simulator', 'reference')
 
 def loop_endpoints(mode: str = 'position') -> tuple[tuple[str, int, int], ...]:
     """The loop's topics (relative) with the publishers and subscriptions a run waits for
-    before it starts: each consumer of the loop and the recorder. The controller reads the
-    encoder in ``position`` and ``open_loop`` mode, the chamber pressures in ``force`` mode
-    (its ``mode``; ``start``: the plant and the reference, the run's own publisher of it not
-    counted)."""
-    force = mode == 'force'
+    before it starts: each consumer of the loop and the recorder. The controller reads what
+    :func:`~pneumatic_rig.configuration.node_parameters.controller_input_topics` says for its
+    ``mode`` (an external controller is expected to read the same); ``start``: the plant and
+    the reference, the run's own publisher of it not counted."""
+    from pneumatic_rig.configuration.node_parameters import controller_input_topics
+
+    read = controller_input_topics(mode)
     return (
         ('setpoint', 1, 2),
-        ('encoder/position', 1, 1 if force else 2),
-        ('chamber_a/pressure', 1, 2 if force else 1),
-        ('chamber_b/pressure', 1, 2 if force else 1),
+        *(
+            (topic, 1, 2 if topic in read else 1)
+            for topic in ('encoder/position', 'chamber_a/pressure', 'chamber_b/pressure')
+        ),
         ('valve_a/duty_cycle', 1, 2),
         ('valve_b/duty_cycle', 1, 2),
         ('valve_a/gate', 1, 2),
