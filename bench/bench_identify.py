@@ -18,9 +18,10 @@ ways:
 
 Targets: the fit under 60 s on this machine; batch >= 10x faster per candidate than one at a
 time: ``vs_compiled`` is the median over ``--rounds`` rounds of the ratio within a round (a
-batch call, then the same candidates one per call), ``per_candidate_s`` each way's fastest
-round. Prints figures, asserts nothing. Wall-clock figures depend on the machine's load (the
-number of numba threads is printed).
+batch call and the same candidates one per call, in turns), ``per_candidate_s`` each way's
+fastest round; ``vs_python_driven`` compares the fastest of three Python-driven replays,
+timed after the rounds, with the fastest batch. Prints figures, asserts nothing. Wall-clock
+figures depend on the machine's load (the number of numba threads is printed).
 
     .venv/bin/python bench/bench_identify.py [--candidates 32] [--rounds 7] [--json out.json]
 """
@@ -93,6 +94,8 @@ def main() -> None:
     parser.add_argument('--candidates', type=int, default=32)
     parser.add_argument('--rounds', type=int, default=7, help='batch / one-at-a-time rounds')
     args = parser.parse_args()
+    if args.rounds < 1:
+        parser.error('--rounds must be at least 1')
     shipped = load_rig_file(RIG)['plant_simulator']
     with tempfile.TemporaryDirectory() as directory:
         run, truth = truth_run(shipped, Path(directory))
@@ -110,13 +113,17 @@ def main() -> None:
         f()
         return time.perf_counter() - start
 
-    # the two ways in turn, round after round: this machine's speed drifts by tens of percent
-    # within seconds (a shared host), so a ratio is taken within a round and the rounds'
-    # median reported, beside each way's fastest round
+    # the two ways in turn, round after round, which goes first alternating: this machine's
+    # speed drifts by tens of percent within seconds (a shared host), so a ratio is taken
+    # within a round and the rounds' median reported, beside each way's fastest round
     batch_rounds, compiled_rounds = [], []
-    for _ in range(args.rounds):
-        batch_rounds.append(seconds(lambda: replay.states(candidates)) / n)
-        compiled_rounds.append(seconds(lambda: [replay.states([c]) for c in candidates]) / n)
+    ways = [
+        (batch_rounds, lambda: replay.states(candidates)),
+        (compiled_rounds, lambda: [replay.states([c]) for c in candidates]),
+    ]
+    for k in range(args.rounds):
+        for rounds, way in ways if k % 2 == 0 else ways[::-1]:
+            rounds.append(seconds(way) / n)
     ratios = [c / b for b, c in zip(batch_rounds, compiled_rounds, strict=True)]
     batch, compiled = min(batch_rounds), min(compiled_rounds)
     driven = min(python_driven(replay, c) for c in candidates[:3])

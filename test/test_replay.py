@@ -145,19 +145,19 @@ def test_blocks_on_the_vector_units_give_each_candidate_what_the_plant_alone_giv
 ) -> None:
     """17 candidates: a block of 16 and one filled up with copies, masses, loads and valve
     timings far apart (their pistons stick, slip and stop at different instants, their spools
-    move at different instants: the lanes disagree on the branches, and a pass some lanes
-    need runs for all), each bit for bit the scalar kernel's replay."""
+    wait, travel or rest at different instants: the lanes disagree on the branches), each bit
+    for bit the scalar kernel's replay."""
     recording = recording_from_run(laship_run, name='run', plant=laship_plant, source='laship')
     from pneumatic_rig.analysis.identification import replay_for
 
     replay = replay_for(recording, laship_plant, 'laship')
     base = PlantParameters.from_parameters(laship_plant, source='laship')
 
-    def valve(k: int, valve: ValveParameters) -> ValveParameters:
-        # a third of the lanes ideal (LASHIP's), the others a few ms of delay and travel (a
-        # real MHE3's order): both ports partly open while a spool travels
+    def timed(k: int, ideal: ValveParameters) -> ValveParameters:
+        # k % 3 == 0: ideal (LASHIP's), else a few ms of delay and travel (a real MHE3's
+        # order): both ports partly open while a spool travels
         return dataclasses.replace(
-            valve,
+            ideal,
             opening_delay_s=1.0e-3 * (k % 3),
             closing_delay_s=0.5e-3 * (k % 3),
             switching_time_s=1.5e-3 * (k % 3),
@@ -168,8 +168,8 @@ def test_blocks_on_the_vector_units_give_each_candidate_what_the_plant_alone_giv
             base,
             moving_mass_kg=1.0 + 0.25 * k,
             external_force_n=15.0 * (k - 8),
-            valve_a=valve(k, base.valve_a),
-            valve_b=valve(k + 1, base.valve_b),
+            valve_a=timed(k, base.valve_a),
+            valve_b=timed(k // 3, base.valve_b),  # lanes 0 and 9 ideal on both: the shipped rig
         )
         for k in range(BLOCK_LANES + 1)
     ]
