@@ -151,6 +151,11 @@ class SampleGrid:
         """A sample at ``t_ns`` [ns]: the grid and the next due instant from it."""
         kernel.grid_place(self.state, int(t_ns), self.period_ns)
 
+    def load_kernels(self) -> None:
+        """Load (or compile) the compiled placement now, on a scratch grid (this one does not
+        change): for a node, before its first sample."""
+        kernel.grid_place(np.zeros_like(self.state), self.period_ns, self.period_ns)
+
 
 @dataclass
 class LoopRecord:

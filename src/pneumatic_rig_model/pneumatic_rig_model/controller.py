@@ -8,6 +8,7 @@ chamber pressures as the PSoC does, ``F = (p_a - p_atm) A_a - (p_b - p_atm) A_b`
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -82,6 +83,17 @@ class RigController:
     def reset(self) -> None:
         self.pid.reset()
         self.last_output = (0.0, *self._law(0.0))
+
+    def load_kernels(self) -> None:
+        """Load (or compile) the compiled PID and duty-cycle law now, on a copy: a node calls
+        it before its first sample, which would otherwise wait for them. This controller does
+        not change."""
+        twin = copy.deepcopy(self)
+        p = self.parameters
+        ambient = p.ambient_pressure_pa
+        twin.measured_value(0.0, ambient, ambient)
+        twin.update(0.0, 0.0, ambient, ambient, p.sample_period_s)
+        twin.reset()
 
     def measured_value(
         self, position_m: float, pressure_a_pa: float, pressure_b_pa: float

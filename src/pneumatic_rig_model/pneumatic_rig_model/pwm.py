@@ -292,6 +292,17 @@ class Pwm:
         twin.state = self.state.copy()
         return twin
 
+    def load_kernels(self) -> None:
+        """Load (or compile) the compiled steps of every method now, on a copy: a node calls
+        it before its first callback, which would otherwise wait for them (seconds without
+        numba's cache). This generator does not change."""
+        twin = self.__copy__()
+        twin.set_duty_cycle(0.5)
+        twin.advance(twin.t_now_s + 2.5 * twin.period_s)
+        twin.next_edge_s()
+        twin.skip_to(twin.t_now_s + 4.0 * twin.period_s)
+        twin.reset(0.0)
+
     # -- configuration -------------------------------------------------------------
 
     @property

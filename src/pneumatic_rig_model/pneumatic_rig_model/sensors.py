@@ -47,6 +47,10 @@ class QuantisingEncoder:
     def read(self, true_value: float) -> float:
         return encoder_reading(true_value, self.pitch_m)
 
+    def load_kernel(self) -> None:
+        """Load (or compile) the compiled reading now (nothing is read)."""
+        encoder_reading(0.0, self.pitch_m)
+
     def read_block(self, true_values: np.ndarray) -> np.ndarray:
         return self.pitch_m * np.floor(np.asarray(true_values, dtype=float) / self.pitch_m + 1e-9)
 
@@ -120,6 +124,12 @@ class FilteredTransducer:
     def reset(self) -> None:
         """Forget the filter state; the next reading restarts it in steady state."""
         self._z = None
+
+    def load_kernel(self) -> None:
+        """Load (or compile) the compiled filter step now, on a scratch state: nothing is
+        read, no noise drawn, the filter state untouched."""
+        if self.filtered:
+            filter_step(self._b, self._a, np.zeros(self._a.size - 1), 0.0)
 
     def _refill(self) -> None:
         """Draw the next block of the noise stream."""
@@ -241,6 +251,12 @@ class SensorSuite:
             )
             for stream in streams[1:]
         )
+
+    def load_kernels(self) -> None:
+        """Load (or compile) every sensor's compiled reading now: a node calls it before its
+        first sample, which would otherwise wait for them. Nothing is read, no state changes."""
+        for sensor in (self.position, self.pressure_a, self.pressure_b):
+            sensor.load_kernel()
 
     def reset(self) -> None:
         """Restart the filters and the noise streams from the seed."""

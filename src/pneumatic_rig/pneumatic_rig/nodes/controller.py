@@ -154,6 +154,9 @@ class Controller(Node):
         self._now_ns = fast_now_ns(self.get_clock())
         # the sample grid (trigger sensor), the core's: simulate samples on the same instants
         self._grid = SampleGrid(self._period_ns)
+        # the compiled PID, law and grid loaded now, not in the first sample
+        self.core.load_kernels()
+        self._grid.load_kernels()
         self._last_sample_ns: int | None = None
         qos = rig_qos(self.get_parameter('qos_depth').value)
         self._pub_u = self.statistics.publisher(Float64, 'control_effort', qos)

@@ -306,7 +306,9 @@ class PlantSimulator(Node):
             # e.g. a filter cut-off at or above the Nyquist frequency of publish_rate_hz
             raise ConfigError(source, 'sensors', f'{error} (publish_rate_hz = {rate})') from None
         self._max_advance_ns = int(self.get_parameter('max_advance_s').value * 1e9)
-        self.array.advance(0.0)  # load the compiled kernel now, not in the first step
+        # load the compiled kernels now, not in the first step (seconds without numba's cache)
+        self.array.advance(0.0)
+        self.cylinders[0].sensors.load_kernels()
         self._now_ns = fast_now_ns(self.get_clock())
         self._origin_ns = self._now_ns()
         self._last_ns = self._origin_ns  # every cylinder has been integrated to here

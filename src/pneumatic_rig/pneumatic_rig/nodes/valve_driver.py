@@ -95,6 +95,7 @@ class ValveDriver(Node):
             self.pwm = {v: Pwm(period, min_pulse_width_s=min_pulse) for v in VALVES}
         except ValueError as error:
             raise ConfigError(source, 'pwm.min_pulse_width_s', str(error)) from None
+        self.pwm['a'].load_kernels()  # now, not in the first callback
         self._timeout_s = self.get_parameter('command_timeout_s').value
         self._timeout_ns = round(self._timeout_s * 1e9)
         lease_s = self.get_parameter('gate_liveliness_lease_s').value
