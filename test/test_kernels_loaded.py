@@ -4,8 +4,9 @@ numba compiles a kernel at its first call, or loads it from its cache next to th
 A node that left that to its first callback stalled there: after a ``colcon build`` (an
 empty cache) the valve driver's first duty command waited 5.8 s for its PWM kernels ("5.774 s
 of PWM edges skipped ... on valve a"), the plant's first sensor reading 0.13 s ("0.130 s
-since the last plant step (stalled or clock jump)"), measured by hand. So each node loads them while it is built (``load_kernels`` of its core objects, on
-copies: nothing of the rig changes).
+since the last plant step (stalled or clock jump)"), measured by hand. So each node loads
+them while it is built (``load_kernels`` of its core objects, on copies: nothing of the rig
+changes).
 
 Checked in a fresh interpreter, where no kernel has been called before: a lockstep graph is
 built, then run through a step; a kernel of the model that gains a compiled signature during
