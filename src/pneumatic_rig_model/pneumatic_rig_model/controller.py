@@ -85,15 +85,17 @@ class RigController:
         self.last_output = (0.0, *self._law(0.0))
 
     def load_kernels(self) -> None:
-        """Load (or compile) the compiled PID and duty-cycle law now, on a copy: a node calls
-        it before its first sample, which would otherwise wait for them. This controller does
-        not change."""
+        """Load (or compile) the compiled PID, duty-cycle law and force estimate now, on a
+        copy: a node calls it before its first sample, which would otherwise wait for them.
+        This controller does not change, and :meth:`update` is not called (a test may
+        replace it to inject a fault into the samples)."""
         twin = copy.deepcopy(self)
         p = self.parameters
         ambient = p.ambient_pressure_pa
         twin.measured_value(0.0, ambient, ambient)
-        twin.update(0.0, 0.0, ambient, ambient, p.sample_period_s)
-        twin.reset()
+        twin.pid.update(0.0, 0.0, p.sample_period_s)
+        twin._law(0.0)
+        twin.pid.reset()
 
     def measured_value(
         self, position_m: float, pressure_a_pa: float, pressure_b_pa: float
