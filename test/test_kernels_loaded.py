@@ -75,3 +75,41 @@ def test_no_compiled_kernel_loads_after_the_nodes_are_built(
         assert ran.get(f'pneumatic_rig_model.{kernel}', 0) > 0, kernel
     late = sorted(name for name, count in ran.items() if count > built.get(name, 0))
     assert late == [], f'loaded in a callback, not when the node was built: {late}'
+
+
+def test_loading_the_kernels_changes_nothing_a_node_goes_on_with() -> None:
+    """The core objects go on exactly as twins that never loaded anything: the same PWM edges,
+    the same noisy sensor readings (no noise drawn), the same controller outputs."""
+    import copy
+
+    import numpy as np
+    from pneumatic_rig.configuration.rig_file import config_directory, load_rig_file
+    from pneumatic_rig_model.closed_loop import SampleGrid
+    from pneumatic_rig_model.controller import ControllerParameters, RigController
+    from pneumatic_rig_model.pwm import Pwm
+    from pneumatic_rig_model.sensors import SensorParameters, SensorSuite
+
+    rig = load_rig_file(config_directory() / 'laship.yaml')
+    pwm, pwm_twin = Pwm(0.033), Pwm(0.033)
+    pwm.set_duty_cycle(0.3)
+    pwm_twin.set_duty_cycle(0.3)
+    pwm.load_kernels()
+    assert pwm.advance(0.5) == pwm_twin.advance(0.5)
+    sensors = SensorParameters.from_parameters(rig['plant_simulator'], source='laship')
+    suite, suite_twin = (SensorSuite(sensors, sample_rate_hz=1000.0, seed=3) for _ in range(2))
+    suite.load_kernels()
+    readings = [(s.position.read(0.07), s.pressure_a.read(3e5)) for s in (suite, suite_twin)]
+    assert readings[0] == readings[1]
+    ipa = load_rig_file(config_directory() / 'ipa.yaml')['controller']  # P1's PI
+    controller = RigController(ControllerParameters.from_parameters(ipa, source='ipa'))
+    controller.update(0.08, 0.07, 3e5, 3e5, 0.001)  # an integral to keep
+    twin = copy.deepcopy(controller)
+    controller.load_kernels()
+    assert controller.update(0.08, 0.07, 3e5, 3e5, 0.001) == twin.update(
+        0.08, 0.07, 3e5, 3e5, 0.001
+    )
+    grid = SampleGrid(1_000_000)
+    grid.place(5_000_000)
+    state = grid.state.copy()
+    grid.load_kernels()
+    assert np.array_equal(grid.state, state)
