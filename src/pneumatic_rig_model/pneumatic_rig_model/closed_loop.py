@@ -63,6 +63,7 @@ from .duty_cycle import (
     symmetric_duty_cycles,
 )
 from .faults import CHANNELS, PLANT_FAULTS, Fault, SensorFaults, apply_plant_faults
+from .modes import CONTROLLER_MODES, MEASURED_CHANNELS
 from .pid import Pid
 from .plant import (
     S_SUPPLY_MASS,
@@ -427,7 +428,7 @@ class _Run:
         st[k.C_TIMEOUT_NS] = round(loop.reading_timeout_s * 1e9)
         st[k.C_COMMAND_TIMEOUT_NS] = round(loop.command_timeout_s * 1e9)
         st[k.C_TRIGGER] = 0 if loop.trigger == 'sensor' else 1
-        st[k.C_MODE] = {'position': 0, 'force': 1, 'open_loop': 2}[self.mode]
+        st[k.C_MODE] = CONTROLLER_MODES.index(self.mode)  # the kernel's numbering
         core = self.core
         law = loop.open_loop_law if core is None else core._law
         st[k.C_LAW] = _LAW_CODES[law]
@@ -458,7 +459,7 @@ class _Run:
         ticks = reads + 2
         controls = 0 if control_period == k.NONE_NS else end_ns // control_period
         setpoints = end_ns // reference_period + 2
-        outputs = (2 if self.mode == 'force' else 1) * ticks + controls + 4
+        outputs = len(MEASURED_CHANNELS[self.mode]) * ticks + controls + 4
         # in the kernel's order: samples (times, values, valid), setpoints (times, values),
         # outputs (times, values), gates (times, states), instants
         published = [

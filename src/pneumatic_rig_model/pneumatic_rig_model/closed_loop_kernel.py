@@ -102,7 +102,7 @@ MAX_EDGES_PER_CALLBACK = 3
     C_TIMEOUT_NS,
     C_COMMAND_TIMEOUT_NS,
     C_TRIGGER,  # 0 sensor, 1 timer
-    C_MODE,  # 0 position, 1 force, 2 open loop
+    C_MODE,  # the index in modes.CONTROLLER_MODES: 0 position, 1 force, 2 open loop
     C_LAW,  # 0 laship, 1 ipa, 2 symmetric
     C_POSITION_KIND,  # 0 encoder, 1 analog
     C_FILTERED,  # 3: position, pressure a, pressure b

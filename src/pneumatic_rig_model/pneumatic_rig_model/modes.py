@@ -6,3 +6,11 @@ MODES = ('position', 'force')
 #: Modes of the rig's controller node: :data:`MODES`, or ``open_loop`` (u [-] = the setpoint
 #: through the duty-cycle law, no PID).
 CONTROLLER_MODES = (*MODES, 'open_loop')
+#: The sensor channels (:data:`~pneumatic_rig_model.faults.CHANNELS`' names) the controller
+#: samples in each of :data:`CONTROLLER_MODES`: both chamber pressures for the force estimate
+#: (:mod:`pneumatic_rig_model.controller`), the position in the others.
+MEASURED_CHANNELS = {
+    'position': ('position',),
+    'force': ('pressure_a', 'pressure_b'),
+    'open_loop': ('position',),
+}

@@ -30,7 +30,7 @@ from pneumatic_rig_model.controller import SAMPLE_TRIGGERS
 from pneumatic_rig_model.cylinder_geometry import ROD_SIDES
 from pneumatic_rig_model.duty_cycle import DUTY_CYCLE_LAWS
 from pneumatic_rig_model.faults import PLANT_FAULTS, SENSOR_FAULTS
-from pneumatic_rig_model.modes import CONTROLLER_MODES
+from pneumatic_rig_model.modes import CONTROLLER_MODES, MEASURED_CHANNELS
 from pneumatic_rig_model.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_SOURCES
 from pneumatic_rig_model.plant_parameters import FLOW_LAWS, WIRINGS
 from pneumatic_rig_model.reference import PROFILE_KINDS
@@ -743,13 +743,22 @@ CONTROLLER_MODE = s(
 )
 
 
+#: The topic (relative) of each sensor channel's reading
+#: (:data:`pneumatic_rig_model.faults.CHANNELS`).
+CHANNEL_TOPICS = {
+    'position': 'encoder/position',
+    'pressure_a': 'chamber_a/pressure',
+    'pressure_b': 'chamber_b/pressure',
+}
+
+
 def controller_input_topics(mode: str) -> tuple[str, ...]:
     """The topics (relative) the rig's controller node reads its measurement from in
-    ``mode`` (:data:`CONTROLLER_MODE`): the chamber pressures in force mode, the encoder in
-    the others. The first is the one its status names while no reading has come."""
-    return (
-        ('chamber_a/pressure', 'chamber_b/pressure') if mode == 'force' else ('encoder/position',)
-    )
+    ``mode`` (:data:`CONTROLLER_MODE`): those of
+    :data:`pneumatic_rig_model.modes.MEASURED_CHANNELS` (the chamber pressures in force mode,
+    the encoder in the others). The first is the one its status names while no reading has
+    come."""
+    return tuple(CHANNEL_TOPICS[channel] for channel in MEASURED_CHANNELS[mode])
 
 
 #: Everything controller declares, in its order (the PID gains last).
@@ -940,6 +949,7 @@ _check_tables()
 __all__ = [
     'ARRAY_KINDS',
     'BOOL',
+    'CHANNEL_TOPICS',
     'CONTROLLER_MODE',
     'CONTROLLER_PARAMETERS',
     'CYLINDER_NAMESPACES',

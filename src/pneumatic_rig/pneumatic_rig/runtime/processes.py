@@ -178,15 +178,15 @@ def loop_endpoints(mode: str = 'position') -> tuple[tuple[str, int, int], ...]:
     :func:`~pneumatic_rig.configuration.node_parameters.controller_input_topics` says for its
     ``mode`` (an external controller is expected to read the same); ``start``: the plant and
     the reference, the run's own publisher of it not counted."""
-    from pneumatic_rig.configuration.node_parameters import controller_input_topics
+    from pneumatic_rig.configuration.node_parameters import (
+        CHANNEL_TOPICS,
+        controller_input_topics,
+    )
 
     read = controller_input_topics(mode)
     return (
         ('setpoint', 1, 2),
-        *(
-            (topic, 1, 2 if topic in read else 1)
-            for topic in ('encoder/position', 'chamber_a/pressure', 'chamber_b/pressure')
-        ),
+        *((topic, 1, 2 if topic in read else 1) for topic in CHANNEL_TOPICS.values()),
         ('valve_a/duty_cycle', 1, 2),
         ('valve_b/duty_cycle', 1, 2),
         ('valve_a/gate', 1, 2),
