@@ -9,8 +9,10 @@ whole loop is matched and the run's ``start`` is sent. Before that start existed
 integrated from its own process start while the others came up, the de-energised valves
 vented both chambers, and the bag began seconds late with the piston 59 mm off (overshoot
 32.5 % against 4.3 %). These tests hold a processes run to what the middleware-free loop
-gives for the same scenario (docs/METRICS.md): maximum error within 10 % (or the stick band),
-overshoot within 1 percentage point, chamber pressures within 0.1 bar (after the start-up,
+gives for the same scenario (docs/METRICS.md): a step's maximum error within 10 % and its
+overshoot within 1 percentage point, a sine's RMS error within 10 % and its largest error
+within the rig's measured tracking error (the peak of its stick-slip cycles is a figure of the
+run's timing), chamber pressures within 0.1 bar (after the start-up,
 :data:`STARTUP_S`), and the steady-state error within the paper's bound (the scenario file's
 ``paper.steady_state_error_m``, 0.3 mm), as `simulate`'s is. The in-process graph gives
 `simulate`'s run message for message; a processes run has real transport latency and jitter,
@@ -45,10 +47,10 @@ pytestmark = pytest.mark.realtime
 #: scenario -> duration [s]: the step at 3 s and 5 s of settling; half the 20 s sine period
 DURATIONS_S = {'laship_step_10mm': 8.0, 'laship_sine_8mm': 10.0}
 BAR_PA = 1.0e5
-#: Largest errors of two runs of the same loop are compared within 10 % or this [m], whichever
-#: is larger: the LASHIP loop's stick band, 0.1 mm (the sine's largest error is at its
-#: reversals, where the piston sticks: 0.36 mm in simulate, 0.36 to 0.40 mm in processes runs)
-STICK_BAND_M = 1.0e-4
+#: The rig's own tracking error of the sine [m], its loop with a real loop's timing (Locateli
+#: Fig. 12: "as low as 0.7 mm for the experimental responses and 0.4 mm for the theoretical
+#: ones"): a wall-clock run's largest error of a tracking run is held to it
+RIG_TRACKING_ERROR_M = 7.0e-4
 #: pressure means compared over windows this long [s] (a PWM period is 33 ms: the windows
 #: average the valves' ripple, whose phase a wall-clock run shifts by its scheduling jitter)
 WINDOW_S = 0.5
@@ -76,10 +78,22 @@ def _window_means(run: RunData, name: str, duration_s: float) -> np.ndarray:
 def _assert_agrees(name: str, scenario: Scenario, simulated: RunData, recorded: RunData) -> None:
     """A wall-clock run's figures against `simulate`'s (the module docstring)."""
     sim, rec = compute_metrics(simulated), compute_metrics(recorded)
-    # within 10 %, or the stick band for a loop whose largest error is where it sticks (the
-    # sine's reversals: 0.36 mm in simulate, 0.36 to 0.40 mm measured in processes runs)
-    tolerance = max(0.1 * sim['max_abs_error_m'], STICK_BAND_M)
-    assert abs(rec['max_abs_error_m'] - sim['max_abs_error_m']) <= tolerance
+    if sim['overshoot_percent'] is None:
+        # a tracking run (the sine): its error is a stick-slip sawtooth (the piston stuck while
+        # the setpoint moves on, then a slip), and when each slip comes moves with the loop's
+        # timing. The sawtooth as a whole, its RMS error, within 10 % (0.198 mm in simulate;
+        # 17 runs of separate processes, quiet, with one core busy or another test run beside:
+        # -1.7 to +3.9 %; a P gain 20 % off moves it by -16 to +24 % in simulate); its highest
+        # peak (0.357 mm in simulate, 0.345 to 0.464 mm in those runs) is a figure of the run's
+        # timing, held to the rig's own, RIG_TRACKING_ERROR_M
+        assert abs(rec['rms_error_m'] - sim['rms_error_m']) <= 0.1 * sim['rms_error_m'], (
+            rec['rms_error_m'],
+            sim['rms_error_m'],
+        )
+        assert rec['max_abs_error_m'] <= RIG_TRACKING_ERROR_M, rec['max_abs_error_m']
+    else:  # a step: its largest error is the step
+        tolerance = 0.1 * sim['max_abs_error_m']
+        assert abs(rec['max_abs_error_m'] - sim['max_abs_error_m']) <= tolerance
     bound = scenario.paper.get('steady_state_error_m', {}).get('max')
     if sim['steady_state_error_m'] is not None:
         assert bound is not None, f'{name} has no paper.steady_state_error_m bound'
