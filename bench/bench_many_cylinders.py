@@ -25,7 +25,13 @@ node writes its counts at exit. R holds real time when, over the window:
   that target;
 * no process died.
 
-Rates are tried upwards (``--rates``) until two in a row fail; the highest that held is reported.
+Rates are tried upwards (``--rates``) until two in a row fail one of the first three (or a
+process died); the highest that held is reported. A trial whose only failure is a loop that
+did not close does not stop the search: the graph kept real time there, and what failed is the
+loop at that rate (P1's PI sampled at 100-200 Hz ended 1.2-6.7 mm off in 10-cylinder graphs
+whose controllers missed no sample, and within 0.15 mm in ``simulate``: the loop is sensitive
+to the graph's timing there, as ``ipa_step``'s is to jittered pulses, docs/ARCHITECTURE.md).
+
 Gains scaled to the rate: the rig's PI gains are continuous-time (``pid.p`` in u/m, ``pid.i`` in
 u/(m s), no derivative term) and the discrete PID integrates with h = the sample period 1 / R,
 so the per-sample integral gain i h scales with the rate and the loop is the same continuous
@@ -143,6 +149,10 @@ def process_groups(
         k = int(spec.namespace.strip('/').removeprefix('rig')) - 1
         groups.setdefault(f'rigs{k % processes + 1}', []).append(f'{spec.name}@{spec.namespace}')
     return groups
+
+
+#: The checks of a trial that say whether the graph kept real time (``loops_closed`` aside).
+REAL_TIME_CHECKS = ('all_nodes_reported', 'plant_rate', 'plant_late_ticks', 'controller_deadlines')
 
 
 def trial(
@@ -362,6 +372,8 @@ def main(argv: list[str] | None = None) -> int:
                 results.append(result)
                 print(json.dumps(result), flush=True)
                 if not result['holds']:
+                    if all(result['checks'][check] for check in REAL_TIME_CHECKS):
+                        continue  # only a loop did not close: not the limit (the docstring)
                     failures += 1
                     if (
                         failures == 2
