@@ -28,7 +28,7 @@ node writes its counts at exit. R holds real time when, over the window:
 Rates are tried upwards (``--rates``) until two in a row fail one of the first three (or a
 process died); the highest that held is reported. A trial whose only failure is a loop that
 did not close does not stop the search: the graph kept real time there, and what failed is the
-loop at that rate (P1's PI sampled at 100-200 Hz ended 1.2-6.7 mm off in 10-cylinder graphs
+loop at that rate (P1's PI sampled at 100 Hz ended 1.2 to 11 mm off in 10-cylinder graphs
 whose controllers missed no sample, and within 0.15 mm in ``simulate``: the loop is sensitive
 to the graph's timing there, as ``ipa_step``'s is to jittered pulses, docs/ARCHITECTURE.md).
 
