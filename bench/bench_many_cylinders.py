@@ -25,13 +25,14 @@ node writes its counts at exit. R holds real time when, over the window:
   that target;
 * no process died.
 
-Rates are tried upwards (``--rates``) until two in a row fail one of the first three (or a
-process died); the highest that held is reported. A trial whose only failure is a loop that
-did not close does not stop the search: the graph kept real time there, and what failed is the
-loop at that rate: P1's PI sampled at 100 Hz ended 1.2 to 11 mm off in 10-cylinder graphs
-whose controllers missed no sample, and within 0.15 mm in ``simulate``. At 100 Hz that loop has
-less than 20 % of gain margin (in ``simulate`` a P gain 1.2x as high hunts by 9 mm; at 1 kHz
-1.5x still settles), which the transport latency and jitter of a graph can tip.
+Rates are tried upwards (``--rates``) until two in a row fail the plant's or the controllers'
+check (or a process died); the highest that held is reported. A trial whose only failure is a
+loop that did not close does not stop the search: the graph kept real time there, and what
+failed is the loop at that rate: P1's PI sampled at 100 Hz ended 1.2 to 11 mm off in
+10-cylinder graphs whose controllers missed no sample, and within 0.15 mm in ``simulate``. At
+100 Hz that loop has less than 20 % of gain margin (in ``simulate`` a P gain 1.2x as high hunts
+by 9 mm; at 1 kHz 1.5x still settles), which the transport latency and jitter of a graph can
+tip.
 
 Gains scaled to the rate: the rig's PI gains are continuous-time (``pid.p`` in u/m, ``pid.i`` in
 u/(m s), no derivative term) and the discrete PID integrates with h = the sample period 1 / R,
