@@ -371,12 +371,12 @@ def test_the_plant_on_one_host_and_the_controllers_on_another(
         hosts = {label: commands[label][0] for label in procs}
         _wait(lambda: time.time_ns() > t0_ns + RUN_S * 1e9, RUN_S + 5.0, 'no end', alive)
         alive()
-        # the nodes stop first (they linger until the recorder acknowledged what they sent)
-        rig = [label for label in procs if label != recorder_log]
-        for label in rig:
-            procs[label].send_signal(signal.SIGINT)
-        for label in rig:
-            procs[label].wait(timeout=TIMEOUT_S)
+        # the nodes stop first, one process at a time (why: NodeProcesses.stop); they linger
+        # until the recorder acknowledged what they sent
+        for label in procs:
+            if label != recorder_log:
+                procs[label].send_signal(signal.SIGINT)
+                procs[label].wait(timeout=TIMEOUT_S)
         procs[recorder_log].send_signal(signal.SIGINT)
         procs[recorder_log].wait(timeout=TIMEOUT_S)
         codes = {label: p.returncode for label, p in procs.items()}

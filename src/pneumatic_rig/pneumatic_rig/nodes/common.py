@@ -32,8 +32,10 @@ from .node_statistics import (
 
 __all__ = [
     'SHUTDOWN_GRACE_S',
+    'STOPPED_FD_ENV',
     'ParameterRule',
     'StartupInterrupted',
+    'announce_stopped',
     'command_line_overrides',
     'fast_now_ns',
     'install_reset_handler',
@@ -499,8 +501,25 @@ def interruptible_start_up() -> Iterator[None]:
 
 #: How long a node's process gives the middleware to finish its shutdown (the node's and the
 #: context's destruction) once it stopped spinning [s]: rcl's node destruction was seen to hang
-#: after a peer had been killed, on a 2-core machine with both cores busy (2 of 60 restarts).
+#: after a peer had been killed, on a 2-core machine with both cores busy (2 of 60 restarts),
+#: and when the four nodes stopped together (Fast DDS 2.14.5's deadlock, explained at
+#: :meth:`pneumatic_rig.runtime.processes.NodeProcesses.stop`, which now stops them in turn).
 SHUTDOWN_GRACE_S = 10.0
+
+
+#: The environment variable naming a file descriptor that a node process closes once its
+#: middleware is shut down (its participant destroyed), before the interpreter's own slower
+#: exit (0.4-0.8 s here): :class:`~pneumatic_rig.runtime.processes.NodeProcesses` stops the
+#: next node then, not at the process's exit. Unset (``ros2 run``): nothing to do.
+STOPPED_FD_ENV = 'PNEUMATIC_RIG_STOPPED_FD'
+
+
+def announce_stopped() -> None:
+    """Close the descriptor :data:`STOPPED_FD_ENV` names, if any: the middleware is down."""
+    fd = os.environ.pop(STOPPED_FD_ENV, None)
+    if fd is not None:
+        with contextlib.suppress(OSError, ValueError):
+            os.close(int(fd))
 
 
 @contextlib.contextmanager
@@ -590,4 +609,5 @@ def run_node(node_class: Any, node_name: str, args: list[str] | None = None) -> 
         with shutdown_deadline():
             node.destroy_node()
             rclpy.try_shutdown()
+        announce_stopped()
     return status

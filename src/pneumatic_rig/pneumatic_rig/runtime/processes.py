@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -49,7 +50,7 @@ def node_command(name: str) -> list[str]:
 
 
 class NodeProcesses:
-    """Rig nodes as child processes; stopped by PID (SIGINT, then SIGTERM, then SIGKILL).
+    """Rig nodes as child processes; stopped by PID, one at a time (:meth:`stop`).
 
     One process per node of ``names`` (its console script, as ``ros2 run`` starts it, with
     ``-r __ns:=<namespace>``), or, with ``groups`` (``{label: ['controller@/rig1', ...]}``),
@@ -71,6 +72,9 @@ class NodeProcesses:
         groups: Mapping[str, list[str]] | None = None,
     ) -> None:
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        # per process, the read end of the pipe whose write end it closes once its middleware
+        # is shut down (nodes.common.announce_stopped; at its exit anyway)
+        self._stopped: dict[str, int] = {}
         self.logs: dict[str, Path] = {}
         self.commands: dict[str, list[str]] = {}
         self.env = env
@@ -103,32 +107,43 @@ class NodeProcesses:
 
     def start(self, label: str) -> subprocess.Popen[bytes]:
         """(Re)start the process ``label`` (its log is appended to)."""
+        from pneumatic_rig.nodes.common import STOPPED_FD_ENV
+
         old = self.procs.get(label)
         if old is not None and old.poll() is None:
             raise RuntimeError(f'{label} is still running (pid {old.pid})')
-        with self.logs[label].open('ab') as handle:
-            proc = subprocess.Popen(
-                self.commands[label],
-                stdout=handle,
-                stderr=subprocess.STDOUT,
-                env=self.env,
-                stdin=subprocess.DEVNULL,
-            )
+        self._close_stopped(label)
+        read_fd, write_fd = os.pipe()
+        try:
+            with self.logs[label].open('ab') as handle:
+                proc = subprocess.Popen(
+                    self.commands[label],
+                    stdout=handle,
+                    stderr=subprocess.STDOUT,
+                    env={**self.env, STOPPED_FD_ENV: str(write_fd)},
+                    stdin=subprocess.DEVNULL,
+                    pass_fds=(write_fd,),
+                )
+        except BaseException:
+            os.close(read_fd)
+            raise
+        finally:
+            os.close(write_fd)
+        self._stopped[label] = read_fd
         self.procs[label] = proc
         return proc
+
+    def _close_stopped(self, label: str) -> None:
+        fd = self._stopped.pop(label, None)
+        if fd is not None:
+            os.close(fd)
 
     def kill(self, label: str, sig: int = signal.SIGKILL, timeout_s: float = 5.0) -> int | None:
         """Send ``sig`` to the process ``label`` (by its PID) and wait for it; its exit code."""
         proc = self.procs[label]
         if proc.poll() is None:
-            try:
-                os.kill(proc.pid, sig)
-            except ProcessLookupError:
-                pass
-            try:
-                proc.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                pass
+            _send(proc, sig)
+            _wait_for_exit([proc], timeout_s, None)
         return proc.poll()
 
     def check_alive(self, *, skip: tuple[str, ...] = ()) -> None:
@@ -142,28 +157,87 @@ class NodeProcesses:
                 log = self.logs[name]
                 raise RigRunError(f'{name} exited with code {code} (log: {log})\n{tail}')
 
-    def stop(self, timeout_s: float = 30.0) -> dict[str, int | None]:
-        """SIGINT every child, wait; SIGTERM the stragglers, wait; SIGKILL what is left."""
-        for sig, wait_s in (
-            (signal.SIGINT, timeout_s),
-            (signal.SIGTERM, 2.0),
-            (signal.SIGKILL, 2.0),
-        ):
+    def stop(
+        self, timeout_s: float = 30.0, *, while_waiting: Callable[[], object] | None = None
+    ) -> dict[str, int | None]:
+        """SIGINT the children one at a time, each once the one before has shut its
+        middleware down (it says so, :func:`~pneumatic_rig.nodes.common.announce_stopped`) or
+        exited, at most ``timeout_s`` [s] each; wait ``timeout_s`` for their exits; then
+        SIGTERM the stragglers, wait 2 s; SIGKILL what is left. Their exit codes (None: still
+        running). ``while_waiting``: called in the waits (the soak's recorder takes its
+        messages), else the waits sleep.
+
+        One at a time, because Fast DDS 2.14.5 (the one Jazzy's PyPI wheels carry) deadlocks
+        a participant's destruction when a discovery callback about a peer is running then:
+        rmw_fastrtps' ``destroy_participant`` calls ``DomainParticipant::set_listener(nullptr)``
+        with no time limit, the wheel's build turns that limit into an overflowed deadline,
+        ``pthread_cond_timedwait`` refuses it (EINVAL) without releasing the participant's
+        listener mutex, and the callback waits for that mutex forever (gdb's stacks: the main
+        thread spinning in ``set_listener`` under ``rcl_node_fini``, a receive thread in
+        ``onReaderDiscovery`` on the mutex). Such callbacks come from peers that change: four
+        nodes stopped together tell each other their endpoints' removal while they destroy
+        their participants. Measured: 2 stops in 338 of four small rclpy processes at once
+        left one hung (0 in 93 stopped in turn: too few to show a rate). A node of ours that
+        hangs so ends after :data:`~pneumatic_rig.nodes.common.SHUTDOWN_GRACE_S` with exit
+        status 1.
+        """
+        for label, proc in self.procs.items():
+            if proc.poll() is None:
+                _send(proc, signal.SIGINT)
+                self._wait_until_stopped(label, timeout_s, while_waiting)
+        _wait_for_exit(list(self.procs.values()), timeout_s, while_waiting)
+        for sig in (signal.SIGTERM, signal.SIGKILL):
             alive = [p for p in self.procs.values() if p.poll() is None]
             if not alive:
                 break
             for proc in alive:
+                _send(proc, sig)
+            _wait_for_exit(alive, 2.0, while_waiting)
+        for label in list(self._stopped):
+            if self.procs[label].poll() is not None:
+                self._close_stopped(label)
+        return {name: proc.poll() for name, proc in self.procs.items()}
+
+    def _wait_until_stopped(
+        self, label: str, timeout_s: float, while_waiting: Callable[[], object] | None
+    ) -> None:
+        """Until ``label``'s pipe reaches its end (the node closed it, or exited) or
+        ``timeout_s`` [s] passed."""
+        fd, proc = self._stopped[label], self.procs[label]
+        deadline = time.monotonic() + timeout_s
+        while proc.poll() is None and (left := deadline - time.monotonic()) > 0:
+            wait_s = 0.0 if while_waiting is not None else min(left, 0.05)
+            if select.select([fd], [], [], wait_s)[0] and not os.read(fd, 64):
+                return
+            if while_waiting is not None and not while_waiting():
+                time.sleep(0.0005)
+
+
+def _send(proc: subprocess.Popen[bytes], sig: int) -> None:
+    """``sig`` to ``proc`` by its PID (gone already: nothing)."""
+    try:
+        os.kill(proc.pid, sig)
+    except ProcessLookupError:
+        pass
+
+
+def _wait_for_exit(
+    procs: list[subprocess.Popen[bytes]],
+    timeout_s: float,
+    while_waiting: Callable[[], object] | None,
+) -> None:
+    """Until every one of ``procs`` has exited or ``timeout_s`` [s] passed; ``while_waiting``
+    called meanwhile (a falsy result: a short sleep), else a blocking wait."""
+    deadline = time.monotonic() + timeout_s
+    for proc in procs:
+        while proc.poll() is None and (left := deadline - time.monotonic()) > 0:
+            if while_waiting is None:
                 try:
-                    os.kill(proc.pid, sig)
-                except ProcessLookupError:
-                    pass
-            deadline = time.monotonic() + wait_s
-            for proc in alive:
-                try:
-                    proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+                    proc.wait(timeout=left)
                 except subprocess.TimeoutExpired:
                     pass
-        return {name: proc.poll() for name, proc in self.procs.items()}
+            elif not while_waiting():
+                time.sleep(0.0005)
 
 
 #: The node name in the graph of an endpoint whose participant's node names are not known yet
@@ -550,7 +624,9 @@ def run_processes(
             result.run_s = time.monotonic() - t_run
             executor.shutdown()
             if external is not None and external.poll() is None:
-                external.send_signal(signal.SIGINT)
+                # stopped alone, before ours (why: NodeProcesses.stop)
+                _send(external, signal.SIGINT)
+                _wait_for_exit([external], 30.0, None)
             children.stop()
             result.fault_events = list(recorder.fault_events)
     finally:
@@ -601,6 +677,7 @@ def compose_main(argv: list[str] | None = None) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from pneumatic_rig.nodes.common import (
+        announce_stopped,
         params_file_error,
         reduce_timer_slack,
         shutdown_deadline,
@@ -650,6 +727,7 @@ def compose_main(argv: list[str] | None = None) -> int:
             for node in made:
                 node.destroy_node()
             rclpy.try_shutdown()
+        announce_stopped()
     return 0
 
 

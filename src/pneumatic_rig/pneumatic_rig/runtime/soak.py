@@ -12,10 +12,10 @@ setpoint changes at every sample and the valves switch all along.
   how many they had published by then (``$PNEUMATIC_RIG_STATS_DIR``); the recorder joins after
   the loop runs, so the count at its match is where its share starts. Lost = published after
   the recorder's match - recorded (<= 0: nothing lost; a few more recorded than counted is the
-  latency of the match event). The nodes stop first (SIGINT; before their publishers
-  go they wait until the recorder acknowledged what they published), the recorder drains
-  until nothing has come for ``quiet_s``, then the bag
-  is closed.
+  latency of the match event). The nodes stop first (SIGINT, one process at a time:
+  :meth:`~pneumatic_rig.runtime.processes.NodeProcesses.stop`; before their publishers go
+  they wait until the recorder acknowledged what they published), the recorder drains until
+  nothing has come for ``quiet_s``, then the bag is closed.
 * Memory: RSS and USS of every node process and of this one (the recorder) every
   ``sample_every_s``; growth = last - first sample after ``warmup_s``, and the slope of a
   straight-line fit [MB/min].
@@ -208,17 +208,10 @@ def soak(
         for name, p in procs.items():
             info = p.memory_full_info()
             memory.setdefault(name, []).append((time.monotonic() - start, info.rss, info.uss))
-        # the nodes stop first; the recorder takes what is still on its way, then closes the bag
-        for proc in children.procs.values():
-            if proc.poll() is None:
-                os.kill(proc.pid, signal.SIGINT)
-        stop_deadline = time.monotonic() + startup_timeout_s
-        while (
-            any(p.poll() is None for p in children.procs.values())
-            and time.monotonic() < stop_deadline
-        ):
-            if not take_all():
-                time.sleep(0.0005)
+        # the nodes stop first, one at a time (NodeProcesses.stop) while the recorder takes
+        # what they send until they exit (they linger until it acknowledged it all); then it
+        # takes what is still on its way and closes the bag
+        result['exit_codes'] = children.stop(startup_timeout_s, while_waiting=take_all)
         # what is still on its way: until nothing has come for quiet_s (bounded)
         last_taken = time.monotonic()
         drain_deadline = last_taken + startup_timeout_s
@@ -227,7 +220,6 @@ def soak(
                 last_taken = now
             else:
                 time.sleep(0.001)
-        result['exit_codes'] = {name: p.poll() for name, p in children.procs.items()}
     finally:
         if children is not None:
             children.stop()
